@@ -1,0 +1,245 @@
+"""The filter catalogue: every filter's name, MeshLab class, info text and parameters, declared once.
+
+Every door reads this module: the pymeshlab keywords (``fairspline.meshlab``), the CLI options
+(``fairspline.cli``), the MeshLab dialog (the C++ bridge generates its parameter list from
+:func:`catalogue_json` at build time) and the batch runner.  A new parameter is one line here.
+
+Each :class:`Filter` names the function that runs it on plain arrays (``run``, a ``module:function``
+path resolved lazily so that importing the catalogue stays cheap and free of the numeric core).
+"""
+from __future__ import annotations
+
+import importlib
+import json
+from dataclasses import dataclass, field
+
+from .errors import FairsplineError
+
+__all__ = ["Param", "Filter", "FILTERS", "get", "catalogue_json", "check_params"]
+
+
+@dataclass(frozen=True)
+class Param:
+    """One filter parameter.
+
+    ``type`` is one of ``bool``, ``int``, ``float``, ``enum``.  ``minimum``/``maximum`` bound numeric
+    values (inclusive); ``choices`` lists enum values, the first being the default unless given.
+    """
+
+    name: str
+    type: str
+    default: object
+    help: str
+    label: str = ""
+    unit: str = ""
+    choices: tuple = ()
+    minimum: float | None = None
+    maximum: float | None = None
+
+    def check(self, value, filter_name=""):
+        """Return ``value`` converted to this parameter's type, or raise FairsplineError."""
+        where = f"{filter_name}: parameter {self.name!r}"
+        if self.type == "bool":
+            if isinstance(value, str):
+                low = value.strip().lower()
+                if low in ("1", "true", "yes", "on"):
+                    return True
+                if low in ("0", "false", "no", "off"):
+                    return False
+                raise FairsplineError(f"{where} must be true or false, not {value!r}")
+            if isinstance(value, (bool, int)) and value in (0, 1):
+                return bool(value)
+            raise FairsplineError(f"{where} must be true or false, not {value!r}")
+        if self.type == "enum":
+            v = str(value).strip().lower()
+            if v not in self.choices:
+                raise FairsplineError(f"{where} is {value!r}; choose one of {', '.join(self.choices)}")
+            return v
+        kind = int if self.type == "int" else float
+        try:
+            if isinstance(value, bool):
+                raise TypeError
+            if kind is int and isinstance(value, float) and not value.is_integer():
+                raise TypeError
+            v = kind(float(value)) if kind is int else kind(value)
+        except (TypeError, ValueError, OverflowError):
+            raise FairsplineError(f"{where} must be {'an integer' if kind is int else 'a number'}, not {value!r}") from None
+        if kind is float and not (v == v and abs(v) != float("inf")):
+            raise FairsplineError(f"{where} must be a finite number, not {value!r}")
+        if self.minimum is not None and v < self.minimum:
+            raise FairsplineError(f"{where} is {v}; it must be at least {self.minimum}{' ' + self.unit if self.unit else ''}")
+        if self.maximum is not None and v > self.maximum:
+            raise FairsplineError(f"{where} is {v}; it must be at most {self.maximum}{' ' + self.unit if self.unit else ''}")
+        return v
+
+
+@dataclass(frozen=True)
+class Filter:
+    """One filter: pymeshlab verb ``name``, MeshLab menu entry and classes, info text, parameters."""
+
+    name: str
+    menu_name: str
+    meshlab_class: tuple
+    info: str
+    params: tuple
+    run: str  # "module:function" taking (mesh dict, **params) and returning a result dict
+    outputs: tuple = field(default=("mesh",))
+
+    def param(self, name):
+        for p in self.params:
+            if p.name == name:
+                return p
+        raise KeyError(name)
+
+    def defaults(self):
+        return {p.name: p.default for p in self.params}
+
+    def runner(self):
+        module, func = self.run.split(":")
+        return getattr(importlib.import_module(module, __package__), func)
+
+
+def _grid_params():
+    return (
+        Param("grid", "enum", "auto", "How scan vertices become a rectangular parameter grid: auto picks "
+              "camera for range maps with a camera lattice, order for PTX/organised clouds, else plane.",
+              label="Grid strategy", choices=("auto", "camera", "order", "plane", "cylinder")),
+        Param("width", "int", 0, "Columns of an organised scan for grid=order (0: from the file header "
+              "or guessed from the vertex order).", label="Grid width", unit="cells", minimum=0, maximum=10**6),
+        Param("cell_size", "float", 0.0, "Bin size for grid=plane/cylinder (0: the median spacing of "
+              "neighbouring vertices).", label="Cell size", unit="mesh units", minimum=0.0),
+        Param("min_island", "int", 50, "Connected pieces of measured cells smaller than this are "
+              "floating islands: dropped and counted.", label="Minimum island", unit="cells", minimum=0),
+    )
+
+
+def _fit_params(tolerance_help):
+    return (
+        Param("tolerance", "float", 0.0, tolerance_help, label="Tolerance", unit="mesh units", minimum=0.0),
+        Param("alpha", "float", 1.0, "Stretching weight of the energy (paper eq. 1).", label="Alpha",
+              minimum=0.0),
+        Param("beta", "float", 1.0, "Bending weight of the energy (paper eq. 1).", label="Beta", minimum=0.0),
+        Param("parameterization", "enum", "chord", "How gaps are measured to place the additional data "
+              "points (paper Fig. 2).", label="Parameterization", choices=("chord", "centripetal", "uniform")),
+        Param("adp", "bool", True, "Insert additional data points where data is lacking (off: the plain "
+              "fit, for comparison).", label="Additional data points"),
+        Param("degree", "int", 3, "Degree of the B-spline.", label="Degree", minimum=2, maximum=5),
+    )
+
+
+SURFACE = Filter(
+    name="generate_fair_bspline_surface",
+    menu_name="Fair B-spline Surface from Scan Grid",
+    meshlab_class=("RangeMap", "Remeshing", "VertexColoring"),
+    info=("Fits a fair B-spline surface to a digitized scan grid (Vassilev, Fair B-spline interpolation and "
+          "approximation by insertion of additional data points). The scan is resampled into a rectangular "
+          "parameter grid; missing cells and sparse gaps become unknown data points chosen to minimise a "
+          "stretching-and-bending energy. The surface is tessellated over the scan's footprint (holes and "
+          "cracks filled, small floating islands dropped) and coloured by its exact curvature, which is "
+          "also stored in vertex quality and per-vertex attributes."),
+    params=_grid_params() + (
+        Param("mode", "enum", "approximate", "approximate: least segments meeting the tolerance; "
+              "interpolate: pass through every measured sample.", label="Mode",
+              choices=("approximate", "interpolate")),
+    ) + _fit_params("Bound on the RMS distance from measured samples to the surface (0: 0.1% of the "
+                    "scan's bounding-box diagonal). Ignored when segments are given.") + (
+        Param("segments_u", "int", 0, "Segments along the grid rows (0: least number meeting the "
+              "tolerance).", label="Segments u", minimum=0, maximum=100000),
+        Param("segments_v", "int", 0, "Segments along the grid columns (0: least number meeting the "
+              "tolerance).", label="Segments v", minimum=0, maximum=100000),
+        Param("energy", "enum", "thin-plate", "Energy minimised over missing samples: thin-plate "
+              "(Celniker-Gossard) or paper (product functional, eq. 16).", label="Energy",
+              choices=("thin-plate", "paper")),
+        Param("resolution", "float", 1.0, "Tessellation density relative to the parameter grid "
+              "(1: one vertex per grid cell).", label="Resolution", unit="x grid", minimum=0.05, maximum=16.0),
+        Param("curvature", "enum", "mean", "Curvature field shown in vertex colour and quality.",
+              label="Curvature", choices=("mean", "gaussian", "k1", "k2", "rms", "abs", "none")),
+        Param("percentile", "float", 2.0, "Robust colour range: clip the curvature at this percentile "
+              "and its complement.", label="Colour percentile", unit="%", minimum=0.0, maximum=49.0),
+        Param("inserted_layer", "bool", False, "Also add a point layer with the inserted data points.",
+              label="Add inserted points layer"),
+        Param("control_net_layer", "bool", False, "Also add a layer with the control net.",
+              label="Add control net layer"),
+        Param("max_memory", "float", 0.0, "Refuse solves estimated to need more memory than this "
+              "(0: the memory available).", label="Memory limit", unit="MB", minimum=0.0),
+    ),
+    run=".pipeline:run_surface",
+    outputs=("mesh", "inserted", "control_net"),
+)
+
+CURVE = Filter(
+    name="generate_fair_bspline_curve",
+    menu_name="Fair B-spline Curve from Polyline",
+    meshlab_class=("MeshCreation", "VertexColoring"),
+    info=("Fits a fair B-spline curve to an ordered polyline: the edges of an edge layer, the vertex order of "
+          "a point layer, or the longest boundary loop of a mesh. Additional data points are inserted where "
+          "the points are sparse and chosen to minimise a stretching-and-bending energy (Vassilev). Adds an "
+          "edge layer with the curve, its curvature in vertex quality and colour."),
+    params=(
+        Param("source", "enum", "auto", "Which polyline: auto (edges, else boundary, else vertex order).",
+              label="Source", choices=("auto", "edges", "vertex_order", "boundary")),
+        Param("mode", "enum", "interpolate", "interpolate: through every point; approximate: least "
+              "segments meeting the tolerance.", label="Mode", choices=("interpolate", "approximate")),
+    ) + _fit_params("Bound on the RMS distance from the points to the curve, for mode=approximate (0: "
+                    "0.1% of the bounding-box diagonal).") + (
+        Param("segments", "int", 0, "Segments of the approximating curve (0: least meeting the tolerance).",
+              label="Segments", minimum=0, maximum=10**7),
+        Param("samples", "int", 16, "Output vertices per segment.", label="Samples per segment",
+              minimum=1, maximum=1000),
+        Param("percentile", "float", 2.0, "Robust colour range percentile.", label="Colour percentile",
+              unit="%", minimum=0.0, maximum=49.0),
+    ),
+    run=".pipeline:run_curve",
+    outputs=("curve",),
+)
+
+GRID = Filter(
+    name="generate_scan_parameter_grid",
+    menu_name="Scan Parameter Grid",
+    meshlab_class=("RangeMap",),
+    info=("Resamples a scan into the rectangular parameter grid the fair B-spline filters use, and adds it as "
+          "a mesh layer: one vertex per grid cell, measured cells with quality 1, missing cells (filled by "
+          "the surface filter) with quality 0. Shows how the camera lattice, vertex order or planar and "
+          "cylindrical binning read the scan."),
+    params=_grid_params(),
+    run=".pipeline:run_grid",
+    outputs=("grid",),
+)
+
+FILTERS = (SURFACE, CURVE, GRID)
+
+
+def get(name):
+    """The filter called ``name`` (pymeshlab verb or CLI sub-command)."""
+    for f in FILTERS:
+        if name in (f.name, f.name.split("_")[-1]):
+            return f
+    raise FairsplineError(f"unknown filter {name!r}; choose one of {', '.join(f.name for f in FILTERS)}")
+
+
+def check_params(filt, params):
+    """Fill defaults and validate ``params`` (a dict) for ``filt``; unknown names are an error."""
+    known = {p.name: p for p in filt.params}
+    unknown = sorted(set(params) - set(known))
+    if unknown:
+        raise FairsplineError(f"{filt.name}: unknown parameter(s) {', '.join(unknown)}; "
+                              f"known: {', '.join(known)}")
+    out = filt.defaults()
+    for k, v in params.items():
+        out[k] = known[k].check(v, filt.name)
+    return out
+
+
+def catalogue_json():
+    """The catalogue as JSON, for the C++ bridge's code generator and for drift tests."""
+    return json.dumps([{
+        "name": f.name, "menu_name": f.menu_name, "meshlab_class": list(f.meshlab_class), "info": f.info,
+        "outputs": list(f.outputs),
+        "params": [{"name": p.name, "type": p.type, "default": p.default, "help": p.help,
+                    "label": p.label or p.name, "unit": p.unit, "choices": list(p.choices),
+                    "minimum": p.minimum, "maximum": p.maximum} for p in f.params],
+    } for f in FILTERS], indent=1)
+
+
+if __name__ == "__main__":
+    print(catalogue_json())
