@@ -3,8 +3,18 @@
 Implements T. I. Vassilev, *Fair B-spline Interpolation and Approximation by Insertion of Additional
 Data Points*: uniform B-splines of any degree, fairness by minimising a stretching-and-bending energy,
 with additional data points (ADP) inserted where data is lacking and solved as unknowns.
+
+>>> import fairspline as fs
+>>> fit = fs.interpolate_curve([[0, 0], [2, 0.5], [3, 6.5], [4, 7.6]])
+>>> fit.curve(fit.parameters)   # passes through the points
 """
+from . import bspline, curvature, fairing, parameterize
+from .bspline import UniformBSpline, UniformBSplineSurface
+from .curves import CurveFit, approximate_curve, interpolate_curve
 from .errors import FairsplineError, FairsplineWarning
+from .surfaces import SurfaceFit, approximate_surface, interpolate_surface
 
 __version__ = "0.1.0"
-__all__ = ["FairsplineError", "FairsplineWarning", "__version__"]
+__all__ = ["interpolate_curve", "approximate_curve", "interpolate_surface", "approximate_surface",
+           "CurveFit", "SurfaceFit", "UniformBSpline", "UniformBSplineSurface", "FairsplineError",
+           "FairsplineWarning", "bspline", "curvature", "fairing", "parameterize", "__version__"]

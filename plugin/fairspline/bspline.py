@@ -1,0 +1,235 @@
+r"""Uniform B-splines of any degree on unit knot spacing.
+
+A degree-:math:`p` spline with :math:`L` segments has the uniform knots :math:`-p, \dots, L+p`, the
+domain :math:`[0, L]` and :math:`n = L + p` control points.  Basis function :math:`B_i` is supported on
+:math:`[i-p, i+1]`; on segment :math:`s` (:math:`t \in [s, s+1]`) the non-zero ones are
+:math:`B_s, \dots, B_{s+p}`, polynomials in the local coordinate :math:`x = t - s` whose coefficients
+come exactly (in rational arithmetic) from the truncated-power form of the cardinal B-spline
+
+.. math:: N_p(y) = \frac{1}{p!} \sum_{k=0}^{p+1} (-1)^k \binom{p+1}{k} (y - k)_+^p,
+          \qquad B_i(t) = N_p(t - i + p).
+
+The energy matrices are the exact integrals :math:`K_d = \int_0^L B^{(d)} B^{(d)T} dt`; for cubics
+``local_stiffness(3, 1)`` and ``local_stiffness(3, 2)`` are the paper's :math:`K_{1s}` and
+:math:`K_{2s}` of eq. (4), and ``stiffness`` assembles them over the segments into the band matrices of
+eq. (5).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from fractions import Fraction
+from functools import lru_cache
+from math import comb, factorial
+
+import numpy as np
+import scipy.sparse as sp
+
+from .errors import FairsplineError
+
+__all__ = ["basis_polynomials", "local_stiffness", "stiffness", "collocation", "UniformBSpline",
+           "UniformBSplineSurface", "check_degree"]
+
+MIN_DEGREE, MAX_DEGREE = 2, 5
+
+
+def check_degree(degree):
+    if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or not MIN_DEGREE <= degree <= MAX_DEGREE:
+        raise FairsplineError(f"degree is {degree!r}; give an integer from {MIN_DEGREE} to {MAX_DEGREE} (3 = cubic)")
+    return int(degree)
+
+
+@lru_cache(maxsize=None)
+def _basis_fractions(p):
+    """M[j][d]: coefficient of x**d in B_{s+j}(s + x), exact rationals."""
+    rows = []
+    for j in range(p + 1):
+        coef = [Fraction(0)] * (p + 1)
+        for k in range(p - j + 1):
+            c = Fraction((-1) ** k * comb(p + 1, k), factorial(p))
+            a = p - j - k  # (x + a)^p expanded
+            for d in range(p + 1):
+                coef[d] += c * comb(p, d) * Fraction(a) ** (p - d)
+        rows.append(coef)
+    return tuple(tuple(r) for r in rows)
+
+
+def _differentiate(rows, order):
+    out = []
+    for r in rows:
+        r = list(r)
+        for _ in range(order):
+            r = [r[d + 1] * (d + 1) for d in range(len(r) - 1)] + [Fraction(0)]
+        out.append(r)
+    return out
+
+
+@lru_cache(maxsize=None)
+def basis_polynomials(degree, deriv=0):
+    """(p+1, p+1) array M with ``B_{s+j}^{(deriv)}(s + x) = sum_d M[j, d] x**d`` on any segment s."""
+    return np.array(_differentiate(_basis_fractions(degree), deriv), dtype=float)
+
+
+@lru_cache(maxsize=None)
+def _local_stiffness_exact(p, d):
+    rows = _differentiate(_basis_fractions(p), d)
+    g = [[Fraction(0)] * (p + 1) for _ in range(p + 1)]
+    for a in range(p + 1):
+        for b in range(p + 1):
+            g[a][b] = sum((rows[a][i] * rows[b][k] / (i + k + 1)
+                           for i in range(p + 1) for k in range(p + 1)), Fraction(0))
+    return g
+
+
+def local_stiffness(degree, deriv):
+    r"""Local matrix :math:`\int_0^1 B_s^{(d)} B_s^{(d)T} dx` of one unit segment, (p+1, p+1).
+
+    ``deriv=0`` is the Gram (mass) matrix; 1 and 2 are the stretching and bending matrices
+    :math:`K_{1s}`, :math:`K_{2s}` (paper eq. 4 for cubics).
+    """
+    p = check_degree(degree)
+    return np.array(_local_stiffness_exact(p, int(deriv)), dtype=float)
+
+
+def stiffness(segments, degree=3, deriv=2):
+    r"""Global :math:`K_d = \int_0^L B^{(d)} B^{(d)T} dt` over L unit segments (sparse CSR, band 2p+1)."""
+    p = check_degree(degree)
+    L = int(segments)
+    loc = local_stiffness(p, deriv)
+    j = np.arange(p + 1)
+    s = np.arange(L)[:, None, None]
+    rows = np.broadcast_to(s + j[None, :, None], (L, p + 1, p + 1)).ravel()
+    cols = np.broadcast_to(s + j[None, None, :], (L, p + 1, p + 1)).ravel()
+    vals = np.broadcast_to(loc, (L, p + 1, p + 1)).ravel()
+    n = L + p
+    return sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+
+
+def _local(t, segments, degree, deriv):
+    """Segment index and the (len(t), p+1) non-zero basis values at t."""
+    t = np.asarray(t, dtype=float).ravel()
+    seg = np.clip(np.floor(t), 0, segments - 1).astype(np.intp)
+    x = t - seg
+    M = basis_polynomials(degree, deriv)
+    # Horner over the local polynomial, all p+1 basis functions at once
+    vals = np.empty((t.size, degree + 1))
+    vals[:] = M[:, degree]
+    for d in range(degree - 1, -1, -1):
+        vals *= x[:, None]
+        vals += M[:, d]
+    return seg, vals
+
+
+def collocation(t, segments, degree=3, deriv=0):
+    """Sparse (len(t), L+p) matrix of :math:`B_j^{(deriv)}(t_i)`; t outside [0, L] extrapolates."""
+    p = check_degree(degree)
+    seg, vals = _local(t, segments, p, deriv)
+    rows = np.repeat(np.arange(seg.size), p + 1)
+    cols = (seg[:, None] + np.arange(p + 1)).ravel()
+    return sp.csr_matrix((vals.ravel(), (rows, cols)), shape=(seg.size, segments + p))
+
+
+def _knots(segments, degree):
+    return np.arange(-degree, segments + degree + 1, dtype=float)
+
+
+@dataclass(frozen=True, eq=False)
+class UniformBSpline:
+    r"""A curve :math:`w(t) = \sum_i V_i B_i(t)` on unit knots, :math:`t \in [0, L]`.
+
+    ``coefficients`` is (L + degree, dim).  Call it with parameters to get (len(t), dim) points.
+    """
+
+    coefficients: np.ndarray
+    degree: int = 3
+
+    @property
+    def segments(self):
+        return self.coefficients.shape[0] - self.degree
+
+    @property
+    def domain(self):
+        return (0.0, float(self.segments))
+
+    @property
+    def knots(self):
+        return _knots(self.segments, self.degree)
+
+    def __call__(self, t):
+        return self.derivative(t, 0)
+
+    def derivative(self, t, order=1):
+        """The ``order``-th derivative with respect to t at ``t``, (len(t), dim)."""
+        seg, vals = _local(t, self.segments, self.degree, order)
+        idx = seg[:, None] + np.arange(self.degree + 1)
+        return np.einsum("ij,ijd->id", vals, self.coefficients[idx])
+
+    def curvature(self, t):
+        """Exact curvature (signed for planar curves) and torsion (space curves) at t."""
+        from .curvature import curve_curvature
+        d = [self.derivative(t, k) for k in (1, 2, 3)]
+        return curve_curvature(*d)
+
+    def to_scipy(self):
+        """The same curve as a :class:`scipy.interpolate.BSpline`."""
+        from scipy.interpolate import BSpline
+        return BSpline(self.knots, self.coefficients, self.degree, extrapolate=True)
+
+
+@dataclass(frozen=True, eq=False)
+class UniformBSplineSurface:
+    r"""A tensor-product surface :math:`w(u, v) = B_u^T V B_v` (paper eq. 17) on unit knots.
+
+    ``coefficients`` is (Lu + pu, Lv + pv, dim); ``degree`` is (pu, pv).  ``surface(u, v)`` evaluates on
+    the grid u x v; :meth:`ev` evaluates at scattered (u_i, v_i).
+    """
+
+    coefficients: np.ndarray
+    degree: tuple = (3, 3)
+
+    @property
+    def segments(self):
+        return (self.coefficients.shape[0] - self.degree[0], self.coefficients.shape[1] - self.degree[1])
+
+    @property
+    def domain(self):
+        Lu, Lv = self.segments
+        return ((0.0, float(Lu)), (0.0, float(Lv)))
+
+    def __call__(self, u, v):
+        return self.derivative(u, v, 0, 0)
+
+    def derivative(self, u, v, du=0, dv=0):
+        """Partial derivative d^(du+dv) w / du^du dv^dv on the grid u x v: (len(u), len(v), dim)."""
+        (Lu, Lv), (pu, pv) = self.segments, self.degree
+        Bu = collocation(u, Lu, pu, du)
+        Bv = collocation(v, Lv, pv, dv)
+        c = self.coefficients
+        tmp = (Bu @ c.reshape(c.shape[0], -1)).reshape(Bu.shape[0], c.shape[1], c.shape[2])
+        return np.stack([(Bv @ tmp[:, :, d].T).T for d in range(c.shape[2])], axis=-1)
+
+    def ev(self, u, v, du=0, dv=0):
+        """Derivative at scattered points (u_i, v_i): (len(u), dim)."""
+        (Lu, Lv), (pu, pv) = self.segments, self.degree
+        su, bu = _local(u, Lu, pu, du)
+        sv, bv = _local(v, Lv, pv, dv)
+        iu = su[:, None] + np.arange(pu + 1)
+        iv = sv[:, None] + np.arange(pv + 1)
+        c = self.coefficients[iu[:, :, None], iv[:, None, :]]  # (n, pu+1, pv+1, dim)
+        return np.einsum("ia,ib,iabd->id", bu, bv, c)
+
+    def normal(self, u, v):
+        """Unit normal r_u x r_v / |r_u x r_v| on the grid."""
+        n = np.cross(self.derivative(u, v, 1, 0), self.derivative(u, v, 0, 1))
+        return n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-300)
+
+    def curvature(self, u, v):
+        """Exact Gaussian, mean and principal curvatures (and directions) on the grid u x v."""
+        from .curvature import surface_curvature
+        d = {k: self.derivative(u, v, *k) for k in ((1, 0), (0, 1), (2, 0), (1, 1), (0, 2))}
+        return surface_curvature(d[1, 0], d[0, 1], d[2, 0], d[1, 1], d[0, 2])
+
+    def to_scipy(self):
+        """The same surface as a :class:`scipy.interpolate.NdBSpline`."""
+        from scipy.interpolate import NdBSpline
+        (Lu, Lv), (pu, pv) = self.segments, self.degree
+        return NdBSpline((_knots(Lu, pu), _knots(Lv, pv)), self.coefficients, (pu, pv), extrapolate=True)

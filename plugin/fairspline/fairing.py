@@ -1,0 +1,250 @@
+r"""Energy minimisation with unknown data points: curves, separable grids (eq. 24), joint 2-D solves.
+
+The paper writes the control points as :math:`V = A^{-1}(DX + D_0)` (eq. 9, 14) and minimises the
+fairness norm :math:`V^T K V` (eq. 5) over the unknown data points X, which leads to the dense system
+(11) with :math:`K_A = A^{-T} K A^{-1}`.  That is the minimisation of :math:`V^T K V` subject to the
+linear constraints that define V; we solve the same problem in its sparse constrained form, so the
+cost is linear in the data instead of cubic:
+
+* interpolation (data at the joints, end conditions free):
+  :math:`\min V^T K V` s.t. :math:`B_K V = P_K`;
+* approximation (eq. 13-14, the inserted points' right-hand sides unknown):
+  :math:`\min V^T K V` s.t. :math:`B^T B V - B_U^T X = B_K^T P_K`,
+
+where B is the collocation matrix of all N points (measured rows K, unknown rows U).  Both are saddle
+point (KKT) systems of band structure, factorised once by sparse LU and solved for any number of
+right-hand sides at once — every coordinate, and for grids every column (pass 1) or row (pass 2).
+
+When more unknown points fall in one segment than its p + 1 basis functions can tell apart, X is not
+unique (V still is); a regulariser :math:`\delta |X - B_U V|^2` with :math:`\delta` twelve orders
+below the energy picks the X that lies on the curve and leaves V unchanged to rounding.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .bspline import _local, collocation, stiffness
+from .errors import FairsplineError
+
+__all__ = ["energy_matrix", "AxisSolver", "grid_energy_terms", "grid_energy", "solve_masked_grid",
+           "check_weights"]
+
+_DELTA = 1e-12
+
+
+def check_weights(alpha, beta, where=""):
+    a, b = float(alpha), float(beta)
+    if not (np.isfinite(a) and np.isfinite(b)) or a < 0 or b < 0:
+        raise FairsplineError(f"{where}alpha={alpha!r}, beta={beta!r}: the energy weights must be finite and "
+                              f">= 0 (the paper uses alpha = beta = 1)")
+    if a == 0 and b == 0:
+        raise FairsplineError(f"{where}alpha = beta = 0 leaves no energy to minimise; give alpha > 0 or "
+                              f"beta > 0 (the paper uses alpha = beta = 1)")
+    return a, b
+
+
+def energy_matrix(segments, degree=3, alpha=1.0, beta=1.0):
+    r"""K = alpha K_1 + beta K_2 of eq. (5), sparse (L+p, L+p)."""
+    return (alpha * stiffness(segments, degree, 1) + beta * stiffness(segments, degree, 2)).tocsc()
+
+
+def _factorize(M, what):
+    try:
+        lu = spla.splu(M.tocsc())
+    except RuntimeError as e:  # exactly singular
+        raise FairsplineError(f"{what}: the system is singular ({e}); the measured points do not determine "
+                              f"the curve/surface — give more points, fewer segments, or alpha > 0") from None
+    return lu
+
+
+def _solve(lu, rhs, what):
+    x = lu.solve(np.ascontiguousarray(rhs, dtype=float))
+    if not np.all(np.isfinite(x)):
+        raise FairsplineError(f"{what}: the solve produced non-finite values; the data or weights make "
+                              f"the system singular — give more points, fewer segments, or alpha > 0")
+    return x
+
+
+class AxisSolver:
+    r"""The fair 1-D system along one axis: N points (indices 0..N-1), ``known`` of them measured.
+
+    ``mode="interpolate"``: point k at parameter k, L = N - 1.  ``mode="approximate"``: point k at
+    :math:`t_k = kL/(N-1)` on ``segments`` = L.  :meth:`solve` maps the measured values (m, k) to the
+    control points (L+p, k) and the unknown values (r, k), for all k right-hand sides at once.
+    """
+
+    def __init__(self, known, *, mode="interpolate", segments=None, degree=3, alpha=1.0, beta=1.0):
+        known = np.asarray(known, bool)
+        N = known.size
+        self.known, self.N, self.degree, self.mode = known, N, degree, mode
+        m = int(known.sum())
+        if mode == "interpolate":
+            L = N - 1
+            t = np.arange(N, dtype=float)
+        else:
+            L = int(segments)
+            if L < 1 or L + degree > N:
+                raise FairsplineError(f"segments={L}: {N} points (measured and inserted) determine a degree-"
+                                      f"{degree} approximation of 1 to {N - degree} segments; give fewer "
+                                      f"segments or use interpolation")
+            t = np.arange(N) * (L / (N - 1))
+        self.segments, self.t = L, t
+        n = L + degree
+        self.n = n
+        B = collocation(t, L, degree).tocsr()
+        self.B = B
+        K = energy_matrix(L, degree, alpha, beta)
+        self.K = K
+        BK, BU = B[known], B[~known]
+        self.BU = BU
+        r = N - m
+        if mode == "interpolate":
+            M = sp.bmat([[K, BK.T], [BK, None]], format="csc")
+        else:
+            A = (B.T @ B).tocsc()
+            delta = _DELTA * max(float(abs(K.diagonal()).mean()), 1e-300)
+            GU = (BU.T @ BU)
+            M = sp.bmat([[K + delta * GU, -delta * BU.T, A],
+                         [-delta * BU, delta * sp.identity(r), -BU],
+                         [A, -BU.T, None]], format="csc")
+            self.BK = BK
+        self.r = r
+        self.lu = _factorize(M, f"fair {mode} with {m} measured and {r} inserted points")
+
+    def solve(self, values):
+        """Control points (n, k) and unknown point values (r, k) for measured values (m, k)."""
+        values = np.asarray(values, float)
+        flat = values.reshape(values.shape[0], -1)
+        n, r = self.n, self.r
+        what = f"fair {self.mode}"
+        if self.mode == "interpolate":
+            rhs = np.zeros((n + flat.shape[0], flat.shape[1]))
+            rhs[n:] = flat
+            sol = _solve(self.lu, rhs, what)
+            V = sol[:n]
+            X = self.BU @ V
+        else:
+            rhs = np.zeros((2 * n + r, flat.shape[1]))
+            rhs[n + r:] = self.BK.T @ flat
+            sol = _solve(self.lu, rhs, what)
+            V, X = sol[:n], sol[n:n + r]
+        tail = values.shape[1:]
+        return V.reshape((n,) + tail), X.reshape((r,) + tail)
+
+
+def grid_energy_terms(energy, segments, degree, alpha, beta):
+    r"""The 2-D energy as a list of (weight, M_u, M_v): :math:`\mathrm{vec}(V)^T \sum w\, M_u \otimes M_v\, \mathrm{vec}(V)`.
+
+    ``paper``: the product functional (16), :math:`(\alpha_u K_{1u} + \beta_u K_{2u}) \otimes
+    (\alpha_v K_{1v} + \beta_v K_{2v})` (c1..c4 of the Appendix).  ``thin-plate``:
+    :math:`\alpha_u |w_u|^2 + \alpha_v |w_v|^2 + \beta_u |w_{uu}|^2 + 2\sqrt{\beta_u\beta_v} |w_{uv}|^2
+    + \beta_v |w_{vv}|^2`, with the Gram matrices G for the integrals along the other direction.
+    """
+    (Lu, Lv), (pu, pv) = segments, degree
+    (au, av), (bu, bv) = alpha, beta
+    S = {(d, ax): stiffness(L, p, d) for ax, (L, p) in enumerate(((Lu, pu), (Lv, pv))) for d in (0, 1, 2)}
+    if energy == "paper":
+        return [(1.0, au * S[1, 0] + bu * S[2, 0], av * S[1, 1] + bv * S[2, 1])]
+    if energy == "thin-plate":
+        terms = [(au, S[1, 0], S[0, 1]), (av, S[0, 0], S[1, 1]), (bu, S[2, 0], S[0, 1]),
+                 (2.0 * np.sqrt(bu * bv), S[1, 0], S[1, 1]), (bv, S[0, 0], S[2, 1])]
+        return [t for t in terms if t[0] != 0]
+    raise FairsplineError(f"energy is {energy!r}; choose 'thin-plate' or 'paper'")
+
+
+def grid_energy(V, terms):
+    """Sum over coordinates of vec(V)^T (sum w M_u ⊗ M_v) vec(V), without forming the Kronecker products."""
+    total = 0.0
+    for d in range(V.shape[2]):
+        Vd = V[:, :, d]
+        for w, Mu, Mv in terms:
+            total += w * float(np.sum(Vd * (Mv @ (Mu @ Vd).T).T))  # trace(V^T M_u V M_v)
+    return total
+
+
+def _cell_rows(t_u, t_v, cells, segments, degree):
+    """Rows of kron(B_u, B_v) for the grid cells ``cells`` = (i, j) arrays, without forming the product."""
+    (Lu, Lv), (pu, pv) = segments, degree
+    iu, iv = cells
+    su, bu = _local(np.asarray(t_u)[iu], Lu, pu, 0)
+    sv, bv = _local(np.asarray(t_v)[iv], Lv, pv, 0)
+    nv = Lv + pv
+    cols = ((su[:, None] + np.arange(pu + 1))[:, :, None] * nv + (sv[:, None] + np.arange(pv + 1))[:, None, :])
+    data = bu[:, :, None] * bv[:, None, :]
+    rows = np.repeat(np.arange(iu.size), (pu + 1) * (pv + 1))
+    return sp.csr_matrix((data.ravel(), (rows, cols.ravel())), shape=(iu.size, (Lu + pu) * nv))
+
+
+def _kron_energy(terms):
+    return sum(w * sp.kron(Mu, Mv, format="csr") for w, Mu, Mv in terms)
+
+
+def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, energy, t_u, t_v):
+    r"""Joint 2-D fair solve with unknown cells anywhere (missing samples, inserted rows and columns).
+
+    ``values`` (Nu, Nv, dim) with ``known`` (Nu, Nv) bool; the grid's cells sit at parameters
+    (t_u[i], t_v[j]).  Interpolation: :math:`\min E` s.t. the surface passes through the known cells.
+    Approximation: the 2-D analogue of eq. (14), :math:`(A_u \otimes A_v) V - B_U^T X = B_K^T P_K`,
+    with the unknown cells' values X chosen to minimise E.  Solved as one sparse KKT system.
+    Returns control points (Lu+pu, Lv+pv, dim).
+    """
+    (Lu, Lv), (pu, pv) = segments, degree
+    Bu = collocation(t_u, Lu, pu).tocsr()
+    Bv = collocation(t_v, Lv, pv).tocsr()
+    nu, nv = Lu + pu, Lv + pv
+    n = nu * nv
+    dim = values.shape[2]
+    terms = grid_energy_terms(energy, segments, degree, alpha, beta)
+    K = _kron_energy(terms)
+    if energy == "paper":
+        # the product functional leaves every f(u) + g(v) unpenalised (K_v 1 = 0), so with missing cells
+        # its minimiser is not unique; a thin-plate term 1e-6 below it selects the smoothest one
+        tp = grid_energy_terms("thin-plate", segments, degree, alpha, beta)
+        K = K + 1e-6 * _kron_energy(tp)
+    known = np.asarray(known, bool)
+    cells_k, cells_u = np.nonzero(known), np.nonzero(~known)
+    P = np.where(known[..., None], values, 0.0)
+    what = f"fair {mode} of a {known.shape[0]}x{known.shape[1]} grid with {cells_u[0].size} unknown cells"
+    if mode == "interpolate":
+        BK = _cell_rows(t_u, t_v, cells_k, segments, degree)
+        M = sp.bmat([[K, BK.T], [BK, None]], format="csc")
+        rhs = np.zeros((n + BK.shape[0], dim))
+        rhs[n:] = values[cells_k]
+        sol = _solve(_factorize(M, what), rhs, what)
+        V = sol[:n]
+    else:
+        BU = _cell_rows(t_u, t_v, cells_u, segments, degree)
+        r = BU.shape[0]
+        A = sp.kron((Bu.T @ Bu), (Bv.T @ Bv), format="csc")
+        delta = _DELTA * max(float(abs(K.diagonal()).mean()), 1e-300)
+        M = sp.bmat([[K + delta * (BU.T @ BU), -delta * BU.T, A],
+                     [-delta * BU, delta * sp.identity(r), -BU],
+                     [A, -BU.T, None]], format="csc")
+        # B_K^T P_K = B_u^T P B_v per coordinate (P is zero on the unknown cells)
+        b = np.stack([(Bu.T @ (Bv.T @ P[:, :, d].T).T).ravel() for d in range(dim)], axis=-1)
+        rhs = np.zeros((2 * n + r, dim))
+        rhs[n + r:] = b
+        sol = _solve(_factorize(M, what), rhs, what)
+        V = sol[:n]
+    return V.reshape(nu, nv, dim)
+
+
+def least_segments(meets, lo, hi):
+    """Least L in [lo, hi] with ``meets(L)`` true and ``meets(L - 1)`` false (or L = lo).
+
+    As in the paper's search: a bisection (which assumes the error falls as L grows) followed by steps
+    down while L - 1 still meets, so the result holds even where the error is not monotone.
+    ``meets(hi)`` must be true.
+    """
+    bad, good = lo - 1, hi
+    while good - bad > 1:
+        mid = (good + bad) // 2
+        if meets(mid):
+            good = mid
+        else:
+            bad = mid
+    while good - 1 >= lo and meets(good - 1):
+        good -= 1
+    return good

@@ -1,0 +1,211 @@
+r"""Fair tensor-product B-spline surfaces on (nu, nv, dim) grids (paper §3).
+
+Additional rows and columns of data points are inserted where the grid is sparse: the count of an
+interval along u is the maximum over all isoparametric curves (columns), likewise along v.
+
+* **Complete grids** take the paper's separable path.  Eq. (24) is the curve problem of every column
+  with one shared u-system, so pass 1 factorises that system once and solves all columns as one
+  multi-right-hand-side solve; pass 2 does the same along v for every row, the rows filled in pass 1
+  included; the result is the tensor interpolation (18) or approximation of the completed grid.  By
+  linearity this is :math:`V = F_u P F_v^T`, with :math:`F` the curve operator of each direction.
+* **Grids with missing cells** (``mask`` False: scanner dropouts, empty bins) solve every unknown — the
+  missing cells, the inserted rows and columns and the end conditions — jointly in 2-D, minimising the
+  ``energy``: ``"thin-plate"``, :math:`\alpha(|w_u|^2+|w_v|^2) + \beta(|w_{uu}|^2+2|w_{uv}|^2+|w_{vv}|^2)`
+  (Celniker-Gossard), or ``"paper"``, the product functional (16).  The product functional leaves any
+  :math:`f(u) + g(v)` unpenalised, which is why thin-plate fills holes better (see the tests and
+  BENCHMARKS.md) and is the default.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .bspline import UniformBSplineSurface, check_degree
+from .curves import _check_tolerance
+from .errors import FairsplineError
+from .fairing import (AxisSolver, check_weights, grid_energy, grid_energy_terms, least_segments,
+                      solve_masked_grid)
+from .parameterize import check_method, expand, grid_adp_counts
+
+__all__ = ["SurfaceFit", "interpolate_surface", "approximate_surface", "ENERGIES"]
+
+ENERGIES = ("thin-plate", "paper")
+
+
+@dataclass(frozen=True, eq=False)
+class SurfaceFit:
+    """Result of a fair surface fit; ``surface`` is a :class:`~fairspline.bspline.UniformBSplineSurface`."""
+
+    surface: UniformBSplineSurface
+    parameters: tuple        #: (u of each grid row, v of each grid column)
+    inserted: tuple          #: (u of the inserted rows, v of the inserted columns)
+    segments: tuple          #: (Lu, Lv)
+    rms_error: float         #: sqrt of eq. (15) over the measured cells
+    energy: float            #: the chosen functional's value
+    filled: int              #: missing cells solved as unknowns
+    mode: str
+    energy_name: str
+
+    def to_scipy(self):
+        return self.surface.to_scipy()
+
+
+def _pair(x, name):
+    if np.ndim(x) == 0:
+        return (float(x), float(x))
+    if len(x) != 2:
+        raise FairsplineError(f"{name}={x!r}: give one number or a (u, v) pair")
+    return (float(x[0]), float(x[1]))
+
+
+def _check_grid(grid, mask, minimum):
+    try:
+        g = np.array(grid, dtype=float)
+    except (TypeError, ValueError):
+        raise FairsplineError("grid must be an (nu, nv, dim) array of numbers") from None
+    if g.ndim != 3 or g.shape[2] < 1:
+        raise FairsplineError(f"grid has shape {g.shape}; give an (nu, nv, dim) array, e.g. (rows, cols, 3)")
+    if g.shape[0] < minimum or g.shape[1] < minimum:
+        raise FairsplineError(f"grid is {g.shape[0]} x {g.shape[1]}; this fit needs at least {minimum} rows "
+                              f"and columns")
+    if mask is None:
+        m = np.ones(g.shape[:2], bool)
+    else:
+        m = np.asarray(mask)
+        if m.shape != g.shape[:2]:
+            raise FairsplineError(f"mask has shape {m.shape} but the grid is {g.shape[0]} x {g.shape[1]}; give "
+                                  f"one bool per grid cell (True = measured)")
+        m = m.astype(bool)
+    bad = m & ~np.isfinite(g).all(axis=2)
+    if bad.any():
+        i, j = map(int, np.argwhere(bad)[0])
+        raise FairsplineError(f"grid cell ({i}, {j}) is marked measured but is {g[i, j].tolist()}; coordinates "
+                              f"must be finite — set mask False there ({int(bad.sum())} such cells)")
+    if not m.any():
+        raise FairsplineError("the mask marks no cell as measured; there is nothing to fit")
+    g[~m] = 0.0
+    return g, m
+
+
+def _layout(grid, mask, parameterization, adp):
+    """Positions of the measured rows/columns in the extended grid, and its size (Nu, Nv)."""
+    out = []
+    for axis in (0, 1):
+        n = grid.shape[axis]
+        counts = grid_adp_counts(grid, mask, parameterization, axis) if adp else np.ones(n - 1, np.int64)
+        out.append(expand(counts))
+    return out
+
+
+def _fit(grid, mask, layout, mode, segments, alpha, beta, degree, energy):
+    (pos_u, Nu), (pos_v, Nv) = layout
+    complete = bool(mask.all())
+    dim = grid.shape[2]
+    segments = segments or (None, None)
+    if complete:
+        su = AxisSolver(np.isin(np.arange(Nu), pos_u), mode=mode, segments=segments[0], degree=degree[0],
+                        alpha=alpha[0], beta=beta[0])
+        sv = AxisSolver(np.isin(np.arange(Nv), pos_v), mode=mode, segments=segments[1], degree=degree[1],
+                        alpha=alpha[1], beta=beta[1])
+        Z, _ = su.solve(grid)                                 # pass 1: every column along u (eq. 24)
+        V, _ = sv.solve(np.transpose(Z, (1, 0, 2)))           # pass 2: every row along v
+        V = np.ascontiguousarray(np.transpose(V, (1, 0, 2)))
+        t_u, t_v, segs = su.t, sv.t, (su.segments, sv.segments)
+    else:
+        if mode == "interpolate":
+            segs = (Nu - 1, Nv - 1)
+            t_u, t_v = np.arange(Nu, dtype=float), np.arange(Nv, dtype=float)
+        else:
+            segs = tuple(int(s) for s in segments)
+            t_u = np.arange(Nu) * (segs[0] / (Nu - 1))
+            t_v = np.arange(Nv) * (segs[1] / (Nv - 1))
+        big = np.zeros((Nu, Nv, dim))
+        known = np.zeros((Nu, Nv), bool)
+        big[np.ix_(pos_u, pos_v)] = grid
+        known[np.ix_(pos_u, pos_v)] = mask
+        V = solve_masked_grid(big, known, mode=mode, segments=segs, degree=degree, alpha=alpha, beta=beta,
+                              energy=energy, t_u=t_u, t_v=t_v)
+    surface = UniformBSplineSurface(V, tuple(degree))
+    u, v = t_u[pos_u], t_v[pos_v]
+    res = (grid - surface(u, v))[mask]
+    m = int(mask.sum())
+    rms = float(np.sqrt((res * res).sum() / max(m - 1, 1)))
+    e = grid_energy(V, grid_energy_terms(energy, segs, degree, alpha, beta))
+    ins_u = np.setdiff1d(np.arange(t_u.size), pos_u)
+    ins_v = np.setdiff1d(np.arange(t_v.size), pos_v)
+    return SurfaceFit(surface, (u, v), (t_u[ins_u], t_v[ins_v]), segs, rms, e, int((~mask).sum()), mode, energy)
+
+
+def _common(grid, mask, alpha, beta, parameterization, energy, degree, approximate):
+    pu, pv = (check_degree(int(d)) for d in (degree if np.ndim(degree) else (degree, degree)))
+    au, av = _pair(alpha, "alpha")
+    bu, bv = _pair(beta, "beta")
+    check_weights(au, bu, "along u: ")
+    check_weights(av, bv, "along v: ")
+    check_method(parameterization)
+    if energy not in ENERGIES:
+        raise FairsplineError(f"energy is {energy!r}; choose one of {', '.join(ENERGIES)}")
+    g, m = _check_grid(grid, mask, max(pu, pv) + 1 if approximate else 2)
+    return g, m, (au, av), (bu, bv), (pu, pv)
+
+
+def interpolate_surface(grid, *, mask=None, alpha=(1.0, 1.0), beta=(1.0, 1.0), parameterization="chord",
+                        adp=True, energy="thin-plate", degree=3):
+    r"""Fair tensor-product interpolation of a grid with additional rows/columns (paper eq. 18-24).
+
+    The measured cells sit at the joints (u_i, v_j) of a uniform spline with unit knot spacing; inserted
+    rows, columns, missing cells and the end conditions are the unknowns minimising the energy.
+    ``alpha``/``beta`` are numbers or (u, v) pairs; ``degree`` a number or a (pu, pv) pair.
+    """
+    g, m, a, b, d = _common(grid, mask, alpha, beta, parameterization, energy, degree, False)
+    layout = _layout(g, m, parameterization, adp)
+    return _fit(g, m, layout, "interpolate", None, a, b, d, energy)
+
+
+def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha=(1.0, 1.0), beta=(1.0, 1.0),
+                        parameterization="chord", adp=True, energy="thin-plate", degree=3):
+    r"""Fair least-squares tensor-product approximation with additional data points.
+
+    Give ``segments=(Lu, Lv)`` (or one number for both), or ``tolerance`` to search for a minimal pair:
+    one whose ``rms_error`` meets the tolerance while neither (Lu - 1, Lv) nor (Lu, Lv - 1) does.
+    The search bisects along the diagonal Lu : Lv = Nu : Nv (the extended grid's proportions), then
+    bisects Lu with Lv fixed, then Lv with Lu fixed, then steps down in each direction while the
+    tolerance is still met.
+    """
+    g, m, a, b, d = _common(grid, mask, alpha, beta, parameterization, energy, degree, True)
+    layout = _layout(g, m, parameterization, adp)
+    (_, Nu), (_, Nv) = layout
+    hi = (Nu - d[0], Nv - d[1])
+    fit = lambda s: _fit(g, m, layout, "approximate", s, a, b, d, energy)
+    if (segments is None) == (tolerance is None):
+        raise FairsplineError("give exactly one of segments=(Lu, Lv) or tolerance= (a bound on the RMS error)")
+    if segments is not None:
+        segs = (segments, segments) if np.ndim(segments) == 0 else tuple(segments)
+        if len(segs) != 2 or any(isinstance(s, bool) or not float(s).is_integer() or not 1 <= s <= h
+                                 for s, h in zip(segs, hi)):
+            raise FairsplineError(f"segments={segments!r}: a {Nu} x {Nv} grid (inserted rows and columns "
+                                  f"included) determines 1 to {hi[0]} segments along u and 1 to {hi[1]} along v")
+        return fit(tuple(int(s) for s in segs))
+    tol = _check_tolerance(tolerance)
+    cache = {}
+
+    def meets(s):
+        if s not in cache:
+            cache[s] = fit(s)
+        return cache[s].rms_error <= tol
+    if not meets(hi):
+        raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: even {hi[0]} x {hi[1]} segments give "
+                              f"an RMS error of {cache[hi].rms_error:.3g}; give a larger tolerance")
+    ratio = hi[1] / hi[0]
+    diag = lambda k: (k, min(hi[1], max(1, int(np.ceil(k * ratio)))))
+    Lu, Lv = diag(least_segments(lambda k: meets(diag(k)), 1, hi[0]))
+    Lu = least_segments(lambda k: meets((k, Lv)), 1, Lu)
+    Lv = least_segments(lambda k: meets((Lu, k)), 1, Lv)
+    while True:  # steps: until neither direction can lose a segment
+        if Lu > 1 and meets((Lu - 1, Lv)):
+            Lu -= 1
+        elif Lv > 1 and meets((Lu, Lv - 1)):
+            Lv -= 1
+        else:
+            return cache[(Lu, Lv)]
