@@ -1,0 +1,91 @@
+/****************************************************************************
+* fairspline: MeshLab bridge plugin                                          *
+* Copyright (C) fairspline contributors. GPL-3.0-or-later.                   *
+*                                                                            *
+* The filters, their info texts and parameters are generated at build time   *
+* from the Python catalogue (fairspline.filters) into fairspline_catalogue.h. *
+* applyFilter writes the current layer to a temporary PLY, runs               *
+*   <python> -m fairspline.bridge <filter> --input --output --params --report *
+* and imports the PLY layers it writes as new mesh layers.                    *
+*                                                                            *
+* Compile-time switch FAIRSPLINE_MESHLAB_API:                                 *
+*   2020  MeshLab 2020.09 MeshFilterInterface (Debian bookworm)  [default]   *
+*   2022  MeshLab 2022.02+ FilterPlugin (2023.12, 2025.07)                    *
+****************************************************************************/
+#ifndef FILTER_FAIRSPLINE_H
+#define FILTER_FAIRSPLINE_H
+
+#ifndef FAIRSPLINE_MESHLAB_API
+#define FAIRSPLINE_MESHLAB_API 2020
+#endif
+
+#include <QObject>
+#include <QString>
+#include <QStringList>
+
+#if FAIRSPLINE_MESHLAB_API >= 2022
+#include <common/plugins/interfaces/filter_plugin.h>
+#else
+#include <common/interfaces.h>
+#endif
+
+namespace fairspline_catalogue { struct Filter; }
+
+#if FAIRSPLINE_MESHLAB_API >= 2022
+#define FS_ID_TYPE ActionIDType
+#else
+#define FS_ID_TYPE FilterIDType
+#endif
+
+#if FAIRSPLINE_MESHLAB_API >= 2022
+
+class FilterFairsplinePlugin : public QObject, public FilterPlugin
+{
+	Q_OBJECT
+	MESHLAB_PLUGIN_IID_EXPORTER(FILTER_PLUGIN_IID)
+	Q_INTERFACES(FilterPlugin)
+
+public:
+	FilterFairsplinePlugin();
+
+	QString pluginName() const override;
+	QString filterName(ActionIDType filter) const override;
+	QString pythonFilterName(ActionIDType filter) const override;
+	QString filterInfo(ActionIDType filter) const override;
+	FilterClass getClass(const QAction *a) const override;
+	FilterArity filterArity(const QAction *) const override;
+	int getPreConditions(const QAction *) const override;
+	int postCondition(const QAction *) const override;
+	RichParameterList initParameterList(const QAction *, const MeshModel &m) override;
+	std::map<std::string, QVariant> applyFilter(
+		const QAction *action, const RichParameterList &par, MeshDocument &md,
+		unsigned int &postConditionMask, vcg::CallBackPos *cb) override;
+};
+
+#else
+
+class FilterFairsplinePlugin : public QObject, public MeshFilterInterface
+{
+	Q_OBJECT
+	MESHLAB_PLUGIN_IID_EXPORTER(MESH_FILTER_INTERFACE_IID)
+	Q_INTERFACES(MeshFilterInterface)
+
+public:
+	FilterFairsplinePlugin();
+
+	QString pluginName() const override;
+	QString filterName(FilterIDType filter) const override;
+	QString filterInfo(FilterIDType filter) const override;
+	QString filterScriptFunctionName(FilterIDType filter) override;
+	FilterClass getClass(QAction *a) override;
+	FILTER_ARITY filterArity(QAction *) const override;
+	int getPreConditions(QAction *) const override;
+	int postCondition(QAction *) const override;
+	void initParameterSet(QAction *, MeshModel &m, RichParameterList &par) override;
+	bool applyFilter(QAction *action, MeshDocument &md, const RichParameterList &par,
+	                 vcg::CallBackPos *cb) override;
+};
+
+#endif
+
+#endif
