@@ -184,51 +184,53 @@ def _kron_energy(terms):
 def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, energy, t_u, t_v):
     r"""Joint 2-D fair solve with unknown cells anywhere (missing samples, inserted rows and columns).
 
-    ``values`` (Nu, Nv, dim) with ``known`` (Nu, Nv) bool; the grid's cells sit at parameters
-    (t_u[i], t_v[j]).  Interpolation: :math:`\min E` s.t. the surface passes through the known cells.
-    Approximation: the 2-D analogue of eq. (14), :math:`(A_u \otimes A_v) V - B_U^T X = B_K^T P_K`,
-    with the unknown cells' values X chosen to minimise E.  Solved as one sparse KKT system.
+    ``values`` (Nu, Nv, dim) with ``known`` (Nu, Nv) bool; cell (i, j) sits at (t_u[i], t_v[j]).
+
+    * Interpolation (cells at the joints): :math:`\min E(V)` s.t. :math:`B_K V = P_K`, the unknown
+      cells and end conditions free — one sparse KKT system, exact.
+    * Approximation: the unknown cells are data points lying on the surface, and the surface is the
+      one of least energy among the least-squares fits of the known cells,
+      :math:`\min E` s.t. :math:`G_K V = B_K^T P_K`, :math:`G_K = B_K^T B_K`.  ``G_K`` is singular where
+      no known cell reaches a control point (holes, borders), so we solve the SPD system
+      :math:`(G_K + \mu K) V = B_K^T P_K` with :math:`\mu` seven orders below G_K: the energy decides
+      only where the data leaves the surface free, to about 1e-7 of the solution.
+      :math:`G_K = A_u \otimes A_v - B_U^T B_U` and :math:`B_K^T P_K = B_u^T P B_v` come from the
+      separable factors, so the cost stays linear in the grid.
+
     Returns control points (Lu+pu, Lv+pv, dim).
     """
     (Lu, Lv), (pu, pv) = segments, degree
-    Bu = collocation(t_u, Lu, pu).tocsr()
-    Bv = collocation(t_v, Lv, pv).tocsr()
     nu, nv = Lu + pu, Lv + pv
-    n = nu * nv
     dim = values.shape[2]
-    terms = grid_energy_terms(energy, segments, degree, alpha, beta)
-    K = _kron_energy(terms)
+    K = _kron_energy(grid_energy_terms(energy, segments, degree, alpha, beta))
     if energy == "paper":
         # the product functional leaves every f(u) + g(v) unpenalised (K_v 1 = 0), so with missing cells
-        # its minimiser is not unique; a thin-plate term 1e-6 below it selects the smoothest one
-        tp = grid_energy_terms("thin-plate", segments, degree, alpha, beta)
-        K = K + 1e-6 * _kron_energy(tp)
+        # its minimiser need not be unique; a thin-plate term 1e-6 below it selects the smoothest one
+        K = K + 1e-6 * _kron_energy(grid_energy_terms("thin-plate", segments, degree, alpha, beta))
     known = np.asarray(known, bool)
-    cells_k, cells_u = np.nonzero(known), np.nonzero(~known)
-    P = np.where(known[..., None], values, 0.0)
-    what = f"fair {mode} of a {known.shape[0]}x{known.shape[1]} grid with {cells_u[0].size} unknown cells"
+    what = (f"fair {mode} of a {known.shape[0]}x{known.shape[1]} grid with {int((~known).sum())} unknown "
+            f"cells")
     if mode == "interpolate":
-        BK = _cell_rows(t_u, t_v, cells_k, segments, degree)
-        M = sp.bmat([[K, BK.T], [BK, None]], format="csc")
+        BK = _cell_rows(t_u, t_v, np.nonzero(known), segments, degree)
+        n = K.shape[0]
         rhs = np.zeros((n + BK.shape[0], dim))
-        rhs[n:] = values[cells_k]
-        sol = _solve(_factorize(M, what), rhs, what)
-        V = sol[:n]
-    else:
-        BU = _cell_rows(t_u, t_v, cells_u, segments, degree)
-        r = BU.shape[0]
-        A = sp.kron((Bu.T @ Bu), (Bv.T @ Bv), format="csc")
-        delta = _DELTA * max(float(abs(K.diagonal()).mean()), 1e-300)
-        M = sp.bmat([[K + delta * (BU.T @ BU), -delta * BU.T, A],
-                     [-delta * BU, delta * sp.identity(r), -BU],
-                     [A, -BU.T, None]], format="csc")
-        # B_K^T P_K = B_u^T P B_v per coordinate (P is zero on the unknown cells)
-        b = np.stack([(Bu.T @ (Bv.T @ P[:, :, d].T).T).ravel() for d in range(dim)], axis=-1)
-        rhs = np.zeros((2 * n + r, dim))
-        rhs[n + r:] = b
-        sol = _solve(_factorize(M, what), rhs, what)
-        V = sol[:n]
-    return V.reshape(nu, nv, dim)
+        rhs[n:] = values[known]
+        V = _solve(_factorize(sp.bmat([[K, BK.T], [BK, None]], format="csc"), what), rhs, what)[:n]
+        return V.reshape(nu, nv, dim)
+    Bu = collocation(t_u, Lu, pu).tocsr()
+    Bv = collocation(t_v, Lv, pv).tocsr()
+    BU = _cell_rows(t_u, t_v, np.nonzero(~known), segments, degree)
+    G = (sp.kron(Bu.T @ Bu, Bv.T @ Bv, format="csr") - BU.T @ BU).tocsr()
+    P = np.where(known[..., None], values, 0.0)
+    b = np.stack([(Bu.T @ (Bv.T @ P[:, :, d].T).T).ravel() for d in range(dim)], axis=-1)
+    mu = 1e-7 * float(G.diagonal().mean()) / max(float(K.diagonal().mean()), 1e-300)
+    try:
+        lu = spla.splu((G + mu * K).tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                       options=dict(SymmetricMode=True))
+    except RuntimeError as e:
+        raise FairsplineError(f"{what}: the system is singular ({e}); the measured cells do not determine "
+                              f"the surface — give more data, fewer segments, or alpha > 0") from None
+    return _solve(lu, b, what).reshape(nu, nv, dim)
 
 
 def least_segments(meets, lo, hi):
