@@ -1,0 +1,99 @@
+"""The plugin's filters and dialogs are the catalogue's (fairspline.filters): one source of truth."""
+from __future__ import annotations
+
+import re
+import xml.etree.ElementTree as ET
+
+import pytest
+
+from conftest import EXAMPLE_MLX, catalogue, gen_catalogue, run_meshlabserver
+
+TYPE_NAMES = {"bool": "Bool", "int": "Int", "float": "Float", "enum": "Enum"}
+RICH = {"bool": "RichBool", "int": "RichInt", "float": "RichFloat", "enum": "RichEnum"}
+
+
+def parse_dump(text):
+    """``meshlabserver -d`` (doxygen) -> {filter name: (info, [(type, description, tooltip)])}."""
+    out = {}
+    for block in re.split(r"\n\\section f\d+ ", "\n" + text)[1:]:
+        name, _, rest = block.partition("\n")
+        info, _, params = rest.strip("\n").partition("<H2> Parameters </h2>")
+        rows = re.findall(r"<TR><TD> \\c (\w+)  </TD> <TD> (.*?) </TD> <TD><i> (.*?) -- </i></TD> </TR>",
+                          params, flags=re.S)
+        out[name.strip()] = (info.strip(), rows)
+    return out
+
+
+@pytest.fixture(scope="module")
+def dump(meshlab, tmp_path_factory):
+    path = tmp_path_factory.mktemp("dump") / "dump.txt"
+    p = run_meshlabserver(["-d", path], timeout=120)
+    assert p.returncode == 0, p.stdout
+    return parse_dump(path.read_text(encoding="utf-8", errors="replace"))
+
+
+@pytest.mark.parametrize("filt", catalogue(), ids=lambda f: f["name"])
+def test_dump_lists_filter_with_catalogue_parameters(dump, filt):
+    assert filt["menu_name"] in dump, f"{filt['menu_name']!r} not in meshlabserver -d (plugin not rebuilt?)"
+    info, rows = dump[filt["menu_name"]]
+    assert info == filt["info"]
+    expected = [(TYPE_NAMES[p["type"]], gen_catalogue.description(p), gen_catalogue.tooltip(p))
+                for p in filt["params"]]
+    assert rows == expected, "the installed plugin's parameters drifted from fairspline.filters: rebuild " \
+                             "it with scripts/install-meshlab-plugin"
+    # and independently of the generator's wording: every help text, default and choice is there
+    for p, (_, desc, tip) in zip(filt["params"], rows):
+        assert p["help"].rstrip() in tip
+        assert (p["label"] or p["name"]) in desc
+        assert "Default:" in tip
+        for c in p["choices"]:
+            assert c in tip
+        if p["minimum"] is not None:
+            assert gen_catalogue.fmt_num(p["minimum"]) in tip
+
+
+def test_dump_has_no_stale_fairspline_filter(dump):
+    ours = {f["menu_name"] for f in catalogue()}
+    stale = [n for n, (info, _) in dump.items() if "Vassilev" in info or "fair B-spline" in info.lower()
+             if n not in ours]
+    assert not stale, f"filters in the plugin but not in the catalogue: {stale}"
+
+
+def test_example_filterscript_gives_every_parameter():
+    """examples/fair_surface.mlx names the surface filter and every parameter with the right type."""
+    filt = next(f for f in catalogue() if f["name"] == "generate_fair_bspline_surface")
+    root = ET.parse(EXAMPLE_MLX).getroot()
+    (node,) = root.findall("filter")
+    assert node.get("name") == filt["menu_name"]
+    params = node.findall("Param")
+    assert [p.get("name") for p in params] == [p["name"] for p in filt["params"]]
+    for xml, p in zip(params, filt["params"]):
+        assert xml.get("type") == RICH[p["type"]], p["name"]
+        value = xml.get("value")
+        if p["type"] == "enum":
+            assert xml.get("enum_cardinality") == str(len(p["choices"]))
+            assert [xml.get(f"enum_val{i}") for i in range(len(p["choices"]))] == p["choices"]
+            assert 0 <= int(value) < len(p["choices"])
+        elif p["type"] == "bool":
+            assert value in ("true", "false")
+        else:
+            v = float(value)
+            assert p["minimum"] is None or v >= p["minimum"]
+            assert p["maximum"] is None or v <= p["maximum"]
+
+
+def test_generated_header_is_reproducible(tmp_path):
+    """The generator runs from the catalogue alone and is deterministic."""
+    a, b = tmp_path / "a.h", tmp_path / "b.h"
+    import json, sys
+
+    js = tmp_path / "cat.json"
+    js.write_text(json.dumps(catalogue()))
+    for out in (a, b):
+        assert gen_catalogue.main(["--json", str(js), "--output", str(out)]) == 0
+    assert a.read_text() == b.read_text()
+    text = a.read_text()
+    for f in catalogue():
+        assert gen_catalogue.c_str(f["menu_name"]) in text
+        for p in f["params"]:
+            assert gen_catalogue.c_str(p["name"]) in text
