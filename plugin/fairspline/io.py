@@ -169,7 +169,7 @@ def _read_ply(path):
     v = np.stack([np.asarray(vt[k], np.float64) for k in "xyz"], axis=1)
     out = {"vertices": v}
     ft = tables.get("face")
-    if ft is not None:
+    if ft is not None and ft["_count"]:
         key = "vertex_indices" if "vertex_indices" in ft else ("vertex_index" if "vertex_index" in ft else None)
         if key is None:
             raise _err(path, "face element lacks a vertex_indices list", "re-export it")

@@ -415,8 +415,9 @@ def _grid_camera(v, faces, camera, min_island):
             f"grid=camera: only {100 * fit:.0f}% of the mesh edges are steps of a pixel lattice, so this is "
             "not a range map; use grid=plane for a single-sheet scan or grid=cylinder for a 360 degree scan")
     frac = np.stack([q @ axes[0] / steps[0], q @ axes[1] / steps[1]], axis=1)
-    if proj is not None:  # a pinhole projection maps the pixel lattice affinely
-        feats = np.column_stack([np.ones(n), q])
+    if proj is not None:  # nearly affine; the depth terms absorb a range map's small parallax
+        dn = (depth - depth.mean()) / max(depth.std(), 1e-12)
+        feats = np.column_stack([np.ones(n), q, dn, q * dn[:, None], q * q, q[:, :1] * q[:, 1:]])
     else:
         feats = _poly3(np.column_stack([q, depth]))
     if proj is not None or faces is None:
@@ -517,8 +518,34 @@ def _grid_plane(v, faces, camera, cell_size, min_island):
     e2 = np.cross(nrm, e1)
     d = v - c
     a, b, h = d @ e1, d @ e2, d @ nrm
-    cs = float(cell_size) if cell_size and cell_size > 0 else _nn_spacing(v)
-    info = {"spacing": cs, "normal": tuple(float(x) for x in nrm)}
+    # Scan-line lattices (organised scans saved as point clouds): align the bins with the dominant
+    # neighbour directions and centre them on the points, so that one point lands in one cell.
+    q = np.stack([a, b], axis=1)
+    sub = q[:: max(1, len(q) // 20000)]
+    dist, nb = cKDTree(q).query(sub, k=5)
+    nn = dist[:, 1][np.isfinite(dist[:, 1]) & (dist[:, 1] > 0)]
+    if len(nn) == 0:
+        raise FairsplineError("grid=plane: all vertices coincide in the best-fit plane; the scan has no extent")
+    spacing2d = float(np.median(nn))
+    if cell_size and cell_size > 0:
+        cs = float(cell_size)
+    else:  # 3-D spacing: a second sheet behind the first must not shrink the cells
+        d3, _ = cKDTree(v).query(v[:: max(1, len(v) // 20000)], k=2)
+        d3 = d3[:, 1][np.isfinite(d3[:, 1]) & (d3[:, 1] > 0)]
+        cs = float(np.median(d3)) if len(d3) else spacing2d
+    vec = (q[np.minimum(nb[:, 1:], len(q) - 1)] - sub[:, None, :]).reshape(-1, 2)
+    lv = np.hypot(vec[:, 0], vec[:, 1])
+    sel = (lv > 0) & (lv < 1.5 * spacing2d)
+    rot = np.exp(4j * np.arctan2(vec[sel, 1], vec[sel, 0])).mean() if sel.any() else 0.0
+    aligned = abs(rot) > 0.5
+    if aligned:
+        phi = np.angle(rot) / 4
+        e1, e2 = np.cos(phi) * e1 + np.sin(phi) * e2, -np.sin(phi) * e1 + np.cos(phi) * e2
+        a, b = d @ e1, d @ e2
+        ph = (_phase(a / cs), _phase(b / cs))
+    else:
+        ph = (0.0, 0.0)
+    info = {"spacing": cs, "normal": tuple(float(x) for x in nrm), "lattice_aligned": bool(aligned)}
     if fn is not None:
         area = np.linalg.norm(fn, axis=1)
         back = float(area[fn @ nrm < 0].sum() / max(area.sum(), 1e-300))
@@ -528,7 +555,8 @@ def _grid_plane(v, faces, camera, cell_size, min_island):
                 f"grid=plane: {100 * back:.0f}% of the surface area faces away from the best-fit plane, so the "
                 "scan is closed or folds over itself and a planar grid would mix its sheets; use grid=cylinder "
                 "for a 360 degree scan, or clean/crop the scan to a single sheet")
-    cells = np.stack([np.floor((a - a.min()) / cs), np.floor((b - b.min()) / cs)], axis=1).astype(np.int64)
+    cells = np.stack([np.round(a / cs - ph[0]), np.round(b / cs - ph[1])], axis=1).astype(np.int64)
+    cells -= cells.min(axis=0)
     shape = cells.max(axis=0) + 1
     if shape[0] * shape[1] > _MAX_CELLS:
         raise FairsplineError(f"grid=plane: cell_size {cs:g} gives {shape[0]} x {shape[1]} cells; use a larger "
@@ -580,8 +608,11 @@ def _grid_cylinder(v, faces, axis, cell_size, min_island):
     theta = np.arctan2(-p[:, 1], p[:, 0])  # decreasing polar angle: dS/du x dS/dv points outwards
     cs = float(cell_size) if cell_size and cell_size > 0 else _nn_spacing(v)
     nang = max(3, int(round(2 * np.pi * R / cs)))
-    j = np.floor((theta + np.pi) / (2 * np.pi) * nang).astype(np.int64) % nang
-    i = np.floor((h - h.min()) / cs).astype(np.int64)
+    t = theta / (2 * np.pi) * nang
+    j = np.round(t - _phase(t)).astype(np.int64) % nang  # bins centred on scan lines, if any
+    hh = h / cs
+    i = np.round(hh - _phase(hh)).astype(np.int64)
+    i -= i.min()
     shape = (int(i.max()) + 1, nang)
     if shape[0] * shape[1] > _MAX_CELLS:
         raise FairsplineError(f"grid=cylinder: cell_size {cs:g} gives {shape[0]} x {shape[1]} cells; use a "

@@ -1,0 +1,46 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Shared fixtures: the real range scan shipped with pymeshlab, pymeshlab's sample meshes, and the
+generated sample scans (sample_scans/make_samples.py, written into a temporary folder)."""
+import importlib.util
+import os
+import sys
+
+import pytest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+if os.path.join(ROOT, "plugin") not in sys.path:
+    sys.path.insert(0, os.path.join(ROOT, "plugin"))
+
+
+def _pymeshlab_sample(*parts):
+    pymeshlab = pytest.importorskip("pymeshlab")
+    path = os.path.join(os.path.dirname(pymeshlab.__file__), "tests", "sample_meshes", *parts)
+    if not os.path.isfile(path):
+        pytest.skip(f"pymeshlab does not ship {'/'.join(parts)}")
+    return path
+
+
+@pytest.fixture(scope="session")
+def face000_path():
+    """pymeshlab's real range scan (a head on a ~308 x 449 camera lattice); skipped if absent."""
+    return _pymeshlab_sample("rangemaps", "face000.ply")
+
+
+@pytest.fixture(scope="session")
+def bunny_path():
+    return _pymeshlab_sample("bunny.obj")
+
+
+@pytest.fixture(scope="session")
+def make_samples():
+    """The sample generator module (sample_scans/make_samples.py)."""
+    spec = importlib.util.spec_from_file_location("make_samples", os.path.join(ROOT, "sample_scans", "make_samples.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="session")
+def samples(make_samples, tmp_path_factory):
+    """All generated sample scans with their truth, written once per session."""
+    return make_samples.make_all(str(tmp_path_factory.mktemp("samples")))
