@@ -145,10 +145,11 @@ def approximate_curve(points, *, segments=None, tolerance=None, alpha=1.0, beta=
         if L not in cache:
             cache[L] = fit(L)
         return cache[L].rms_error <= tol
-    if not meets(hi):
+    L = least_segments(meets, 1, hi)
+    if L is None:
         raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: even {hi} segments give an RMS "
                               f"error of {cache[hi].rms_error:.3g}; give a larger tolerance")
-    return cache[least_segments(meets, 1, hi)]
+    return cache[L]
 
 
 def _check_tolerance(tolerance):

@@ -181,10 +181,39 @@ def _kron_energy(terms):
     return sum(w * sp.kron(Mu, Mv, format="csr") for w, Mu, Mv in terms)
 
 
-def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, energy, t_u, t_v):
-    r"""Joint 2-D fair solve with unknown cells anywhere (missing samples, inserted rows and columns).
+def _masked_gram(t_u, t_v, known, segments, degree):
+    r""":math:`G_K = \sum_{(i,j)\ known} (b_u(t_i) b_u(t_i)^T) \otimes (b_v(t_j) b_v(t_j)^T)`, sparse.
 
-    ``values`` (Nu, Nv, dim) with ``known`` (Nu, Nv) bool; cell (i, j) sits at (t_u[i], t_v[j]).
+    Accumulated row by row through the band structure: first the weighted v-Gram
+    :math:`W_i = \sum_j k_{ij}\, b_v b_v^T` of every grid row (16 products per known cell for cubics),
+    then :math:`\sum_i b_u b_u^T \otimes W_i`, so the cost is that of a few passes over the grid.
+    """
+    (Lu, Lv), (pu, pv) = segments, degree
+    nu, nv = Lu + pu, Lv + pv
+    wu, wv = 2 * pu + 1, 2 * pv + 1
+    su, bu = _local(t_u, Lu, pu, 0)
+    sv, bv = _local(t_v, Lv, pv, 0)
+    ii, jj = np.nonzero(known)
+    q, r = (x.ravel() for x in np.meshgrid(np.arange(pv + 1), np.arange(pv + 1), indexing="ij"))
+    flat = (ii[:, None] * nv + sv[jj][:, None] + q) * wv + (r - q + pv)
+    W = np.bincount(flat.ravel(), (bv[jj][:, q] * bv[jj][:, r]).ravel(),
+                    minlength=known.shape[0] * nv * wv).reshape(known.shape[0], nv, wv)
+    rows = np.flatnonzero(known.any(axis=1))
+    Gb = np.zeros((nu, wu, nv, wv))
+    for a in range(pu + 1):
+        for c in range(pu + 1):
+            np.add.at(Gb, (su[rows] + a, c - a + pu), (bu[rows, a] * bu[rows, c])[:, None, None] * W[rows])
+    A, KA, B, KB = np.nonzero(Gb)
+    return sp.csr_matrix((Gb[A, KA, B, KB], (A * nv + B, (A + KA - pu) * nv + (B + KB - pv))),
+                         shape=(nu * nv, nu * nv))
+
+
+def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, energy, t_u, t_v):
+    r"""Joint 2-D fair solve of a grid with missing cells.
+
+    ``values`` (nu, nv, dim) with ``known`` (nu, nv) bool; row i sits at parameter t_u[i] and column j at
+    t_v[j], so inserted rows and columns (the parameters skipped between them) and missing cells are
+    all unknowns.
 
     * Interpolation (cells at the joints): :math:`\min E(V)` s.t. :math:`B_K V = P_K`, the unknown
       cells and end conditions free — one sparse KKT system, exact.
@@ -193,9 +222,9 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
       :math:`\min E` s.t. :math:`G_K V = B_K^T P_K`, :math:`G_K = B_K^T B_K`.  ``G_K`` is singular where
       no known cell reaches a control point (holes, borders), so we solve the SPD system
       :math:`(G_K + \mu K) V = B_K^T P_K` with :math:`\mu` seven orders below G_K: the energy decides
-      only where the data leaves the surface free, to about 1e-7 of the solution.
-      :math:`G_K = A_u \otimes A_v - B_U^T B_U` and :math:`B_K^T P_K = B_u^T P B_v` come from the
-      separable factors, so the cost stays linear in the grid.
+      only where the data leaves the surface free, to about 1e-7 of the solution.  ``G_K`` is
+      accumulated through the band structure (:func:`_masked_gram`) and :math:`B_K^T P_K = B_u^T P B_v`,
+      so the cost is linear in the measured grid.
 
     Returns control points (Lu+pu, Lv+pv, dim).
     """
@@ -208,8 +237,8 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
         # its minimiser need not be unique; a thin-plate term 1e-6 below it selects the smoothest one
         K = K + 1e-6 * _kron_energy(grid_energy_terms("thin-plate", segments, degree, alpha, beta))
     known = np.asarray(known, bool)
-    what = (f"fair {mode} of a {known.shape[0]}x{known.shape[1]} grid with {int((~known).sum())} unknown "
-            f"cells")
+    what = (f"fair {mode} of a {known.shape[0]}x{known.shape[1]} grid with {int((~known).sum())} missing "
+            f"cells on {Lu}x{Lv} segments")
     if mode == "interpolate":
         BK = _cell_rows(t_u, t_v, np.nonzero(known), segments, degree)
         n = K.shape[0]
@@ -219,8 +248,7 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
         return V.reshape(nu, nv, dim)
     Bu = collocation(t_u, Lu, pu).tocsr()
     Bv = collocation(t_v, Lv, pv).tocsr()
-    BU = _cell_rows(t_u, t_v, np.nonzero(~known), segments, degree)
-    G = (sp.kron(Bu.T @ Bu, Bv.T @ Bv, format="csr") - BU.T @ BU).tocsr()
+    G = _masked_gram(t_u, t_v, known, segments, degree)
     P = np.where(known[..., None], values, 0.0)
     b = np.stack([(Bu.T @ (Bv.T @ P[:, :, d].T).T).ravel() for d in range(dim)], axis=-1)
     mu = 1e-7 * float(G.diagonal().mean()) / max(float(K.diagonal().mean()), 1e-300)
@@ -234,13 +262,17 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
 
 
 def least_segments(meets, lo, hi):
-    """Least L in [lo, hi] with ``meets(L)`` true and ``meets(L - 1)`` false (or L = lo).
+    """Least L in [lo, hi] with ``meets(L)`` true and ``meets(L - 1)`` false (or L = lo); None if hi fails.
 
-    As in the paper's search: a bisection (which assumes the error falls as L grows) followed by steps
-    down while L - 1 still meets, so the result holds even where the error is not monotone.
-    ``meets(hi)`` must be true.
+    As in the paper's search: find a violating and a meeting L (here by doubling from ``lo``, so the
+    costly large fits are only made when needed), bisect between them (which assumes the error falls
+    as L grows), then step down while L - 1 still meets, so the result holds even where it does not.
     """
-    bad, good = lo - 1, hi
+    bad, good = lo - 1, lo
+    while not meets(good):
+        if good >= hi:
+            return None
+        bad, good = good, min(hi, 2 * good)
     while good - bad > 1:
         mid = (good + bad) // 2
         if meets(mid):

@@ -120,12 +120,8 @@ def _fit(grid, mask, layout, mode, segments, alpha, beta, degree, energy):
             segs = tuple(int(s) for s in segments)
             t_u = np.arange(Nu) * (segs[0] / (Nu - 1))
             t_v = np.arange(Nv) * (segs[1] / (Nv - 1))
-        big = np.zeros((Nu, Nv, dim))
-        known = np.zeros((Nu, Nv), bool)
-        big[np.ix_(pos_u, pos_v)] = grid
-        known[np.ix_(pos_u, pos_v)] = mask
-        V = solve_masked_grid(big, known, mode=mode, segments=segs, degree=degree, alpha=alpha, beta=beta,
-                              energy=energy, t_u=t_u, t_v=t_v)
+        V = solve_masked_grid(grid, mask, mode=mode, segments=segs, degree=degree, alpha=alpha, beta=beta,
+                              energy=energy, t_u=t_u[pos_u], t_v=t_v[pos_v])
     surface = UniformBSplineSurface(V, tuple(degree))
     u, v = t_u[pos_u], t_v[pos_v]
     res = (grid - surface(u, v))[mask]
@@ -194,12 +190,13 @@ def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha
         if s not in cache:
             cache[s] = fit(s)
         return cache[s].rms_error <= tol
-    if not meets(hi):
-        raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: even {hi[0]} x {hi[1]} segments give "
-                              f"an RMS error of {cache[hi].rms_error:.3g}; give a larger tolerance")
     ratio = hi[1] / hi[0]
     diag = lambda k: (k, min(hi[1], max(1, int(np.ceil(k * ratio)))))
-    Lu, Lv = diag(least_segments(lambda k: meets(diag(k)), 1, hi[0]))
+    k = least_segments(lambda k: meets(diag(k)), 1, hi[0])
+    if k is None:
+        raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: even {hi[0]} x {hi[1]} segments give "
+                              f"an RMS error of {cache[diag(hi[0])].rms_error:.3g}; give a larger tolerance")
+    Lu, Lv = diag(k)
     Lu = least_segments(lambda k: meets((k, Lv)), 1, Lu)
     Lv = least_segments(lambda k: meets((Lu, k)), 1, Lv)
     while True:  # steps: until neither direction can lose a segment

@@ -1,0 +1,72 @@
+"""Surface -> vertices, faces and normals, trimmed to a footprint of grid cells.
+
+The surface is sampled on a lattice ``resolution`` times as dense as the parameter grid: sample
+(a, b) sits at fractional grid indices (a / r, b / r), mapped to parameters by interpolating the
+parameters of the grid rows and columns, and is kept when its nearest grid cell is in the footprint.
+Each lattice quad with four kept corners becomes two triangles, split along the shorter diagonal.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import FairsplineError
+
+__all__ = ["lattice", "tessellate", "grid_faces"]
+
+MAX_VERTICES = 50_000_000
+
+
+def lattice(params, resolution):
+    """Fractional grid indices and parameters of the samples along one direction."""
+    n = len(params)
+    count = max(2, int(round((n - 1) * float(resolution))) + 1)
+    s = np.linspace(0.0, n - 1, count)
+    return s, np.interp(s, np.arange(n), params)
+
+
+def grid_faces(keep, points=None):
+    """Triangles of a (nu, nv) lattice of vertices numbered row-major, over quads with 4 kept corners."""
+    nu, nv = keep.shape
+    idx = np.arange(nu * nv).reshape(nu, nv)
+    q = keep[:-1, :-1] & keep[1:, :-1] & keep[:-1, 1:] & keep[1:, 1:]
+    a, b, c, d = idx[:-1, :-1][q], idx[1:, :-1][q], idx[1:, 1:][q], idx[:-1, 1:][q]
+    if points is not None:  # split along the shorter diagonal
+        p = points.reshape(-1, points.shape[-1])
+        flip = np.linalg.norm(p[a] - p[c], axis=1) > np.linalg.norm(p[b] - p[d], axis=1)
+    else:
+        flip = np.zeros(a.shape, bool)
+    t1 = np.where(flip[:, None], np.stack([a, b, d], 1), np.stack([a, b, c], 1))
+    t2 = np.where(flip[:, None], np.stack([b, c, d], 1), np.stack([a, c, d], 1))
+    return np.concatenate([t1, t2])
+
+
+def tessellate(surface, params, footprint, resolution=1.0):
+    """Sample ``surface`` over ``footprint`` (nu, nv) bool of grid cells whose parameters are ``params``.
+
+    Returns a dict: vertices (n, 3), faces (k, 3), normals (n, 3), u, v (n,) parameters, and
+    ``lattice`` = (su, sv) fractional grid indices of the full lattice with ``keep`` its mask.
+    """
+    r = float(resolution)
+    if not np.isfinite(r) or r <= 0:
+        raise FairsplineError(f"resolution={resolution!r} must be a number > 0 (1 = one vertex per grid cell)")
+    pu, pv = params
+    su, u = lattice(pu, r)
+    sv, v = lattice(pv, r)
+    if su.size * sv.size > MAX_VERTICES:
+        raise FairsplineError(f"resolution={resolution!r} asks for {su.size * sv.size:,} vertices (limit "
+                              f"{MAX_VERTICES:,}); give a smaller resolution")
+    fp = np.asarray(footprint, bool)
+    iu = np.clip(np.rint(su).astype(int), 0, fp.shape[0] - 1)
+    iv = np.clip(np.rint(sv).astype(int), 0, fp.shape[1] - 1)
+    keep = fp[np.ix_(iu, iv)]
+    P = surface(u, v)
+    N = surface.normal(u, v)
+    faces = grid_faces(keep, P)
+    # renumber to the kept vertices only
+    new = np.full(keep.size, -1, np.int64)
+    flat = np.flatnonzero(keep.ravel())
+    new[flat] = np.arange(flat.size)
+    U, V = np.meshgrid(u, v, indexing="ij")
+    return {"vertices": P.reshape(-1, P.shape[-1])[flat], "faces": new[faces], "normals": N.reshape(-1, 3)[flat],
+            "u": U.ravel()[flat], "v": V.ravel()[flat], "lattice": (su, sv), "keep": keep,
+            "lattice_params": (u, v)}
