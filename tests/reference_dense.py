@@ -295,6 +295,22 @@ def fair_approximate_known(Pk, known, N, L, *, alpha=1.0, beta=1.0, p=3, X_overr
     return V, X, t
 
 
+def approx_condition(points, L, *, alpha=1.0, beta=1.0, parameterization="chord", p=3):
+    """max(cond A, cond D^T K_A D): A = B^T B (eq. 13) and the eq. (11) matrix of the approximation."""
+    P = np.asarray(points, dtype=float)
+    known, inserted = layout(adp_counts(P, parameterization))
+    N = P.shape[0] + inserted.size
+    t = np.arange(N) * (L / (N - 1))
+    B = collocation(t, L, p)
+    cA = float(np.linalg.cond(B.T @ B))
+    if inserted.size == 0:
+        return cA
+    Ainv = np.linalg.inv(B.T @ B)
+    KA = Ainv.T @ energy_matrix(L, p, alpha, beta) @ Ainv
+    D = B.T[:, inserted]
+    return max(cA, float(np.linalg.cond(D.T @ KA @ D)))
+
+
 def fair_approximate_curve(points, L, *, alpha=1.0, beta=1.0, parameterization="chord", adp=True,
                            p=3):
     P = np.asarray(points, dtype=float)
