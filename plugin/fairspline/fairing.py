@@ -199,10 +199,11 @@ def _masked_gram(t_u, t_v, known, segments, degree):
     W = np.bincount(flat.ravel(), (bv[jj][:, q] * bv[jj][:, r]).ravel(),
                     minlength=known.shape[0] * nv * wv).reshape(known.shape[0], nv, wv)
     rows = np.flatnonzero(known.any(axis=1))
-    Gb = np.zeros((nu, wu, nv, wv))
-    for a in range(pu + 1):
-        for c in range(pu + 1):
-            np.add.at(Gb, (su[rows] + a, c - a + pu), (bu[rows, a] * bu[rows, c])[:, None, None] * W[rows])
+    a, c = (x.ravel() for x in np.meshgrid(np.arange(pu + 1), np.arange(pu + 1), indexing="ij"))
+    block = nv * wv
+    idx = ((su[rows][:, None] + a) * wu + (c - a + pu))[:, :, None] * block + np.arange(block)
+    vals = (bu[rows][:, a] * bu[rows][:, c])[:, :, None] * W[rows].reshape(rows.size, 1, block)
+    Gb = np.bincount(idx.ravel(), vals.ravel(), minlength=nu * wu * block).reshape(nu, wu, nv, wv)
     A, KA, B, KB = np.nonzero(Gb)
     return sp.csr_matrix((Gb[A, KA, B, KB], (A * nv + B, (A + KA - pu) * nv + (B + KB - pv))),
                          shape=(nu * nv, nu * nv))
@@ -261,18 +262,31 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
     return _solve(lu, b, what).reshape(nu, nv, dim)
 
 
-def least_segments(meets, lo, hi):
+def least_segments(meets, lo, hi, start=None):
     """Least L in [lo, hi] with ``meets(L)`` true and ``meets(L - 1)`` false (or L = lo); None if hi fails.
 
-    As in the paper's search: find a violating and a meeting L (here by doubling from ``lo``, so the
-    costly large fits are only made when needed), bisect between them (which assumes the error falls
-    as L grows), then step down while L - 1 still meets, so the result holds even where it does not.
+    As in the paper's search: bracket the answer between a violating and a meeting L, bisect (which
+    assumes the error falls as L grows), then step down while L - 1 still meets, so the result holds
+    even where it does not.  The bracket is found by doubling up from ``lo`` (so the costly large fits
+    are made only when needed) or, given a ``start`` known to meet, by doubling steps down from it.
     """
-    bad, good = lo - 1, lo
-    while not meets(good):
-        if good >= hi:
-            return None
-        bad, good = good, min(hi, 2 * good)
+    if start is None:
+        bad, good = lo - 1, lo
+        while not meets(good):
+            if good >= hi:
+                return None
+            bad, good = good, min(hi, 2 * good)
+    else:
+        good, step = start, 1
+        while True:
+            k = good - step
+            if k < lo:
+                bad = lo - 1
+                break
+            if not meets(k):
+                bad = k
+                break
+            good, step = k, 2 * step
     while good - bad > 1:
         mid = (good + bad) // 2
         if meets(mid):

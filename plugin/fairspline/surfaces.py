@@ -197,8 +197,8 @@ def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha
         raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: even {hi[0]} x {hi[1]} segments give "
                               f"an RMS error of {cache[diag(hi[0])].rms_error:.3g}; give a larger tolerance")
     Lu, Lv = diag(k)
-    Lu = least_segments(lambda k: meets((k, Lv)), 1, Lu)
-    Lv = least_segments(lambda k: meets((Lu, k)), 1, Lv)
+    Lu = least_segments(lambda k: meets((k, Lv)), 1, Lu, start=Lu)
+    Lv = least_segments(lambda k: meets((Lu, k)), 1, Lv, start=Lv)
     while True:  # steps: until neither direction can lose a segment
         if Lu > 1 and meets((Lu - 1, Lv)):
             Lu -= 1
