@@ -187,3 +187,23 @@ def test_near_degenerate_accuracy(seed, p, dim, frac):
     atol = 50 * cond * np.finfo(float).eps * np.abs(ref["V"]).max()
     assert atol < 3e-7
     np.testing.assert_allclose(fit.curve.coefficients, ref["V"], rtol=0, atol=atol)
+
+
+def test_bad_input_raises_fairspline_error():
+    assert issubclass(fs.FairsplineError, ValueError)
+    P = R.TABLE1
+    bad = [lambda: fs.interpolate_curve(P[:1]),
+           lambda: fs.interpolate_curve(np.r_[P, [[np.nan, 1.0]]]),
+           lambda: fs.approximate_curve(P),
+           lambda: fs.approximate_curve(P, segments=3, tolerance=0.1),
+           lambda: fs.approximate_curve(P, segments=9),          # L + 3 > N = 11
+           lambda: fs.interpolate_curve(P, degree=1),
+           lambda: fs.interpolate_curve(P, alpha=-1.0),
+           lambda: fs.interpolate_curve(P, parameterization="foo"),
+           lambda: fs.interpolate_surface(np.zeros((5, 5))),
+           lambda: fs.interpolate_surface(np.random.rand(5, 5, 3), mask=np.ones((4, 5), bool)),
+           lambda: fs.interpolate_surface(np.random.rand(5, 5, 3), energy="foo")]
+    for f in bad:
+        with pytest.raises(fs.FairsplineError):
+            f()
+    fs.approximate_curve(P, segments=8)                            # the largest valid L
