@@ -16,7 +16,21 @@ if(NOT EXISTS "${MESHLAB_SRC}/src/common/interfaces.h" AND NOT EXISTS "${MESHLAB
   message(FATAL_ERROR "MESHLAB_SRC=${MESHLAB_SRC} is not a MeshLab source tree")
 endif()
 
-set(CMAKE_CXX_STANDARD 14)
+set(MESHLAB_SCALAR float CACHE STRING "float (Debian's 2020.09 build) or double (MeshLab 2023.12+/PyMeshLab builds)")
+# vcglib sits at the top of the 2020.09 source, under src/ from 2022.02 on
+if(EXISTS "${MESHLAB_SRC}/src/vcglib/vcg")
+  set(VCGLIB "${MESHLAB_SRC}/src/vcglib")
+else()
+  set(VCGLIB "${MESHLAB_SRC}/vcglib")
+endif()
+set(EXTRA_DEFS "")
+if(MESHLAB_API GREATER_EQUAL 2022 AND EXISTS "${MESHLAB_SRC}/ML_VERSION")
+  file(READ "${MESHLAB_SRC}/ML_VERSION" ML_VERSION)
+  string(STRIP "${ML_VERSION}" ML_VERSION)
+  set(EXTRA_DEFS MESHLAB_VERSION=${ML_VERSION})
+endif()
+
+set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
 set(CMAKE_AUTOMOC ON)
 find_package(Qt5 REQUIRED COMPONENTS Core Gui Widgets OpenGL Xml)
@@ -31,14 +45,14 @@ add_custom_command(
   DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/gen_catalogue.py" ${CATALOGUE_DEPS}
   COMMENT "Generating fairspline_catalogue.h from fairspline.filters")
 
-set(SOURCES filter_fairspline.cpp "${MESHLAB_SRC}/vcglib/wrap/ply/plylib.cpp")
+set(SOURCES filter_fairspline.cpp "${VCGLIB}/wrap/ply/plylib.cpp")
 set(HEADERS filter_fairspline.h "${CATALOGUE_H}")
 
 add_library(filter_fairspline MODULE ${SOURCES} ${HEADERS})
 target_include_directories(filter_fairspline PRIVATE
-  ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR} "${MESHLAB_SRC}/src" "${MESHLAB_SRC}/vcglib")
+  ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR} "${MESHLAB_SRC}/src" "${MESHLAB_SRC}/src/common" "${VCGLIB}")
 target_compile_definitions(filter_fairspline PRIVATE
-  MESHLAB_SCALAR=float FAIRSPLINE_MESHLAB_API=${MESHLAB_API}
+  MESHLAB_SCALAR=${MESHLAB_SCALAR} FAIRSPLINE_MESHLAB_API=${MESHLAB_API} ${EXTRA_DEFS}
   FAIRSPLINE_DEFAULT_PYTHON="${FAIRSPLINE_PYTHON}"
   FAIRSPLINE_DEFAULT_PYTHONPATH="${FAIRSPLINE_PYTHONPATH}"
   FAIRSPLINE_DEFAULT_TIMEOUT=${FAIRSPLINE_TIMEOUT})

@@ -331,9 +331,16 @@ void addLayers(MeshDocument &md, BridgeResult &r)
 {
 	for (BridgeResult::Layer &layer : r.layers) {
 		MeshModel *mm = md.addNewMesh("", layer.name, true);
-		mm->Enable(layer.mask | vcg::tri::io::Mask::IOM_VERTCOLOR | vcg::tri::io::Mask::IOM_VERTQUALITY);
+		const int mask = layer.mask | vcg::tri::io::Mask::IOM_VERTCOLOR | vcg::tri::io::Mask::IOM_VERTQUALITY;
+#if FAIRSPLINE_MESHLAB_API >= 2022
+		mm->enable(mask);
+		vcg::tri::Append<CMeshO, CMeshO>::MeshCopy(mm->cm, *layer.mesh, false, true);
+		mm->updateBoxAndNormals();
+#else
+		mm->Enable(mask);
 		vcg::tri::Append<CMeshO, CMeshO>::MeshCopy(mm->cm, *layer.mesh, false, true);
 		mm->UpdateBoxAndNormals();
+#endif
 		r.log << QString("fairspline: added layer '%1' (%2 vertices, %3 faces, %4 edges)")
 		             .arg(layer.name).arg(mm->cm.vn).arg(mm->cm.fn).arg(mm->cm.en);
 	}
@@ -353,9 +360,9 @@ void addLayers(MeshDocument &md, BridgeResult &r)
 FilterFairsplinePlugin::FilterFairsplinePlugin()
 {
 	for (int i = 0; i < cat::nFilters; ++i)
-		typeList << i;
+		typeList.push_back(i);
 	for (auto tt : types())
-		actionList << new QAction(filterName(tt), this);
+		actionList.push_back(new QAction(filterName(tt), this));
 }
 
 QString FilterFairsplinePlugin::pluginName() const { return "FilterFairspline"; }

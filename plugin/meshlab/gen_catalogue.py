@@ -192,6 +192,29 @@ def filterscript(catalogue, names, overrides=None) -> str:
     return "\n".join(out) + "\n"
 
 
+def _load_in_process(pythonpath):
+    """The catalogue from ``<pythonpath>/fairspline/filters.py`` without running the package's
+    ``__init__`` (which imports numpy/scipy): filters.py needs the standard library only."""
+    import importlib
+    import types
+
+    pkg_dir = os.path.join(pythonpath, "fairspline")
+    if not os.path.isfile(os.path.join(pkg_dir, "filters.py")):
+        raise SystemExit(f"gen_catalogue: no {pkg_dir}/filters.py")
+    saved = {k: v for k, v in sys.modules.items() if k == "fairspline" or k.startswith("fairspline.")}
+    for k in saved:
+        del sys.modules[k]
+    pkg = types.ModuleType("fairspline")
+    pkg.__path__ = [pkg_dir]
+    sys.modules["fairspline"] = pkg
+    try:
+        return json.loads(importlib.import_module("fairspline.filters").catalogue_json())
+    finally:
+        for k in [k for k in sys.modules if k == "fairspline" or k.startswith("fairspline.")]:
+            del sys.modules[k]
+        sys.modules.update(saved)
+
+
 def load(args):
     if args.json:
         with open(args.json, encoding="utf-8") as fh:
@@ -200,9 +223,13 @@ def load(args):
     if args.pythonpath:
         env["PYTHONPATH"] = args.pythonpath + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     r = subprocess.run([args.python, "-m", "fairspline.filters"], env=env, capture_output=True, text=True)
-    if r.returncode:
-        raise SystemExit(f"gen_catalogue: `{args.python} -m fairspline.filters` failed:\n{r.stderr}")
-    return json.loads(r.stdout)
+    if r.returncode == 0:
+        return json.loads(r.stdout)
+    if args.pythonpath:
+        print(f"gen_catalogue: `{args.python} -m fairspline.filters` failed ({r.stderr.strip().splitlines()[-1:]}); "
+              "reading filters.py directly", file=sys.stderr)
+        return _load_in_process(args.pythonpath)
+    raise SystemExit(f"gen_catalogue: `{args.python} -m fairspline.filters` failed:\n{r.stderr}")
 
 
 def main(argv=None):
