@@ -83,14 +83,22 @@ def test_stretching_term_hurts_fill(results):
         assert results[f"{energy} alpha=0 beta=1"] < results[f"{energy} alpha=1 beta=1 (default)"]
 
 
-def test_default_energy_fill_vs_griddata(results):
-    """The brief: fairspline's best energy at the default weights should beat griddata cubic.
+def test_surface_filter_defaults_beat_griddata(sheet):
+    """The surface filter's default energy and weights (read from the catalogue) beat griddata cubic.
 
-    Measured at the time of writing: paper 1.61x and thin-plate 18.2x the griddata error, i.e. this
-    fails; kept strict so that a change of defaults (DESIGN.md 7: "choose the default by measured
-    fill quality") shows up here.
+    The engine's own default alpha = beta = 1 (the paper's, for curves) lets the membrane term make a
+    17-cell hole sag (paper 1.61x, thin-plate 18.2x the griddata error, printed above), so the surface
+    filter defaults to a small alpha and the energy that filled best here (DESIGN.md 7).
     """
-    g = results["griddata cubic"]
-    best_default = min(results["paper alpha=1 beta=1 (default)"],
-                       results["thin-plate alpha=1 beta=1 (default)"])
-    assert best_default < g
+    from fairspline import filters
+    G, mask = sheet
+    d = filters.SURFACE.defaults()
+    a = d["alpha"]
+    ours = fill_rms(G, mask, energy=d["energy"], alpha=(a, a), beta=(d["beta"], d["beta"]))
+    other = fill_rms(G, mask, energy=[e for e in ("paper", "thin-plate") if e != d["energy"]][0],
+                     alpha=(a, a), beta=(d["beta"], d["beta"]))
+    g = griddata_rms(G, mask)
+    print(f"\n  filter defaults (alpha={a}): {d['energy']} {ours / g:.4f}x griddata, the other energy "
+          f"{other / g:.4f}x")
+    assert ours < g
+    assert ours <= other  # the default is the energy that fills better

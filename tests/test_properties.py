@@ -137,7 +137,12 @@ def test_least_L_meets_tolerance_and_L_minus_1_does_not(seed, p, dim, pick):
     L = fit.segments
     assert fit.rms_error <= tol
     scale = np.abs(P).max()
-    assert fit.rms_error == pytest.approx(rms[Ls.index(L)], rel=1e-6, abs=1e-7 * scale)
+    if L + p == N:
+        # A is square: the fit interpolates every point, so rms is 0 in exact arithmetic; the dense
+        # reference (K_A = A^-T K A^-1) loses about 1e-6 here to conditioning, so compare to 0
+        assert fit.rms_error <= 1e-6 * scale and rms[Ls.index(L)] <= 1e-5 * scale
+    else:
+        assert fit.rms_error == pytest.approx(rms[Ls.index(L)], rel=1e-6, abs=1e-7 * scale)
     if L > 1:
         prev = fs.approximate_curve(P, segments=L - 1, degree=p)
         assert prev.rms_error > tol

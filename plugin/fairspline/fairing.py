@@ -21,12 +21,14 @@ below the energy picks the X that lies on the curve and leaves V unchanged to ro
 """
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .bspline import _local, collocation, stiffness
-from .errors import FairsplineError
+from .errors import FairsplineError, FairsplineWarning
 
 __all__ = ["energy_matrix", "AxisSolver", "grid_energy_terms", "grid_energy", "solve_masked_grid",
            "check_weights"]
@@ -103,8 +105,14 @@ class AxisSolver:
         if mode == "interpolate":
             M = sp.bmat([[K, BK.T], [BK, None]], format="csc")
         else:
+            unique = r < n - 1
+            if not unique:
+                warnings.warn(f"{r} inserted points against {n} control points: the inserted points can absorb "
+                              f"every change of shape and the fit is not unique; give more segments or "
+                              f"adp=False", FairsplineWarning, stacklevel=4)
             A = (B.T @ B).tocsc()
-            delta = _DELTA * max(float(abs(K.diagonal()).mean()), 1e-300)
+            # the tie-breaker only where X is not unique: elsewhere it would only cost accuracy
+            delta = 0.0 if unique else _DELTA * max(float(abs(K.diagonal()).mean()), 1e-300)
             GU = (BU.T @ BU)
             M = sp.bmat([[K + delta * GU, -delta * BU.T, A],
                          [-delta * BU, delta * sp.identity(r), -BU],

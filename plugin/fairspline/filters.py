@@ -108,21 +108,22 @@ def _grid_params():
               "or guessed from the vertex order).", label="Grid width", unit="cells", minimum=0, maximum=10**6),
         Param("cell_size", "float", 0.0, "Bin size for grid=plane/cylinder (0: the median spacing of "
               "neighbouring vertices).", label="Cell size", unit="mesh units", minimum=0.0),
-        Param("min_island", "int", 50, "Connected pieces of measured cells smaller than this are "
+        Param("min_island", "int", 200, "Connected pieces of measured cells smaller than this are "
               "floating islands: dropped and counted.", label="Minimum island", unit="cells", minimum=0),
     )
 
 
-def _fit_params(tolerance_help):
+def _fit_params(tolerance_help, adp_default=True, alpha_default=1.0,
+                adp_help="Insert additional data points where data is lacking (off: the plain fit, for comparison)."):
     return (
         Param("tolerance", "float", 0.0, tolerance_help, label="Tolerance", unit="mesh units", minimum=0.0),
-        Param("alpha", "float", 1.0, "Stretching weight of the energy (paper eq. 1).", label="Alpha",
-              minimum=0.0),
+        Param("alpha", "float", alpha_default, "Stretching weight of the energy (paper eq. 1)." + (
+              "" if alpha_default == 1.0 else " Small by default for surfaces: stretching makes filled holes "
+              "sag (tests/test_holes.py)."), label="Alpha", minimum=0.0),
         Param("beta", "float", 1.0, "Bending weight of the energy (paper eq. 1).", label="Beta", minimum=0.0),
         Param("parameterization", "enum", "chord", "How gaps are measured to place the additional data "
               "points (paper Fig. 2).", label="Parameterization", choices=("chord", "centripetal", "uniform")),
-        Param("adp", "bool", True, "Insert additional data points where data is lacking (off: the plain "
-              "fit, for comparison).", label="Additional data points"),
+        Param("adp", "bool", adp_default, adp_help, label="Additional data points"),
         Param("degree", "int", 3, "Degree of the B-spline.", label="Degree", minimum=2, maximum=5),
     )
 
@@ -142,14 +143,18 @@ SURFACE = Filter(
               "interpolate: pass through every measured sample.", label="Mode",
               choices=("approximate", "interpolate")),
     ) + _fit_params("Bound on the RMS distance from measured samples to the surface (0: 0.1% of the "
-                    "scan's bounding-box diagonal). Ignored when segments are given.") + (
+                    "scan's bounding-box diagonal). Ignored when segments are given.", adp_default=False, alpha_default=0.01,
+                    adp_help="Also insert whole rows and columns of data points where chord lengths show sparse "
+                    "sampling (paper section 3; missing cells are always unknowns). Off by default for scans: "
+                    "depth jumps make the max-over-curves rule insert rows across the whole scan and leave "
+                    "seams (face000: 673 rows, see BENCHMARKS.md).") + (
         Param("segments_u", "int", 0, "Segments along the grid rows (0: least number meeting the "
               "tolerance).", label="Segments u", minimum=0, maximum=100000),
         Param("segments_v", "int", 0, "Segments along the grid columns (0: least number meeting the "
               "tolerance).", label="Segments v", minimum=0, maximum=100000),
-        Param("energy", "enum", "thin-plate", "Energy minimised over missing samples: thin-plate "
-              "(Celniker-Gossard) or paper (product functional, eq. 16).", label="Energy",
-              choices=("thin-plate", "paper")),
+        Param("energy", "enum", "paper", "Energy minimised over missing samples: paper (product "
+              "functional, eq. 16; fills holes best in our tests) or thin-plate (Celniker-Gossard).",
+              label="Energy", choices=("paper", "thin-plate")),
         Param("resolution", "float", 1.0, "Tessellation density relative to the parameter grid "
               "(1: one vertex per grid cell).", label="Resolution", unit="x grid", minimum=0.05, maximum=16.0),
         Param("curvature", "enum", "mean", "Curvature field shown in vertex colour and quality.",

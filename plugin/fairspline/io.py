@@ -26,6 +26,7 @@ STL, atomically, and refuses to overwrite its inputs.
 """
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import struct
@@ -35,7 +36,8 @@ import numpy as np
 
 from .errors import FairsplineError
 
-__all__ = ["read_scan", "write_mesh", "SCAN_FORMATS", "MESH_FORMATS"]
+__all__ = ["read_scan", "write_mesh", "write_json", "jsonable", "save_spline", "load_spline", "check_output", "atomic_path",
+           "SCAN_FORMATS", "MESH_FORMATS"]
 
 SCAN_FORMATS = (".ply", ".obj", ".stl", ".off", ".ptx", ".npy", ".npz", ".asc")
 MESH_FORMATS = (".ply", ".obj", ".stl")
@@ -536,12 +538,14 @@ def _read_asc(path):
 
 # ----------------------------------------------------------------------------- writing
 
-def _check_writable(path, overwrite, input_paths):
+def check_output(path, *, overwrite=False, input_paths=(), formats=MESH_FORMATS):
+    """Refuse an output path that is an input (links count), exists without ``overwrite``, has an
+    extension outside ``formats`` or lies in a missing folder.  Returns (path, ext, folder)."""
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
-    if ext not in MESH_FORMATS:
-        raise FairsplineError(f"{path}: cannot write {ext or '(no extension)'!r} meshes; use one of "
-                              f"{', '.join(MESH_FORMATS)}")
+    if formats and ext not in formats:
+        raise FairsplineError(f"{path}: cannot write {ext or '(no extension)'!r} files here; use one of "
+                              f"{', '.join(formats)}")
     for p in input_paths or ():
         p = os.fspath(p)
         same = False
@@ -576,16 +580,100 @@ def _colors_u8(c, n, path):
     return c
 
 
+@contextlib.contextmanager
+def atomic_path(path):
+    """Yield a temporary path beside ``path``; on success it replaces ``path`` at once, else it is removed.
+
+    So a reader never sees a half-written file, and an interrupted run leaves the old file (or none).
+    """
+    path = os.path.abspath(os.fspath(path))
+    folder = os.path.dirname(path)
+    try:
+        # hidden, and keeping the extension so writers that go by it (PNG) still work
+        fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".tmp.",
+                                   suffix=os.path.splitext(path)[1], dir=folder)
+    except OSError as e:
+        raise FairsplineError(f"{path}: cannot write in folder {folder} ({e.strerror}); choose a writable "
+                              "folder") from None
+    os.close(fd)
+    try:
+        yield tmp
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except OSError as e:
+        raise FairsplineError(f"{path}: writing failed ({e.strerror or e}); check the disk space and "
+                              "permissions") from None
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def jsonable(x):
+    """Plain Python data (dicts, lists, floats) from results holding numpy values."""
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    return x
+
+
+def write_json(path, data, *, overwrite=False, input_paths=()):
+    """Write ``data`` as JSON, atomically, under the same rules as meshes."""
+    import json
+    path, _, _ = check_output(path, overwrite=overwrite, input_paths=input_paths, formats=(".json",))
+    with atomic_path(path) as tmp, open(tmp, "w") as fh:
+        json.dump(jsonable(data), fh, indent=1, default=str)
+    return path
+
+
+def save_spline(path, spline, *, overwrite=False, input_paths=()):
+    """Save a curve or surface (control points, knots, degree) as ``.npz``, loadable by :func:`load_spline`."""
+    path, _, _ = check_output(path, overwrite=overwrite, input_paths=input_paths, formats=(".npz",))
+    deg = np.atleast_1d(np.asarray(spline.degree))
+    knots = {f"knots_{k}": np.arange(-d, s + d + 1, dtype=float)
+             for k, (d, s) in enumerate(zip(deg, np.atleast_1d(spline.segments)))}
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.savez(fh, coefficients=spline.coefficients, degree=deg, kind=np.array("surface" if deg.size == 2 else "curve"),
+                 **knots)
+    return path
+
+
+def load_spline(path):
+    """A spline saved by :func:`save_spline`: a UniformBSpline or UniformBSplineSurface."""
+    from .bspline import UniformBSpline, UniformBSplineSurface
+    path = os.fspath(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            c, deg, kind = np.asarray(z["coefficients"], float), [int(d) for d in z["degree"]], str(z["kind"])
+    except FileNotFoundError:
+        raise FairsplineError(f"{path}: no such file") from None
+    except (KeyError, ValueError, OSError, EOFError) as e:
+        raise FairsplineError(f"{path}: not a fairspline spline file ({e}); it needs arrays coefficients, "
+                              f"degree and kind, as written by save_spline / --spline") from None
+    if kind == "surface" and c.ndim == 3 and len(deg) == 2:
+        return UniformBSplineSurface(c, tuple(deg))
+    if kind == "curve" and c.ndim == 2 and len(deg) == 1:
+        return UniformBSpline(c, deg[0])
+    raise FairsplineError(f"{path}: inconsistent spline file (kind {kind}, coefficients {c.shape}, degree {deg})")
+
+
 def write_mesh(path, vertices, faces, *, vertex_colors=None, vertex_quality=None, attributes=None,
-               overwrite=False, input_paths=()):
+               overwrite=False, input_paths=(), edges=None):
     """Write a triangle mesh as PLY (binary: colour, quality and ``attributes`` as float vertex
     properties), OBJ (vertex colours as ``v x y z r g b``) or STL, chosen by extension.
+    ``edges`` (e, 2) are written as a PLY ``edge`` element or OBJ ``l`` lines (curves).
 
     Written atomically (a temporary file in the same folder, then ``os.replace``).  Refuses to write
     onto any of ``input_paths`` (links included), or onto an existing file unless ``overwrite``.
     Returns the path written.
     """
-    path, ext, folder = _check_writable(path, overwrite, input_paths)
+    path, ext, folder = check_output(path, overwrite=overwrite, input_paths=input_paths)
     v = np.asarray(vertices, np.float64)
     if v.ndim != 2 or v.shape[1] != 3 or not np.all(np.isfinite(v)):
         raise FairsplineError(f"{path}: vertices must be a finite (n, 3) array, got shape {v.shape}")
@@ -595,6 +683,13 @@ def write_mesh(path, vertices, faces, *, vertex_colors=None, vertex_quality=None
                    or f.min() < 0 or f.max() >= n):
         raise FairsplineError(f"{path}: faces must be (k, 3) integer indices into the {n} vertices")
     f = f.reshape(-1, 3).astype(np.int64)
+    e = np.zeros((0, 2), np.int64) if edges is None else np.asarray(edges)
+    if e.size and (e.ndim != 2 or e.shape[1] != 2 or not np.issubdtype(e.dtype, np.integer)
+                   or e.min() < 0 or e.max() >= n):
+        raise FairsplineError(f"{path}: edges must be (e, 2) integer indices into the {n} vertices")
+    e = e.reshape(-1, 2).astype(np.int64)
+    if e.size and ext == ".stl":
+        raise FairsplineError(f"{path}: STL cannot hold edges (a curve); write .ply or .obj")
     col = None if vertex_colors is None else _colors_u8(vertex_colors, n, path)
     q = None
     if vertex_quality is not None:
@@ -610,34 +705,17 @@ def write_mesh(path, vertices, faces, *, vertex_colors=None, vertex_quality=None
         if a.size != n:
             raise FairsplineError(f"{path}: attribute {name!r} has {a.size} values for {n} vertices")
         attrs[key] = a
-    base = os.path.basename(path)
-    try:
-        fd, tmp = tempfile.mkstemp(prefix="." + base + ".", suffix=".tmp", dir=folder)
-    except OSError as e:
-        raise FairsplineError(f"{path}: cannot write in folder {folder} ({e.strerror}); choose a writable "
-                              "folder") from None
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            if ext == ".ply":
-                _write_ply(fh, v, f, col, q, attrs)
-            elif ext == ".obj":
-                _write_obj(fh, v, f, col)
-            else:
-                _write_stl(fh, v, f)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except OSError as e:
-        raise FairsplineError(f"{path}: writing failed ({e.strerror or e}); check the disk space and "
-                              "permissions") from None
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        if ext == ".ply":
+            _write_ply(fh, v, f, col, q, attrs, e)
+        elif ext == ".obj":
+            _write_obj(fh, v, f, col, e)
+        else:
+            _write_stl(fh, v, f)
     return path
 
 
-def _write_ply(fh, v, f, col, q, attrs):
+def _write_ply(fh, v, f, col, q, attrs, e=None):
     n = len(v)
     fields = [("x", "<f8"), ("y", "<f8"), ("z", "<f8")]
     head = ["ply", "format binary_little_endian 1.0", "comment fairspline", f"element vertex {n}",
@@ -651,7 +729,10 @@ def _write_ply(fh, v, f, col, q, attrs):
     for k in attrs:
         fields.append((k, "<f4"))
         head.append(f"property float {k}")
-    head += [f"element face {len(f)}", "property list uchar int vertex_indices", "end_header"]
+    head += [f"element face {len(f)}", "property list uchar int vertex_indices"]
+    if e is not None and len(e):
+        head += [f"element edge {len(e)}", "property int vertex1", "property int vertex2"]
+    head.append("end_header")
     fh.write(("\n".join(head) + "\n").encode("ascii"))
     va = np.empty(n, np.dtype(fields))
     va["x"], va["y"], va["z"] = v[:, 0], v[:, 1], v[:, 2]
@@ -667,9 +748,11 @@ def _write_ply(fh, v, f, col, q, attrs):
     fa["n"] = 3
     fa["i"] = f
     fh.write(fa.tobytes())
+    if e is not None and len(e):
+        fh.write(np.ascontiguousarray(e, "<i4").tobytes())
 
 
-def _write_obj(fh, v, f, col):
+def _write_obj(fh, v, f, col, e=None):
     fh.write(b"# fairspline\n")
     if col is not None:
         data = np.c_[v, col[:, :3] / 255.0]
@@ -677,6 +760,8 @@ def _write_obj(fh, v, f, col):
     else:
         fh.write("".join("v %.17g %.17g %.17g\n" % tuple(r) for r in v).encode("ascii"))
     fh.write("".join("f %d %d %d\n" % tuple(r) for r in f + 1).encode("ascii"))
+    if e is not None and len(e):
+        fh.write("".join("l %d %d\n" % tuple(r) for r in e + 1).encode("ascii"))
 
 
 def _write_stl(fh, v, f):

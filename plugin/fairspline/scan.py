@@ -635,7 +635,7 @@ def _grid_cylinder(v, faces, axis, cell_size, min_island):
 # ----------------------------------------------------------------------------- public API
 
 def grid_from_points(vertices, faces=None, *, strategy="auto", width=0, cell_size=0.0, camera=None,
-                     shape=None, axis=None, zero_is_missing=False, min_island=50):
+                     shape=None, axis=None, zero_is_missing=False, min_island=200):
     """Resample scan vertices on a rectangular parameter grid.
 
     Parameters
@@ -728,7 +728,8 @@ def grid_from_heightfield(z, spacing=1.0, origin=(0.0, 0.0), nodata=None, *, min
     return _finish(None, grid, mask, vc, "heightfield", info, min_island, crop=False)
 
 
-def grid_from_scan(scan, *, strategy="auto", width=0, cell_size=0.0, shape=None, axis=None, min_island=50):
+def grid_from_scan(scan, *, strategy="auto", width=0, cell_size=0.0, shape=None, axis=None,
+                   min_island=200):
     """Grid a scan dict from :func:`fairspline.io.read_scan` (height fields, PTX shape and camera included)."""
     hf = scan.get("heightfield")
     if hf is not None and strategy in ("auto", "heightfield", "order"):
@@ -743,7 +744,7 @@ def grid_from_scan(scan, *, strategy="auto", width=0, cell_size=0.0, shape=None,
                             min_island=min_island)
 
 
-def footprint(mask, *, min_island=50, periodic=None):
+def footprint(mask, *, min_island=200, periodic=None):
     """The cells to output for a measured ``mask``: ``(footprint, kept, info)``.
 
     * ``kept``: the measured cells minus floating islands, i.e. 8-connected pieces smaller than
@@ -780,5 +781,11 @@ def footprint(mask, *, min_island=50, periodic=None):
     info["cracks_filled"] = int(cracks.sum())
     filled = ndimage.binary_fill_holes(fp)
     info["holes_filled"] = int(filled.sum() - fp.sum())
+    # cracks a few cells wide that open onto the exterior (scanner stripes): a morphological closing
+    # with a radius-2 disc, on a padded copy so the grid border does not erode
+    disc = np.add.outer(np.arange(-2, 3) ** 2, np.arange(-2, 3) ** 2) <= 4
+    closed = ndimage.binary_closing(np.pad(filled, 3), structure=disc)[3:-3, 3:-3] | filled
+    info["cracks_filled"] += int((closed & ~filled).sum())
+    filled = closed
     info.update(kept_cells=int(kept.sum()), footprint_cells=int(filled.sum()))
     return filled, kept, info

@@ -11,9 +11,10 @@ interval along u is the maximum over all isoparametric curves (columns), likewis
 * **Grids with missing cells** (``mask`` False: scanner dropouts, empty bins) solve every unknown — the
   missing cells, the inserted rows and columns and the end conditions — jointly in 2-D, minimising the
   ``energy``: ``"thin-plate"``, :math:`\alpha(|w_u|^2+|w_v|^2) + \beta(|w_{uu}|^2+2|w_{uv}|^2+|w_{vv}|^2)`
-  (Celniker-Gossard), or ``"paper"``, the product functional (16).  The product functional leaves any
-  :math:`f(u) + g(v)` unpenalised, which is why thin-plate fills holes better (see the tests and
-  BENCHMARKS.md) and is the default.
+  (Celniker-Gossard), or ``"paper"``, the product functional (16), the default: it fills holes far
+  better in our measurements (tests/test_holes.py, BENCHMARKS.md; e.g. 0.008x vs 2.0x the RMS error of
+  ``griddata(cubic)`` at alpha = 0.01, 1.6x vs 18x at alpha = 1).  The product functional leaves any
+  :math:`f(u) + g(v)` unpenalised, so a thin-plate term 1e-6 below it makes the minimiser unique.
 """
 from __future__ import annotations
 
@@ -30,7 +31,7 @@ from .parameterize import check_method, expand, grid_adp_counts
 
 __all__ = ["SurfaceFit", "interpolate_surface", "approximate_surface", "ENERGIES"]
 
-ENERGIES = ("thin-plate", "paper")
+ENERGIES = ("paper", "thin-plate")
 
 
 @dataclass(frozen=True, eq=False)
@@ -147,7 +148,7 @@ def _common(grid, mask, alpha, beta, parameterization, energy, degree, approxima
 
 
 def interpolate_surface(grid, *, mask=None, alpha=(1.0, 1.0), beta=(1.0, 1.0), parameterization="chord",
-                        adp=True, energy="thin-plate", degree=3):
+                        adp=True, energy="paper", degree=3):
     r"""Fair tensor-product interpolation of a grid with additional rows/columns (paper eq. 18-24).
 
     The measured cells sit at the joints (u_i, v_j) of a uniform spline with unit knot spacing; inserted
@@ -160,7 +161,7 @@ def interpolate_surface(grid, *, mask=None, alpha=(1.0, 1.0), beta=(1.0, 1.0), p
 
 
 def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha=(1.0, 1.0), beta=(1.0, 1.0),
-                        parameterization="chord", adp=True, energy="thin-plate", degree=3):
+                        parameterization="chord", adp=True, energy="paper", degree=3):
     r"""Fair least-squares tensor-product approximation with additional data points.
 
     Give ``segments=(Lu, Lv)`` (or one number for both), or ``tolerance`` to search for a minimal pair:

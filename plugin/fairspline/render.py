@@ -1,0 +1,85 @@
+"""Pictures: off-screen renders of coloured meshes (pyvista) and paper-style curve plots (matplotlib).
+
+Every PNG is written atomically (a temporary file in the same folder, then a rename).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .io import atomic_path
+
+__all__ = ["render_meshes", "plot_curve"]
+
+
+def _polydata(vertices, faces):
+    import pyvista as pv
+    f = np.asarray(faces, np.int64).reshape(-1, 3)
+    return pv.PolyData(np.asarray(vertices, float), np.c_[np.full(len(f), 3), f].ravel())
+
+
+def render_meshes(path, meshes, *, window=(1600, 800), view=None):
+    """Render meshes side by side into one PNG.
+
+    ``meshes``: list of dicts with ``vertices``, ``faces``, optional ``vertex_colors`` (n, 4) uint8 and
+    ``title``.  ``view``: the direction to look along (default: against the mean vertex normal of the
+    first mesh, i.e. facing it).
+    """
+    import pyvista as pv
+    pv.OFF_SCREEN = True
+    first = _polydata(meshes[0]["vertices"], meshes[0]["faces"])
+    if view is None:
+        n = first.compute_normals(cell_normals=False)["Normals"].mean(0)
+        view = -n / max(np.linalg.norm(n), 1e-12)
+    plotter = pv.Plotter(off_screen=True, shape=(1, len(meshes)), window_size=list(window), border=False)
+    for k, m in enumerate(meshes):
+        plotter.subplot(0, k)
+        poly = first if k == 0 else _polydata(m["vertices"], m["faces"])
+        col = m.get("vertex_colors")
+        if col is not None:
+            poly["rgba"] = np.asarray(col, np.uint8)
+            plotter.add_mesh(poly, scalars="rgba", rgb=True, smooth_shading=True)
+        else:
+            plotter.add_mesh(poly, color="lightgrey", smooth_shading=True)
+        if m.get("title"):
+            plotter.add_text(m["title"], font_size=10)
+        c = np.asarray(poly.center)
+        d = poly.length
+        plotter.camera.position = tuple(c - np.asarray(view) * 2.2 * d)
+        plotter.camera.focal_point = tuple(c)
+        up = np.array([0.0, 1.0, 0.0]) if abs(view[1]) < 0.9 else np.array([0.0, 0.0, 1.0])
+        plotter.camera.up = tuple(up)
+        plotter.reset_camera()
+    with atomic_path(path) as tmp:
+        plotter.screenshot(tmp)
+    plotter.close()
+    return path
+
+
+def plot_curve(path, points, fit, *, title="", samples=40):
+    """The paper's figure style: the curve with its data (crosses) and inserted points (squares) above,
+    its curvature along the parameter below."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    pts = np.asarray(points, float)
+    t = np.linspace(0.0, fit.segments, fit.segments * samples + 1)
+    xy = fit.curve(t)
+    kappa = fit.curve.curvature(t)["curvature"]
+    fig, (a, b) = plt.subplots(2, 1, figsize=(7, 6), gridspec_kw={"height_ratios": [2, 1]})
+    a.plot(xy[:, 0], xy[:, 1], "k-", lw=1.2)
+    a.plot(pts[:, 0], pts[:, 1], "kx", ms=7, label="data")
+    if len(fit.inserted):
+        q = fit.curve(fit.inserted)
+        a.plot(q[:, 0], q[:, 1], "ks", mfc="none", ms=7, label="inserted (ADP)")
+    a.set_aspect("equal", adjustable="datalim")
+    a.legend(loc="best", fontsize=8)
+    a.set_title(title or f"L = {fit.segments}, rms = {fit.rms_error:.3g}")
+    b.plot(t, kappa, "k-", lw=1)
+    b.axhline(0, color="grey", lw=0.5)
+    b.set_xlabel("parameter u")
+    b.set_ylabel("curvature")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return path
