@@ -784,7 +784,8 @@ def footprint(mask, *, min_island=200, periodic=None):
     # cracks a few cells wide that open onto the exterior (scanner stripes): a morphological closing
     # with a radius-2 disc, on a padded copy so the grid border does not erode
     disc = np.add.outer(np.arange(-2, 3) ** 2, np.arange(-2, 3) ** 2) <= 4
-    closed = ndimage.binary_closing(np.pad(filled, 3), structure=disc)[3:-3, 3:-3] | filled
+    closed = ndimage.binary_fill_holes(ndimage.binary_closing(np.pad(filled, 3), structure=disc)[3:-3, 3:-3]
+                                       | filled)
     info["cracks_filled"] += int((closed & ~filled).sum())
     filled = closed
     info.update(kept_cells=int(kept.sum()), footprint_cells=int(filled.sum()))

@@ -40,10 +40,53 @@ def grid_faces(keep, points=None):
     return np.concatenate([t1, t2])
 
 
-def tessellate(surface, params, footprint, resolution=1.0):
+def _no_pinches(keep, rounds=8):
+    """Grow ``keep`` where two kept pieces touch only at a corner or through one pinched vertex.
+
+    Such contacts make non-manifold (bow-tie) vertices once quads are triangulated; the surface is
+    defined there anyway, so we add the quads' missing corners instead of dropping faces.
+    """
+    keep = keep.copy()
+    for _ in range(rounds):
+        q = keep[:-1, :-1] & keep[1:, :-1] & keep[:-1, 1:] & keep[1:, 1:]  # quads
+        # a vertex shared by two quads that touch only diagonally
+        a, b = q[:-1, :-1] & q[1:, 1:] & ~q[1:, :-1] & ~q[:-1, 1:], q[1:, :-1] & q[:-1, 1:] & ~q[:-1, :-1] & ~q[1:, 1:]
+        bad = a | b
+        # diagonal vertex pairs with both other corners missing
+        d1 = keep[:-1, :-1] & keep[1:, 1:] & ~keep[1:, :-1] & ~keep[:-1, 1:]
+        d2 = keep[1:, :-1] & keep[:-1, 1:] & ~keep[:-1, :-1] & ~keep[1:, 1:]
+        if not (bad.any() or d1.any() or d2.any()):
+            break
+        i, j = np.nonzero(bad)  # fill the two missing quads around the pinched vertex (i+1, j+1)
+        for di in range(3):
+            for dj in range(3):
+                keep[i + di, j + dj] = True
+        for d in (d1, d2):
+            i, j = np.nonzero(d)
+            keep[i, j] = keep[i + 1, j] = keep[i, j + 1] = keep[i + 1, j + 1] = True
+    return keep
+
+
+def _drop_fragments(faces, n, min_faces):
+    """Faces minus the pieces (connected through shared vertices) of fewer than ``min_faces`` faces."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    if not len(faces) or min_faces <= 1:
+        return faces
+    # vertex graph of the faces' edges; each face belongs to its first vertex's piece
+    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]]])
+    g = coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    _, lab = connected_components(g, directed=False)
+    piece = lab[faces[:, 0]]
+    size = np.bincount(piece)
+    return faces[size[piece] >= min_faces]
+
+
+def tessellate(surface, params, footprint, resolution=1.0, min_faces=32):
     """Sample ``surface`` over ``footprint`` (nu, nv) bool of grid cells whose parameters are ``params``.
 
-    Returns a dict: vertices (n, 3), faces (k, 3), normals (n, 3), u, v (n,) parameters, and
+    Pieces of fewer than ``min_faces`` triangles (corner-touching fragments at the footprint's edge)
+    are dropped.  Returns a dict: vertices (n, 3), faces (k, 3), normals (n, 3), u, v (n,) parameters, and
     ``lattice`` = (su, sv) fractional grid indices of the full lattice with ``keep`` its mask.
     """
     r = float(resolution)
@@ -58,13 +101,16 @@ def tessellate(surface, params, footprint, resolution=1.0):
     fp = np.asarray(footprint, bool)
     iu = np.clip(np.rint(su).astype(int), 0, fp.shape[0] - 1)
     iv = np.clip(np.rint(sv).astype(int), 0, fp.shape[1] - 1)
-    keep = fp[np.ix_(iu, iv)]
+    keep = _no_pinches(fp[np.ix_(iu, iv)])
     P = surface(u, v)
     N = surface.normal(u, v)
-    faces = grid_faces(keep, P)
-    # renumber to the kept vertices only
+    faces = _drop_fragments(grid_faces(keep, P), keep.size, min_faces)
+    # renumber to the vertices the faces use (a kept sample with no face around it is dropped)
+    used = np.zeros(keep.size, bool)
+    used[faces.ravel()] = True
+    keep = used.reshape(keep.shape)
     new = np.full(keep.size, -1, np.int64)
-    flat = np.flatnonzero(keep.ravel())
+    flat = np.flatnonzero(used)
     new[flat] = np.arange(flat.size)
     U, V = np.meshgrid(u, v, indexing="ij")
     return {"vertices": P.reshape(-1, P.shape[-1])[flat], "faces": new[faces], "normals": N.reshape(-1, 3)[flat],
