@@ -1,0 +1,555 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Many scans at once: a local process pool, or a ``dask.distributed`` cluster (one task per scan).
+
+    fairspline batch scans/ more/*.ply -o out/ [--workers N | --scheduler tcp://HOST:PORT]
+
+>>> from fairspline import batch
+>>> records = batch.run(["scans/"], "out/", params={"tolerance": 0.5}, workers=2)
+>>> [r["status"] for r in records]                       # "ok", "failed" or "skipped"
+
+The unit of work is :func:`fairspline.cli.run_filter` (read, fit, write atomically).  This module is a
+door: it finds the scans, names the outputs, hands the scans to workers and writes the report; it
+computes nothing itself.
+
+Outputs, all under OUTDIR
+    ``<stem><format>`` per scan (and ``<stem>.npz`` with ``spline=True``); scans with the same stem
+    from different folders (or with different extensions) get the distinguishing folder names or
+    extension in their output name (``a__scan.ply``, ``b__scan.ply``; ``sheet_ply.ply``,
+    ``sheet_ptx.ply``).
+    ``report.json`` and ``report.csv``: one record per scan with its status (ok / failed / skipped),
+    the one-line error, rms_error, segments, inserted and filled counts, seconds, and the worker that
+    fitted it (``local:<pid>`` or the Dask worker's address).  Both are written atomically, at the
+    end, every ~10 s during the run, and on Ctrl-C for whatever has finished.
+
+Failures
+    Each scan is fitted inside ``try``: a corrupt or pathological scan fails alone, with its error
+    in the report.  A worker process that dies (killed, out of memory, a crash in native code) does
+    not stop the batch: on a local pool the scans that were in flight are rerun one at a time in a
+    fresh pool, so only the scan that kills its worker again is reported failed; on Dask the
+    scheduler reruns the task on another worker (``retries=1`` for exceptions; worker deaths are
+    counted by the scheduler's ``distributed.scheduler.allowed-failures``) and a scan whose
+    workers all die is reported failed (``KilledWorker``).
+
+Resume (the default)
+    A scan whose output (and spline, if asked for) is newer than its input is skipped; its record
+    keeps the figures of the previous report.  Changed parameters are not detected: use
+    ``resume=False`` (``--no-resume``) after changing them.
+
+Test-only hook
+    ``FAIRSPLINE_BATCH_CRASH_ON=stem1,stem2`` in a worker's environment makes that worker process
+    die (``os._exit(1)``) when it starts on a scan with one of those input stems.  It exists so that
+    the tests can kill a worker honestly in the middle of a batch; do not set it otherwise.
+
+Exit codes of ``fairspline batch``: 0 when every scan is ok or skipped, 1 when some failed, 2 for
+usage errors (no scans found, bad options, no ``[dask]`` extra, unreachable scheduler).
+"""
+from __future__ import annotations
+
+import collections
+import csv
+import glob
+import io as _io
+import json
+import os
+import signal
+import sys
+import tempfile
+import time
+import uuid
+
+from . import filters
+from .errors import FairsplineError
+from .io import SCAN_FORMATS, MESH_FORMATS, atomic_path, jsonable
+
+__all__ = ["run", "collect_inputs", "output_names", "main_from_args", "benchmark", "REPORT_FIELDS"]
+
+REPORT_FIELDS = ("input", "output", "status", "error", "rms_error", "segments", "inserted", "filled",
+                 "seconds", "worker")
+CRASH_ENV = "FAIRSPLINE_BATCH_CRASH_ON"
+CHECKPOINT_SECONDS = 10.0
+_DASK_HINT = "pip install fairspline[dask]"
+
+
+# ----------------------------------------------------------------------------- inputs and names
+
+def collect_inputs(inputs, outdir=None):
+    """Scan files named by ``inputs``: files, folders (their scan files, not recursive) and glob
+    patterns (``**`` recursive).  Sorted within each input, de-duplicated, in the order given."""
+    if isinstance(inputs, (str, os.PathLike)):
+        inputs = [inputs]
+    out, seen = [], set()
+    out_real = os.path.realpath(outdir) if outdir else None
+    for item in inputs:
+        item = os.fspath(item)
+        if os.path.isdir(item):
+            if out_real and os.path.realpath(item) == out_real:
+                raise FairsplineError(f"{item}: is the output folder; write the outputs to another folder")
+            found = sorted(os.path.join(item, f) for f in os.listdir(item)
+                           if os.path.splitext(f)[1].lower() in SCAN_FORMATS
+                           and not f.startswith(".") and os.path.isfile(os.path.join(item, f)))
+            if not found:
+                raise FairsplineError(f"{item}: folder holds no scan files ({', '.join(SCAN_FORMATS)})")
+        elif os.path.isfile(item):
+            found = [item]
+        elif glob.has_magic(item):
+            found = sorted(p for p in glob.glob(item, recursive=True)
+                           if os.path.isfile(p) and os.path.splitext(p)[1].lower() in SCAN_FORMATS)
+            if not found:
+                raise FairsplineError(f"{item}: pattern matches no scan files ({', '.join(SCAN_FORMATS)})")
+        else:
+            raise FairsplineError(f"{item}: no such file or folder; check the path")
+        for p in found:
+            if out_real and os.path.dirname(os.path.realpath(p)) == out_real and item != p:
+                continue  # our own outputs, found by a folder or pattern that covers OUTDIR
+            key = os.path.realpath(p)
+            if key not in seen:
+                seen.add(key)
+                out.append(p)
+    if not out:
+        raise FairsplineError("no scan files found in the inputs; give files, folders or glob patterns")
+    return out
+
+
+def output_names(paths):
+    """One output base name (no extension) per input path, unique even for equal stems."""
+    stems = [os.path.splitext(os.path.basename(p))[0] for p in paths]
+    groups = collections.defaultdict(list)
+    for i, s in enumerate(stems):
+        groups[s].append(i)
+    names = list(stems)
+    for s, idx in groups.items():
+        if len(idx) == 1:
+            continue
+        dirs = [os.path.dirname(os.path.abspath(paths[i])) for i in idx]
+        common = os.path.commonpath(dirs)
+        for i, d in zip(idx, dirs):
+            rel = os.path.relpath(d, common)
+            parts = [] if rel == "." else rel.split(os.sep)
+            names[i] = "__".join(parts + [s])
+        # same folder, different extensions (sheet.ply, sheet.ptx)
+        sub = collections.Counter(names[i] for i in idx)
+        for i in idx:
+            if sub[names[i]] > 1:
+                names[i] += "_" + os.path.splitext(paths[i])[1].lstrip(".").lower()
+    final, used = [], collections.Counter()
+    for n in names:  # last resort: a counter
+        used[n] += 1
+        final.append(n if used[n] == 1 else f"{n}_{used[n]}")
+    return final
+
+
+def _fresh(output, input_path, spline):
+    try:
+        t_in = os.path.getmtime(input_path)
+        ok = os.path.getmtime(output) > t_in
+        if ok and spline:
+            ok = os.path.getmtime(spline) > t_in
+        return ok
+    except OSError:
+        return False
+
+
+# ----------------------------------------------------------------------------- the unit of work
+
+def _where():
+    if "distributed" in sys.modules:
+        try:
+            from distributed import get_worker
+            return get_worker().address
+        except Exception:  # not inside a Dask worker
+            pass
+    return f"local:{os.getpid()}"
+
+
+def _one_line(e):
+    text = " ".join(str(e).split())
+    if isinstance(e, FairsplineError):
+        return text or type(e).__name__
+    return f"{type(e).__name__}: {text}" if text else type(e).__name__
+
+
+def _record(task, status, error="", measures=None, seconds=0.0, worker=""):
+    m = measures or {}
+    if "inserted_rows" in m:
+        inserted = int(m.get("inserted_rows", 0)) + int(m.get("inserted_cols", 0))
+    else:
+        inserted = m.get("inserted")
+    return {"input": task["input"], "output": task["output"], "spline": task.get("spline"), "status": status,
+            "error": error, "rms_error": m.get("rms_error"), "segments": m.get("segments"),
+            "inserted": inserted, "filled": m.get("filled_samples"),
+            "inserted_rows": m.get("inserted_rows"), "inserted_cols": m.get("inserted_cols"),
+            "seconds": round(float(seconds), 4), "worker": worker,
+            "measures": {k: v for k, v in m.items() if k not in ("params", "input", "output")} or None}
+
+
+def _fit_one(task):
+    """Fit one scan; never raises for a bad scan.  Runs in the worker (local process or Dask)."""
+    from .cli import run_filter
+    worker = _where()
+    crash = os.environ.get(CRASH_ENV)
+    if crash and os.path.splitext(os.path.basename(task["input"]))[0] in crash.split(","):
+        os._exit(1)  # test-only: see the module docstring
+    t0 = time.perf_counter()
+    old = None
+    if task.get("local"):  # Ctrl-C interrupts a running fit (temp files are cleaned), idle workers ignore it
+        try:
+            old = signal.signal(signal.SIGINT, signal.default_int_handler)
+        except ValueError:
+            old = None
+    try:
+        m = run_filter(filters.get(task["filter"]), task["input"], task["output"], params=task["params"],
+                       spline=task.get("spline"), overwrite=True)
+        return _record(task, "ok", measures=m, seconds=time.perf_counter() - t0, worker=worker)
+    except KeyboardInterrupt:
+        return _record(task, "failed", "interrupted (Ctrl-C) before this scan finished; run again to resume",
+                       seconds=time.perf_counter() - t0, worker=worker)
+    except Exception as e:  # FairsplineError and anything else: this scan fails alone
+        return _record(task, "failed", _one_line(e), seconds=time.perf_counter() - t0, worker=worker)
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _worker_init():
+    try:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+    except ValueError:
+        pass
+
+
+# ----------------------------------------------------------------------------- executors
+
+def _pool_context():
+    import multiprocessing
+    try:
+        ctx = multiprocessing.get_context("forkserver")
+        # not fairspline.cli: the children re-import the main module by name (python -m fairspline.cli)
+        ctx.set_forkserver_preload(["fairspline.pipeline", "fairspline.io"])
+        return ctx
+    except ValueError:
+        return multiprocessing.get_context("spawn")
+
+
+def _died(task):
+    return _record(task, "failed", "the worker process died while fitting this scan (killed, out of memory, "
+                   "or a crash in native code); the other scans went on", worker="local")
+
+
+def _run_local(tasks, workers, done):
+    """Local process pool with at most ``workers`` scans in flight.  When a worker dies the pool breaks:
+    the scans that were in flight are rerun one at a time in a fresh pool, and a scan that breaks the
+    pool on its own is reported failed."""
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+    ctx = _pool_context()
+    queue, suspects = collections.deque(tasks), collections.deque()
+    inflight, pool = {}, None
+    try:
+        while queue or suspects or inflight:
+            if pool is None:
+                pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
+            if suspects:
+                if not inflight:
+                    t = suspects.popleft()
+                    inflight[pool.submit(_fit_one, t)] = t
+            else:
+                while queue and len(inflight) < workers:
+                    t = queue.popleft()
+                    inflight[pool.submit(_fit_one, t)] = t
+            finished, _ = wait(list(inflight), return_when=FIRST_COMPLETED)
+            broken = []
+            for f in finished:
+                t = inflight.pop(f)
+                try:
+                    done(f.result())
+                except BrokenProcessPool:
+                    broken.append(t)
+            if not broken:
+                continue
+            for f in list(inflight):  # the rest of the broken pool's scans fail at once too
+                t = inflight.pop(f)
+                try:
+                    done(f.result())
+                except BrokenProcessPool:
+                    broken.append(t)
+            pool.shutdown(wait=True)
+            pool = None
+            if len(broken) == 1:
+                done(_died(broken[0]))
+            else:
+                suspects.extend(broken)
+    except KeyboardInterrupt:
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)  # running fits stop at their Ctrl-C; idle ones exit
+            pool = None
+        raise
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=True)
+
+
+def _dask_client(scheduler):
+    try:
+        import distributed
+    except ImportError:
+        raise FairsplineError(f"--scheduler needs dask.distributed, which is not installed here; "
+                              f"{_DASK_HINT} (or pip install 'dask[distributed]')") from None
+    try:
+        client = distributed.Client(scheduler, timeout="20s", set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as e:
+        raise FairsplineError(f"cannot reach the Dask scheduler at {scheduler} ({_one_line(e)}); start one "
+                              "with `dask scheduler` and check the address") from None
+    try:
+        client.wait_for_workers(1, timeout=60)
+    except (TimeoutError, OSError) as e:
+        client.close()
+        raise FairsplineError(f"the Dask scheduler at {scheduler} has no workers ({_one_line(e)}); start some "
+                              f"with `dask worker {scheduler}`") from None
+    return distributed, client
+
+
+def _run_dask(tasks, scheduler, done):
+    distributed, client = _dask_client(scheduler)
+    tag = uuid.uuid4().hex[:8]
+    futures = {}
+    try:
+        for t in tasks:
+            key = f"fairspline-fit-{os.path.basename(t['output'])}-{tag}"
+            futures[client.submit(_fit_one, t, key=key, retries=1, pure=False)] = t
+        for f in distributed.as_completed(list(futures)):
+            t = futures[f]
+            try:
+                done(f.result())
+            except Exception as e:  # KilledWorker: every worker that tried it died; or a lost connection
+                done(_record(t, "failed", _one_line(e), worker=""))
+            f.release()
+    except KeyboardInterrupt:
+        client.cancel(list(futures))
+        raise
+    finally:
+        client.close()
+
+
+# ----------------------------------------------------------------------------- reports
+
+def _previous(outdir):
+    try:
+        with open(os.path.join(outdir, "report.json")) as fh:
+            return {os.path.realpath(r["input"]): r for r in json.load(fh).get("scans", [])}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return {}
+
+
+def _csv_value(k, v):
+    if v is None:
+        return ""
+    if k == "segments" and isinstance(v, (list, tuple)):
+        return "x".join(str(x) for x in v)
+    if isinstance(v, float):
+        return repr(v)
+    return v
+
+
+def write_report(outdir, records, meta):
+    """report.json (meta, summary, scans) and report.csv (REPORT_FIELDS), both atomically."""
+    counts = collections.Counter(r["status"] for r in records)
+    data = dict(meta, summary={"scans": len(records), "ok": counts.get("ok", 0),
+                               "failed": counts.get("failed", 0), "skipped": counts.get("skipped", 0)},
+                scans=records)
+    with atomic_path(os.path.join(outdir, "report.json")) as tmp, open(tmp, "w") as fh:
+        json.dump(jsonable(data), fh, indent=1, default=str)
+    buf = _io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(REPORT_FIELDS)
+    for r in records:
+        w.writerow([_csv_value(k, r.get(k)) for k in REPORT_FIELDS])
+    with atomic_path(os.path.join(outdir, "report.csv")) as tmp, open(tmp, "w", newline="") as fh:
+        fh.write(buf.getvalue())
+
+
+# ----------------------------------------------------------------------------- the API
+
+def _default_workers():
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def run(inputs, outdir, *, params=None, filter="surface", workers=None, scheduler=None, fmt=".ply",
+        spline=False, resume=True, progress=True):
+    """Fit every scan in ``inputs`` (files, folders, globs); write one mesh per scan and the reports
+    under ``outdir``; return the per-scan records (see the module docstring).
+
+    ``workers``: local processes (default: the usable cores); ``scheduler``: a ``dask.distributed``
+    address instead (needs the ``[dask]`` extra).  ``params`` are the filter's catalogue parameters.
+    Raises FairsplineError for usage errors; a failing scan is a record, not an exception.  On Ctrl-C
+    the report is written for what finished and KeyboardInterrupt is re-raised.
+    """
+    filt = filters.get(filter)
+    if filt not in (filters.SURFACE, filters.CURVE):
+        raise FairsplineError(f"batch runs the surface or curve filter, not {filt.name}")
+    params = dict(params or {})
+    checked = filters.check_params(filt, params)  # usage errors before any work
+    fmt = fmt if str(fmt).startswith(".") else "." + str(fmt)
+    if fmt.lower() not in MESH_FORMATS:
+        raise FairsplineError(f"format {fmt!r}: use one of {', '.join(MESH_FORMATS)}")
+    if spline and filt is not filters.SURFACE:
+        raise FairsplineError("--spline saves surface splines; it is not available with the curve filter")
+    if scheduler and workers is not None:
+        raise FairsplineError("give --workers (local processes) or --scheduler (a Dask cluster), not both")
+    if workers is not None and (not isinstance(workers, int) or workers < 1):
+        raise FairsplineError(f"workers must be a positive integer, not {workers!r}")
+    if scheduler:
+        try:
+            import distributed  # noqa: F401  (fail before any work, naming the extra)
+        except ImportError:
+            raise FairsplineError(f"--scheduler needs dask.distributed, which is not installed here; "
+                                  f"{_DASK_HINT} (or pip install 'dask[distributed]')") from None
+    outdir = os.fspath(outdir)
+    if os.path.exists(outdir) and not os.path.isdir(outdir):
+        raise FairsplineError(f"{outdir}: exists and is not a folder; give an output folder")
+    paths = collect_inputs(inputs, outdir)
+    os.makedirs(outdir, exist_ok=True)
+    names = output_names(paths)
+    prev = _previous(outdir) if resume else {}
+    records = [None] * len(paths)
+    todo = []
+    for i, (p, n) in enumerate(zip(paths, names)):
+        task = {"index": i, "input": p, "output": os.path.join(outdir, n + fmt.lower()),
+                "spline": os.path.join(outdir, n + ".npz") if spline else None,
+                "filter": filt.name, "params": params, "local": not scheduler}
+        if resume and _fresh(task["output"], p, task["spline"]):
+            old = prev.get(os.path.realpath(p)) or {}
+            rec = _record(task, "skipped", "", old.get("measures"), 0.0, old.get("worker", ""))
+            rec["error"] = "output is newer than the input; not refitted (--no-resume to redo)"
+            records[i] = rec
+        else:
+            todo.append(task)
+    meta = {"fairspline_batch": 1, "filter": filt.name, "params": jsonable(checked),
+            "executor": scheduler or f"local:{workers or min(_default_workers(), max(1, len(todo)))} processes",
+            "outdir": os.path.abspath(outdir), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+
+    bar = None
+    if progress:
+        try:
+            from tqdm import tqdm
+            bar = tqdm(total=len(paths), unit="scan", file=sys.stderr, desc="fairspline batch", dynamic_ncols=True)
+        except ImportError:
+            bar = None
+    state = {"failed": 0, "skipped": len(paths) - len(todo), "last": time.monotonic()}
+
+    def finished():
+        return [r for r in records if r is not None]
+
+    def show():
+        if bar is not None:
+            bar.set_postfix(failed=state["failed"], skipped=state["skipped"], refresh=False)
+
+    where = {t["output"]: t["index"] for t in todo}
+
+    def done(rec):
+        records[where[rec["output"]]] = rec
+        if rec["status"] == "failed":
+            state["failed"] += 1
+        if bar is not None:
+            show()
+            bar.update(1)
+        if time.monotonic() - state["last"] > CHECKPOINT_SECONDS:
+            state["last"] = time.monotonic()
+            write_report(outdir, finished(), dict(meta, finished=None))
+
+    if bar is not None:
+        show()
+        bar.update(state["skipped"])
+    interrupted = False
+    try:
+        if todo:
+            if scheduler:
+                _run_dask(todo, scheduler, done)
+            else:
+                _run_local(todo, workers or min(_default_workers(), len(todo)), done)
+    except KeyboardInterrupt:
+        interrupted = True
+        for t in todo:
+            if records[t["index"]] is None:
+                records[t["index"]] = _record(t, "failed", "interrupted (Ctrl-C) before this scan finished; "
+                                              "run again to resume")
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+        meta["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+        meta["interrupted"] = interrupted
+        for t in todo:  # only if an executor stopped early (e.g. a lost scheduler)
+            if records[t["index"]] is None:
+                records[t["index"]] = _record(t, "failed", "not run: the batch stopped before this scan")
+        write_report(outdir, records, meta)
+    return records
+
+
+def main_from_args(args, progress_quiet=False):
+    """``fairspline batch``: run() from the parsed arguments; returns the exit code (0, or 1 on failures)."""
+    from .cli import _params
+    params = _params(args, filters.SURFACE)
+    records = run(args.inputs, args.output, params=params, filter=args.batch_filter, workers=args.workers,
+                  scheduler=args.scheduler, fmt=args.format, spline=args.spline, resume=args.resume,
+                  progress=not progress_quiet)
+    counts = collections.Counter(r["status"] for r in records)
+    if not progress_quiet:
+        for r in records:
+            if r["status"] == "failed":
+                err = r["error"] if r["error"].startswith(r["input"]) else f"{r['input']}: {r['error']}"
+                print(f"fairspline: failed: {err}", file=sys.stderr)
+    print(f"fairspline batch: {counts.get('ok', 0)} ok, {counts.get('failed', 0)} failed, "
+          f"{counts.get('skipped', 0)} skipped; report in {os.path.join(args.output, 'report.json')}",
+          file=sys.stderr)
+    return 1 if counts.get("failed", 0) else 0
+
+
+# ----------------------------------------------------------------------------- benchmark
+
+def _bench_scan(path, seed, nu=160, nv=120):
+    """A bumpy tilted sheet point cloud with a hole and dropouts (grid=plane), like sample_scans' sheet."""
+    import numpy as np
+    from .io import write_mesh
+    rng = np.random.default_rng(seed)
+    i, j = np.meshgrid(np.arange(nu, dtype=float), np.arange(nv, dtype=float), indexing="ij")
+    z = (3.0 * np.exp(-((i - nu * 0.3) ** 2 + (j - nv * 0.4) ** 2) / (0.02 * nu * nv))
+         - 2.0 * np.exp(-((i - nu * 0.7) ** 2 + (j - nv * 0.6) ** 2) / (0.03 * nu * nv))
+         + 0.5 * np.sin(i / 7.0 + seed) * np.cos(j / 9.0))
+    pts = np.stack([i, j, z], -1) + rng.normal(0, 0.02, (nu, nv, 3)) * [0, 0, 1]
+    mask = ((i - nu * 0.6) ** 2 + (j - nv * 0.3) ** 2 > 0.002 * nu * nv) & (rng.random((nu, nv)) > 0.03)
+    write_mesh(path, pts[mask], None, overwrite=True)
+    return path
+
+
+def benchmark(n_scans=8, workers=(1, 2), *, size=(160, 120), params=None, folder=None):
+    """Scans per minute of :func:`run` on ``n_scans`` generated scans, for each local worker count.
+
+    Wall-clock time of the whole batch, pool start-up included (what a user waits for).  Returns
+    ``{workers: scans_per_minute}``; the scans are ``size`` point clouds fitted with ``params``
+    (default: tolerance 0.05, curvature mean).
+    """
+    params = dict({"tolerance": 0.05}, **(params or {}))
+    own = folder is None
+    folder = folder or tempfile.mkdtemp(prefix="fairspline-bench-")
+    try:
+        src = os.path.join(folder, "scans")
+        os.makedirs(src, exist_ok=True)
+        paths = [_bench_scan(os.path.join(src, f"scan{k:03d}.ply"), k, *size) for k in range(n_scans)]
+        out = {}
+        for w in workers:
+            dst = os.path.join(folder, f"out{w}")
+            t0 = time.perf_counter()
+            recs = run(paths, dst, params=params, workers=w, resume=False, progress=False)
+            dt = time.perf_counter() - t0
+            bad = [r for r in recs if r["status"] != "ok"]
+            if bad:
+                raise FairsplineError(f"benchmark scan failed: {bad[0]['input']}: {bad[0]['error']}")
+            out[w] = 60.0 * n_scans / dt
+        return out
+    finally:
+        if own:
+            import shutil
+            shutil.rmtree(folder, ignore_errors=True)
