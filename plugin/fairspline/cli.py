@@ -36,6 +36,7 @@ def _add_catalogue_options(parser, filt):
     group = parser.add_argument_group(f"{filt.name} parameters")
     for p in filt.params:
         flag = "--" + p.name.replace("_", "-")
+        p = _escaped(p)
         unit = f" [{p.unit}]" if p.unit else ""
         if p.type == "bool":
             group.add_argument(flag, dest=p.name, action=argparse.BooleanOptionalAction, default=None,
@@ -50,6 +51,12 @@ def _add_catalogue_options(parser, filt):
                       f"{p.maximum if p.maximum is not None else 'inf'}"
             group.add_argument(flag, dest=p.name, default=None, metavar=p.type.upper(),
                                help=f"{p.help}{unit} (default: {p.default}{rng})")
+
+
+def _escaped(p):
+    """argparse treats '%' in help as a format character."""
+    import dataclasses
+    return dataclasses.replace(p, help=p.help.replace("%", "%%"), unit=p.unit.replace("%", "%%"))
 
 
 def _params(args, filt):
