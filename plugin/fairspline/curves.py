@@ -45,13 +45,20 @@ def _check_points(points, minimum):
         p = p[:, None]
     if p.ndim != 2 or p.shape[1] < 1:
         raise FairsplineError(f"points has shape {p.shape}; give an (m, dim) array, one point per row")
+    if p.shape[0] == 0:
+        raise FairsplineError(f"points is empty (shape {p.shape}); this fit needs at least {minimum} distinct points")
     bad = ~np.isfinite(p).all(axis=1)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise FairsplineError(f"point {i} is {p[i].tolist()}: coordinates must be finite; remove or repair "
                               f"the {int(bad.sum())} non-finite point(s)")
     # repeated consecutive points would give zero-length intervals; drop them (their parameter is the twin's)
-    step = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    with np.errstate(over="ignore", invalid="ignore"):
+        step = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    if not np.all(np.isfinite(step)):
+        i = int(np.flatnonzero(~np.isfinite(step))[0])
+        raise FairsplineError(f"the distance from point {i} to point {i + 1} overflows (coordinates up to "
+                              f"{float(np.abs(p).max()):.3g}); rescale the points, e.g. to units near 1")
     scale = max(float(np.abs(p).max()) if p.size else 0.0, 1e-300)
     dup = np.concatenate([[False], step <= 1e-14 * scale])
     if dup.any():
@@ -78,7 +85,12 @@ def _fit(points, mode, segments, alpha, beta, parameterization, adp, degree, own
     res = points - curve(t_known)
     m = points.shape[0]
     rms = float(np.sqrt((res * res).sum() / max(m - 1, 1)))  # eq. (15)
-    energy = float(np.sum(V * (solver.K @ V)))
+    with np.errstate(over="ignore", invalid="ignore"):
+        energy = float(np.sum(V * (solver.K @ V)))
+    if not (np.isfinite(rms) and np.isfinite(energy) and np.all(np.isfinite(V))):
+        raise FairsplineError(f"the fit of {m} points gave non-finite values (coordinates up to "
+                              f"{float(np.abs(points).max()):.3g} overflow the energy); rescale the points, "
+                              f"e.g. to units near 1")
     return CurveFit(curve, t_known[owner], solver.t[~known], X, solver.segments, rms, energy, mode)
 
 
@@ -134,7 +146,7 @@ def approximate_curve(points, *, segments=None, tolerance=None, alpha=1.0, beta=
     hi = N - degree
     fit = lambda L: _fit(pts, "approximate", L, alpha, beta, parameterization, adp, degree, owner)
     if segments is not None:
-        if isinstance(segments, bool) or not float(segments).is_integer() or not 1 <= segments <= hi:
+        if not _integral(segments) or not 1 <= segments <= hi:
             raise FairsplineError(f"segments={segments!r}: {pts.shape[0]} points ({N} with the inserted ones) "
                                   f"determine 1 to {hi} segments of degree {degree}; give an integer in that range")
         return fit(int(segments))
@@ -150,6 +162,16 @@ def approximate_curve(points, *, segments=None, tolerance=None, alpha=1.0, beta=
         raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: even {hi} segments give an RMS "
                               f"error of {cache[hi].rms_error:.3g}; give a larger tolerance")
     return cache[L]
+
+
+def _integral(x):
+    """True if ``x`` is an integer-valued number (not a bool, a string or NaN)."""
+    if isinstance(x, (bool, str, bytes)) or np.ndim(x) != 0:
+        return False
+    try:
+        return float(x).is_integer()
+    except (TypeError, ValueError, OverflowError):
+        return False
 
 
 def _check_tolerance(tolerance):

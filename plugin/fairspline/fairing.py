@@ -37,7 +37,11 @@ _DELTA = 1e-12
 
 
 def check_weights(alpha, beta, where=""):
-    a, b = float(alpha), float(beta)
+    try:
+        a, b = float(alpha), float(beta)
+    except (TypeError, ValueError):
+        raise FairsplineError(f"{where}alpha={alpha!r}, beta={beta!r}: the energy weights must be numbers >= 0 "
+                              f"(the paper uses alpha = beta = 1)") from None
     if not (np.isfinite(a) and np.isfinite(b)) or a < 0 or b < 0:
         raise FairsplineError(f"{where}alpha={alpha!r}, beta={beta!r}: the energy weights must be finite and "
                               f">= 0 (the paper uses alpha = beta = 1)")

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .bspline import UniformBSplineSurface, check_degree
-from .curves import _check_tolerance
+from .curves import _check_tolerance, _integral
 from .errors import FairsplineError
 from .fairing import (AxisSolver, check_weights, grid_energy, grid_energy_terms, least_segments,
                       solve_masked_grid)
@@ -53,11 +53,16 @@ class SurfaceFit:
 
 
 def _pair(x, name):
-    if np.ndim(x) == 0:
-        return (float(x), float(x))
-    if len(x) != 2:
-        raise FairsplineError(f"{name}={x!r}: give one number or a (u, v) pair")
-    return (float(x[0]), float(x[1]))
+    try:
+        if np.ndim(x) == 0:
+            return (float(x), float(x))
+        if len(x) != 2:
+            raise FairsplineError(f"{name}={x!r}: give one number or a (u, v) pair")
+        return (float(x[0]), float(x[1]))
+    except (TypeError, ValueError) as e:
+        if isinstance(e, FairsplineError):
+            raise
+        raise FairsplineError(f"{name}={x!r}: give one number or a (u, v) pair of numbers") from None
 
 
 def _check_grid(grid, mask, minimum):
@@ -85,6 +90,10 @@ def _check_grid(grid, mask, minimum):
                               f"must be finite — set mask False there ({int(bad.sum())} such cells)")
     if not m.any():
         raise FairsplineError("the mask marks no cell as measured; there is nothing to fit")
+    big = float(np.abs(g[m]).max())
+    if big > 1e150:  # squared distances and energies would overflow
+        raise FairsplineError(f"grid coordinates reach {big:.3g}, too large to square without overflow; rescale "
+                              f"the grid, e.g. to units near 1")
     g[~m] = 0.0
     return g, m
 
@@ -128,14 +137,23 @@ def _fit(grid, mask, layout, mode, segments, alpha, beta, degree, energy):
     res = (grid - surface(u, v))[mask]
     m = int(mask.sum())
     rms = float(np.sqrt((res * res).sum() / max(m - 1, 1)))
-    e = grid_energy(V, grid_energy_terms(energy, segs, degree, alpha, beta))
+    with np.errstate(over="ignore", invalid="ignore"):
+        e = grid_energy(V, grid_energy_terms(energy, segs, degree, alpha, beta))
+    if not (np.isfinite(rms) and np.isfinite(e) and np.all(np.isfinite(V))):
+        raise FairsplineError(f"the fit of a {grid.shape[0]} x {grid.shape[1]} grid gave non-finite values "
+                              f"(coordinates up to {float(np.abs(grid[mask]).max()):.3g} overflow the solve); "
+                              f"rescale the grid, e.g. to units near 1")
     ins_u = np.setdiff1d(np.arange(t_u.size), pos_u)
     ins_v = np.setdiff1d(np.arange(t_v.size), pos_v)
     return SurfaceFit(surface, (u, v), (t_u[ins_u], t_v[ins_v]), segs, rms, e, int((~mask).sum()), mode, energy)
 
 
 def _common(grid, mask, alpha, beta, parameterization, energy, degree, approximate):
-    pu, pv = (check_degree(int(d)) for d in (degree if np.ndim(degree) else (degree, degree)))
+    degs = tuple(degree) if np.ndim(degree) else (degree, degree)
+    if len(degs) != 2:
+        raise FairsplineError(f"degree={degree!r}: give one integer or a (u, v) pair, from 2 to 5 (3 = cubic)")
+    pu, pv = (check_degree(int(d) if isinstance(d, (float, np.floating)) and float(d).is_integer() else d)
+              for d in degs)
     au, av = _pair(alpha, "alpha")
     bu, bv = _pair(beta, "beta")
     check_weights(au, bu, "along u: ")
@@ -179,7 +197,7 @@ def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha
         raise FairsplineError("give exactly one of segments=(Lu, Lv) or tolerance= (a bound on the RMS error)")
     if segments is not None:
         segs = (segments, segments) if np.ndim(segments) == 0 else tuple(segments)
-        if len(segs) != 2 or any(isinstance(s, bool) or not float(s).is_integer() or not 1 <= s <= h
+        if len(segs) != 2 or any(not _integral(s) or not 1 <= s <= h
                                  for s, h in zip(segs, hi)):
             raise FairsplineError(f"segments={segments!r}: a {Nu} x {Nv} grid (inserted rows and columns "
                                   f"included) determines 1 to {hi[0]} segments along u and 1 to {hi[1]} along v")
