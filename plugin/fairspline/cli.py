@@ -180,8 +180,9 @@ def run_filter(filt, input_path, output, *, params, report=None, png=None, splin
 
 def filt_title(result):
     m = result["measures"]
-    seg = m.get("segments")
-    return f"{m.get('curvature', '')} curvature, segments {seg}, rms {m.get('rms_error', 0):.3g}"
+    seg, rng = m.get("segments"), m.get("curvature_range")
+    colours = f" (blue {rng[0]:.3g} .. red {rng[1]:.3g})" if rng else ""
+    return f"{m.get('curvature', '')} curvature{colours}\nsegments {seg}, rms {m.get('rms_error', 0):.3g}"
 
 
 def demo(outdir, tolerance, overwrite, progress=None):

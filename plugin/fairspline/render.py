@@ -17,7 +17,7 @@ def _polydata(vertices, faces):
     return pv.PolyData(np.asarray(vertices, float), np.c_[np.full(len(f), 3), f].ravel())
 
 
-def render_meshes(path, meshes, *, window=(1600, 800), view=None):
+def render_meshes(path, meshes, *, window=None, view=None):
     """Render meshes side by side into one PNG.
 
     ``meshes``: list of dicts with ``vertices``, ``faces``, optional ``vertex_colors`` (n, 4) uint8 and
@@ -30,9 +30,12 @@ def render_meshes(path, meshes, *, window=(1600, 800), view=None):
     if view is None:
         n = first.compute_normals(cell_normals=False)["Normals"].mean(0)
         view = -n / max(np.linalg.norm(n), 1e-12)
+    window = window or (800 * len(meshes), 800)
     plotter = pv.Plotter(off_screen=True, shape=(1, len(meshes)), window_size=list(window), border=False)
     for k, m in enumerate(meshes):
         plotter.subplot(0, k)
+        if k:  # the default light kit lights the first viewport only
+            plotter.enable_lightkit(only_active=True)
         poly = first if k == 0 else _polydata(m["vertices"], m["faces"])
         col = m.get("vertex_colors")
         if col is not None:
