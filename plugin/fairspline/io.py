@@ -31,6 +31,8 @@ import os
 import re
 import struct
 import tempfile
+import tokenize
+import zipfile
 
 import numpy as np
 
@@ -45,6 +47,12 @@ MESH_FORMATS = (".ply", ".obj", ".stl")
 _PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
               "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
               "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
+
+
+# what a truncated or corrupt file makes the parsers raise: numpy, struct, zipfile (.npz) and the .npy
+# header's tokenizer raise these rather than ValueError
+_CORRUPT = (OSError, ValueError, EOFError, UnicodeDecodeError, struct.error, KeyError, IndexError,
+            zipfile.BadZipFile, tokenize.TokenError, SyntaxError)
 
 
 def _err(path, what, todo):
@@ -83,9 +91,12 @@ def read_scan(path):
             out = _read_pymeshlab(path, ext)
     except FairsplineError:
         raise
-    except (OSError, ValueError, EOFError, UnicodeDecodeError, struct.error, KeyError, IndexError) as e:
+    except _CORRUPT as e:
         raise _err(path, f"could not be read as {ext[1:].upper()} ({type(e).__name__}: {e})",
                    "check that the file is complete and in that format") from None
+    except MemoryError:
+        raise _err(path, "declares more data than fits in memory, so its header is corrupt or the scan is too "
+                   "large", "check the file, or crop or subsample the scan") from None
     out.setdefault("faces", None)
     out.setdefault("edges", None)
     out.setdefault("camera", None)
@@ -373,6 +384,8 @@ def _read_pymeshlab(path, ext):
                        "the file holds fewer values", "re-export or re-copy it")
     if ext == ".obj" and b"\0" in head:
         raise _err(path, "holds binary data, not OBJ text", "check the file or its extension")
+    if ext == ".obj":
+        _check_obj(path)  # pymeshlab's OBJ loader crashes the process on some corrupt files
     import pymeshlab  # imported here: the numpy-only formats do not need it
 
     ms = pymeshlab.MeshSet()
@@ -396,6 +409,51 @@ def _read_pymeshlab(path, ext):
         pass
     _check_mesh(path, v, f, out.get("edges"))
     return out
+
+
+def _check_obj(path):
+    """Refuse OBJ text that is not well formed (numbers in v/vt/vn lines, indices in range in f/l/p
+    lines) before pymeshlab sees it: its loader aborts the whole process on some corrupt files."""
+    with open(path, "rb") as fh:
+        raw = fh.read()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise _err(path, f"holds bytes that are not text (at byte {e.start}), so it is not an OBJ file or it is "
+                   "corrupt", "re-export it") from None
+    counts = {"v": 0, "vt": 0, "vn": 0}
+    refs = []
+    for no, line in enumerate(text.splitlines(), 1):
+        tok = line.split("#", 1)[0].split()
+        if not tok:
+            continue
+        key = tok[0]
+        try:
+            if key in ("v", "vt", "vn", "vp"):
+                if len(tok) < (4 if key in ("v", "vn") else 2):
+                    raise ValueError
+                [float(x) for x in tok[1:]]
+                if key in counts:
+                    counts[key] += 1
+            elif key in ("f", "l", "p"):
+                if len(tok) < {"f": 4, "l": 3, "p": 2}[key]:
+                    raise ValueError
+                for t in tok[1:]:
+                    parts = t.split("/")
+                    if len(parts) > 3 or not parts[0]:
+                        raise ValueError
+                    for kind, x in zip(("v", "vt", "vn"), parts):
+                        if x:
+                            refs.append((no, kind, int(x)))
+            elif not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", key):
+                raise ValueError
+        except ValueError:
+            raise _err(path, f"line {no} is not valid OBJ ({line.strip()[:60]!r})", "re-export the mesh") from None
+    for no, kind, i in refs:
+        n = counts[kind]
+        if i == 0 or not -n <= i <= n:
+            raise _err(path, f"line {no} refers to {kind} {i} but the file has {n} {kind} lines, so it is "
+                       "truncated or corrupt", "re-export the mesh")
 
 
 # PTX -------------------------------------------------------------------------
@@ -483,7 +541,7 @@ def _heightfield(path, z, spacing=1.0, origin=(0.0, 0.0), nodata=None):
 def _read_numpy(path, ext):
     try:
         obj = np.load(path, allow_pickle=False)
-    except (ValueError, OSError, EOFError) as e:
+    except _CORRUPT as e:
         raise _err(path, f"is not a readable numpy {ext} file ({e})", "save it with numpy.save / numpy.savez") from None
     if ext == ".npy":
         return _heightfield(path, obj)
@@ -653,7 +711,7 @@ def load_spline(path):
             c, deg, kind = np.asarray(z["coefficients"], float), [int(d) for d in z["degree"]], str(z["kind"])
     except FileNotFoundError:
         raise FairsplineError(f"{path}: no such file") from None
-    except (KeyError, ValueError, OSError, EOFError) as e:
+    except _CORRUPT as e:
         raise FairsplineError(f"{path}: not a fairspline spline file ({e}); it needs arrays coefficients, "
                               f"degree and kind, as written by save_spline / --spline") from None
     if kind == "surface" and c.ndim == 3 and len(deg) == 2:
