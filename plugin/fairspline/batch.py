@@ -311,21 +311,32 @@ def _dask_client(scheduler):
 def _run_dask(tasks, scheduler, done):
     distributed, client = _dask_client(scheduler)
     tag = uuid.uuid4().hex[:8]
-    futures = {}
+    futures, reported = {}, set()
     try:
         for t in tasks:
             key = f"fairspline-fit-{os.path.basename(t['output'])}-{tag}"
             futures[client.submit(_fit_one, t, key=key, retries=1, pure=False)] = t
-        for f in distributed.as_completed(list(futures)):
+        for f in distributed.as_completed(list(futures), loop=client.loop):
             t = futures[f]
             try:
-                done(f.result())
-            except Exception as e:  # KilledWorker: every worker that tried it died; or a lost connection
-                done(_record(t, "failed", _one_line(e), worker=""))
+                rec = f.result()
+            except Exception as e:  # KilledWorker: every worker that tried it died
+                last = getattr(getattr(e, "last_worker", None), "address", "")
+                msg = (f"every Dask worker that ran this scan died (KilledWorker after {e.allowed_failures + 1} "
+                       f"attempts, last on {last}); see the worker logs" if last else _one_line(e))
+                rec = _record(t, "failed", msg, worker=str(last or ""))
+            reported.add(t["index"])
+            done(rec)
             f.release()
     except KeyboardInterrupt:
         client.cancel(list(futures))
         raise
+    except Exception as e:  # the cluster itself failed (lost scheduler, a scheduler without fairspline)
+        why = (f"the Dask cluster failed ({_one_line(e)}); fairspline must be importable on the scheduler "
+               "and every worker, and the scans reachable under the same paths")
+        for t in tasks:
+            if t["index"] not in reported:
+                done(_record(t, "failed", why, worker=""))
     finally:
         client.close()
 

@@ -1,0 +1,260 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""fairspline batch: local process pool and a real Dask cluster on 127.0.0.1 (no mocks).
+
+Scans come from sample_scans/make_samples.py; one corrupt PLY (valid header, truncated body) is
+among them.  Worker deaths are real: the test-only hook FAIRSPLINE_BATCH_CRASH_ON makes the worker
+process that picks up the named scan call os._exit(1).
+"""
+import csv
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from fairspline import batch, cli
+from fairspline.errors import FairsplineError
+from fairspline.io import read_scan
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PLUGIN = os.path.join(ROOT, "plugin")
+FAST = ["--tolerance", "0.5"]
+GOOD = ["dem.ply", "rangemap.ply", "sheet_ply.ply", "sheet_ptx.ply", "sub__sheet.ply"]
+
+
+def _env(**extra):
+    env = dict(os.environ)
+    env["PYTHONPATH"] = PLUGIN + os.pathsep + env.get("PYTHONPATH", "")
+    env.pop(batch.CRASH_ENV, None)
+    env.update(extra)
+    return env
+
+
+def _cli(*args, env=None, timeout=120):
+    return subprocess.run([sys.executable, "-m", "fairspline.cli", *args], env=env or _env(), capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def _report(outdir):
+    with open(os.path.join(outdir, "report.json")) as fh:
+        data = json.load(fh)
+    return data, {os.path.basename(r["output"]): r for r in data["scans"]}
+
+
+def _truncated_ply(src, dst):
+    data = open(src, "rb").read()
+    end = data.index(b"end_header\n") + len(b"end_header\n")
+    with open(dst, "wb") as fh:
+        fh.write(data[:end + (len(data) - end) // 3])  # valid header, a third of the body
+    return dst
+
+
+@pytest.fixture(scope="module")
+def scans(make_samples, tmp_path_factory):
+    """good/: rangemap.ply, sheet.ply, sheet.ptx, dem.asc and sub/sheet.ply (three scans called 'sheet');
+    bad/: corrupt.ply (truncated body); crash/: crashme.ply (a good scan whose worker will die)."""
+    root = tmp_path_factory.mktemp("batch_scans")
+    gen = str(root / "gen")
+    os.makedirs(gen)
+    make_samples.make_rangemap(gen)
+    make_samples.make_sheet(gen)
+    make_samples.make_dem(gen)
+    good = root / "good"
+    (good / "sub").mkdir(parents=True)
+    for f in ("rangemap.ply", "sheet.ply", "sheet.ptx", "dem.asc"):
+        shutil.copy(os.path.join(gen, f), good / f)
+    make_samples.make_sheet(str(good / "sub"), seed=7)
+    for f in os.listdir(good / "sub"):
+        if f != "sheet.ply":
+            os.unlink(good / "sub" / f)
+    (root / "bad").mkdir()
+    _truncated_ply(os.path.join(gen, "rangemap.ply"), str(root / "bad" / "corrupt.ply"))
+    (root / "crash").mkdir()
+    shutil.copy(os.path.join(gen, "sheet.ply"), root / "crash" / "crashme.ply")
+    return {"good": str(good), "sub": str(good / "sub"), "bad": str(root / "bad"), "crash": str(root / "crash"),
+            "corrupt": str(root / "bad" / "corrupt.ply"), "crashme": str(root / "crash" / "crashme.ply")}
+
+
+def _inputs(scans, *extra):
+    return [scans["good"], os.path.join(scans["sub"], "*.ply"), *extra]
+
+
+# ----------------------------------------------------------------------------- names and inputs
+
+def test_output_names_avoid_collisions():
+    names = batch.output_names(["a/scan.ply", "b/scan.ply", "c/x/sheet.ply", "c/x/sheet.ptx", "d/one.ptx"])
+    assert names == ["a__scan", "b__scan", "sheet_ply", "sheet_ptx", "one"]
+    assert len(set(batch.output_names(["a/s.ply", "a/s.ply", "s.ply"]))) == 3
+
+
+def test_usage_errors_exit_2(scans, tmp_path):
+    assert cli.main(["-q", "batch", str(tmp_path / "nothing-here"), "-o", str(tmp_path / "o")]) == 2
+    assert cli.main(["-q", "batch", scans["good"], "-o", str(tmp_path / "o"), "--workers", "0"]) == 2
+    assert cli.main(["-q", "batch", scans["good"], "-o", str(tmp_path / "o"), "--tolerance", "-1"]) == 2
+    assert cli.main(["-q", "batch", scans["good"], "-o", scans["good"]]) == 2  # outputs into the inputs
+    with pytest.raises(FairsplineError, match="spline"):
+        batch.run([scans["good"]], str(tmp_path / "o"), filter="curve", spline=True)
+    assert not os.path.exists(tmp_path / "o" / "report.json")
+
+
+# ----------------------------------------------------------------------------- local pool
+
+@pytest.fixture(scope="module")
+def local_run(scans, tmp_path_factory):
+    out = str(tmp_path_factory.mktemp("local") / "out")
+    r = _cli("batch", *_inputs(scans, scans["corrupt"]), "-o", out, "--workers", "2", *FAST)
+    return out, r
+
+
+def test_local_batch_reports_the_corrupt_scan_and_writes_the_rest(local_run):
+    out, r = local_run
+    assert r.returncode == 1, r.stderr
+    data, recs = _report(out)
+    assert data["summary"] == {"scans": 6, "ok": 5, "failed": 1, "skipped": 0}
+    bad = recs["corrupt.ply"]
+    assert bad["status"] == "failed" and "corrupt.ply" in bad["error"] and "\n" not in bad["error"]
+    assert not os.path.exists(bad["output"])
+    for name in GOOD:
+        rec = recs[name]
+        assert rec["status"] == "ok" and rec["error"] == ""
+        assert rec["rms_error"] <= 0.5 and len(rec["segments"]) == 2
+        assert rec["inserted"] == 0 and rec["filled"] > 0 and rec["seconds"] > 0
+        assert rec["worker"].startswith("local:")
+        assert len(read_scan(rec["output"])["vertices"]) > 100
+    assert all(r["worker"].split(":")[1].isdigit() for r in recs.values())  # local:<pid>
+    with open(os.path.join(out, "report.csv")) as fh:
+        rows = list(csv.DictReader(fh))
+    assert tuple(rows[0]) == batch.REPORT_FIELDS and len(rows) == 6
+    assert {row["status"] for row in rows} == {"ok", "failed"}
+    assert not [f for f in os.listdir(out) if f.startswith(".")]  # no temporary files left
+    assert "failed=1" in r.stderr  # the tqdm bar's live failure count
+    assert "5 ok, 1 failed, 0 skipped" in r.stderr
+
+
+def test_resume_skips_done_scans_and_redoes_a_deleted_one(scans, tmp_path):
+    out = str(tmp_path / "out")
+    first = batch.run(_inputs(scans), out, params={"tolerance": 0.5}, workers=2, progress=False)
+    assert [r["status"] for r in first] == ["ok"] * 5
+    mtimes = {r["output"]: os.stat(r["output"]).st_mtime_ns for r in first}
+    second = batch.run(_inputs(scans), out, params={"tolerance": 0.5}, workers=2, progress=False)
+    assert [r["status"] for r in second] == ["skipped"] * 5
+    assert {r["output"]: os.stat(r["output"]).st_mtime_ns for r in second} == mtimes  # no work done
+    assert [r["rms_error"] for r in second] == [r["rms_error"] for r in first]  # figures kept from the report
+    gone = first[1]["output"]
+    os.unlink(gone)
+    third = batch.run(_inputs(scans), out, params={"tolerance": 0.5}, workers=2, progress=False)
+    assert [r["output"] for r in third if r["status"] == "ok"] == [gone]
+    assert sum(r["status"] == "skipped" for r in third) == 4
+    fourth = batch.run(_inputs(scans), out, params={"tolerance": 0.5}, workers=1, resume=False, progress=False)
+    assert [r["status"] for r in fourth] == ["ok"] * 5
+
+
+def test_local_worker_death_fails_only_that_scan(scans, tmp_path):
+    out = str(tmp_path / "out")
+    r = _cli("batch", *_inputs(scans, scans["crashme"]), "-o", out, "--workers", "2", *FAST,
+             env=_env(**{batch.CRASH_ENV: "crashme"}))
+    assert r.returncode == 1, r.stderr
+    data, recs = _report(out)
+    assert recs["crashme.ply"]["status"] == "failed"
+    assert "worker process died" in recs["crashme.ply"]["error"]
+    assert [recs[n]["status"] for n in GOOD] == ["ok"] * 5  # the scans beside it were rerun and finished
+
+
+def test_spline_and_format_options(scans, tmp_path):
+    out = str(tmp_path / "out")
+    recs = batch.run([os.path.join(scans["good"], "rangemap.ply")], out, params={"tolerance": 0.5}, workers=1,
+                     fmt=".obj", spline=True, progress=False)
+    assert recs[0]["status"] == "ok"
+    assert os.path.isfile(os.path.join(out, "rangemap.obj")) and os.path.isfile(os.path.join(out, "rangemap.npz"))
+    from fairspline.io import load_spline
+    assert load_spline(os.path.join(out, "rangemap.npz")).coefficients.ndim == 3
+
+
+def test_curve_filter(make_samples, tmp_path):
+    make_samples.make_profile(str(tmp_path))
+    recs = batch.run([str(tmp_path / "profile.ply"), str(tmp_path / "table2.ply")], str(tmp_path / "out"),
+                     filter="curve", workers=1, progress=False)
+    assert [r["status"] for r in recs] == ["ok", "ok"]
+    assert all(r["inserted"] >= 0 and r["segments"] > 0 for r in recs)
+
+
+def test_scheduler_without_the_dask_extra(scans, tmp_path):
+    out = str(tmp_path / "out")
+    code = ("import sys; sys.modules['distributed'] = None\n"
+            "from fairspline.cli import main\n"
+            f"sys.exit(main(['batch', {scans['good']!r}, '-o', {out!r}, '--scheduler', 'tcp://127.0.0.1:9']))")
+    r = subprocess.run([sys.executable, "-c", code], env=_env(), capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    assert "pip install fairspline[dask]" in r.stderr and "Traceback" not in r.stderr
+    assert not os.path.exists(out)
+
+
+def test_benchmark_returns_scans_per_minute():
+    figures = batch.benchmark(n_scans=2, workers=(1,), size=(40, 30))
+    assert set(figures) == {1} and figures[1] > 0
+
+
+# ----------------------------------------------------------------------------- a real Dask cluster
+
+@pytest.fixture(scope="module")
+def dask_cluster():
+    """A scheduler and two worker processes on 127.0.0.1; the workers know the test-only crash hook
+    for crashme.ply; a scan whose worker dies is tried on a second worker, then reported."""
+    distributed = pytest.importorskip("distributed")
+    import dask
+    saved = {k: os.environ.get(k) for k in ("PYTHONPATH", batch.CRASH_ENV)}
+    os.environ["PYTHONPATH"] = PLUGIN + os.pathsep + os.environ.get("PYTHONPATH", "")
+    os.environ[batch.CRASH_ENV] = "crashme"
+    try:
+        with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+            cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                               dashboard_address=None, worker_dashboard_address=None)
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    try:
+        yield cluster
+    finally:
+        cluster.close()
+
+
+def test_dask_batch_matches_local_and_names_workers(dask_cluster, scans, local_run, tmp_path):
+    out = str(tmp_path / "out")
+    r = _cli("batch", *_inputs(scans, scans["corrupt"]), "-o", out, "--scheduler", dask_cluster.scheduler_address,
+             *FAST)
+    assert r.returncode == 1, r.stderr
+    data, recs = _report(out)
+    assert data["summary"] == {"scans": 6, "ok": 5, "failed": 1, "skipped": 0}
+    assert data["executor"] == dask_cluster.scheduler_address
+    assert recs["corrupt.ply"]["status"] == "failed" and "corrupt.ply" in recs["corrupt.ply"]["error"]
+    workers = set(dask_cluster.scheduler_info["workers"])
+    for rec in recs.values():
+        assert rec["worker"].startswith("tcp://127.0.0.1:"), rec
+    assert {rec["worker"] for rec in recs.values()} <= workers
+    local_out, _ = local_run
+    _, local = _report(local_out)
+    for name in GOOD:  # the same meshes as the local pool, bit for bit
+        a, b = read_scan(recs[name]["output"]), read_scan(local[name]["output"])
+        assert np.array_equal(a["vertices"], b["vertices"]) and np.array_equal(a["faces"], b["faces"])
+        assert recs[name]["rms_error"] == local[name]["rms_error"]
+        assert recs[name]["segments"] == local[name]["segments"]
+
+
+def test_dask_worker_death_is_retried_then_reported(dask_cluster, scans, tmp_path):
+    out = str(tmp_path / "out")
+    r = _cli("batch", *_inputs(scans, scans["crashme"]), "-o", out, "--scheduler", dask_cluster.scheduler_address,
+             *FAST)
+    assert r.returncode == 1, r.stderr
+    _, recs = _report(out)
+    crash = recs["crashme.ply"]
+    assert crash["status"] == "failed" and "KilledWorker after 2 attempts" in crash["error"]
+    assert crash["worker"].startswith("tcp://")
+    assert [recs[n]["status"] for n in GOOD] == ["ok"] * 5
+    assert all(recs[n]["worker"].startswith("tcp://") for n in GOOD)
+    dask_cluster.wait_for_workers(2, timeout=30)  # the nannies restarted the dead workers
