@@ -17,6 +17,7 @@ from . import filters
 from .colour import SIGNED_FIELDS, colorize, saturated_fraction
 from .curves import approximate_curve, interpolate_curve
 from .errors import FairsplineError
+from .parameterize import grid_adp_counts
 from .scan import footprint as _footprint
 from .scan import grid_from_scan
 from .surfaces import approximate_surface, interpolate_surface
@@ -64,12 +65,32 @@ def estimate_memory(grid_shape, segments, masked, mode):
     return int(base + unknown_rows + 60 * n * np.sqrt(n) + 49 * n * 16)
 
 
+def _mb(nbytes):
+    x = nbytes / 2**20
+    return f"{x:,.0f}" if x >= 10 else f"{x:.2g}"
+
+
 def _check_memory(need, limit_mb, what):
     limit = float(limit_mb) * 2**20 if limit_mb else available_memory()
     if limit is not None and need > limit:
-        raise FairsplineError(f"{what} needs about {need / 2**20:,.0f} MB, over the limit of "
-                              f"{limit / 2**20:,.0f} MB; use a coarser grid (cell_size), fewer segments, "
-                              f"mode=approximate, or raise max_memory")
+        raise FairsplineError(f"{what} needs about {_mb(need)} MB, over the limit of {_mb(limit)} MB"
+                              f"{' (max_memory)' if limit_mb else ' (the memory available)'}; use a coarser grid "
+                              f"(a larger cell_size), fewer segments (segments_u, segments_v), mode=approximate "
+                              f"rather than interpolate, or raise max_memory")
+
+
+def _check_segments(grid, mask, segments, p):
+    """Refuse more segments than the grid (with its inserted rows and columns) determines, before the
+    memory estimate: a huge request would otherwise read as a memory problem."""
+    n = [int(grid_adp_counts(grid, mask, p["parameterization"], ax).sum()) + 1 if p["adp"] else grid.shape[ax]
+         for ax in (0, 1)]
+    hi = [k - p["degree"] for k in n]
+    if min(hi) >= 1 and (segments[0] > hi[0] or segments[1] > hi[1]):
+        raise FairsplineError(f"segments {segments[0]} x {segments[1]} (segments_u={p['segments_u']}, "
+                              f"segments_v={p['segments_v']}): the {grid.shape[0]} x {grid.shape[1]} grid "
+                              f"({n[0]} x {n[1]} with inserted rows and columns) determines at most {hi[0]} x "
+                              f"{hi[1]} segments of degree {p['degree']}; give fewer (0 = the least meeting "
+                              f"the tolerance)")
 
 
 def curvature_field(curv, name):
@@ -114,8 +135,10 @@ def run_surface(scan, progress=None, **params):
         nu, nv = grid.shape[:2]
         segments = (p["segments_u"] or max(1, p["segments_v"] * nu // nv),
                     p["segments_v"] or max(1, p["segments_u"] * nv // nu))
+    if segments is not None:
+        _check_segments(grid, mask, segments, p)
     need = estimate_memory(grid.shape[:2], segments or grid.shape[:2], not mask.all(), p["mode"])
-    _check_memory(need, p["max_memory"], f"a {p['mode']} fit of a {grid.shape[0]} x {grid.shape[1]} grid")
+    _check_memory(need, p["max_memory"], f"an {p['mode']} fit of a {grid.shape[0]} x {grid.shape[1]} grid")
     _progress(progress, 0.1, f"fitting a fair surface to a {grid.shape[0]} x {grid.shape[1]} grid")
     t1 = time.perf_counter()
     if p["mode"] == "interpolate":
