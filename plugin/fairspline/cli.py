@@ -155,13 +155,13 @@ def run_filter(filt, input_path, output, *, params, report=None, png=None, splin
     scan = read_scan(input_path)
     result = filt.runner()(scan, progress=progress, **checked)
     layers = result["layers"]
-    _layer_out(layers[0], output, inputs, overwrite)
     stem, ext = os.path.splitext(output)
-    extra = []
-    for layer in layers[1:]:
-        path = f"{stem}_{layer['name']}{ext if layer.get('faces') is not None else '.ply'}"
+    extra = [f"{stem}_{layer['name']}{ext if layer.get('faces') is not None else '.ply'}" for layer in layers[1:]]
+    for path in extra:  # the extra layers' files too, before the first write
+        check_output(path, overwrite=overwrite, input_paths=inputs)
+    _layer_out(layers[0], output, inputs, overwrite)
+    for layer, path in zip(layers[1:], extra):
         _layer_out(layer, path, inputs, overwrite)
-        extra.append(path)
     if spline:
         save_spline(spline, result["fit"].surface, overwrite=overwrite, input_paths=inputs)
     if png:
