@@ -258,3 +258,17 @@ def test_dask_worker_death_is_retried_then_reported(dask_cluster, scans, tmp_pat
     assert [recs[n]["status"] for n in GOOD] == ["ok"] * 5
     assert all(recs[n]["worker"].startswith("tcp://") for n in GOOD)
     dask_cluster.wait_for_workers(2, timeout=30)  # the nannies restarted the dead workers
+
+
+def test_pymeshlab_batch_example_script(scans, tmp_path):
+    pytest.importorskip("pymeshlab")
+    src = tmp_path / "scans"
+    src.mkdir()
+    shutil.copy(os.path.join(scans["good"], "rangemap.ply"), src / "rangemap.ply")
+    shutil.copy(scans["corrupt"], src / "corrupt.ply")
+    r = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "pymeshlab_batch_example.py"), str(src),
+                        str(tmp_path / "out"), "--tolerance", "0.5"], env=_env(), capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 1 and "corrupt.ply: failed" in r.stderr, r.stderr
+    assert "rangemap.ply: segments" in r.stdout
+    assert len(read_scan(str(tmp_path / "out" / "rangemap_fair.ply"))["vertices"]) > 100

@@ -1,0 +1,58 @@
+#!/usr/bin/env python3
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""A plain pymeshlab batch script: fit a fair B-spline surface to every scan in a folder.
+
+    python scripts/pymeshlab_batch_example.py SCANS_DIR OUT_DIR [--tolerance 0.5]
+
+For users who write their own pipelines with pymeshlab filters around ours.  ``import
+fairspline.meshlab`` adds ``generate_fair_bspline_surface`` (and the other catalogue filters) to
+``pymeshlab.MeshSet``; the filter adds the surface as a new current layer and returns a dict of
+measurements.  For many scans on several cores or a cluster, ``fairspline batch`` does the same
+with a process pool or Dask, resume and a report.
+"""
+import argparse
+import os
+import sys
+
+import pymeshlab
+
+try:
+    import fairspline.meshlab  # noqa: F401  (adds the fairspline filters to pymeshlab.MeshSet)
+except ImportError:  # running from a checkout without installing
+    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir, "plugin"))
+    import fairspline.meshlab  # noqa: F401
+from fairspline import FairsplineError
+
+SCANS = (".ply", ".obj", ".stl", ".off")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("scans", help="folder of scans")
+    ap.add_argument("out", help="output folder")
+    ap.add_argument("--tolerance", type=float, default=0.0, help="RMS tolerance (0: 0.1%% of the diagonal)")
+    args = ap.parse_args(argv)
+    scans, outdir = os.path.abspath(args.scans), os.path.abspath(args.out)  # pymeshlab may chdir while loading
+    os.makedirs(outdir, exist_ok=True)
+    failed = 0
+    for name in sorted(os.listdir(scans)):
+        stem, ext = os.path.splitext(name)
+        if ext.lower() not in SCANS:
+            continue
+        ms = pymeshlab.MeshSet()
+        try:
+            ms.load_new_mesh(os.path.join(scans, name))
+            # any pymeshlab clean-up first, e.g. ms.meshing_remove_duplicate_vertices()
+            out = ms.generate_fair_bspline_surface(tolerance=args.tolerance, curvature="mean")
+            ms.save_current_mesh(os.path.join(outdir, stem + "_fair.ply"))
+        except (FairsplineError, pymeshlab.PyMeshLabException) as e:
+            failed += 1
+            print(f"{name}: failed: {' '.join(str(e).split())}", file=sys.stderr)
+            continue
+        print(f"{name}: segments {out['segments']}, rms {out['rms_error']:.3g}, "
+              f"{out['filled_samples']} missing samples filled")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
