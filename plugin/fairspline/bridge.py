@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import inspect
 import json
-import math
 import os
 import sys
 import time
@@ -36,6 +35,7 @@ import numpy as np
 
 from . import filters
 from .errors import FairsplineError
+from .io import jsonable
 
 __all__ = ["main", "read_mesh", "write_ply", "run"]
 
@@ -50,166 +50,42 @@ def progress(percent, text=""):
 
 # --- reading --------------------------------------------------------------------------------------
 
-_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
-              "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
-              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
-
-
-def _ply_camera(path):
-    """The ``camera`` element of a binary little-endian PLY written by VCG (first element), or None."""
-    try:
-        with open(path, "rb") as fh:
-            head = fh.read(65536)
-    except OSError:
-        return None
-    end = head.find(b"end_header\n")
-    if end < 0 or b"format binary_little_endian" not in head[:end]:
-        return None
-    props, in_camera, first = [], False, True
-    for line in head[:end].decode("ascii", "replace").splitlines():
-        words = line.split()
-        if not words:
-            continue
-        if words[0] == "element":
-            if in_camera:
-                break
-            in_camera = words[1] == "camera" and words[2] == "1" and first
-            if not in_camera:
-                return None
-            first = False
-        elif words[0] == "property" and in_camera:
-            if words[1] == "list" or words[1] not in _PLY_TYPES:
-                return None
-            props.append((words[2], "<" + _PLY_TYPES[words[1]]))
-    if not props:
-        return None
-    rec = np.frombuffer(head, dtype=np.dtype(props), count=1, offset=end + len(b"end_header\n"))[0]
-    return {name: rec[name].item() for name, _ in props}
-
-
 def read_mesh(path):
-    """Read ``path`` into the mesh dict the runners take.
-
-    Uses ``fairspline.io.read_scan`` when that module exists; until then pymeshlab, plus the VCG
-    ``camera`` element (range maps) read from the PLY header.
-    """
-    if not os.path.isfile(path):
-        raise FairsplineError(f"input mesh {path!r} does not exist")
-    try:
-        from .io import read_scan  # the project's reader, when it has landed
-    except ImportError:
-        read_scan = None
-    if read_scan is not None:
-        return read_scan(path)
-    import pymeshlab
-
-    ms = pymeshlab.MeshSet()
-    try:
-        ms.load_new_mesh(path)
-    except Exception as exc:  # pymeshlab raises its own PyMeshLabException
-        raise FairsplineError(f"cannot read the input mesh {path!r}: {exc}") from None
-    m = ms.current_mesh()
-    mesh = {
-        "name": os.path.splitext(os.path.basename(path))[0],
-        "path": path,
-        "vertices": np.asarray(m.vertex_matrix(), dtype=np.float64),
-        "faces": np.asarray(m.face_matrix(), dtype=np.int64).reshape(-1, 3),
-        "edges": np.asarray(m.edge_matrix(), dtype=np.int64).reshape(-1, 2),
-        "vertex_colors": None,
-        "vertex_quality": None,
-        "camera": _ply_camera(path),
-    }
-    if m.has_vertex_color():
-        mesh["vertex_colors"] = np.clip(np.rint(np.asarray(m.vertex_color_matrix()) * 255), 0, 255).astype(np.uint8)
-    if m.has_vertex_scalar():
-        mesh["vertex_quality"] = np.asarray(m.vertex_scalar_array(), dtype=np.float64)
-    return mesh
+    """Read ``path`` into the scan dict the runners take (:func:`fairspline.io.read_scan`: the PLY
+    counts are checked and the VCG ``camera`` element of range maps is kept)."""
+    from .io import read_scan
+    return read_scan(path)
 
 
 # --- writing --------------------------------------------------------------------------------------
 
-def _array(layer, key, shape_tail, dtype):
-    value = layer.get(key)
-    if value is None:
-        return np.zeros((0,) + shape_tail, dtype=dtype)
-    a = np.asarray(value)
-    if a.size == 0:
-        return np.zeros((0,) + shape_tail, dtype=dtype)
-    return a.reshape((-1,) + shape_tail).astype(dtype, copy=False)
-
-
 def write_ply(path, layer):
-    """Write one output layer as a binary little-endian PLY that MeshLab reads.
+    """Write one output layer as a binary PLY that MeshLab reads (:func:`fairspline.io.write_mesh`).
 
-    ``layer`` has ``vertices`` (n, 3), optional ``faces`` (m, 3), ``edges`` (k, 2),
-    ``vertex_colors`` (n, 4) or (n, 3) uint8, ``vertex_quality`` (n,), ``vertex_normals`` (n, 3).
+    ``layer`` has ``vertices`` (n, 3), optional ``faces`` (m, 3), ``edges`` (k, 2), ``vertex_colors``
+    (n, 4) or (n, 3) uint8 (white if absent), ``vertex_quality`` (n,) (0 if absent) and ``attributes``.
     Returns ``(n, m, k)``.
     """
-    v = _array(layer, "vertices", (3,), np.float64)
+    from .io import write_mesh
+    try:
+        v = np.asarray(layer["vertices"], dtype=np.float64).reshape(-1, 3)
+    except (KeyError, ValueError, TypeError):
+        raise FairsplineError(f"layer {layer.get('name')!r} has no (n, 3) vertices") from None
     n = len(v)
-    if not np.all(np.isfinite(v)):
-        raise FairsplineError(f"layer {layer.get('name')!r} has non-finite vertex coordinates")
-    f = _array(layer, "faces", (3,), np.int64)
-    e = _array(layer, "edges", (2,), np.int64)
-    for what, idx in (("face", f), ("edge", e)):
-        if idx.size and (idx.min() < 0 or idx.max() >= n):
-            raise FairsplineError(f"layer {layer.get('name')!r} has {what} indices outside 0..{n - 1}")
-    fields = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")]
-    normals = layer.get("vertex_normals")
-    if normals is not None:
-        fields += [("nx", "<f4"), ("ny", "<f4"), ("nz", "<f4")]
-    fields += [("red", "u1"), ("green", "u1"), ("blue", "u1"), ("alpha", "u1"), ("quality", "<f4")]
-    vert = np.zeros(n, dtype=fields)
-    vert["x"], vert["y"], vert["z"] = v[:, 0], v[:, 1], v[:, 2]
-    if normals is not None:
-        nrm = np.asarray(normals, dtype=np.float64).reshape(n, 3)
-        vert["nx"], vert["ny"], vert["nz"] = nrm[:, 0], nrm[:, 1], nrm[:, 2]
+    f = layer.get("faces")
+    e = layer.get("edges")
+    f = np.zeros((0, 3), np.int64) if f is None or not np.size(f) else np.asarray(f).reshape(-1, 3)
+    e = np.zeros((0, 2), np.int64) if e is None or not np.size(e) else np.asarray(e).reshape(-1, 2)
     colors = layer.get("vertex_colors")
-    if colors is None:
-        rgba = np.full((n, 4), 255, dtype=np.uint8)
-    else:
-        rgba = np.asarray(colors)
-        if rgba.dtype.kind == "f":  # 0..1 floats, as pymeshlab gives them
-            rgba = np.clip(np.rint(rgba * 255), 0, 255)
-        rgba = rgba.astype(np.uint8).reshape(n, -1)
-        if rgba.shape[1] == 3:
-            rgba = np.column_stack([rgba, np.full(n, 255, dtype=np.uint8)])
-    for i, c in enumerate(("red", "green", "blue", "alpha")):
-        vert[c] = rgba[:, i]
+    colors = np.full((n, 4), 255, np.uint8) if colors is None else colors
     quality = layer.get("vertex_quality")
-    if quality is not None:
-        vert["quality"] = np.asarray(quality, dtype=np.float64).reshape(n)
-    face = np.zeros(len(f), dtype=[("n", "u1"), ("i", "<i4", (3,))])
-    face["n"], face["i"] = 3, f
-    edge = e.astype("<i4")
-    header = ["ply", "format binary_little_endian 1.0", "comment fairspline bridge",
-              f"element vertex {n}"]
-    header += [f"property {'float' if t == '<f4' else 'uchar'} {name}" for name, t in fields]
-    header += [f"element face {len(f)}", "property list uchar int vertex_indices"]
-    header += [f"element edge {len(e)}", "property int vertex1", "property int vertex2", "end_header"]
-    with open(path, "wb") as fh:
-        fh.write(("\n".join(header) + "\n").encode("ascii"))
-        fh.write(vert.tobytes())
-        fh.write(face.tobytes())
-        fh.write(edge.tobytes())
+    quality = np.zeros(n) if quality is None else quality
+    try:
+        write_mesh(path, v, f, vertex_colors=colors, vertex_quality=quality, edges=e,
+                   attributes=layer.get("attributes"), overwrite=True)
+    except FairsplineError as exc:
+        raise FairsplineError(f"layer {layer.get('name')!r}: {exc}") from None
     return n, len(f), len(e)
-
-
-def _jsonable(value):
-    """Measures as plain JSON: numpy scalars/arrays to numbers/lists, non-finite floats to None."""
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, np.generic):
-        return _jsonable(value.item())
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if isinstance(value, (bool, int, float, str)) or value is None:
-        return value
-    return str(value)
 
 
 # --- running --------------------------------------------------------------------------------------
@@ -240,7 +116,7 @@ def run(name, input_path, output_path, params=None, report_path=None):
         except (TypeError, ValueError):
             accepts_progress = False
         if accepts_progress:
-            kwargs["progress"] = lambda p, text="": progress(5 + 0.85 * float(p), text)
+            kwargs["progress"] = lambda p, text="": progress(5 + 85 * float(p), text)  # p in [0, 1]
         result = func(mesh, **kwargs)
     if not isinstance(result, dict) or not isinstance(result.get("layers"), (list, tuple)):
         raise RuntimeError(f"{filt.run} returned {type(result).__name__}, not a dict with a 'layers' list")
@@ -255,7 +131,7 @@ def run(name, input_path, output_path, params=None, report_path=None):
         layers.append({"name": str(layer.get("name") or f"{filt.name} {i}"), "file": os.path.basename(path),
                        "vertices": nv, "faces": nf, "edges": ne})
     report = {"filter": filt.name, "params": checked, "layers": layers,
-              "measures": _jsonable(result.get("measures") or {}),
+              "measures": jsonable(result.get("measures") or {}),
               "seconds": round(time.monotonic() - t0, 3)}
     report_path = report_path or stem + ".json"
     with open(report_path, "w", encoding="utf-8") as fh:

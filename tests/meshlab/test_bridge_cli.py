@@ -32,7 +32,7 @@ def test_unreadable_input(tmp_path):
 
 def test_missing_input(tmp_path):
     p = bridge("surface", "--input", tmp_path / "nope.ply", "--output", tmp_path / "o.ply")
-    assert p.returncode == 2 and "does not exist" in error_line(p)
+    assert p.returncode == 2 and "no such file" in error_line(p)
 
 
 def test_bad_parameters(small_mesh, tmp_path):
@@ -91,7 +91,7 @@ def test_write_ply_rejects_bad_layers(tmp_path):
     from fairspline.bridge import write_ply
     from fairspline.errors import FairsplineError
 
-    with pytest.raises(FairsplineError, match="indices outside"):
+    with pytest.raises(FairsplineError, match="indices into the 3 vertices"):
         write_ply(tmp_path / "a.ply", {"vertices": np.zeros((3, 3)), "faces": [[0, 1, 5]]})
-    with pytest.raises(FairsplineError, match="non-finite"):
+    with pytest.raises(FairsplineError, match="must be a finite"):
         write_ply(tmp_path / "a.ply", {"vertices": [[0, 0, np.nan]]})
