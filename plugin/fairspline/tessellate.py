@@ -93,11 +93,12 @@ def tessellate(surface, params, footprint, resolution=1.0, min_faces=32):
     if not np.isfinite(r) or r <= 0:
         raise FairsplineError(f"resolution={resolution!r} must be a number > 0 (1 = one vertex per grid cell)")
     pu, pv = params
+    count = [max(2, int(round((len(q) - 1) * r)) + 1) for q in (pu, pv)]  # as lattice() counts, before allocating
+    if count[0] * count[1] > MAX_VERTICES:
+        raise FairsplineError(f"resolution={resolution!r} asks for {count[0] * count[1]:,} vertices (limit "
+                              f"{MAX_VERTICES:,}); give a smaller resolution")
     su, u = lattice(pu, r)
     sv, v = lattice(pv, r)
-    if su.size * sv.size > MAX_VERTICES:
-        raise FairsplineError(f"resolution={resolution!r} asks for {su.size * sv.size:,} vertices (limit "
-                              f"{MAX_VERTICES:,}); give a smaller resolution")
     fp = np.asarray(footprint, bool)
     iu = np.clip(np.rint(su).astype(int), 0, fp.shape[0] - 1)
     iv = np.clip(np.rint(sv).astype(int), 0, fp.shape[1] - 1)
