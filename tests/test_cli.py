@@ -104,3 +104,18 @@ def test_bad_input_exits_2_with_one_line(samples, tmp_path, args, needle):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and needle in lines[0].lower() and "Traceback" not in r.stderr
     assert not os.path.exists(tmp_path / "x.ply")
+
+
+def test_conversions_evaluate_like_ours():
+    import fairspline as fs
+    x = np.linspace(0, 1, 12)
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    fit = fs.approximate_surface(np.dstack([X, Y, np.sin(3 * X) * Y]), segments=(5, 4))
+    tm = fit.to_trimesh((9, 7))
+    pvm = fit.to_pyvista((9, 7))
+    (u0, u1), (v0, v1) = fit.surface.domain
+    want = fit.surface(np.linspace(u0, u1, 9), np.linspace(v0, v1, 7)).reshape(-1, 3)
+    np.testing.assert_allclose(tm.vertices, want)
+    np.testing.assert_allclose(pvm.points, want)
+    assert len(tm.faces) == 2 * 8 * 6 and pvm.n_cells == 2 * 8 * 6
+    assert fs.load_spline is fs.io.load_spline

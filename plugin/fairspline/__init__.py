@@ -15,6 +15,14 @@ from .errors import FairsplineError, FairsplineWarning
 from .surfaces import SurfaceFit, approximate_surface, interpolate_surface
 
 __version__ = "0.1.0"
+
+
+def __getattr__(name):  # file I/O stays out of the numeric core's import
+    if name in ("load_spline", "save_spline", "read_scan", "write_mesh"):
+        from . import io
+        return getattr(io, name)
+    raise AttributeError(f"module 'fairspline' has no attribute {name!r}")
 __all__ = ["interpolate_curve", "approximate_curve", "interpolate_surface", "approximate_surface",
            "CurveFit", "SurfaceFit", "UniformBSpline", "UniformBSplineSurface", "FairsplineError",
-           "FairsplineWarning", "bspline", "curvature", "fairing", "parameterize", "__version__"]
+           "FairsplineWarning", "bspline", "curvature", "fairing", "parameterize", "load_spline", "save_spline",
+           "read_scan", "write_mesh", "__version__"]

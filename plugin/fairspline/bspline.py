@@ -228,6 +228,25 @@ class UniformBSplineSurface:
         d = {k: self.derivative(u, v, *k) for k in ((1, 0), (0, 1), (2, 0), (1, 1), (0, 2))}
         return surface_curvature(d[1, 0], d[0, 1], d[2, 0], d[1, 1], d[0, 2])
 
+    def tessellate(self, samples=(50, 50)):
+        """Vertices (nu*nv, 3) and triangles of the whole domain sampled on a ``samples`` lattice."""
+        from .tessellate import grid_faces
+        (u0, u1), (v0, v1) = self.domain
+        P = self(np.linspace(u0, u1, samples[0]), np.linspace(v0, v1, samples[1]))
+        return P.reshape(-1, P.shape[-1]), grid_faces(np.ones(P.shape[:2], bool), P)
+
+    def to_trimesh(self, samples=(50, 50)):
+        """The surface sampled on a lattice as a ``trimesh.Trimesh`` (needs trimesh)."""
+        import trimesh
+        v, f = self.tessellate(samples)
+        return trimesh.Trimesh(v, f, process=False)
+
+    def to_pyvista(self, samples=(50, 50)):
+        """The surface sampled on a lattice as a ``pyvista.PolyData`` (needs pyvista)."""
+        import pyvista
+        v, f = self.tessellate(samples)
+        return pyvista.PolyData(v, np.c_[np.full(len(f), 3), f].ravel())
+
     def to_scipy(self):
         """The same surface as a :class:`scipy.interpolate.NdBSpline`."""
         from scipy.interpolate import NdBSpline

@@ -51,6 +51,12 @@ class SurfaceFit:
     def to_scipy(self):
         return self.surface.to_scipy()
 
+    def to_trimesh(self, samples=(50, 50)):
+        return self.surface.to_trimesh(samples)
+
+    def to_pyvista(self, samples=(50, 50)):
+        return self.surface.to_pyvista(samples)
+
 
 def _pair(x, name):
     try:
