@@ -272,3 +272,34 @@ def test_pymeshlab_batch_example_script(scans, tmp_path):
     assert r.returncode == 1 and "corrupt.ply: failed" in r.stderr, r.stderr
     assert "rangemap.ply: segments" in r.stdout
     assert len(read_scan(str(tmp_path / "out" / "rangemap_fair.ply"))["vertices"]) > 100
+
+
+def test_ctrl_c_keeps_finished_outputs_and_writes_the_report(tmp_path):
+    import signal
+    import time
+    src = tmp_path / "scans"
+    src.mkdir()
+    for k in range(8):
+        batch._bench_scan(str(src / f"scan{k}.ply"), k, 200, 150)
+    out = tmp_path / "out"
+    p = subprocess.Popen([sys.executable, "-m", "fairspline.cli", "batch", str(src), "-o", str(out), "--workers", "2",
+                          "--tolerance", "0.05"], env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, start_new_session=True)
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 60 and not (out.is_dir() and any(f.endswith(".ply") and not f.startswith(".")
+                                                                   for f in os.listdir(out))):
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole foreground group
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    data, recs = _report(str(out))
+    assert data["interrupted"] is True and len(recs) == 8
+    ok = [r for r in recs.values() if r["status"] == "ok"]
+    assert 1 <= len(ok) < 8
+    for r in recs.values():
+        if r["status"] != "ok":
+            assert "interrupted" in r["error"]
+        if os.path.exists(r["output"]):  # a scan may be interrupted just after its mesh was written
+            assert len(read_scan(r["output"])["vertices"]) > 1000
+    assert not [f for f in os.listdir(out) if f.startswith(".")]  # no half-written files

@@ -282,6 +282,9 @@ def _run_local(tasks, workers, done):
         if pool is not None:
             pool.shutdown(wait=True, cancel_futures=True)  # running fits stop at their Ctrl-C; idle ones exit
             pool = None
+        for f in inflight:  # scans that finished while the interrupt arrived are reported as they ended
+            if f.done() and not f.cancelled() and f.exception() is None:
+                done(f.result())
         raise
     finally:
         if pool is not None:
