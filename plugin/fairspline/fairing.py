@@ -125,6 +125,19 @@ class AxisSolver:
         self.r = r
         self.lu = _factorize(M, f"fair {mode} with {m} measured and {r} inserted points")
 
+    def _operator(self, size, offset, what):
+        """The solution's first n + r rows as a dense matrix of the right-hand side block at ``offset``.
+
+        Solving the KKT system once per unit vector of that block (``size`` of them) turns every
+        later solve into one matrix product, which beats the sparse triangular solves when there are
+        many right-hand sides (every column of a grid) and the block is small.
+        """
+        if getattr(self, "_op", None) is None:
+            rhs = np.zeros((self.lu.shape[0], size))
+            rhs[offset:offset + size] = np.eye(size)
+            self._op = _solve(self.lu, rhs, what)[:self.n + (self.r if self.mode != "interpolate" else 0)]
+        return self._op
+
     def solve(self, values):
         """Control points (n, k) and unknown point values (r, k) for measured values (m, k)."""
         values = np.asarray(values, float)
@@ -132,16 +145,18 @@ class AxisSolver:
         n, r = self.n, self.r
         what = f"fair {self.mode}"
         if self.mode == "interpolate":
-            rhs = np.zeros((n + flat.shape[0], flat.shape[1]))
-            rhs[n:] = flat
-            sol = _solve(self.lu, rhs, what)
-            V = sol[:n]
-            X = self.BU @ V
+            block, offset = flat, n
         else:
-            rhs = np.zeros((2 * n + r, flat.shape[1]))
-            rhs[n + r:] = self.BK.T @ flat
+            block, offset = self.BK.T @ flat, n + r
+        k, size = flat.shape[1], block.shape[0]
+        if k > 32 and k > size // 4 and n * size <= 4_000_000:  # many right-hand sides: a dense operator
+            sol = self._operator(size, offset, what) @ block
+        else:
+            rhs = np.zeros((self.lu.shape[0], k))
+            rhs[offset:offset + size] = block
             sol = _solve(self.lu, rhs, what)
-            V, X = sol[:n], sol[n:n + r]
+        V = sol[:n]
+        X = self.BU @ V if self.mode == "interpolate" else sol[n:n + r]
         tail = values.shape[1:]
         return V.reshape((n,) + tail), X.reshape((r,) + tail)
 

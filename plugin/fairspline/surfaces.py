@@ -96,11 +96,13 @@ def _check_grid(grid, mask, minimum):
                               f"must be finite — set mask False there ({int(bad.sum())} such cells)")
     if not m.any():
         raise FairsplineError("the mask marks no cell as measured; there is nothing to fit")
-    big = float(np.abs(g[m]).max())
+    complete = bool(m.all())
+    big = float(np.abs(g).max() if complete else np.abs(g[m]).max())
     if big > 1e150:  # squared distances and energies would overflow
         raise FairsplineError(f"grid coordinates reach {big:.3g}, too large to square without overflow; rescale "
                               f"the grid, e.g. to units near 1")
-    g[~m] = 0.0
+    if not complete:
+        g[~m] = 0.0
     return g, m
 
 
@@ -140,9 +142,12 @@ def _fit(grid, mask, layout, mode, segments, alpha, beta, degree, energy):
                               energy=energy, t_u=t_u[pos_u], t_v=t_v[pos_v])
     surface = UniformBSplineSurface(V, tuple(degree))
     u, v = t_u[pos_u], t_v[pos_v]
-    res = (grid - surface(u, v))[mask]
+    res = grid - surface(u, v)
+    if not complete:
+        res = res[mask]
     m = int(mask.sum())
-    rms = float(np.sqrt((res * res).sum() / max(m - 1, 1)))
+    flat = res.reshape(-1)
+    rms = float(np.sqrt(flat @ flat / max(m - 1, 1)))
     with np.errstate(over="ignore", invalid="ignore"):
         e = grid_energy(V, grid_energy_terms(energy, segs, degree, alpha, beta))
     if not (np.isfinite(rms) and np.isfinite(e) and np.all(np.isfinite(V))):
