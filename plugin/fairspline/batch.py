@@ -223,8 +223,11 @@ def _pool_context():
     import multiprocessing
     try:
         ctx = multiprocessing.get_context("forkserver")
-        # not fairspline.cli: the children re-import the main module by name (python -m fairspline.cli)
-        ctx.set_forkserver_preload(["fairspline.pipeline", "fairspline.io"])
+        # Third-party modules only: the fork server imports its preload with the default sys.path (Python
+        # ignores the parent's), so preloading fairspline could give the workers another copy of it than
+        # the caller's (a checkout on sys.path vs an installed one).  The children get the caller's
+        # sys.path and import fairspline themselves.
+        ctx.set_forkserver_preload(["numpy", "scipy.sparse", "scipy.sparse.linalg"])
         return ctx
     except ValueError:
         return multiprocessing.get_context("spawn")
