@@ -1,0 +1,23 @@
+"""Smoke test of scripts/bench: the quick run finishes and writes its tables (no timed assertions)."""
+import os
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def test_bench_quick(tmp_path):
+    r = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "bench"), "--quick", "--out", str(tmp_path)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr[-2000:]
+    md = tmp_path / "BENCHMARKS.md"
+    assert md.exists()
+    text = md.read_text()
+    for heading in ("## Targets", "## 1. The paper's Tables 3 and 4", "## 2. A noisy", "## 3. Holes",
+                    "## 4. The real face scan", "## 5. Scaling", "## 6. Batch throughput"):
+        assert heading in text, heading
+    assert "FAILED" not in text.split("## 6.")[0], text[:4000]   # batch belongs to a colleague's module
+    assert text.count("|---|") >= 8                              # the tables
+    assert "scripts/bench --quick" in text
+    for png in ("table3_profile.png", "scaling.png"):
+        assert (tmp_path / "docs" / "bench" / png).stat().st_size > 1000
