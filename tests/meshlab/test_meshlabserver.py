@@ -27,24 +27,25 @@ def _pipeline_available():
         sys.path.remove(str(PLUGIN_PY))
 
 
-def _no_temporary_files_left(before):
-    import glob, tempfile
-
-    return set(glob.glob(os.path.join(tempfile.gettempdir(), "fairspline-*"))) - before
+def _no_temporary_files_left(tmpdir):
+    """What the plugin left in its private temporary folder (TMPDIR of the meshlabserver run); Qt's
+    own runtime-<user> fallback folder is not ours."""
+    return {n for n in os.listdir(tmpdir) if n.startswith("fairspline")}
 
 
 @pytest.fixture
-def tmp_snapshot():
-    import glob, tempfile
-
-    return set(glob.glob(os.path.join(tempfile.gettempdir(), "fairspline-*")))
+def tmp_snapshot(tmp_path):
+    """A private TMPDIR for meshlabserver, so other processes' temporary files cannot interfere."""
+    d = tmp_path / "tmpdir"
+    d.mkdir()
+    return d
 
 
 @pytest.mark.skipif(not _pipeline_available(), reason="fairspline.pipeline (run_surface) has not landed yet")
 def test_example_on_face000(meshlab, face000, tmp_path, tmp_snapshot):
     out = tmp_path / "fair.ply"
     p = run_meshlabserver(["-i", face000, "-o", out, "-m", "vc", "vq", "-s", EXAMPLE_MLX],
-                          timeout=1200, FAIRSPLINE_TIMEOUT=900)
+                          TMPDIR=str(tmp_snapshot), timeout=1200, FAIRSPLINE_TIMEOUT=900)
     assert p.returncode == 0, p.stdout[-4000:]
     assert "fairspline: added layer" in p.stdout
     n, has_color, has_quality, q = load_ply(out)
@@ -57,7 +58,7 @@ def test_selftest_echo_round_trip(meshlab, face000, tmp_path, tmp_snapshot):
     """The plumbing end to end: layer -> PLY (with the camera) -> Python -> PLY -> new layer."""
     out = tmp_path / "echo.ply"
     p = run_meshlabserver(["-i", face000, "-o", out, "-m", "vc", "vq", "-s", EXAMPLE_MLX],
-                          FAIRSPLINE_BRIDGE_SELFTEST="echo")
+                          TMPDIR=str(tmp_snapshot), FAIRSPLINE_BRIDGE_SELFTEST="echo")
     assert p.returncode == 0, p.stdout[-4000:]
     assert "fairspline: added layer 'selftest echo' (85849 vertices, 166259 faces" in p.stdout
     assert "fairspline: camera = true" in p.stdout          # the range map's camera reached Python
@@ -104,7 +105,7 @@ def test_unreadable_input(meshlab, tmp_path):
 
 def test_python_crash_is_a_clean_failure(meshlab, small_mesh, tmp_path, tmp_snapshot):
     p = run_meshlabserver(["-i", small_mesh, "-o", tmp_path / "never.ply", "-s", EXAMPLE_MLX],
-                          FAIRSPLINE_BRIDGE_SELFTEST="crash")
+                          TMPDIR=str(tmp_snapshot), FAIRSPLINE_BRIDGE_SELFTEST="crash")
     assert_clean_failure(p, "the Python engine crashed")
     assert not _no_temporary_files_left(tmp_snapshot)
 
@@ -118,7 +119,7 @@ def test_python_exception_is_a_clean_failure(meshlab, small_mesh, tmp_path):
 def test_python_hang_is_cut_by_the_timeout(meshlab, small_mesh, tmp_path, tmp_snapshot):
     t0 = time.monotonic()
     p = run_meshlabserver(["-i", small_mesh, "-o", tmp_path / "never.ply", "-s", EXAMPLE_MLX],
-                          timeout=120, FAIRSPLINE_BRIDGE_SELFTEST="hang", FAIRSPLINE_TIMEOUT=3)
+                          TMPDIR=str(tmp_snapshot), timeout=120, FAIRSPLINE_BRIDGE_SELFTEST="hang", FAIRSPLINE_TIMEOUT=3)
     elapsed = time.monotonic() - t0
     assert_clean_failure(p, "did not finish within 3 s and was stopped")
     assert elapsed < 60
