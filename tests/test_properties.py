@@ -137,14 +137,14 @@ def test_least_L_meets_tolerance_and_L_minus_1_does_not(seed, p, dim, pick):
     L = fit.segments
     assert fit.rms_error <= tol
     scale = np.abs(P).max()
+    # within 50 times the backward-stable bound cond * eps * |V| (as in test_near_degenerate_accuracy)
+    ref = R.fair_approximate_curve(P, L, p=p)
+    bound = 50 * R.approx_condition(P, L, p=p) * np.finfo(float).eps * np.abs(ref["V"]).max()
     if L + p == N:
         # A is square: the fit interpolates every point, so rms is 0 in exact arithmetic; the dense
         # reference (K_A = A^-T K A^-1) loses about 1e-6 here to conditioning, so compare to 0
-        assert fit.rms_error <= 1e-6 * scale and rms[Ls.index(L)] <= 1e-5 * scale
+        assert fit.rms_error <= max(1e-6 * scale, bound) and rms[Ls.index(L)] <= max(1e-5 * scale, bound)
     else:
-        # within 50 times the backward-stable bound cond * eps * |V| (as in test_near_degenerate_accuracy)
-        ref = R.fair_approximate_curve(P, L, p=p)
-        bound = 50 * R.approx_condition(P, L, p=p) * np.finfo(float).eps * np.abs(ref["V"]).max()
         assert fit.rms_error == pytest.approx(rms[Ls.index(L)], rel=1e-6, abs=max(1e-7 * scale, bound))
     if L > 1:
         prev = fs.approximate_curve(P, segments=L - 1, degree=p)

@@ -13,7 +13,7 @@ import numpy as np
 
 from .bspline import UniformBSpline, check_degree
 from .errors import FairsplineError, FairsplineWarning
-from .fairing import AxisSolver, check_weights, least_segments
+from .fairing import AxisSolver, check_weights, least_segments, tolerance_test
 from .parameterize import adp_counts, check_method, expand
 
 __all__ = ["CurveFit", "interpolate_curve", "approximate_curve"]
@@ -151,12 +151,8 @@ def approximate_curve(points, *, segments=None, tolerance=None, alpha=1.0, beta=
                                   f"determine 1 to {hi} segments of degree {degree}; give an integer in that range")
         return fit(int(segments))
     tol = _check_tolerance(tolerance)
-    cache = {}
-
-    def meets(L):
-        if L not in cache:
-            cache[L] = fit(L)
-        return cache[L].rms_error <= tol
+    meets = tolerance_test(fit, tol)
+    cache = meets.fits
     L = least_segments(meets, 1, hi)
     if L is None:
         raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: even {hi} segments give an RMS "

@@ -289,6 +289,18 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
     return _solve(lu, b, what).reshape(nu, nv, dim)
 
 
+def tolerance_test(fit, tol):
+    """``meets(L)``: whether ``fit(L).rms_error <= tol``; each fit is made once and kept in ``meets.fits``."""
+    fits = {}
+
+    def meets(L):
+        if L not in fits:
+            fits[L] = fit(L)
+        return fits[L].rms_error <= tol
+    meets.fits = fits
+    return meets
+
+
 def least_segments(meets, lo, hi, start=None):
     """Least L in [lo, hi] with ``meets(L)`` true and ``meets(L - 1)`` false (or L = lo); None if hi fails.
 

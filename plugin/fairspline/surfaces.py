@@ -26,7 +26,7 @@ from .bspline import UniformBSplineSurface, check_degree
 from .curves import _check_tolerance, _integral
 from .errors import FairsplineError
 from .fairing import (AxisSolver, check_weights, grid_energy, grid_energy_terms, least_segments,
-                      solve_masked_grid)
+                      solve_masked_grid, tolerance_test)
 from .parameterize import check_method, expand, grid_adp_counts
 
 __all__ = ["SurfaceFit", "interpolate_surface", "approximate_surface", "ENERGIES"]
@@ -214,12 +214,8 @@ def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha
                                   f"included) determines 1 to {hi[0]} segments along u and 1 to {hi[1]} along v")
         return fit(tuple(int(s) for s in segs))
     tol = _check_tolerance(tolerance)
-    cache = {}
-
-    def meets(s):
-        if s not in cache:
-            cache[s] = fit(s)
-        return cache[s].rms_error <= tol
+    meets = tolerance_test(fit, tol)
+    cache = meets.fits
     ratio = hi[1] / hi[0]
     diag = lambda k: (k, min(hi[1], max(1, int(np.ceil(k * ratio)))))
     k = least_segments(lambda k: meets(diag(k)), 1, hi[0])
