@@ -7,6 +7,14 @@ import sys
 
 import pytest
 
+try:  # CI runs the same hypothesis examples every time, so a red run can be reproduced
+    from hypothesis import settings as _hsettings
+    _hsettings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
+    if os.environ.get("CI"):
+        _hsettings.load_profile("ci")
+except ImportError:
+    pass
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 if os.path.join(ROOT, "plugin") not in sys.path:
     sys.path.insert(0, os.path.join(ROOT, "plugin"))
