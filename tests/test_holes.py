@@ -83,22 +83,60 @@ def test_stretching_term_hurts_fill(results):
         assert results[f"{energy} alpha=0 beta=1"] < results[f"{energy} alpha=1 beta=1 (default)"]
 
 
-def test_surface_filter_defaults_beat_griddata(sheet):
-    """The surface filter's default energy and weights (read from the catalogue) beat griddata cubic.
+def _approx_fill(G, truth, mask, segments, **kw):
+    g = G.copy()
+    g[~mask] = np.nan
+    s = fs.approximate_surface(g, mask=mask, segments=segments, adp=False, **kw)
+    W = s.surface(*s.parameters)
+    return float(np.sqrt(np.mean((W[~mask][:, 2] - truth[~mask]) ** 2)))
 
-    The engine's own default alpha = beta = 1 (the paper's, for curves) lets the membrane term make a
-    17-cell hole sag (paper 1.61x, thin-plate 18.2x the griddata error, printed above), so the surface
-    filter defaults to a small alpha and the energy that filled best here (DESIGN.md 7).
+
+def _blobs(shape, seed, fraction=0.10):
+    rng = np.random.default_rng(seed)
+    I, J = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij")
+    miss = np.zeros(shape, bool)
+    while miss.mean() < fraction:
+        c = rng.uniform(0.15, 0.85, 2) * shape
+        r = rng.uniform(0.02, 0.05) * min(shape)
+        miss |= (I - c[0]) ** 2 + (J - c[1]) ** 2 <= r * r
+    return ~miss
+
+
+def _noisy_sheet_and_dem():
+    """A noisy smooth sheet and a real terrain (matplotlib ships a USGS DEM), each with 10% blob holes."""
+    x = np.linspace(0, 1, 150)
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    T = truth(X, Y)
+    noisy = T + 0.01 * np.random.default_rng(3).standard_normal(T.shape)
+    out = [("noisy sheet", np.dstack([X, Y, noisy]), T, (30, 30))]
+    import matplotlib
+    import os
+    path = os.path.join(os.path.dirname(matplotlib.__file__), "mpl-data", "sample_data", "jacksboro_fault_dem.npz")
+    if os.path.exists(path):
+        Z = np.load(path)["elevation"].astype(float)[::2, ::2].T
+        I, J = np.meshgrid(np.arange(Z.shape[0]), np.arange(Z.shape[1]), indexing="ij")
+        out.append(("real DEM", np.dstack([I * 1.0, J * 1.0, Z]), Z, (Z.shape[0] // 3, Z.shape[1] // 3)))
+    return out
+
+
+def test_surface_filter_defaults_fill_noisy_and_real_scans_best():
+    """The surface filter's default energy (read from the catalogue) is the one that fills better in
+    the filter's own mode, masked approximation, on noisy and real data; and it beats griddata cubic.
+
+    (Interpolating the noise-free sheet above, the paper's product functional fills better; the
+    engine keeps it as its default, printed in test_print_fill_ratios.)
     """
     from fairspline import filters
-    G, mask = sheet
     d = filters.SURFACE.defaults()
-    a = d["alpha"]
-    ours = fill_rms(G, mask, energy=d["energy"], alpha=(a, a), beta=(d["beta"], d["beta"]))
-    other = fill_rms(G, mask, energy=[e for e in ("paper", "thin-plate") if e != d["energy"]][0],
-                     alpha=(a, a), beta=(d["beta"], d["beta"]))
-    g = griddata_rms(G, mask)
-    print(f"\n  filter defaults (alpha={a}): {d['energy']} {ours / g:.4f}x griddata, the other energy "
-          f"{other / g:.4f}x")
-    assert ours < g
-    assert ours <= other  # the default is the energy that fills better
+    a, b = (d["alpha"],) * 2, (d["beta"],) * 2
+    other = [e for e in ("paper", "thin-plate") if e != d["energy"]][0]
+    for name, G, T, segs in _noisy_sheet_and_dem():
+        mask = _blobs(G.shape[:2], seed=7)
+        ours = _approx_fill(G, T, mask, segs, energy=d["energy"], alpha=a, beta=b)
+        theirs = _approx_fill(G, T, mask, segs, energy=other, alpha=a, beta=b)
+        X, Y, Z = G[..., 0], G[..., 1], G[..., 2]
+        gd = griddata(np.c_[X[mask], Y[mask]], Z[mask], np.c_[X[~mask], Y[~mask]], method="cubic")
+        g = float(np.sqrt(np.nanmean((gd - T[~mask]) ** 2)))
+        print(f"\n  {name}: default {d['energy']} fill rms {ours:.4g}, {other} {theirs:.4g}, griddata cubic {g:.4g}")
+        assert ours <= theirs
+        assert ours < g

@@ -34,6 +34,10 @@ __all__ = ["energy_matrix", "AxisSolver", "grid_energy_terms", "grid_energy", "s
            "check_weights"]
 
 _DELTA = 1e-12
+# weight of the energy against the data in masked approximation, relative to the mean diagonals: enough
+# that control points reached by only a few cells (hole edges) follow the energy, not the noise there
+# (measured in BENCHMARKS.md: noisy sheet and a real DEM with 10% blob holes)
+_MU_REL = 0.1
 
 
 def check_weights(alpha, beta, where=""):
@@ -246,13 +250,17 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
     * Interpolation (cells at the joints): :math:`\min E(V)` s.t. :math:`B_K V = P_K`, the unknown
       cells and end conditions free — one sparse KKT system, exact.
     * Approximation: the unknown cells are data points lying on the surface, and the surface is the
-      one of least energy among the least-squares fits of the known cells,
-      :math:`\min E` s.t. :math:`G_K V = B_K^T P_K`, :math:`G_K = B_K^T B_K`.  ``G_K`` is singular where
-      no known cell reaches a control point (holes, borders), so we solve the SPD system
-      :math:`(G_K + \mu K) V = B_K^T P_K` with :math:`\mu` seven orders below G_K: the energy decides
-      only where the data leaves the surface free, to about 1e-7 of the solution.  ``G_K`` is
-      accumulated through the band structure (:func:`_masked_gram`) and :math:`B_K^T P_K = B_u^T P B_v`,
-      so the cost is linear in the measured grid.
+      penalised least-squares fit of the known cells,
+      :math:`(G_K + \mu K) V = B_K^T P_K`, :math:`G_K = B_K^T B_K`, with :math:`\mu` a tenth of the
+      ratio of the mean diagonals of G_K and K.  Where the cells determine the surface well the energy
+      changes it little (the RMS on the known cells grew by 0.5% on a noisy sheet); where few or no
+      known cells reach a control point (holes, hole edges, borders) the energy decides.  With a
+      vanishing :math:`\mu` (the least-energy exact least-squares fit) control points at hole edges
+      followed the noise of their few cells: fill errors of 100% of the height range on noisy data
+      (BENCHMARKS.md).  We also tried the paper's semantics for the missing cells (unknown right-hand
+      sides of eq. 14, free of the surface): 10x slower here and worse fills on that data.
+      ``G_K`` is accumulated through the band structure (:func:`_masked_gram`) and
+      :math:`B_K^T P_K = B_u^T P B_v`, so the cost is linear in the measured grid.
 
     Returns control points (Lu+pu, Lv+pv, dim).
     """
@@ -279,7 +287,7 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
     G = _masked_gram(t_u, t_v, known, segments, degree)
     P = np.where(known[..., None], values, 0.0)
     b = np.stack([(Bu.T @ (Bv.T @ P[:, :, d].T).T).ravel() for d in range(dim)], axis=-1)
-    mu = 1e-7 * float(G.diagonal().mean()) / max(float(K.diagonal().mean()), 1e-300)
+    mu = _MU_REL * float(G.diagonal().mean()) / max(float(K.diagonal().mean()), 1e-300)
     try:
         lu = spla.splu((G + mu * K).tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                        options=dict(SymmetricMode=True))

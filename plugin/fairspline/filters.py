@@ -152,9 +152,10 @@ SURFACE = Filter(
               "tolerance).", label="Segments u", minimum=0, maximum=100000),
         Param("segments_v", "int", 0, "Segments along the grid columns (0: least number meeting the "
               "tolerance).", label="Segments v", minimum=0, maximum=100000),
-        Param("energy", "enum", "paper", "Energy minimised over missing samples: paper (product "
-              "functional, eq. 16; fills holes best in our tests) or thin-plate (Celniker-Gossard).",
-              label="Energy", choices=("paper", "thin-plate")),
+        Param("energy", "enum", "thin-plate", "Energy that decides the surface where data is missing: "
+              "thin-plate (Celniker-Gossard; fills noisy and real scans best in BENCHMARKS.md) or paper "
+              "(the product functional, eq. 16; best on smooth noise-free sheets).", label="Energy",
+              choices=("thin-plate", "paper")),
         Param("resolution", "float", 1.0, "Tessellation density relative to the parameter grid "
               "(1: one vertex per grid cell).", label="Resolution", unit="x grid", minimum=0.05, maximum=16.0),
         Param("curvature", "enum", "mean", "Curvature field shown in vertex colour and quality.",

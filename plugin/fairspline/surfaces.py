@@ -11,10 +11,11 @@ interval along u is the maximum over all isoparametric curves (columns), likewis
 * **Grids with missing cells** (``mask`` False: scanner dropouts, empty bins) solve every unknown — the
   missing cells, the inserted rows and columns and the end conditions — jointly in 2-D, minimising the
   ``energy``: ``"thin-plate"``, :math:`\alpha(|w_u|^2+|w_v|^2) + \beta(|w_{uu}|^2+2|w_{uv}|^2+|w_{vv}|^2)`
-  (Celniker-Gossard), or ``"paper"``, the product functional (16), the default: it fills holes far
-  better in our measurements (tests/test_holes.py, BENCHMARKS.md; e.g. 0.008x vs 2.0x the RMS error of
-  ``griddata(cubic)`` at alpha = 0.01, 1.6x vs 18x at alpha = 1).  The product functional leaves any
-  :math:`f(u) + g(v)` unpenalised, so a thin-plate term 1e-6 below it makes the minimiser unique.
+  (Celniker-Gossard), or ``"paper"``, the product functional (16), the default here: interpolating
+  smooth sheets through a hole it fills far better (tests/test_holes.py: 0.008x vs 2.0x the error of
+  ``griddata(cubic)`` at alpha = 0.01).  On noisy and real scans approximated with a mask thin-plate
+  fills better (BENCHMARKS.md), so the surface filter defaults to it.  The product functional leaves
+  any :math:`f(u) + g(v)` unpenalised, so a thin-plate term 1e-6 below it makes the minimiser unique.
 """
 from __future__ import annotations
 
