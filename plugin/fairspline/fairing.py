@@ -250,15 +250,18 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
     * Interpolation (cells at the joints): :math:`\min E(V)` s.t. :math:`B_K V = P_K`, the unknown
       cells and end conditions free — one sparse KKT system, exact.
     * Approximation: the unknown cells are data points lying on the surface, and the surface is the
-      penalised least-squares fit of the known cells,
-      :math:`(G_K + \mu K) V = B_K^T P_K`, :math:`G_K = B_K^T B_K`, with :math:`\mu` a tenth of the
-      ratio of the mean diagonals of G_K and K.  Where the cells determine the surface well the energy
-      changes it little (the RMS on the known cells grew by 0.5% on a noisy sheet); where few or no
-      known cells reach a control point (holes, hole edges, borders) the energy decides.  With a
-      vanishing :math:`\mu` (the least-energy exact least-squares fit) control points at hole edges
-      followed the noise of their few cells: fill errors of 100% of the height range on noisy data
-      (BENCHMARKS.md).  We also tried the paper's semantics for the missing cells (unknown right-hand
-      sides of eq. 14, free of the surface): 10x slower here and worse fills on that data.
+      penalised least-squares fit of the known cells, :math:`(G_K + \mu K) V = B_K^T P_K`,
+      :math:`G_K = B_K^T B_K`, with :math:`\mu` a tenth of the ratio of the mean diagonals of G_K and
+      K, fading like :math:`(1 - n/\text{cells})^2` as the n control points approach the number of
+      grid cells (so that a tight tolerance stays reachable).  Where the cells determine the surface well the energy changes it little (the RMS on the
+      known cells grew by 0.5% on a noisy sheet); where few or no known cells reach a control point
+      (holes, hole edges, borders) the energy decides.  A vanishing :math:`\mu` (the least-energy
+      exact least-squares fit) let control points at hole edges follow the noise of their few cells:
+      fill errors of 100% of the height range on noisy data (tests/test_holes.py, BENCHMARKS.md).
+      Two alternatives measured worse: the paper's semantics for the missing cells (unknown
+      right-hand sides of eq. 14, free of the surface) was 10x slower with worse fills, and an energy
+      weighted by each control point's missing share pulled the surface towards the origin (D K D
+      penalises D V, not V).
       ``G_K`` is accumulated through the band structure (:func:`_masked_gram`) and
       :math:`B_K^T P_K = B_u^T P B_v`, so the cost is linear in the measured grid.
 
@@ -287,9 +290,12 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
     G = _masked_gram(t_u, t_v, known, segments, degree)
     P = np.where(known[..., None], values, 0.0)
     b = np.stack([(Bu.T @ (Bv.T @ P[:, :, d].T).T).ravel() for d in range(dim)], axis=-1)
-    mu = _MU_REL * float(G.diagonal().mean()) / max(float(K.diagonal().mean()), 1e-300)
+    # fading to the exact least-squares fit as the control net approaches the grid's resolution, so
+    # that any tolerance stays reachable with enough segments
+    fade = max((1.0 - min(1.0, nu * nv / known.size)) ** 2, 1e-6)
+    Keff = _MU_REL * fade * float(G.diagonal().mean()) / max(float(K.diagonal().mean()), 1e-300) * K
     try:
-        lu = spla.splu((G + mu * K).tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+        lu = spla.splu((G + Keff).tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                        options=dict(SymmetricMode=True))
     except RuntimeError as e:
         raise FairsplineError(f"{what}: the system is singular ({e}); the measured cells do not determine "
