@@ -206,22 +206,24 @@ def dask_cluster():
     distributed = pytest.importorskip("distributed")
     import dask
     saved = {k: os.environ.get(k) for k in ("PYTHONPATH", batch.CRASH_ENV)}
+    # kept for the cluster's whole life: the nannies live in this process and give the environment to
+    # the workers they restart, so a restarted worker crashes on crashme.ply too, as a real one would
     os.environ["PYTHONPATH"] = PLUGIN + os.pathsep + os.environ.get("PYTHONPATH", "")
     os.environ[batch.CRASH_ENV] = "crashme"
     try:
         with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
             cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
                                                dashboard_address=None, worker_dashboard_address=None)
+        try:
+            yield cluster
+        finally:
+            cluster.close()
     finally:
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
-    try:
-        yield cluster
-    finally:
-        cluster.close()
 
 
 def test_dask_batch_matches_local_and_names_workers(dask_cluster, scans, local_run, tmp_path):
@@ -254,6 +256,7 @@ def test_dask_worker_death_is_retried_then_reported(dask_cluster, scans, tmp_pat
     _, recs = _report(out)
     crash = recs["crashme.ply"]
     assert crash["status"] == "failed" and "KilledWorker after 2 attempts" in crash["error"]
+    assert "also when it ran alone" in crash["error"]
     assert crash["worker"].startswith("tcp://")
     assert [recs[n]["status"] for n in GOOD] == ["ok"] * 5
     assert all(recs[n]["worker"].startswith("tcp://") for n in GOOD)

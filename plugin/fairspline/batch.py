@@ -322,15 +322,34 @@ def _run_dask(tasks, scheduler, done):
         for t in tasks:
             key = f"fairspline-fit-{os.path.basename(t['output'])}-{tag}"
             futures[client.submit(_fit_one, t, key=key, retries=1, pure=False)] = t
+        suspects = []
         for f in distributed.as_completed(list(futures), loop=client.loop):
             t = futures[f]
             try:
                 rec = f.result()
-            except Exception as e:  # KilledWorker: every worker that tried it died
+            except distributed.KilledWorker:
+                # a scan that shared a worker with one that killed it dies too: try each alone below
+                suspects.append(t)
+                f.release()
+                continue
+            except Exception as e:
+                rec = _record(t, "failed", _one_line(e), worker="")
+            reported.add(t["index"])
+            done(rec)
+            f.release()
+        for t in suspects:  # one at a time, so only a scan that kills its worker by itself fails
+            key = f"fairspline-fit-{os.path.basename(t['output'])}-{tag}-alone"
+            f = client.submit(_fit_one, t, key=key, retries=1, pure=False)
+            futures[f] = t
+            try:
+                rec = f.result()
+            except distributed.KilledWorker as e:
                 last = getattr(getattr(e, "last_worker", None), "address", "")
-                msg = (f"every Dask worker that ran this scan died (KilledWorker after {e.allowed_failures + 1} "
-                       f"attempts, last on {last}); see the worker logs" if last else _one_line(e))
-                rec = _record(t, "failed", msg, worker=str(last or ""))
+                rec = _record(t, "failed", f"every Dask worker that ran this scan died, also when it ran alone "
+                              f"(KilledWorker after {e.allowed_failures + 1} attempts, last on {last}); see the "
+                              f"worker logs", worker=str(last or ""))
+            except Exception as e:
+                rec = _record(t, "failed", _one_line(e), worker="")
             reported.add(t["index"])
             done(rec)
             f.release()
