@@ -111,23 +111,34 @@ class AxisSolver:
         self.BU = BU
         r = N - m
         if mode == "interpolate":
-            M = sp.bmat([[K, BK.T], [BK, None]], format="csc")
+            lu = _factorize(sp.bmat([[K, BK.T], [BK, None]], format="csc"),
+                            f"fair {mode} with {m} measured and {N - m} inserted points")
         else:
-            unique = r < n - 1
-            if not unique:
-                warnings.warn(f"{r} inserted points against {n} control points: the inserted points can absorb "
-                              f"every change of shape and the fit is not unique; give more segments or "
-                              f"adp=False", FairsplineWarning, stacklevel=4)
             A = (B.T @ B).tocsc()
-            # the tie-breaker only where X is not unique: elsewhere it would only cost accuracy
-            delta = 0.0 if unique else _DELTA * max(float(abs(K.diagonal()).mean()), 1e-300)
             GU = (BU.T @ BU)
-            M = sp.bmat([[K + delta * GU, -delta * BU.T, A],
-                         [-delta * BU, delta * sp.identity(r), -BU],
-                         [A, -BU.T, None]], format="csc")
+
+            def kkt(delta):
+                return sp.bmat([[K + delta * GU, -delta * BU.T, A],
+                                [-delta * BU, delta * sp.identity(r), -BU],
+                                [A, -BU.T, None]], format="csc")
+            # the tie-breaker only where X is not unique: elsewhere it would only cost accuracy.  X is not
+            # unique when the inserted points outnumber the control modes they can move, or when more of
+            # them fall in one segment than its p + 1 basis functions tell apart (the LU then fails)
+            lu = None
+            if r < n - 1:
+                try:
+                    lu = spla.splu(kkt(0.0))
+                except RuntimeError:
+                    pass
+            if lu is None:
+                warnings.warn(f"{r} inserted points against {n} control points: the inserted points can absorb "
+                              f"a change of shape and the fit is not unique; give more segments or adp=False",
+                              FairsplineWarning, stacklevel=4)
+                lu = _factorize(kkt(_DELTA * max(float(abs(K.diagonal()).mean()), 1e-300)),
+                                f"fair {mode} with {m} measured and {r} inserted points")
             self.BK = BK
         self.r = r
-        self.lu = _factorize(M, f"fair {mode} with {m} measured and {r} inserted points")
+        self.lu = lu
 
     def _operator(self, size, offset, what):
         """The solution's first n + r rows as a dense matrix of the right-hand side block at ``offset``.

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .bspline import UniformBSplineSurface, check_degree
+from .bspline import UniformBSplineSurface, check_degree, collocation
 from .curves import _check_tolerance, _integral
 from .errors import FairsplineError
 from .fairing import (AxisSolver, check_weights, grid_energy, grid_energy_terms, least_segments,
@@ -143,12 +143,8 @@ def _fit(grid, mask, layout, mode, segments, alpha, beta, degree, energy):
                               energy=energy, t_u=t_u[pos_u], t_v=t_v[pos_v])
     surface = UniformBSplineSurface(V, tuple(degree))
     u, v = t_u[pos_u], t_v[pos_v]
-    res = grid - surface(u, v)
-    if not complete:
-        res = res[mask]
     m = int(mask.sum())
-    flat = res.reshape(-1)
-    rms = float(np.sqrt(flat @ flat / max(m - 1, 1)))
+    rms = _rms(grid, mask, complete, surface, u, v, V, segs, degree, m)
     with np.errstate(over="ignore", invalid="ignore"):
         e = grid_energy(V, grid_energy_terms(energy, segs, degree, alpha, beta))
     if not (np.isfinite(rms) and np.isfinite(e) and np.all(np.isfinite(V))):
@@ -158,6 +154,34 @@ def _fit(grid, mask, layout, mode, segments, alpha, beta, degree, energy):
     ins_u = np.setdiff1d(np.arange(t_u.size), pos_u)
     ins_v = np.setdiff1d(np.arange(t_v.size), pos_v)
     return SurfaceFit(surface, (u, v), (t_u[ins_u], t_v[ins_v]), segs, rms, e, int((~mask).sum()), mode, energy)
+
+
+def _rms(grid, mask, complete, surface, u, v, V, segs, degree, m):
+    r"""sqrt of eq. (15) over the measured cells.
+
+    On complete grids without evaluating the surface at every cell:
+    :math:`\|P - B_u V B_v^T\|^2 = \|P\|^2 - 2\langle B_u^T P B_v, V\rangle + \langle A_u V A_v, V\rangle`
+    with :math:`A = B^T B`, all of control-net size but the one product :math:`B_u^T P` -- the search
+    for the least (Lu, Lv) spent most of its time evaluating.  Where the residual is too small for
+    that difference to be exact (below 1e-6 of :math:`\|P\|^2`), the cells are evaluated.
+    """
+    if complete:
+        Bu = collocation(u, segs[0], degree[0]).tocsr()
+        Bv = collocation(v, segs[1], degree[1]).tocsr()
+        nu, nv, dim = grid.shape
+        BtP = (Bu.T @ grid.reshape(nu, nv * dim)).reshape(Bu.shape[1], nv, dim)
+        total = float(np.einsum("ijk,ijk->", grid, grid))
+        cross = sum(float(np.sum((Bv.T @ BtP[:, :, d].T).T * V[:, :, d])) for d in range(dim))
+        Au, Av = (Bu.T @ Bu).tocsr(), (Bv.T @ Bv).tocsr()
+        fit = sum(float(np.sum((Av @ (Au @ V[:, :, d]).T).T * V[:, :, d])) for d in range(dim))
+        ss = total - 2.0 * cross + fit
+        if ss > 1e-6 * total:
+            return float(np.sqrt(ss / max(m - 1, 1)))
+    res = grid - surface(u, v)
+    if not complete:
+        res = res[mask]
+    flat = res.reshape(-1)
+    return float(np.sqrt(flat @ flat / max(m - 1, 1)))
 
 
 def _common(grid, mask, alpha, beta, parameterization, energy, degree, approximate):
