@@ -388,9 +388,8 @@ def _interp_curve_operator(known, N, alpha, beta, p, kind="paper"):
     return A, D @ Xop + E0
 
 
-def fair_interpolate_surface(grid, *, alpha=(1.0, 1.0), beta=(1.0, 1.0), parameterization="chord",
-                             adp=True, p=3):
-    """Two passes of eq. (24) on the data array D (end-condition rows/cols included), then (18)."""
+def _grid_layout(grid, parameterization, adp):
+    """The grid as floats, its shape, ADP counts per direction, known/inserted indices and (Nu, Nv)."""
     G = np.asarray(grid, dtype=float)
     mu, mv = G.shape[:2]
     if adp:
@@ -399,7 +398,13 @@ def fair_interpolate_surface(grid, *, alpha=(1.0, 1.0), beta=(1.0, 1.0), paramet
         nsu, nsv = np.ones(mu - 1, int), np.ones(mv - 1, int)
     ku, iu = layout(nsu)
     kv, iv = layout(nsv)
-    Nu, Nv = mu + iu.size, mv + iv.size
+    return G, mu, mv, (nsu, nsv), (ku, iu), (kv, iv), mu + iu.size, mv + iv.size
+
+
+def fair_interpolate_surface(grid, *, alpha=(1.0, 1.0), beta=(1.0, 1.0), parameterization="chord",
+                             adp=True, p=3):
+    """Two passes of eq. (24) on the data array D (end-condition rows/cols included), then (18)."""
+    G, mu, mv, (nsu, nsv), (ku, iu), (kv, iv), Nu, Nv = _grid_layout(grid, parameterization, adp)
     Au, Fu = _interp_curve_operator(ku, Nu, alpha[0], beta[0], p)
     Av, Fv = _interp_curve_operator(kv, Nv, alpha[1], beta[1], p)
     # pass 1: every measured column along u, the shared u-system
@@ -433,15 +438,7 @@ def _approx_curve_operator(known, N, L, alpha, beta, p):
 
 def fair_approximate_surface(grid, Lu, Lv, *, alpha=(1.0, 1.0), beta=(1.0, 1.0),
                              parameterization="chord", adp=True, p=3):
-    G = np.asarray(grid, dtype=float)
-    mu, mv = G.shape[:2]
-    if adp:
-        nsu, nsv = grid_adp_counts(G, parameterization)
-    else:
-        nsu, nsv = np.ones(mu - 1, int), np.ones(mv - 1, int)
-    ku, iu = layout(nsu)
-    kv, iv = layout(nsv)
-    Nu, Nv = mu + iu.size, mv + iv.size
+    G, mu, mv, (nsu, nsv), (ku, iu), (kv, iv), Nu, Nv = _grid_layout(grid, parameterization, adp)
     Fu, Mu, tu = _approx_curve_operator(ku, Nu, Lu, alpha[0], beta[0], p)
     Fv, Mv, tv = _approx_curve_operator(kv, Nv, Lv, alpha[1], beta[1], p)
     P1 = np.stack([Fu @ G[:, j, :] for j in range(mv)], axis=1)           # pass 1 (Nu, mv, 3)
