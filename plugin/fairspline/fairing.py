@@ -104,7 +104,6 @@ class AxisSolver:
         n = L + degree
         self.n = n
         B = collocation(t, L, degree).tocsr()
-        self.B = B
         K = energy_matrix(L, degree, alpha, beta)
         self.K = K
         BK, BU = B[known], B[~known]
