@@ -80,14 +80,6 @@ CURVE_ERRORS = [
 ]
 
 
-@pytest.mark.parametrize("case", CURVE_ERRORS, ids=[c[0] for c in CURVE_ERRORS])
-def test_curve_bad_input_is_a_clear_error(case):
-    _, call, words = case
-    with pytest.raises(FairsplineError) as e:
-        call()
-    _clear(e, *words)
-
-
 @pytest.mark.parametrize("fn", ["interpolate", "approximate"])
 def test_repeated_consecutive_points_are_dropped_with_a_warning(fn):
     pts = np.array([[0, 0], [0, 0], [1, 1], [1, 1], [1, 1], [2, 0], [3, 1], [4, 0], [4, 0.0]])
@@ -147,8 +139,12 @@ SURFACE_ERRORS = [
 ]
 
 
-@pytest.mark.parametrize("case", SURFACE_ERRORS, ids=[c[0] for c in SURFACE_ERRORS])
-def test_surface_bad_input_is_a_clear_error(case):
+ENGINE_ERRORS = [("curve: " + c[0],) + c[1:] for c in CURVE_ERRORS] + \
+    [("surface: " + c[0],) + c[1:] for c in SURFACE_ERRORS]
+
+
+@pytest.mark.parametrize("case", ENGINE_ERRORS, ids=[c[0] for c in ENGINE_ERRORS])
+def test_engine_bad_input_is_a_clear_error(case):
     _, call, words = case
     with pytest.raises(FairsplineError) as e:
         call()
