@@ -74,7 +74,7 @@ def _pair(x, name):
 
 def _check_grid(grid, mask, minimum):
     try:
-        g = np.array(grid, dtype=float)
+        g = np.asarray(grid, dtype=float)  # no copy of a float array: only an incomplete grid is written to
     except (TypeError, ValueError):
         raise FairsplineError("grid must be an (nu, nv, dim) array of numbers") from None
     if g.ndim != 3 or g.shape[2] < 1:
@@ -90,20 +90,21 @@ def _check_grid(grid, mask, minimum):
             raise FairsplineError(f"mask has shape {m.shape} but the grid is {g.shape[0]} x {g.shape[1]}; give "
                                   f"one bool per grid cell (True = measured)")
         m = m.astype(bool)
-    bad = m & ~np.isfinite(g).all(axis=2)
-    if bad.any():
-        i, j = map(int, np.argwhere(bad)[0])
-        raise FairsplineError(f"grid cell ({i}, {j}) is marked measured but is {g[i, j].tolist()}; coordinates "
-                              f"must be finite — set mask False there ({int(bad.sum())} such cells)")
     if not m.any():
         raise FairsplineError("the mask marks no cell as measured; there is nothing to fit")
     complete = bool(m.all())
-    big = float(np.abs(g).max() if complete else np.abs(g[m]).max())
+    if not complete:
+        g = np.where(m[..., None], g, 0.0)  # a copy, so the caller's array is never written
+    # min and max propagate NaN and reach inf, so two passes without temporaries check finiteness too
+    big = max(-float(g.min()), float(g.max())) if g.size else 0.0
+    if not np.isfinite(big):
+        bad = m & ~np.isfinite(g).all(axis=2)
+        i, j = map(int, np.argwhere(bad)[0])
+        raise FairsplineError(f"grid cell ({i}, {j}) is marked measured but is {g[i, j].tolist()}; coordinates "
+                              f"must be finite — set mask False there ({int(bad.sum())} such cells)")
     if big > 1e150:  # squared distances and energies would overflow
         raise FairsplineError(f"grid coordinates reach {big:.3g}, too large to square without overflow; rescale "
                               f"the grid, e.g. to units near 1")
-    if not complete:
-        g[~m] = 0.0
     return g, m
 
 
