@@ -26,7 +26,7 @@ import scipy.sparse as sp
 
 from .errors import FairsplineError
 
-__all__ = ["basis_polynomials", "local_stiffness", "stiffness", "collocation", "UniformBSpline",
+__all__ = ["basis_polynomials", "local_stiffness", "stiffness", "stiffness_bands", "collocation", "UniformBSpline",
            "UniformBSplineSurface", "check_degree"]
 
 MIN_DEGREE, MAX_DEGREE = 2, 5
@@ -90,18 +90,28 @@ def local_stiffness(degree, deriv):
     return np.array(_local_stiffness_exact(p, int(deriv)), dtype=float)
 
 
-def stiffness(segments, degree=3, deriv=2):
-    r"""Global :math:`K_d = \int_0^L B^{(d)} B^{(d)T} dt` over L unit segments (sparse CSR, band 2p+1)."""
+def stiffness_bands(segments, degree=3, deriv=2):
+    r"""Upper diagonals of :math:`K_d`: row k of the (p+1, L+p) result holds :math:`K_d[j, j+k]` at column j.
+
+    Segment s adds the local matrix at (s, s), so :math:`K_d[j, j+k] = \sum_a k_{a, a+k}` over the local
+    rows a of the segments s = j - a in 0..L-1 -- O((L + p) p^2) work and no (L, p+1, p+1) index arrays.
+    """
     p = check_degree(degree)
     L = int(segments)
     loc = local_stiffness(p, deriv)
-    j = np.arange(p + 1)
-    s = np.arange(L)[:, None, None]
-    rows = np.broadcast_to(s + j[None, :, None], (L, p + 1, p + 1)).ravel()
-    cols = np.broadcast_to(s + j[None, None, :], (L, p + 1, p + 1)).ravel()
-    vals = np.broadcast_to(loc, (L, p + 1, p + 1)).ravel()
-    n = L + p
-    return sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+    D = np.zeros((p + 1, L + p))
+    for k in range(p + 1):
+        for a in range(p + 1 - k):
+            D[k, a:a + L] += loc[a, a + k]
+    return D
+
+
+def stiffness(segments, degree=3, deriv=2):
+    r"""Global :math:`K_d = \int_0^L B^{(d)} B^{(d)T} dt` over L unit segments (sparse CSR, band 2p+1)."""
+    D = stiffness_bands(segments, degree, deriv)
+    p, n = D.shape[0] - 1, D.shape[1]
+    diags = [D[abs(k), :n - abs(k)] for k in range(-p, p + 1)]
+    return sp.diags(diags, list(range(-p, p + 1)), shape=(n, n), format="csr")
 
 
 def _local(t, segments, degree, deriv):
@@ -160,8 +170,11 @@ class UniformBSpline:
     def derivative(self, t, order=1):
         """The ``order``-th derivative with respect to t at ``t``, (len(t), dim)."""
         seg, vals = _local(t, self.segments, self.degree, order)
-        idx = seg[:, None] + np.arange(self.degree + 1)
-        return np.einsum("ij,ijd->id", vals, self.coefficients[idx])
+        C = self.coefficients
+        out = vals[:, :1] * C[seg]
+        for a in range(1, self.degree + 1):  # one (len(t), dim) temporary at a time, not (len(t), p+1, dim)
+            out += vals[:, a:a + 1] * C[seg + a]
+        return out
 
     def curvature(self, t):
         """Exact curvature (signed for planar curves) and torsion (space curves) at t."""

@@ -66,7 +66,7 @@ def _check_points(points, minimum):
                       f"{int(np.flatnonzero(dup)[0])})", FairsplineWarning, stacklevel=3)
     keep = ~dup
     owner = np.cumsum(keep) - 1  # index into the kept points of each input point
-    q = p[keep]
+    q = p[keep] if dup.any() else p
     if q.shape[0] < minimum:
         what = "all points coincide" if q.shape[0] == 1 and p.shape[0] > 1 else f"{q.shape[0]} distinct point(s)"
         raise FairsplineError(f"{what}: this fit needs at least {minimum} distinct points")
@@ -80,18 +80,20 @@ def _fit(points, mode, segments, alpha, beta, parameterization, adp, degree, own
     known[pos] = True
     solver = AxisSolver(known, mode=mode, segments=segments, degree=degree, alpha=alpha, beta=beta)
     V, X = solver.solve(points)
+    with np.errstate(over="ignore", invalid="ignore"):
+        energy = solver.energy(V)
+    t, L = solver.t, solver.segments
+    del solver  # its factorisation is the largest array here; free it before evaluating the curve
     curve = UniformBSpline(V, degree)
-    t_known = solver.t[pos]
+    t_known = t[pos]
     res = points - curve(t_known)
     m = points.shape[0]
     rms = float(np.sqrt((res * res).sum() / max(m - 1, 1)))  # eq. (15)
-    with np.errstate(over="ignore", invalid="ignore"):
-        energy = float(np.sum(V * (solver.K @ V)))
     if not (np.isfinite(rms) and np.isfinite(energy) and np.all(np.isfinite(V))):
         raise FairsplineError(f"the fit of {m} points gave non-finite values (coordinates up to "
                               f"{float(np.abs(points).max()):.3g} overflow the energy); rescale the points, "
                               f"e.g. to units near 1")
-    return CurveFit(curve, t_known[owner], solver.t[~known], X, solver.segments, rms, energy, mode)
+    return CurveFit(curve, t_known[owner], t[~known], X, L, rms, energy, mode)
 
 
 def _common(alpha, beta, parameterization, degree):

@@ -12,8 +12,10 @@ cost is linear in the data instead of cubic:
   :math:`\min V^T K V` s.t. :math:`B^T B V - B_U^T X = B_K^T P_K`,
 
 where B is the collocation matrix of all N points (measured rows K, unknown rows U).  Both are saddle
-point (KKT) systems of band structure, factorised once by sparse LU and solved for any number of
-right-hand sides at once — every coordinate, and for grids every column (pass 1) or row (pass 2).
+point (KKT) systems; with their unknowns sorted along the axis they are banded, so one banded LU
+(LAPACK gbtrf, linear in N in time and memory) solves any number of right-hand sides at once — every
+coordinate, and for grids every column (pass 1) or row (pass 2).  Grids with missing cells couple
+the two directions and take a sparse LU instead (:func:`solve_masked_grid`).
 
 When more unknown points fall in one segment than its p + 1 basis functions can tell apart, X is not
 unique (V still is); a regulariser :math:`\delta |X - B_U V|^2` with :math:`\delta` twelve orders
@@ -22,12 +24,14 @@ below the energy picks the X that lies on the curve and leaves V unchanged to ro
 from __future__ import annotations
 
 import warnings
+from itertools import chain
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.linalg import cho_solve_banded, cholesky_banded, lapack
 
-from .bspline import _local, collocation, stiffness
+from .bspline import _local, collocation, stiffness, stiffness_bands
 from .errors import FairsplineError, FairsplineWarning
 
 __all__ = ["energy_matrix", "AxisSolver", "grid_energy_terms", "grid_energy", "solve_masked_grid",
@@ -77,18 +81,102 @@ def _solve(lu, rhs, what):
     return x
 
 
+def _gram_bands(seg, vals, n):
+    """Upper diagonals (p+1, n) of :math:`B^T B` for collocation rows given by ``_local`` (segment, values)."""
+    p = vals.shape[1] - 1
+    D = np.zeros((p + 1, n))
+    for k in range(p + 1):
+        for a in range(p + 1 - k):
+            D[k] += np.bincount(seg + a, vals[:, a] * vals[:, a + k], minlength=n)
+    return D
+
+
+def _band(I, J, D):
+    """Entries of the symmetric band matrix with upper diagonals D at rows I x cols J (and J x I if apart)."""
+    for k in range(D.shape[0]):
+        v = D[k, :I.size - k]
+        for r, c in [(I[:I.size - k], J[k:])] + ([(I[k:], J[:J.size - k])] if k else []):
+            yield r, c, v
+            if I is not J:
+                yield c, r, v
+
+
+def _rows(i, j, seg, vals, sign=1.0):
+    """Entries of collocation rows (segment, values) at rows i x cols j, and of their transpose."""
+    for a in range(vals.shape[1]):
+        r, c, v = i, j[seg + a], sign * vals[:, a]
+        yield r, c, v
+        yield c, r, v
+
+
+class _BandLU:
+    r"""LU with partial pivoting (LAPACK gbtrf) of a sparse square system, in an order that bands it.
+
+    The 1-D saddle-point systems couple each unknown only to those of the next p segments, so sorting
+    the unknowns by where they sit along the parameter axis (``key``) gives a band of half-width about
+    2p: storage :math:`(3 k_l + 1) \times` size, no fill outside it, and linear time -- where a
+    general sparse LU with its own ordering used 1.3 GB for 10^6 curve points.  ``entries()`` yields
+    (rows, cols, values) without repeated (row, col) within one yield; yields are summed.
+    """
+
+    def __init__(self, key, entries):
+        size = key.size
+        order = np.argsort(key, kind="stable")
+        self.pos = pos = np.empty(size, np.intp)  # position of each unknown in the banded order
+        pos[order] = np.arange(size)
+        del order
+        def nonzero():  # explicit zeros (basis values at the ends of their support) widen no band
+            for r, c, v in entries():
+                nz = v != 0
+                yield (r, c, v) if nz.all() else (r[nz], c[nz], v[nz])
+
+        kl = ku = 0
+        for r, c, v in nonzero():
+            if v.size:
+                d = pos[r]
+                d -= pos[c]
+                kl, ku = max(kl, int(d.max())), max(ku, int(-d.min()))
+        ld = 2 * kl + ku + 1
+        ab = np.zeros((ld, size), order="F")
+        flat = ab.T.reshape(-1)  # a view: column j of ab is flat[j*ld:(j+1)*ld]
+        for r, c, v in nonzero():  # A[i, j] goes to ab[kl + ku + i - j, j] (LAPACK band storage)
+            idx = pos[c]
+            idx *= ld - 1
+            idx += pos[r]
+            idx += kl + ku
+            flat[idx] += v
+        self.lu, self.piv, info = lapack.dgbtrf(ab, kl, ku, overwrite_ab=1)
+        self.kl, self.ku, self.shape = kl, ku, (size, size)
+        u = np.abs(self.lu[kl + ku])
+        self.exactly_singular = info > 0
+        # or singular to rounding: a pivot 1e-13 below the largest
+        self.singular = info > 0 or not (u.min() > 1e-13 * u.max())
+
+    def solve(self, offset, block, rows):
+        """Rows [0, rows) of the solution whose right-hand side is ``block`` at rows offset.. and 0 elsewhere."""
+        b = np.zeros((self.shape[0], block.shape[1]), order="F")
+        b[self.pos[offset:offset + block.shape[0]]] = block
+        x, info = lapack.dgbtrs(self.lu, self.kl, self.ku, b, self.piv, overwrite_b=1)
+        return x[self.pos[:rows]]
+
+
 class AxisSolver:
     r"""The fair 1-D system along one axis: N points (indices 0..N-1), ``known`` of them measured.
 
     ``mode="interpolate"``: point k at parameter k, L = N - 1.  ``mode="approximate"``: point k at
     :math:`t_k = kL/(N-1)` on ``segments`` = L.  :meth:`solve` maps the measured values (m, k) to the
     control points (L+p, k) and the unknown values (r, k), for all k right-hand sides at once.
+
+    The saddle-point systems are banded once their unknowns are sorted along the axis (:class:`_BandLU`).
+    Approximation without inserted points is the plain least-squares fit :math:`B^T B V = B^T P`
+    (V is then unique and the energy cannot change it), solved by a banded Cholesky factorisation.
     """
 
     def __init__(self, known, *, mode="interpolate", segments=None, degree=3, alpha=1.0, beta=1.0):
         known = np.asarray(known, bool)
         N = known.size
         self.known, self.N, self.degree, self.mode = known, N, degree, mode
+        p = degree
         m = int(known.sum())
         if mode == "interpolate":
             L = N - 1
@@ -103,54 +191,74 @@ class AxisSolver:
         self.segments, self.t = L, t
         n = L + degree
         self.n = n
-        B = collocation(t, L, degree).tocsr()
-        K = energy_matrix(L, degree, alpha, beta)
-        self.K = K
-        BK, BU = B[known], B[~known]
-        self.BU = BU
+        KD = alpha * stiffness_bands(L, p, 1) + beta * stiffness_bands(L, p, 2)
+        self.KD = KD
+        everywhere = m == N  # no inserted points: no copies of the per-point arrays
+        seg, vals = _local(t, L, p, 0)
+        sK, vK = (seg, vals) if everywhere else (seg[known], vals[known])
         r = N - m
-        if mode == "interpolate":
-            lu = _factorize(sp.bmat([[K, BK.T], [BK, None]], format="csc"),
-                            f"fair {mode} with {m} measured and {N - m} inserted points")
-        else:
-            A = (B.T @ B).tocsc()
-            GU = (BU.T @ BU)
-
-            def kkt(delta):
-                return sp.bmat([[K + delta * GU, -delta * BU.T, A],
-                                [-delta * BU, delta * sp.identity(r), -BU],
-                                [A, -BU.T, None]], format="csc")
-            # the tie-breaker only where X is not unique: elsewhere it would only cost accuracy.  X is not
-            # unique when the inserted points outnumber the control modes they can move, or when more of
-            # them fall in one segment than its p + 1 basis functions tell apart (the LU then fails)
-            lu = None
-            if r < n - 1:
-                try:
-                    lu = spla.splu(kkt(0.0))
-                except RuntimeError:
-                    pass
-            if lu is None:
-                warnings.warn(f"{r} inserted points against {n} control points: the inserted points can absorb "
-                              f"a change of shape and the fit is not unique; give more segments or adp=False",
-                              FairsplineWarning, stacklevel=4)
-                lu = _factorize(kkt(_DELTA * max(float(abs(K.diagonal()).mean()), 1e-300)),
-                                f"fair {mode} with {m} measured and {r} inserted points")
-            self.BK = BK
         self.r = r
+        self.BU = collocation(t[~known], L, p).tocsr()
+        what = f"fair {mode} with {m} measured and {r} inserted points"
+        V = np.arange(n)
+        if mode == "interpolate":
+            lam = n + np.arange(m)
+            self.lu = _BandLU(np.concatenate([V, t[known] + (p - 1) / 2]),
+                              lambda: chain(_band(V, V, KD), _rows(lam, V, sK, vK)))
+            if self.lu.singular:
+                raise FairsplineError(f"{what}: the system is singular; the measured points do not determine the "
+                                      f"curve/surface — give more points, or alpha > 0")
+            return
+        self.BK = collocation(t[known], L, p).tocsr()
+        AD = _gram_bands(seg, vals, n)
+        if r == 0:
+            self.chol, self.lu = _cholesky_bands(AD, what), None
+            return
+        # unknowns: V (n), X (r), and the multipliers mu (n) of A V - B_U^T X = B_K^T P_K
+        X, mu = n + np.arange(r), n + r + np.arange(n)
+        sU, vU = seg[~known], vals[~known]
+        key = np.concatenate([V, t[~known] + (p - 1) / 2, V + 0.5])
+
+        def entries(delta):
+            yield from _band(V, V, KD + delta * _gram_bands(sU, vU, n) if delta else KD)
+            yield from _band(mu, V, AD)
+            yield from _rows(X, mu, sU, vU, -1.0)
+            if delta:
+                yield from _rows(X, V, sU, vU, -delta)
+                yield X, X, np.full(r, delta)
+
+        # the tie-breaker only where X is not unique: elsewhere it would only cost accuracy.  X is not
+        # unique when the inserted points outnumber the control modes they can move, or when more of
+        # them fall in one segment than its p + 1 basis functions tell apart (the LU is then singular)
+        lu = _BandLU(key, lambda: entries(0.0)) if r < n - 1 else None
+        if lu is None or lu.singular:
+            warnings.warn(f"{r} inserted points against {n} control points: the inserted points can absorb "
+                          f"a change of shape and the fit is not unique; give more segments or adp=False",
+                          FairsplineWarning, stacklevel=4)
+            delta = _DELTA * max(float(abs(KD[0]).mean()), 1e-300)
+            lu = _BandLU(key, lambda: entries(delta))
+            if lu.exactly_singular:  # its smallest pivots are of the order of delta by design
+                raise FairsplineError(f"{what}: the system is singular; the measured points do not determine "
+                                      f"the curve/surface — give more points, fewer segments, or alpha > 0")
         self.lu = lu
 
-    def _operator(self, size, offset, what):
-        """The solution's first n + r rows as a dense matrix of the right-hand side block at ``offset``.
+    def energy(self, V):
+        r""":math:`\sum_d V_d^T K V_d` (eq. 5) from the band of K."""
+        V = V.reshape(V.shape[0], -1)
+        D = self.KD
+        e = float(np.sum(D[0][:, None] * V * V))
+        for k in range(1, D.shape[0]):
+            e += 2.0 * float(np.sum(D[k, :V.shape[0] - k, None] * V[:-k] * V[k:]))
+        return e
 
-        Solving the KKT system once per unit vector of that block (``size`` of them) turns every
-        later solve into one matrix product, which beats the sparse triangular solves when there are
-        many right-hand sides (every column of a grid) and the block is small.
-        """
-        if getattr(self, "_op", None) is None:
-            rhs = np.zeros((self.lu.shape[0], size))
-            rhs[offset:offset + size] = np.eye(size)
-            self._op = _solve(self.lu, rhs, what)[:self.n + (self.r if self.mode != "interpolate" else 0)]
-        return self._op
+    def _solve(self, offset, block, what):
+        """The control points and (approximation) unknown values: rows [0, n + r) of the solution."""
+        rows = self.n + (self.r if self.mode != "interpolate" else 0)
+        x = _cho_solve(self.chol, block) if self.lu is None else self.lu.solve(offset, block, rows)
+        if not np.all(np.isfinite(x)):
+            raise FairsplineError(f"{what}: the solve produced non-finite values; the data or weights make "
+                                  f"the system singular — give more points, fewer segments, or alpha > 0")
+        return x
 
     def solve(self, values):
         """Control points (n, k) and unknown point values (r, k) for measured values (m, k)."""
@@ -163,16 +271,35 @@ class AxisSolver:
         else:
             block, offset = self.BK.T @ flat, n + r
         k, size = flat.shape[1], block.shape[0]
-        if k > 32 and k > size // 4 and n * size <= 4_000_000:  # many right-hand sides: a dense operator
-            sol = self._operator(size, offset, what) @ block
+        if k > 32 and k > size // 4 and n * size <= 4_000_000:
+            # many right-hand sides (every column of a grid) and a small block: solving once per unit
+            # vector of the block gives a dense operator, and every solve becomes one matrix product
+            if getattr(self, "_op", None) is None:
+                self._op = self._solve(offset, np.eye(size), what)
+            sol = self._op @ block
         else:
-            rhs = np.zeros((self.lu.shape[0], k))
-            rhs[offset:offset + size] = block
-            sol = _solve(self.lu, rhs, what)
+            sol = self._solve(offset, block, what)
         V = sol[:n]
         X = self.BU @ V if self.mode == "interpolate" else sol[n:n + r]
         tail = values.shape[1:]
         return V.reshape((n,) + tail), X.reshape((r,) + tail)
+
+
+def _cholesky_bands(D, what):
+    """Banded Cholesky factor of the SPD matrix with upper diagonals D (LAPACK pbtrf storage)."""
+    p = D.shape[0] - 1
+    ab = np.zeros_like(D)
+    for k in range(p + 1):  # upper storage: ab[p - k, j + k] = A[j, j + k]
+        ab[p - k, k:] = D[k, :D.shape[1] - k]
+    try:
+        return cholesky_banded(ab, overwrite_ab=True, check_finite=False)
+    except np.linalg.LinAlgError:
+        raise FairsplineError(f"{what}: the least-squares system is singular; the points do not determine "
+                              f"the segments — give fewer segments or more points") from None
+
+
+def _cho_solve(c, b):
+    return cho_solve_banded((c, False), np.ascontiguousarray(b, dtype=float), check_finite=False)
 
 
 def grid_energy_terms(energy, segments, degree, alpha, beta):
