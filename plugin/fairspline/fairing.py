@@ -38,6 +38,8 @@ _DELTA = 1e-12
 # that control points reached by only a few cells (hole edges) follow the energy, not the noise there
 # (measured in BENCHMARKS.md: noisy sheet and a real DEM with 10% blob holes)
 _MU_REL = 0.1
+# grid cells per chunk of the masked-grid accumulations: bounds their temporaries to some 10 MB each
+_CHUNK = 1 << 20
 
 
 def check_weights(alpha, beta, where=""):
@@ -222,32 +224,58 @@ def _kron_energy(terms):
     return sum(w * sp.kron(Mu, Mv, format="csr") for w, Mu, Mv in terms)
 
 
-def _masked_gram(t_u, t_v, known, segments, degree):
-    r""":math:`G_K = \sum_{(i,j)\ known} (b_u(t_i) b_u(t_i)^T) \otimes (b_v(t_j) b_v(t_j)^T)`, sparse.
+def _row_chunks(shape):
+    step = max(1, _CHUNK // max(shape[1], 1))
+    return [slice(i, min(i + step, shape[0])) for i in range(0, shape[0], step)]
 
-    Accumulated row by row through the band structure: first the weighted v-Gram
-    :math:`W_i = \sum_j k_{ij}\, b_v b_v^T` of every grid row (16 products per known cell for cubics),
-    then :math:`\sum_i b_u b_u^T \otimes W_i`, so the cost is that of a few passes over the grid.
+
+def _outer_rows(t, L, p):
+    r"""Segments s and sparse (len(t), (L+p)(2p+1)) C: row k of C is :math:`b(t_k) b(t_k)^T` in band storage, entry (a, c) at
+    column (s_k + a)(2p+1) + c - a + p (s_k the segment of t_k); the columns of a row ascend."""
+    s, b = _local(t, L, p, 0)
+    w = 2 * p + 1
+    a, c = (x.ravel() for x in np.meshgrid(np.arange(p + 1), np.arange(p + 1), indexing="ij"))
+    cols = (s[:, None] + a) * w + (c - a + p)
+    return s, sp.csr_matrix(((b[:, a] * b[:, c]).ravel(), cols.ravel(), np.arange(0, cols.size + 1, a.size)),
+                            shape=(s.size, (L + p) * w))
+
+
+def _band_csr(Mb):
+    """CSR of the (nu nv)^2 matrix held in band storage Mb[A, KA, B, KB] = M[A nv + B, (A+KA-pu) nv + B+KB-pv]."""
+    nu, wu, nv, wv = Mb.shape
+    pu, pv = wu // 2, wv // 2
+    cu = np.arange(nu)[:, None] + np.arange(wu) - pu          # column block of (A, KA)
+    cv = np.arange(nv)[:, None] + np.arange(wv) - pv
+    okA, okB = (cu >= 0) & (cu < nu), (cv >= 0) & (cv < nv)
+    ok = okA[:, None, :, None] & okB[None, :, None, :]         # (A, B, KA, KB): the CSR order of a row
+    data = Mb.transpose(0, 2, 1, 3)[ok]
+    idx = np.int32 if nu * nv < 2**31 else np.int64
+    cols = (cu.astype(idx)[:, None, :, None] * nv + cv.astype(idx)[None, :, None, :])[ok]
+    indptr = np.zeros(nu * nv + 1, np.int64 if data.size >= 2**31 else idx)
+    np.cumsum(np.outer(okA.sum(1), okB.sum(1)).ravel(), out=indptr[1:])
+    return sp.csr_matrix((data, cols, indptr), shape=(nu * nv, nu * nv))
+
+
+def _masked_gram(t_u, t_v, known, segments, degree):
+    r""":math:`G_K = \sum_{(i,j)\ known} (b_u(t_i) b_u(t_i)^T) \otimes (b_v(t_j) b_v(t_j)^T)` in band storage
+    (nu, 2pu+1, nv, 2pv+1) (see :func:`_band_csr`).
+
+    Through the band structure, as two sparse products per chunk of grid rows: the weighted v-Gram
+    :math:`W_i = \sum_j k_{ij}\, b_v b_v^T` of every row is ``k @ C_v`` (C_v: :func:`_outer_rows`), then
+    :math:`\sum_i b_u b_u^T \otimes W_i = C_u^T W`; a chunk of rows reaches only a slab of control rows,
+    so the temporaries stay of chunk size whatever the grid.
     """
     (Lu, Lv), (pu, pv) = segments, degree
     nu, nv = Lu + pu, Lv + pv
     wu, wv = 2 * pu + 1, 2 * pv + 1
-    su, bu = _local(t_u, Lu, pu, 0)
-    sv, bv = _local(t_v, Lv, pv, 0)
-    ii, jj = np.nonzero(known)
-    q, r = (x.ravel() for x in np.meshgrid(np.arange(pv + 1), np.arange(pv + 1), indexing="ij"))
-    flat = (ii[:, None] * nv + sv[jj][:, None] + q) * wv + (r - q + pv)
-    W = np.bincount(flat.ravel(), (bv[jj][:, q] * bv[jj][:, r]).ravel(),
-                    minlength=known.shape[0] * nv * wv).reshape(known.shape[0], nv, wv)
-    rows = np.flatnonzero(known.any(axis=1))
-    a, c = (x.ravel() for x in np.meshgrid(np.arange(pu + 1), np.arange(pu + 1), indexing="ij"))
-    block = nv * wv
-    idx = ((su[rows][:, None] + a) * wu + (c - a + pu))[:, :, None] * block + np.arange(block)
-    vals = (bu[rows][:, a] * bu[rows][:, c])[:, :, None] * W[rows].reshape(rows.size, 1, block)
-    Gb = np.bincount(idx.ravel(), vals.ravel(), minlength=nu * wu * block).reshape(nu, wu, nv, wv)
-    A, KA, B, KB = np.nonzero(Gb)
-    return sp.csr_matrix((Gb[A, KA, B, KB], (A * nv + B, (A + KA - pu) * nv + (B + KB - pv))),
-                         shape=(nu * nv, nu * nv))
+    su, Cu = _outer_rows(t_u, Lu, pu)
+    _, Cv = _outer_rows(t_v, Lv, pv)
+    Gb = np.zeros((nu * wu, nv * wv))
+    for rows in _row_chunks(known.shape):
+        W = known[rows].astype(float) @ Cv                     # (rows, nv wv)
+        lo, hi = su[rows].min() * wu, (su[rows].max() + pu + 1) * wu
+        Gb[lo:hi] += Cu[rows][:, lo:hi].T @ W
+    return Gb.reshape(nu, wu, nv, wv)
 
 
 def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, energy, t_u, t_v):
@@ -297,7 +325,7 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
         return V.reshape(nu, nv, dim)
     Bu = collocation(t_u, Lu, pu).tocsr()
     Bv = collocation(t_v, Lv, pv).tocsr()
-    G = _masked_gram(t_u, t_v, known, segments, degree)
+    G = _band_csr(_masked_gram(t_u, t_v, known, segments, degree))
     P = np.where(known[..., None], values, 0.0)
     b = np.stack([(Bu.T @ (Bv.T @ P[:, :, d].T).T).ravel() for d in range(dim)], axis=-1)
     # fading to the exact least-squares fit as the control net approaches the grid's resolution, so
