@@ -91,6 +91,25 @@ def _approx_fill(G, truth, mask, segments, **kw):
     return float(np.sqrt(np.mean((W[~mask][:, 2] - truth[~mask]) ** 2)))
 
 
+@pytest.mark.parametrize("mode", ["interpolate", "approximate"])
+def test_masked_cells_are_never_read_nor_written(sheet, mode, monkeypatch):
+    """Whatever the masked cells hold, the fit is that of the zero-filled grid and the caller's grid is
+    untouched; the masked-grid accumulations run in chunks of rows (made small here) with the same result."""
+    from fairspline import fairing
+    G, mask = sheet
+    fit = lambda g: (fs.interpolate_surface(g, mask=mask, adp=False) if mode == "interpolate"
+                     else fs.approximate_surface(g, mask=mask, segments=(12, 9), adp=False))
+    ref = fit(np.where(mask[..., None], G, 0.0))
+    g = G.copy()
+    g[~mask] = [np.nan, np.inf, -1e300]
+    before = g.copy()
+    monkeypatch.setattr(fairing, "_CHUNK", 7 * N)  # 9 chunks of 7 rows, the last one ragged
+    s = fit(g)
+    np.testing.assert_array_equal(g, before)
+    np.testing.assert_allclose(s.surface.coefficients, ref.surface.coefficients, rtol=0, atol=1e-12)
+    assert s.rms_error == pytest.approx(ref.rms_error, rel=1e-9)
+
+
 def _blobs(shape, seed, fraction=0.10):
     rng = np.random.default_rng(seed)
     I, J = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij")

@@ -326,8 +326,17 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
     Bu = collocation(t_u, Lu, pu).tocsr()
     Bv = collocation(t_v, Lv, pv).tocsr()
     G = _band_csr(_masked_gram(t_u, t_v, known, segments, degree))
-    P = np.where(known[..., None], values, 0.0)
-    b = np.stack([(Bu.T @ (Bv.T @ P[:, :, d].T).T).ravel() for d in range(dim)], axis=-1)
+    # B_K^T P_K = B_u^T (k P) B_v with the masked cells zeroed a chunk of rows at a time (they may hold
+    # NaN, and a masked copy of the grid would be full-size); a chunk reaches a slab of control rows
+    su = _local(t_u, Lu, pu, 0)[0]
+    nc = known.shape[1]
+    BtP = np.zeros((nu, nc * dim))
+    for rows in _row_chunks(known.shape):
+        lo, hi = su[rows].min(), su[rows].max() + pu + 1
+        Pk = np.where(known[rows, :, None], values[rows], 0.0).reshape(-1, nc * dim)
+        BtP[lo:hi] += Bu[rows][:, lo:hi].T @ Pk
+    b = (Bv.T @ BtP.reshape(nu, nc, dim).transpose(1, 0, 2).reshape(nc, nu * dim)).reshape(nv, nu, dim)
+    b = b.transpose(1, 0, 2).reshape(nu * nv, dim)
     # fading to the exact least-squares fit as the control net approaches the grid's resolution, so
     # that any tolerance stays reachable with enough segments
     fade = max((1.0 - min(1.0, nu * nv / known.size)) ** 2, 1e-6)

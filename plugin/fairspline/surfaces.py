@@ -26,7 +26,7 @@ import numpy as np
 from .bspline import UniformBSplineSurface, check_degree, collocation
 from .curves import _check_tolerance, _integral
 from .errors import FairsplineError
-from .fairing import (AxisSolver, check_weights, grid_energy, grid_energy_terms, least_segments,
+from .fairing import (AxisSolver, _row_chunks, check_weights, grid_energy, grid_energy_terms, least_segments,
                       solve_masked_grid, tolerance_test)
 from .parameterize import check_method, expand, grid_adp_counts
 
@@ -74,7 +74,7 @@ def _pair(x, name):
 
 def _check_grid(grid, mask, minimum):
     try:
-        g = np.asarray(grid, dtype=float)  # no copy of a float array: only an incomplete grid is written to
+        g = np.asarray(grid, dtype=float)  # no copy of a float array
     except (TypeError, ValueError):
         raise FairsplineError("grid must be an (nu, nv, dim) array of numbers") from None
     if g.ndim != 3 or g.shape[2] < 1:
@@ -92,11 +92,11 @@ def _check_grid(grid, mask, minimum):
         m = m.astype(bool)
     if not m.any():
         raise FairsplineError("the mask marks no cell as measured; there is nothing to fit")
-    complete = bool(m.all())
-    if not complete:
-        g = np.where(m[..., None], g, 0.0)  # a copy, so the caller's array is never written
-    # min and max propagate NaN and reach inf, so two passes without temporaries check finiteness too
-    big = max(-float(g.min()), float(g.max())) if g.size else 0.0
+    # g is never written (the caller's array when it is float) and its masked cells, which may hold
+    # anything (NaN for a dropout), are never read: no full-size masked copy.  min and max over the
+    # measured cells (``where=``, no temporaries) propagate NaN and reach inf, so they check finiteness too
+    on = True if m.all() else m[..., None]
+    big = max(-float(np.min(g, where=on, initial=np.inf)), float(np.max(g, where=on, initial=-np.inf)))
     if not np.isfinite(big):
         bad = m & ~np.isfinite(g).all(axis=2)
         i, j = map(int, np.argwhere(bad)[0])
@@ -178,11 +178,12 @@ def _rms(grid, mask, complete, surface, u, v, V, segs, degree, m):
         ss = total - 2.0 * cross + fit
         if ss > 1e-6 * total:
             return float(np.sqrt(ss / max(m - 1, 1)))
-    res = grid - surface(u, v)
-    if not complete:
-        res = res[mask]
-    flat = res.reshape(-1)
-    return float(np.sqrt(flat @ flat / max(m - 1, 1)))
+    ss = 0.0
+    for rows in _row_chunks(mask.shape):  # evaluated a chunk of rows at a time: no full-size residual
+        res = grid[rows] - surface(u[rows], v)
+        flat = (res if complete else res[mask[rows]]).reshape(-1)
+        ss += float(flat @ flat)
+    return float(np.sqrt(ss / max(m - 1, 1)))
 
 
 def _common(grid, mask, alpha, beta, parameterization, energy, degree, approximate):
