@@ -220,8 +220,53 @@ def _cell_rows(t_u, t_v, cells, segments, degree):
     return sp.csr_matrix((data.ravel(), (rows, cols.ravel())), shape=(iu.size, (Lu + pu) * nv))
 
 
+def _masked_terms(energy, segments, degree, alpha, beta):
+    """The energy of a masked-grid solve as (w, M_u, M_v) terms."""
+    terms = grid_energy_terms(energy, segments, degree, alpha, beta)
+    if energy == "paper":
+        # the product functional leaves every f(u) + g(v) unpenalised (K_v 1 = 0), so with missing cells
+        # its minimiser need not be unique; a thin-plate term 1e-6 below it selects the smoothest one
+        terms += [(1e-6 * w, Mu, Mv) for w, Mu, Mv in grid_energy_terms("thin-plate", segments, degree, alpha, beta)]
+    return terms
+
+
 def _kron_energy(terms):
     return sum(w * sp.kron(Mu, Mv, format="csr") for w, Mu, Mv in terms)
+
+
+def _band(M, p):
+    """Band storage (n, 2p+1) of a sparse matrix of half-bandwidth p: out[A, k] = M[A, A + k - p]."""
+    M = M.tocoo()
+    out = np.zeros((M.shape[0], 2 * p + 1))
+    np.add.at(out, (M.row, M.col - M.row + p), M.data)
+    return out
+
+
+def _dissection(nu, nv, pu, pv):
+    r"""Nested-dissection order of the unknowns of an nu x nv control net (row-major), as a permutation.
+
+    Control points more than p apart along an axis do not couple (G_K and K have the band of
+    :math:`B^T B`), so p rows (or columns) of the net cut it into two independent halves; ordering the
+    halves first, recursively, and the cuts last bounds the fill of the factor (George 1973).  SuperLU's
+    own orderings see only the graph: on a 319 x 319 bicubic net its factor is 18% larger and slower.
+    """
+    idx = np.arange(nu * nv).reshape(nu, nv)
+    out = []
+
+    def cut(i0, i1, j0, j1):
+        h, w = i1 - i0, j1 - j0
+        if h * w <= 64 or (h <= 2 * pu + 1 and w <= 2 * pv + 1):
+            out.append(idx[i0:i1, j0:j1].ravel())
+        elif (h >= w or w <= 2 * pv + 1) and h > 2 * pu + 1:
+            m = i0 + (h - pu) // 2
+            cut(i0, m, j0, j1), cut(m + pu, i1, j0, j1)
+            out.append(idx[m:m + pu, j0:j1].ravel())
+        else:
+            m = j0 + (w - pv) // 2
+            cut(i0, i1, j0, m), cut(i0, i1, m + pv, j1)
+            out.append(idx[i0:i1, m:m + pv].ravel())
+    cut(0, nu, 0, nv)
+    return np.concatenate(out)
 
 
 def _row_chunks(shape):
@@ -308,15 +353,12 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
     (Lu, Lv), (pu, pv) = segments, degree
     nu, nv = Lu + pu, Lv + pv
     dim = values.shape[2]
-    K = _kron_energy(grid_energy_terms(energy, segments, degree, alpha, beta))
-    if energy == "paper":
-        # the product functional leaves every f(u) + g(v) unpenalised (K_v 1 = 0), so with missing cells
-        # its minimiser need not be unique; a thin-plate term 1e-6 below it selects the smoothest one
-        K = K + 1e-6 * _kron_energy(grid_energy_terms("thin-plate", segments, degree, alpha, beta))
+    terms = _masked_terms(energy, segments, degree, alpha, beta)
     known = np.asarray(known, bool)
     what = (f"fair {mode} of a {known.shape[0]}x{known.shape[1]} grid with {int((~known).sum())} missing "
             f"cells on {Lu}x{Lv} segments")
     if mode == "interpolate":
+        K = _kron_energy(terms)
         BK = _cell_rows(t_u, t_v, np.nonzero(known), segments, degree)
         n = K.shape[0]
         rhs = np.zeros((n + BK.shape[0], dim))
@@ -325,7 +367,7 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
         return V.reshape(nu, nv, dim)
     Bu = collocation(t_u, Lu, pu).tocsr()
     Bv = collocation(t_v, Lv, pv).tocsr()
-    G = _band_csr(_masked_gram(t_u, t_v, known, segments, degree))
+    Gb = _masked_gram(t_u, t_v, known, segments, degree)
     # B_K^T P_K = B_u^T (k P) B_v with the masked cells zeroed a chunk of rows at a time (they may hold
     # NaN, and a masked copy of the grid would be full-size); a chunk reaches a slab of control rows
     su = _local(t_u, Lu, pu, 0)[0]
@@ -340,14 +382,23 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
     # fading to the exact least-squares fit as the control net approaches the grid's resolution, so
     # that any tolerance stays reachable with enough segments
     fade = max((1.0 - min(1.0, nu * nv / known.size)) ** 2, 1e-6)
-    Keff = _MU_REL * fade * float(G.diagonal().mean()) / max(float(K.diagonal().mean()), 1e-300) * K
+    # K = sum w M_u (x) M_v and G_K + mu K built in band storage, so without a sparse product or sum
+    Mb = sum(w * np.multiply.outer(_band(Mu, pu), _band(Mv, pv)) for w, Mu, Mv in terms)
+    Mb *= _MU_REL * fade * float(Gb[:, pu, :, pv].mean()) / max(float(Mb[:, pu, :, pv].mean()), 1e-300)
+    Mb += Gb
+    del Gb
+    perm = _dissection(nu, nv, pu, pv)
+    M = _band_csr(Mb)[perm][:, perm].tocsc()
+    del Mb
     try:
-        lu = spla.splu((G + Keff).tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                       options=dict(SymmetricMode=True))
+        lu = spla.splu(M, permc_spec="NATURAL", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
     except RuntimeError as e:
         raise FairsplineError(f"{what}: the system is singular ({e}); the measured cells do not determine "
                               f"the surface — give more data, fewer segments, or alpha > 0") from None
-    return _solve(lu, b, what).reshape(nu, nv, dim)
+    del M
+    V = np.empty_like(b)
+    V[perm] = _solve(lu, b[perm], what)
+    return V.reshape(nu, nv, dim)
 
 
 def tolerance_test(fit, tol):
