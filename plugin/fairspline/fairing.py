@@ -42,6 +42,8 @@ _DELTA = 1e-12
 # that control points reached by only a few cells (hole edges) follow the energy, not the noise there
 # (measured in BENCHMARKS.md: noisy sheet and a real DEM with 10% blob holes)
 _MU_REL = 0.1
+# grid cells per chunk of the masked-grid accumulations: bounds their temporaries to some 10 MB each
+_CHUNK = 1 << 20
 
 
 def check_weights(alpha, beta, where=""):
@@ -345,36 +347,108 @@ def _cell_rows(t_u, t_v, cells, segments, degree):
     return sp.csr_matrix((data.ravel(), (rows, cols.ravel())), shape=(iu.size, (Lu + pu) * nv))
 
 
+def _masked_terms(energy, segments, degree, alpha, beta):
+    """The energy of a masked-grid solve as (w, M_u, M_v) terms."""
+    terms = grid_energy_terms(energy, segments, degree, alpha, beta)
+    if energy == "paper":
+        # the product functional leaves every f(u) + g(v) unpenalised (K_v 1 = 0), so with missing cells
+        # its minimiser need not be unique; a thin-plate term 1e-6 below it selects the smoothest one
+        tp = grid_energy_terms("thin-plate", segments, degree, alpha, beta)
+        terms += [(1e-6 * w, Mu, Mv) for w, Mu, Mv in tp]
+    return terms
+
+
 def _kron_energy(terms):
     return sum(w * sp.kron(Mu, Mv, format="csr") for w, Mu, Mv in terms)
 
 
-def _masked_gram(t_u, t_v, known, segments, degree):
-    r""":math:`G_K = \sum_{(i,j)\ known} (b_u(t_i) b_u(t_i)^T) \otimes (b_v(t_j) b_v(t_j)^T)`, sparse.
+def _band(M, p):
+    """Band storage (n, 2p+1) of a sparse matrix of half-bandwidth p: out[A, k] = M[A, A + k - p]."""
+    M = M.tocoo()
+    out = np.zeros((M.shape[0], 2 * p + 1))
+    np.add.at(out, (M.row, M.col - M.row + p), M.data)
+    return out
 
-    Accumulated row by row through the band structure: first the weighted v-Gram
-    :math:`W_i = \sum_j k_{ij}\, b_v b_v^T` of every grid row (16 products per known cell for cubics),
-    then :math:`\sum_i b_u b_u^T \otimes W_i`, so the cost is that of a few passes over the grid.
+
+def _dissection(nu, nv, pu, pv):
+    r"""Nested-dissection order of the unknowns of an nu x nv control net (row-major), as a permutation.
+
+    Control points more than p apart along an axis do not couple (G_K and K have the band of
+    :math:`B^T B`), so p rows (or columns) of the net cut it into two independent halves; ordering the
+    halves first, recursively, and the cuts last bounds the fill of the factor (George 1973).  SuperLU's
+    own orderings see only the graph: on a 319 x 319 bicubic net its factor is 18% larger and slower.
+    """
+    idx = np.arange(nu * nv).reshape(nu, nv)
+    out = []
+
+    def cut(i0, i1, j0, j1):
+        h, w = i1 - i0, j1 - j0
+        if h * w <= 64 or (h <= 2 * pu + 1 and w <= 2 * pv + 1):
+            out.append(idx[i0:i1, j0:j1].ravel())
+        elif (h >= w or w <= 2 * pv + 1) and h > 2 * pu + 1:
+            m = i0 + (h - pu) // 2
+            cut(i0, m, j0, j1), cut(m + pu, i1, j0, j1)
+            out.append(idx[m:m + pu, j0:j1].ravel())
+        else:
+            m = j0 + (w - pv) // 2
+            cut(i0, i1, j0, m), cut(i0, i1, m + pv, j1)
+            out.append(idx[i0:i1, m:m + pv].ravel())
+    cut(0, nu, 0, nv)
+    return np.concatenate(out)
+
+
+def _row_chunks(shape):
+    step = max(1, _CHUNK // max(shape[1], 1))
+    return [slice(i, min(i + step, shape[0])) for i in range(0, shape[0], step)]
+
+
+def _outer_rows(t, L, p):
+    r"""Segments s and sparse (len(t), (L+p)(2p+1)) C: row k of C is :math:`b(t_k) b(t_k)^T` in band
+    storage, entry (a, c) at column (s_k + a)(2p+1) + c - a + p (s_k the segment of t_k), ascending."""
+    s, b = _local(t, L, p, 0)
+    w = 2 * p + 1
+    a, c = (x.ravel() for x in np.meshgrid(np.arange(p + 1), np.arange(p + 1), indexing="ij"))
+    cols = (s[:, None] + a) * w + (c - a + p)
+    return s, sp.csr_matrix(((b[:, a] * b[:, c]).ravel(), cols.ravel(), np.arange(0, cols.size + 1, a.size)),
+                            shape=(s.size, (L + p) * w))
+
+
+def _band_csr(Mb):
+    """CSR of the (nu nv)^2 matrix held in band storage Mb[A, KA, B, KB] = M[A nv + B, (A+KA-pu) nv + B+KB-pv]."""
+    nu, wu, nv, wv = Mb.shape
+    pu, pv = wu // 2, wv // 2
+    cu = np.arange(nu)[:, None] + np.arange(wu) - pu          # column block of (A, KA)
+    cv = np.arange(nv)[:, None] + np.arange(wv) - pv
+    okA, okB = (cu >= 0) & (cu < nu), (cv >= 0) & (cv < nv)
+    ok = okA[:, None, :, None] & okB[None, :, None, :]         # (A, B, KA, KB): the CSR order of a row
+    data = Mb.transpose(0, 2, 1, 3)[ok]
+    idx = np.int32 if nu * nv < 2**31 else np.int64
+    cols = (cu.astype(idx)[:, None, :, None] * nv + cv.astype(idx)[None, :, None, :])[ok]
+    indptr = np.zeros(nu * nv + 1, np.int64 if data.size >= 2**31 else idx)
+    np.cumsum(np.outer(okA.sum(1), okB.sum(1)).ravel(), out=indptr[1:])
+    return sp.csr_matrix((data, cols, indptr), shape=(nu * nv, nu * nv))
+
+
+def _masked_gram(t_u, t_v, known, segments, degree):
+    r""":math:`G_K = \sum_{(i,j)\ known} (b_u(t_i) b_u(t_i)^T) \otimes (b_v(t_j) b_v(t_j)^T)` in band storage
+    (nu, 2pu+1, nv, 2pv+1) (see :func:`_band_csr`).
+
+    Through the band structure, as two sparse products per chunk of grid rows: the weighted v-Gram
+    :math:`W_i = \sum_j k_{ij}\, b_v b_v^T` of every row is ``k @ C_v`` (C_v: :func:`_outer_rows`), then
+    :math:`\sum_i b_u b_u^T \otimes W_i = C_u^T W`; a chunk of rows reaches only a slab of control rows,
+    so the temporaries stay of chunk size whatever the grid.
     """
     (Lu, Lv), (pu, pv) = segments, degree
     nu, nv = Lu + pu, Lv + pv
     wu, wv = 2 * pu + 1, 2 * pv + 1
-    su, bu = _local(t_u, Lu, pu, 0)
-    sv, bv = _local(t_v, Lv, pv, 0)
-    ii, jj = np.nonzero(known)
-    q, r = (x.ravel() for x in np.meshgrid(np.arange(pv + 1), np.arange(pv + 1), indexing="ij"))
-    flat = (ii[:, None] * nv + sv[jj][:, None] + q) * wv + (r - q + pv)
-    W = np.bincount(flat.ravel(), (bv[jj][:, q] * bv[jj][:, r]).ravel(),
-                    minlength=known.shape[0] * nv * wv).reshape(known.shape[0], nv, wv)
-    rows = np.flatnonzero(known.any(axis=1))
-    a, c = (x.ravel() for x in np.meshgrid(np.arange(pu + 1), np.arange(pu + 1), indexing="ij"))
-    block = nv * wv
-    idx = ((su[rows][:, None] + a) * wu + (c - a + pu))[:, :, None] * block + np.arange(block)
-    vals = (bu[rows][:, a] * bu[rows][:, c])[:, :, None] * W[rows].reshape(rows.size, 1, block)
-    Gb = np.bincount(idx.ravel(), vals.ravel(), minlength=nu * wu * block).reshape(nu, wu, nv, wv)
-    A, KA, B, KB = np.nonzero(Gb)
-    return sp.csr_matrix((Gb[A, KA, B, KB], (A * nv + B, (A + KA - pu) * nv + (B + KB - pv))),
-                         shape=(nu * nv, nu * nv))
+    su, Cu = _outer_rows(t_u, Lu, pu)
+    _, Cv = _outer_rows(t_v, Lv, pv)
+    Gb = np.zeros((nu * wu, nv * wv))
+    for rows in _row_chunks(known.shape):
+        W = known[rows].astype(float) @ Cv                     # (rows, nv wv)
+        lo, hi = su[rows].min() * wu, (su[rows].max() + pu + 1) * wu
+        Gb[lo:hi] += Cu[rows][:, lo:hi].T @ W
+    return Gb.reshape(nu, wu, nv, wv)
 
 
 def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, energy, t_u, t_v):
@@ -407,37 +481,72 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
     (Lu, Lv), (pu, pv) = segments, degree
     nu, nv = Lu + pu, Lv + pv
     dim = values.shape[2]
-    K = _kron_energy(grid_energy_terms(energy, segments, degree, alpha, beta))
-    if energy == "paper":
-        # the product functional leaves every f(u) + g(v) unpenalised (K_v 1 = 0), so with missing cells
-        # its minimiser need not be unique; a thin-plate term 1e-6 below it selects the smoothest one
-        K = K + 1e-6 * _kron_energy(grid_energy_terms("thin-plate", segments, degree, alpha, beta))
+    terms = _masked_terms(energy, segments, degree, alpha, beta)
     known = np.asarray(known, bool)
     what = (f"fair {mode} of a {known.shape[0]}x{known.shape[1]} grid with {int((~known).sum())} missing "
             f"cells on {Lu}x{Lv} segments")
     if mode == "interpolate":
-        BK = _cell_rows(t_u, t_v, np.nonzero(known), segments, degree)
-        n = K.shape[0]
-        rhs = np.zeros((n + BK.shape[0], dim))
+        K = _kron_energy(terms)
+        cells = np.nonzero(known)
+        BK = _cell_rows(t_u, t_v, cells, segments, degree)
+        BK.eliminate_zeros()  # B_{s+p}(s) = 0: at the joints a cell reaches p, not p + 1, control points per axis
+        n, m = K.shape[0], BK.shape[0]
+        rhs = np.zeros((n + m, dim))
         rhs[n:] = values[known]
-        V = _solve(_factorize(sp.bmat([[K, BK.T], [BK, None]], format="csc"), what), rhs, what)[:n]
-        return V.reshape(nu, nv, dim)
+        KKT = sp.bmat([[K, BK.T], [BK, None]], format="csr")
+        # a symmetric order of the saddle point system: the control net by nested dissection, each
+        # constraint right after the control point it weighs most (its cell's centre, distinct per cell),
+        # so that every zero diagonal entry follows the one it pivots with; ~3x faster than COLAMD with
+        # partial pivoting on 80 x 80 grids with 5-30% missing, to the system's own rounding
+        (su, bu), (sv, bv) = _local(t_u, Lu, pu, 0), _local(t_v, Lv, pv, 0)
+        cu, cv = su + bu.argmax(axis=1), sv + bv.argmax(axis=1)
+        if np.any(np.diff(cu) <= 0) or np.any(np.diff(cv) <= 0):  # centres not distinct: SuperLU's default
+            return _solve(_factorize(KKT, what), rhs, what)[:n].reshape(nu, nv, dim)
+        after = np.full(n, -1)
+        after[cu[cells[0]] * nv + cv[cells[1]]] = n + np.arange(m)
+        nodes = _dissection(nu, nv, pu, pv)
+        perm = np.stack([nodes, after[nodes]], axis=1).ravel()
+        perm = perm[perm >= 0]
+        return _solve_ordered(KKT[perm][:, perm].tocsc(), perm, rhs, 0.01, what)[:n].reshape(nu, nv, dim)
     Bu = collocation(t_u, Lu, pu).tocsr()
     Bv = collocation(t_v, Lv, pv).tocsr()
-    G = _masked_gram(t_u, t_v, known, segments, degree)
-    P = np.where(known[..., None], values, 0.0)
-    b = np.stack([(Bu.T @ (Bv.T @ P[:, :, d].T).T).ravel() for d in range(dim)], axis=-1)
+    Gb = _masked_gram(t_u, t_v, known, segments, degree)
+    # B_K^T P_K = B_u^T (k P) B_v with the masked cells zeroed a chunk of rows at a time (they may hold
+    # NaN, and a masked copy of the grid would be full-size); a chunk reaches a slab of control rows
+    su = _local(t_u, Lu, pu, 0)[0]
+    nc = known.shape[1]
+    BtP = np.zeros((nu, nc * dim))
+    for rows in _row_chunks(known.shape):
+        lo, hi = su[rows].min(), su[rows].max() + pu + 1
+        Pk = np.where(known[rows, :, None], values[rows], 0.0).reshape(-1, nc * dim)
+        BtP[lo:hi] += Bu[rows][:, lo:hi].T @ Pk
+    b = (Bv.T @ BtP.reshape(nu, nc, dim).transpose(1, 0, 2).reshape(nc, nu * dim)).reshape(nv, nu, dim)
+    b = b.transpose(1, 0, 2).reshape(nu * nv, dim)
     # fading to the exact least-squares fit as the control net approaches the grid's resolution, so
     # that any tolerance stays reachable with enough segments
     fade = max((1.0 - min(1.0, nu * nv / known.size)) ** 2, 1e-6)
-    Keff = _MU_REL * fade * float(G.diagonal().mean()) / max(float(K.diagonal().mean()), 1e-300) * K
+    # K = sum w M_u (x) M_v and G_K + mu K built in band storage, so without a sparse product or sum
+    Mb = sum(w * np.multiply.outer(_band(Mu, pu), _band(Mv, pv)) for w, Mu, Mv in terms)
+    Mb *= _MU_REL * fade * float(Gb[:, pu, :, pv].mean()) / max(float(Mb[:, pu, :, pv].mean()), 1e-300)
+    Mb += Gb
+    del Gb
+    perm = _dissection(nu, nv, pu, pv)
+    A = _band_csr(Mb)[perm][:, perm].tocsc()
+    del Mb
+    return _solve_ordered(A, perm, b, 0.0, what).reshape(nu, nv, dim)
+
+
+def _solve_ordered(A, perm, rhs, pivot, what):
+    """x with M x = rhs, given A = M[perm][:, perm] (CSC) of a structurally symmetric M: SuperLU factorises A
+    in this order, ``pivot`` its diag_pivot_thresh (0 for SPD systems)."""
     try:
-        lu = spla.splu((G + Keff).tocsc(), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                       options=dict(SymmetricMode=True))
+        lu = spla.splu(A, permc_spec="NATURAL", diag_pivot_thresh=pivot, options=dict(SymmetricMode=True))
     except RuntimeError as e:
         raise FairsplineError(f"{what}: the system is singular ({e}); the measured cells do not determine "
                               f"the surface — give more data, fewer segments, or alpha > 0") from None
-    return _solve(lu, b, what).reshape(nu, nv, dim)
+    x = np.empty_like(rhs)
+    x[perm] = _solve(lu, rhs[perm], what)
+    return x
 
 
 def tolerance_test(fit, tol):
