@@ -150,8 +150,12 @@ def test_least_L_meets_tolerance_and_L_minus_1_does_not(seed, p, dim, pick):
         prev = fs.approximate_curve(P, segments=L - 1, degree=p)
         assert prev.rms_error > tol
         if L - 1 in Ls:
+            # the dense reference is only as accurate as its conditioning allows (seed 198545170, p 5:
+            # cond 2.4e8, the reference off by 3e-6 where 50-digit arithmetic puts ours within 3e-9)
+            ref1 = R.fair_approximate_curve(P, L - 1, p=p)
+            bound1 = 50 * R.approx_condition(P, L - 1, p=p) * np.finfo(float).eps * np.abs(ref1["V"]).max()
             assert prev.rms_error == pytest.approx(rms[Ls.index(L - 1)], rel=1e-6,
-                                                   abs=1e-7 * scale)
+                                                   abs=max(1e-7 * scale, bound1))
 
 
 @SETTINGS

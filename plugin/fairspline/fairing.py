@@ -362,7 +362,7 @@ def _kron_energy(terms):
     return sum(w * sp.kron(Mu, Mv, format="csr") for w, Mu, Mv in terms)
 
 
-def _band(M, p):
+def _band_storage(M, p):
     """Band storage (n, 2p+1) of a sparse matrix of half-bandwidth p: out[A, k] = M[A, A + k - p]."""
     M = M.tocoo()
     out = np.zeros((M.shape[0], 2 * p + 1))
@@ -526,7 +526,7 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
     # that any tolerance stays reachable with enough segments
     fade = max((1.0 - min(1.0, nu * nv / known.size)) ** 2, 1e-6)
     # K = sum w M_u (x) M_v and G_K + mu K built in band storage, so without a sparse product or sum
-    Mb = sum(w * np.multiply.outer(_band(Mu, pu), _band(Mv, pv)) for w, Mu, Mv in terms)
+    Mb = sum(w * np.multiply.outer(_band_storage(Mu, pu), _band_storage(Mv, pv)) for w, Mu, Mv in terms)
     Mb *= _MU_REL * fade * float(Gb[:, pu, :, pv].mean()) / max(float(Mb[:, pu, :, pv].mean()), 1e-300)
     Mb += Gb
     del Gb
