@@ -193,8 +193,10 @@ class AxisSolver:
         self.segments, self.t = L, t
         n = L + degree
         self.n = n
-        KD = alpha * stiffness_bands(L, p, 1) + beta * stiffness_bands(L, p, 2)
-        self.KD = KD
+        self.KD = alpha * stiffness_bands(L, p, 1) + beta * stiffness_bands(L, p, 2)
+        # the minimiser does not change when K is scaled, but pivoting and the singularity test do: K
+        # enters the systems scaled to a mean diagonal of 1, the size of the collocation entries
+        KD = self.KD / max(float(self.KD[0].mean()), 1e-300)
         everywhere = m == N  # no inserted points: no copies of the per-point arrays
         seg, vals = _local(t, L, p, 0)
         sK, vK = (seg, vals) if everywhere else (seg[known], vals[known])
@@ -237,7 +239,7 @@ class AxisSolver:
             warnings.warn(f"{r} inserted points against {n} control points: the inserted points can absorb "
                           f"a change of shape and the fit is not unique; give more segments or adp=False",
                           FairsplineWarning, stacklevel=4)
-            delta = _DELTA * max(float(abs(KD[0]).mean()), 1e-300)
+            delta = _DELTA  # K's mean diagonal is 1
             lu = _BandLU(key, lambda: entries(delta))
             if lu.exactly_singular:  # its smallest pivots are of the order of delta by design
                 raise FairsplineError(f"{what}: the system is singular; the measured points do not determine "
@@ -352,9 +354,13 @@ def _masked_terms(energy, segments, degree, alpha, beta):
     terms = grid_energy_terms(energy, segments, degree, alpha, beta)
     if energy == "paper":
         # the product functional leaves every f(u) + g(v) unpenalised (K_v 1 = 0), so with missing cells
-        # its minimiser need not be unique; a thin-plate term 1e-6 below it selects the smoothest one
+        # its minimiser need not be unique; a thin-plate term 1e-6 below it selects the smoothest one.
+        # "Below" by mean diagonal: (16) is quadratic in the weights and thin-plate linear, so a fixed
+        # factor would make the choice depend on the weights' scale (alpha = beta = 1e10 or 1e-14)
         tp = grid_energy_terms("thin-plate", segments, degree, alpha, beta)
-        terms += [(1e-6 * w, Mu, Mv) for w, Mu, Mv in tp]
+        mean_diag = lambda ts: sum(w * Mu.diagonal().mean() * Mv.diagonal().mean() for w, Mu, Mv in ts)
+        eps = 1e-6 * mean_diag(terms) / mean_diag(tp)
+        terms += [(eps * w, Mu, Mv) for w, Mu, Mv in tp]
     return terms
 
 
@@ -487,6 +493,7 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
             f"cells on {Lu}x{Lv} segments")
     if mode == "interpolate":
         K = _kron_energy(terms)
+        K /= max(float(K.diagonal().mean()), 1e-300)  # as in AxisSolver: the pivoting sees B's scale, not the weights'
         cells = np.nonzero(known)
         BK = _cell_rows(t_u, t_v, cells, segments, degree)
         BK.eliminate_zeros()  # B_{s+p}(s) = 0: at the joints a cell reaches p, not p + 1, control points per axis
