@@ -127,6 +127,7 @@ class _BandLU:
         self.pos = pos = np.empty(size, np.intp)  # position of each unknown in the banded order
         pos[order] = np.arange(size)
         del order
+
         def nonzero():  # explicit zeros (basis values at the ends of their support) widen no band
             for r, c, v in entries():
                 nz = v != 0
