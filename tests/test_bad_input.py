@@ -439,3 +439,51 @@ def test_random_polylines_fit_or_fail_cleanly(seed, m, dim, dups, mode, tol, seg
         np.testing.assert_allclose(fit.curve(fit.parameters), pts, atol=1e-6 * (1 + np.abs(pts).max()))
     elif segments is None:
         assert fit.rms_error <= tol
+
+
+def _dem_scan(n=120, seed=1):
+    """A real-file height field with a disc of nodata, read back as users' scans are."""
+    x = np.linspace(0, 12, n)
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    z = np.sin(X / 3) * np.cos(Y / 4) + 0.01 * np.random.default_rng(seed).standard_normal(X.shape)
+    z[(X - 6) ** 2 + (Y - 5) ** 2 < 4] = -9999.0
+    return z, x[1] - x[0]
+
+
+def test_memory_limit_bounds_a_tolerance_search_instead_of_refusing(tmp_path):
+    # a masked tolerance search was refused when its full-resolution worst case overran the limit (a
+    # 1000 x 1000 DEM: "about 58,871 MB"), though it stops at a few segments; the limit now caps it
+    from fairspline import io
+    z, h = _dem_scan()
+    path = tmp_path / "dem.npz"
+    np.savez(path, z=z, spacing=(h, h), nodata=-9999.0)
+    scan = io.read_scan(path)
+    shape = z.shape
+    limit = 40.0  # MB: under the estimate at full resolution, far over the search's answer
+    assert pipeline.estimate_memory(shape, shape, True, "approximate") > limit * 2**20
+    out = pipeline.run_surface(scan, max_memory=limit)
+    segs = out["measures"]["segments"]
+    assert pipeline.estimate_memory(shape, segs, True, "approximate") <= limit * 2**20
+    assert out["measures"]["rms_error"] <= out["measures"]["tolerance"]
+    # a limit that bounds the search below what the tolerance needs: a clear error naming the bound
+    with pytest.raises(FairsplineError) as e:
+        pipeline.run_surface(scan, max_memory=1.6, tolerance=1e-4)
+    _clear(e, "max_segments", "larger tolerance")
+
+
+def test_max_segments_bounds_the_search():
+    z, h = _dem_scan(40)
+    x = np.arange(40) * h
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    G, mask = np.dstack([X, Y, z]), z > -9999.0
+    free = fs.approximate_surface(G, mask=mask, tolerance=0.0098, adp=False)
+    assert min(free.segments) > 6
+    fit = fs.approximate_surface(G, mask=mask, tolerance=0.0102, adp=False, max_segments=(6, 6))
+    assert fit.segments[0] <= 6 and fit.segments[1] <= 6 and fit.rms_error <= 0.0102
+    with pytest.raises(FairsplineError) as e:
+        fs.approximate_surface(G, mask=mask, tolerance=0.0098, adp=False, max_segments=(6, 6))
+    _clear(e, "6 x 6", "max_segments", "larger tolerance")
+    for bad in (0, 2.5, (3,), "many"):
+        with pytest.raises(FairsplineError) as e:
+            fs.approximate_surface(G, mask=mask, tolerance=0.05, max_segments=bad)
+        _clear(e, "max_segments")

@@ -166,8 +166,9 @@ SURFACE = Filter(
               label="Add inserted points layer"),
         Param("control_net_layer", "bool", False, "Also add a layer with the control net.",
               label="Add control net layer"),
-        Param("max_memory", "float", 0.0, "Refuse solves estimated to need more memory than this "
-              "(0: the memory available).", label="Memory limit", unit="MB", minimum=0.0),
+        Param("max_memory", "float", 0.0, "Refuse solves estimated to need more memory than this; a "
+              "tolerance search stays within it (0: the memory available).", label="Memory limit", unit="MB",
+              minimum=0.0),
     ),
     run=".pipeline:run_surface",
     outputs=("mesh", "inserted", "control_net"),

@@ -46,23 +46,23 @@ def available_memory():
 
 
 def estimate_memory(grid_shape, segments, masked, mode):
-    """Rough peak bytes of one surface solve: the grid, the collocation rows and the sparse factor.
+    """Rough peak bytes of one surface solve: the grid and its chunked products, and the sparse factor.
 
-    The factor of a 2-D banded system with n unknowns and bandwidth b ~ (p+1) * n_v holds about n * b
-    entries under a good ordering; we take the nested-dissection-like n * sqrt(n) * 60 bytes, which
-    over-estimates what SuperLU used on the grids we measured (BENCHMARKS.md).
+    Complete grids take the separable path, a few grid-sized arrays.  A masked solve factorises a 2-D
+    banded system of n unknowns in a nested-dissection order, whose factor grows like n^1.5; 40 n^1.5
+    bytes is 1.6-2.1x the peaks measured on 80^2-1000^2 grids with holes (about 20-25 n^1.5, e.g.
+    582 MB for a 300 x 300-segment approximation, 1075 MB for interpolating a 250 x 250 grid).
     """
     nu, nv = grid_shape
     cells = nu * nv
-    base = cells * 3 * 8 * 6  # the grid, its extended copy, evaluations
+    base = cells * 3 * 8 * 4  # the grid, chunked right-hand sides, evaluations
     if not masked:
         return base
     if mode == "interpolate":
         n = (nu + 2) * (nv + 2) + cells
     else:
         n = (segments[0] + 3) * (segments[1] + 3)
-    unknown_rows = cells * 16 * 16  # cell rows of the collocation (data, indices)
-    return int(base + unknown_rows + 60 * n * np.sqrt(n) + 49 * n * 16)
+    return int(base + 40 * n ** 1.5 + 49 * 8 * n)  # + the matrix in band storage
 
 
 def _mb(nbytes):
@@ -70,13 +70,41 @@ def _mb(nbytes):
     return f"{x:,.0f}" if x >= 10 else f"{x:.2g}"
 
 
+def _memory_limit(limit_mb):
+    """Bytes allowed: max_memory in MB, or (0) the memory available; None where unknown."""
+    return float(limit_mb) * 2**20 if limit_mb else available_memory()
+
+
+def _memory_error(need, limit_mb, what):
+    limit = _memory_limit(limit_mb)
+    return FairsplineError(f"{what} needs about {_mb(need)} MB, over the limit of {_mb(limit)} MB"
+                           f"{' (max_memory)' if limit_mb else ' (the memory available)'}; use a coarser grid "
+                           f"(a larger cell_size), fewer segments (segments_u, segments_v), mode=approximate "
+                           f"rather than interpolate, or raise max_memory")
+
+
 def _check_memory(need, limit_mb, what):
-    limit = float(limit_mb) * 2**20 if limit_mb else available_memory()
+    limit = _memory_limit(limit_mb)
     if limit is not None and need > limit:
-        raise FairsplineError(f"{what} needs about {_mb(need)} MB, over the limit of {_mb(limit)} MB"
-                              f"{' (max_memory)' if limit_mb else ' (the memory available)'}; use a coarser grid "
-                              f"(a larger cell_size), fewer segments (segments_u, segments_v), mode=approximate "
-                              f"rather than interpolate, or raise max_memory")
+        raise _memory_error(need, limit_mb, what)
+
+
+def _search_cap(shape, limit_mb):
+    """The largest segments (Lu, Lv), in the grid's proportions, whose masked fit fits the memory limit.
+
+    A tolerance search stops at the least segments meeting the tolerance, usually far below the grid's
+    resolution, so the limit bounds the search rather than refusing the scan up front."""
+    limit = _memory_limit(limit_mb)
+    nu, nv = shape
+    big = max(nu, nv)
+    segs = lambda k: (max(1, k * nu // big), max(1, k * nv // big))
+    if limit is None or estimate_memory(shape, segs(big), True, "approximate") <= limit:
+        return None
+    lo, hi = 0, big  # estimate(segs(lo)) fits (lo = 0: nothing), estimate(segs(hi)) does not
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if estimate_memory(shape, segs(mid), True, "approximate") <= limit else (lo, mid)
+    return segs(lo) if lo >= 4 else ()
 
 
 def _check_segments(grid, mask, segments, p):
@@ -137,8 +165,15 @@ def run_surface(scan, progress=None, **params):
                     p["segments_v"] or max(1, p["segments_u"] * nv // nu))
     if segments is not None:
         _check_segments(grid, mask, segments, p)
-    need = estimate_memory(grid.shape[:2], segments or grid.shape[:2], not mask.all(), p["mode"])
-    _check_memory(need, p["max_memory"], f"an {p['mode']} fit of a {grid.shape[0]} x {grid.shape[1]} grid")
+    what = f"an {p['mode']} fit of a {grid.shape[0]} x {grid.shape[1]} grid"
+    cap = None
+    if p["mode"] == "approximate" and segments is None and not mask.all():
+        cap = _search_cap(grid.shape[:2], p["max_memory"])
+        if cap == ():  # not even 4 segments a side fit
+            raise _memory_error(estimate_memory(grid.shape[:2], (4, 4), True, "approximate"), p["max_memory"], what)
+    else:
+        _check_memory(estimate_memory(grid.shape[:2], segments or grid.shape[:2], not mask.all(), p["mode"]),
+                      p["max_memory"], what)
     _progress(progress, 0.1, f"fitting a fair surface to a {grid.shape[0]} x {grid.shape[1]} grid")
     t1 = time.perf_counter()
     if p["mode"] == "interpolate":
@@ -146,7 +181,7 @@ def run_surface(scan, progress=None, **params):
     elif segments is not None:
         fit = approximate_surface(grid, segments=segments, **kw)
     else:
-        fit = approximate_surface(grid, tolerance=tolerance, **kw)
+        fit = approximate_surface(grid, tolerance=tolerance, max_segments=cap, **kw)
     times["fit"] = time.perf_counter() - t1
     _progress(progress, 0.75, "tessellating and colouring")
     t2 = time.perf_counter()

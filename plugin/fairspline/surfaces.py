@@ -217,14 +217,16 @@ def interpolate_surface(grid, *, mask=None, alpha=(1.0, 1.0), beta=(1.0, 1.0), p
 
 
 def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha=(1.0, 1.0), beta=(1.0, 1.0),
-                        parameterization="chord", adp=True, energy="paper", degree=3):
+                        parameterization="chord", adp=True, energy="paper", degree=3, max_segments=None):
     r"""Fair least-squares tensor-product approximation with additional data points.
 
     Give ``segments=(Lu, Lv)`` (or one number for both), or ``tolerance`` to search for a minimal pair:
     one whose ``rms_error`` meets the tolerance while neither (Lu - 1, Lv) nor (Lu, Lv - 1) does.
     The search bisects along the diagonal Lu : Lv = Nu : Nv (the extended grid's proportions), then
     bisects Lu with Lv fixed, then Lv with Lu fixed, then steps down in each direction while the
-    tolerance is still met.
+    tolerance is still met.  ``max_segments=(Lu, Lv)`` bounds the search (by default the grid's
+    resolution): the cost of a masked fit grows like the 1.5th power of the control points, so a
+    memory budget is a bound on the segments (the surface filter derives it from ``max_memory``).
     """
     g, m, a, b, d = _common(grid, mask, alpha, beta, parameterization, energy, degree, True)
     layout = _layout(g, m, parameterization, adp)
@@ -241,14 +243,21 @@ def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha
                                   f"included) determines 1 to {hi[0]} segments along u and 1 to {hi[1]} along v")
         return fit(tuple(int(s) for s in segs))
     tol = _check_tolerance(tolerance)
+    full = hi
+    if max_segments is not None:
+        cap = (max_segments, max_segments) if np.ndim(max_segments) == 0 else tuple(max_segments)
+        if len(cap) != 2 or any(not _integral(c) or c < 1 for c in cap):
+            raise FairsplineError(f"max_segments={max_segments!r}: give one integer >= 1 or a (Lu, Lv) pair")
+        hi = (min(hi[0], int(cap[0])), min(hi[1], int(cap[1])))
     meets = tolerance_test(fit, tol)
     cache = meets.fits
     ratio = hi[1] / hi[0]
     diag = lambda k: (k, min(hi[1], max(1, int(np.ceil(k * ratio)))))
     k = least_segments(lambda k: meets(diag(k)), 1, hi[0])
     if k is None:
-        raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: even {hi[0]} x {hi[1]} segments give "
-                              f"an RMS error of {cache[diag(hi[0])].rms_error:.3g}; give a larger tolerance")
+        capped = " (max_segments)" if hi != full else ""
+        raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: even {hi[0]} x {hi[1]} segments{capped} "
+                              f"give an RMS error of {cache[diag(hi[0])].rms_error:.3g}; give a larger tolerance")
     Lu, Lv = diag(k)
     Lu = least_segments(lambda k: meets((k, Lv)), 1, Lu, start=Lu)
     Lv = least_segments(lambda k: meets((Lu, k)), 1, Lv, start=Lv)
