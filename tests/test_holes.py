@@ -159,3 +159,15 @@ def test_surface_filter_defaults_fill_noisy_and_real_scans_best():
         print(f"\n  {name}: default {d['energy']} fill rms {ours:.4g}, {other} {theirs:.4g}, griddata cubic {g:.4g}")
         assert ours <= theirs
         assert ours < g
+
+
+@pytest.mark.parametrize("energy", ["paper", "thin-plate"])
+def test_masked_rms_equals_the_residual_of_every_measured_cell(sheet, energy):
+    # the masked solve reports its residual from ||P||^2 - 2<B^T P, V> + V^T G V; evaluate it cell by cell
+    G, mask = sheet
+    rng = np.random.default_rng(3)
+    noisy = G + np.r_[0.0, 0.0, 0.02][None, None, :] * rng.standard_normal(G.shape)
+    fit = fs.approximate_surface(noisy, mask=mask, segments=(9, 7), adp=False, energy=energy)
+    W = fit.surface(*fit.parameters)
+    r = (noisy - W)[mask].ravel()
+    assert fit.rms_error == pytest.approx(np.sqrt(r @ r / (mask.sum() - 1)), rel=1e-9)

@@ -483,7 +483,10 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
       ``G_K`` is accumulated through the band structure (:func:`_masked_gram`) and
       :math:`B_K^T P_K = B_u^T P B_v`, so the cost is linear in the measured grid.
 
-    Returns control points (Lu+pu, Lv+pv, dim).
+    Returns control points (Lu+pu, Lv+pv, dim) and, for approximation, the residual sum of squares
+    over the known cells with :math:`\|P_K\|^2` as (ss, total), from
+    :math:`\|P_K - B_K V\|^2 = \|P_K\|^2 - 2 \langle B_K^T P_K, V\rangle + V^T G_K V`, all at control-net
+    size (None for interpolation, which passes through the cells).
     """
     (Lu, Lv), (pu, pv) = segments, degree
     nu, nv = Lu + pu, Lv + pv
@@ -509,13 +512,13 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
         (su, bu), (sv, bv) = _local(t_u, Lu, pu, 0), _local(t_v, Lv, pv, 0)
         cu, cv = su + bu.argmax(axis=1), sv + bv.argmax(axis=1)
         if np.any(np.diff(cu) <= 0) or np.any(np.diff(cv) <= 0):  # centres not distinct: SuperLU's default
-            return _solve(_factorize(KKT, what), rhs, what)[:n].reshape(nu, nv, dim)
+            return _solve(_factorize(KKT, what), rhs, what)[:n].reshape(nu, nv, dim), None
         after = np.full(n, -1)
         after[cu[cells[0]] * nv + cv[cells[1]]] = n + np.arange(m)
         nodes = _dissection(nu, nv, pu, pv)
         perm = np.stack([nodes, after[nodes]], axis=1).ravel()
         perm = perm[perm >= 0]
-        return _solve_ordered(KKT[perm][:, perm].tocsc(), perm, rhs, 0.01, what)[:n].reshape(nu, nv, dim)
+        return _solve_ordered(KKT[perm][:, perm].tocsc(), perm, rhs, 0.01, what)[:n].reshape(nu, nv, dim), None
     Bu = collocation(t_u, Lu, pu).tocsr()
     Bv = collocation(t_v, Lv, pv).tocsr()
     Gb = _masked_gram(t_u, t_v, known, segments, degree)
@@ -524,10 +527,12 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
     su = _local(t_u, Lu, pu, 0)[0]
     nc = known.shape[1]
     BtP = np.zeros((nu, nc * dim))
+    total = 0.0
     for rows in _row_chunks(known.shape):
         lo, hi = su[rows].min(), su[rows].max() + pu + 1
         Pk = np.where(known[rows, :, None], values[rows], 0.0).reshape(-1, nc * dim)
         BtP[lo:hi] += Bu[rows][:, lo:hi].T @ Pk
+        total += float(np.einsum("ij,ij->", Pk, Pk))
     b = (Bv.T @ BtP.reshape(nu, nc, dim).transpose(1, 0, 2).reshape(nc, nu * dim)).reshape(nv, nu, dim)
     b = b.transpose(1, 0, 2).reshape(nu * nv, dim)
     # fading to the exact least-squares fit as the control net approaches the grid's resolution, so
@@ -537,11 +542,24 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
     Mb = sum(w * np.multiply.outer(_band_storage(Mu, pu), _band_storage(Mv, pv)) for w, Mu, Mv in terms)
     Mb *= _MU_REL * fade * float(Gb[:, pu, :, pv].mean()) / max(float(Mb[:, pu, :, pv].mean()), 1e-300)
     Mb += Gb
-    del Gb
     perm = _dissection(nu, nv, pu, pv)
     A = _band_csr(Mb)[perm][:, perm].tocsc()
     del Mb
-    return _solve_ordered(A, perm, b, 0.0, what).reshape(nu, nv, dim)
+    V = _solve_ordered(A, perm, b, 0.0, what).reshape(nu, nv, dim)
+    ss = total - 2.0 * float(np.sum(b * V.reshape(nu * nv, dim))) + float(np.sum(V * _band_matvec(Gb, V)))
+    return V, (ss, total)
+
+
+def _band_matvec(Mb, V):
+    """M V for M in the band storage of :func:`_band_csr` and V (nu, nv, dim)."""
+    nu, wu, nv, wv = Mb.shape
+    pu, pv = wu // 2, wv // 2
+    Vp = np.pad(V, ((pu, pu), (pv, pv), (0, 0)))
+    out = np.zeros_like(V)
+    for ka in range(wu):
+        for kb in range(wv):
+            out += Mb[:, ka, :, kb, None] * Vp[ka:ka + nu, kb:kb + nv]
+    return out
 
 
 def _solve_ordered(A, perm, rhs, pivot, what):

@@ -131,6 +131,7 @@ def _fit(grid, mask, layout, mode, segments, alpha, beta, degree, energy):
         Z, _ = su.solve(grid)                                 # pass 1: every column along u (eq. 24)
         V, _ = sv.solve(np.transpose(Z, (1, 0, 2)))           # pass 2: every row along v
         V = np.ascontiguousarray(np.transpose(V, (1, 0, 2)))
+        sums = None
         t_u, t_v, segs = su.t, sv.t, (su.segments, sv.segments)
     else:
         if mode == "interpolate":
@@ -140,12 +141,12 @@ def _fit(grid, mask, layout, mode, segments, alpha, beta, degree, energy):
             segs = tuple(int(s) for s in segments)
             t_u = np.arange(Nu) * (segs[0] / (Nu - 1))
             t_v = np.arange(Nv) * (segs[1] / (Nv - 1))
-        V = solve_masked_grid(grid, mask, mode=mode, segments=segs, degree=degree, alpha=alpha, beta=beta,
-                              energy=energy, t_u=t_u[pos_u], t_v=t_v[pos_v])
+        V, sums = solve_masked_grid(grid, mask, mode=mode, segments=segs, degree=degree, alpha=alpha, beta=beta,
+                                    energy=energy, t_u=t_u[pos_u], t_v=t_v[pos_v])
     surface = UniformBSplineSurface(V, tuple(degree))
     u, v = t_u[pos_u], t_v[pos_v]
     m = int(mask.sum())
-    rms = _rms(grid, mask, complete, surface, u, v, V, segs, degree, m)
+    rms = _rms(grid, mask, complete, surface, u, v, V, segs, degree, m, sums)
     with np.errstate(over="ignore", invalid="ignore"):
         e = grid_energy(V, grid_energy_terms(energy, segs, degree, alpha, beta))
     if not (np.isfinite(rms) and np.isfinite(e) and np.all(np.isfinite(V))):
@@ -157,15 +158,18 @@ def _fit(grid, mask, layout, mode, segments, alpha, beta, degree, energy):
     return SurfaceFit(surface, (u, v), (t_u[ins_u], t_v[ins_v]), segs, rms, e, int((~mask).sum()), mode, energy)
 
 
-def _rms(grid, mask, complete, surface, u, v, V, segs, degree, m):
+def _rms(grid, mask, complete, surface, u, v, V, segs, degree, m, sums=None):
     r"""sqrt of eq. (15) over the measured cells.
 
     On complete grids without evaluating the surface at every cell:
     :math:`\|P - B_u V B_v^T\|^2 = \|P\|^2 - 2\langle B_u^T P B_v, V\rangle + \langle A_u V A_v, V\rangle`
     with :math:`A = B^T B`, all of control-net size but the one product :math:`B_u^T P` -- the search
-    for the least (Lu, Lv) spent most of its time evaluating.  Where the residual is too small for
-    that difference to be exact (below 1e-6 of :math:`\|P\|^2`), the cells are evaluated.
+    for the least (Lu, Lv) spent most of its time evaluating.  Masked approximations bring the same
+    identity's (ss, total) from their solve (``sums``).  Where the residual is too small for that
+    difference to be exact (below 1e-6 of :math:`\|P\|^2`), the cells are evaluated.
     """
+    if sums is not None and sums[0] > 1e-6 * sums[1]:
+        return float(np.sqrt(sums[0] / max(m - 1, 1)))
     if complete:
         Bu = collocation(u, segs[0], degree[0]).tocsr()
         Bv = collocation(v, segs[1], degree[1]).tocsr()
