@@ -124,7 +124,12 @@ def test_least_L_meets_tolerance_and_L_minus_1_does_not(seed, p, dim, pick):
     # well-posed L only: A = B^T B nonsingular (L + p <= N) and fewer unknown points than the
     # control points can absorb (r < L + p - 1), else the fair X is not unique
     Ls = [L for L in range(1, N - p + 1) if r < L + p - 1]
-    rms = [R.fair_approximate_curve(P, L, p=p)["rms"] for L in Ls]
+    try:
+        rms = [R.fair_approximate_curve(P, L, p=p)["rms"] for L in Ls]
+    except np.linalg.LinAlgError:
+        # more inserted points in one segment than its p + 1 basis functions tell apart: X is not
+        # unique and the reference's eq. (11) is singular (seed 206336, p 2), so there is no answer to check
+        assume(False)
     lo, hi = min(rms), max(rms)
     # below Ls[0] the fair approximation degenerates to a constant curve (the unknown points can
     # absorb every non-constant control mode, see the report); keep the tolerance under those
