@@ -161,13 +161,21 @@ def test_surface_filter_defaults_fill_noisy_and_real_scans_best():
         assert ours < g
 
 
-@pytest.mark.parametrize("energy", ["paper", "thin-plate"])
-def test_masked_rms_equals_the_residual_of_every_measured_cell(sheet, energy):
-    # the masked solve reports its residual from ||P||^2 - 2<B^T P, V> + V^T G V; evaluate it cell by cell
+@pytest.mark.parametrize("energy, holes, adp", [("paper", True, False), ("thin-plate", True, False),
+                                                ("paper", False, False), ("paper", False, True)])
+def test_rms_equals_the_residual_of_every_measured_cell(sheet, energy, holes, adp):
+    # approximations report their residual from ||P||^2 - 2<B^T P, V> + V^T G V (masked: one joint solve;
+    # complete: the separable passes, with and without inserted rows); evaluate it cell by cell
     G, mask = sheet
+    mask = mask if holes else np.ones_like(mask)
     rng = np.random.default_rng(3)
     noisy = G + np.r_[0.0, 0.0, 0.02][None, None, :] * rng.standard_normal(G.shape)
-    fit = fs.approximate_surface(noisy, mask=mask, segments=(9, 7), adp=False, energy=energy)
+    if adp:  # a band of sparse rows: the rule inserts rows there
+        noisy = noisy[np.r_[0:30, 30:60:3, 60:N]]
+        mask = mask[np.r_[0:30, 30:60:3, 60:N]]
+    fit = fs.approximate_surface(noisy, mask=mask, segments=(9, 7), adp=adp, energy=energy)
+    if adp:
+        assert len(fit.inserted[0]) > 0
     W = fit.surface(*fit.parameters)
     r = (noisy - W)[mask].ravel()
     assert fit.rms_error == pytest.approx(np.sqrt(r @ r / (mask.sum() - 1)), rel=1e-9)

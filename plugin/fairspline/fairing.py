@@ -265,8 +265,10 @@ class AxisSolver:
                                   f"the system singular — give more points, fewer segments, or alpha > 0")
         return x
 
-    def solve(self, values):
-        """Control points (n, k) and unknown point values (r, k) for measured values (m, k)."""
+    def solve(self, values, block=None):
+        """Control points (n, k) and unknown point values (r, k) for measured values (m, k).
+
+        ``block``: :math:`B_K^T` values (approximation), when the caller has it already."""
         values = np.asarray(values, float)
         flat = values.reshape(values.shape[0], -1)
         n, r = self.n, self.r
@@ -274,7 +276,7 @@ class AxisSolver:
         if self.mode == "interpolate":
             block, offset = flat, n
         else:
-            block, offset = self.BK.T @ flat, n + r
+            block, offset = self.BK.T @ flat if block is None else block, n + r
         k, size = flat.shape[1], block.shape[0]
         if k > 32 and k > size // 4 and n * size <= 4_000_000:
             # many right-hand sides (every column of a grid) and a small block: solving once per unit

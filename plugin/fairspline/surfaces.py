@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .bspline import UniformBSplineSurface, check_degree, collocation
+from .bspline import UniformBSplineSurface, check_degree
 from .curves import _check_tolerance, _integral
 from .errors import FairsplineError
 from .fairing import (AxisSolver, _row_chunks, check_weights, grid_energy, grid_energy_terms, least_segments,
@@ -118,7 +118,7 @@ def _layout(grid, mask, parameterization, adp):
     return out
 
 
-def _fit(grid, mask, layout, mode, segments, alpha, beta, degree, energy):
+def _fit(grid, mask, layout, mode, segments, alpha, beta, degree, energy, total=None):
     (pos_u, Nu), (pos_v, Nv) = layout
     complete = bool(mask.all())
     dim = grid.shape[2]
@@ -128,10 +128,12 @@ def _fit(grid, mask, layout, mode, segments, alpha, beta, degree, energy):
                         alpha=alpha[0], beta=beta[0])
         sv = AxisSolver(np.isin(np.arange(Nv), pos_v), mode=mode, segments=segments[1], degree=degree[1],
                         alpha=alpha[1], beta=beta[1])
-        Z, _ = su.solve(grid)                                 # pass 1: every column along u (eq. 24)
+        # B_u^T P, the one product over every cell, serves pass 1 and the RMS
+        BtP = su.BK.T @ grid.reshape(grid.shape[0], -1) if mode == "approximate" else None
+        Z, _ = su.solve(grid, block=BtP)                      # pass 1: every column along u (eq. 24)
         V, _ = sv.solve(np.transpose(Z, (1, 0, 2)))           # pass 2: every row along v
         V = np.ascontiguousarray(np.transpose(V, (1, 0, 2)))
-        sums = None
+        sums = None if BtP is None else _separable_sums(grid, BtP, V, su.BK, sv.BK, total)
         t_u, t_v, segs = su.t, sv.t, (su.segments, sv.segments)
     else:
         if mode == "interpolate":
@@ -146,7 +148,7 @@ def _fit(grid, mask, layout, mode, segments, alpha, beta, degree, energy):
     surface = UniformBSplineSurface(V, tuple(degree))
     u, v = t_u[pos_u], t_v[pos_v]
     m = int(mask.sum())
-    rms = _rms(grid, mask, complete, surface, u, v, V, segs, degree, m, sums)
+    rms = _rms(grid, mask, complete, surface, u, v, m, sums)
     with np.errstate(over="ignore", invalid="ignore"):
         e = grid_energy(V, grid_energy_terms(energy, segs, degree, alpha, beta))
     if not (np.isfinite(rms) and np.isfinite(e) and np.all(np.isfinite(V))):
@@ -158,30 +160,31 @@ def _fit(grid, mask, layout, mode, segments, alpha, beta, degree, energy):
     return SurfaceFit(surface, (u, v), (t_u[ins_u], t_v[ins_v]), segs, rms, e, int((~mask).sum()), mode, energy)
 
 
-def _rms(grid, mask, complete, surface, u, v, V, segs, degree, m, sums=None):
+def _separable_sums(grid, BtP, V, Bu, Bv, total=None):
+    r"""(ss, total) of eq. (15) on a complete grid without evaluating the surface at every cell:
+    :math:`\|P - B_u V B_v^T\|^2 = \|P\|^2 - 2\langle B_u^T P B_v, V\rangle + \langle A_u V A_v, V\rangle`
+    with :math:`A = B^T B`, all of control-net size given :math:`B_u^T P` -- the search for the least
+    (Lu, Lv) spent most of its time evaluating.  ``total`` = :math:`\|P\|^2`, the same for every fit."""
+    dim = grid.shape[2]
+    BtP = BtP.reshape(Bu.shape[1], grid.shape[1], dim)
+    if total is None:
+        total = float(np.einsum("ijk,ijk->", grid, grid))
+    cross = sum(float(np.sum((Bv.T @ BtP[:, :, d].T).T * V[:, :, d])) for d in range(dim))
+    Au, Av = (Bu.T @ Bu).tocsr(), (Bv.T @ Bv).tocsr()
+    fit = sum(float(np.sum((Av @ (Au @ V[:, :, d]).T).T * V[:, :, d])) for d in range(dim))
+    return total - 2.0 * cross + fit, total
+
+
+def _rms(grid, mask, complete, surface, u, v, m, sums=None):
     r"""sqrt of eq. (15) over the measured cells.
 
-    On complete grids without evaluating the surface at every cell:
-    :math:`\|P - B_u V B_v^T\|^2 = \|P\|^2 - 2\langle B_u^T P B_v, V\rangle + \langle A_u V A_v, V\rangle`
-    with :math:`A = B^T B`, all of control-net size but the one product :math:`B_u^T P` -- the search
-    for the least (Lu, Lv) spent most of its time evaluating.  Masked approximations bring the same
-    identity's (ss, total) from their solve (``sums``).  Where the residual is too small for that
-    difference to be exact (below 1e-6 of :math:`\|P\|^2`), the cells are evaluated.
+    Approximations bring (ss, total) of the normal-equation identity from their solve (``sums``:
+    :func:`_separable_sums`, :func:`~fairspline.fairing.solve_masked_grid`).  Where the residual is too
+    small for that difference to be exact (below 1e-6 of :math:`\|P\|^2`), and for interpolation, the
+    cells are evaluated.
     """
     if sums is not None and sums[0] > 1e-6 * sums[1]:
         return float(np.sqrt(sums[0] / max(m - 1, 1)))
-    if complete:
-        Bu = collocation(u, segs[0], degree[0]).tocsr()
-        Bv = collocation(v, segs[1], degree[1]).tocsr()
-        nu, nv, dim = grid.shape
-        BtP = (Bu.T @ grid.reshape(nu, nv * dim)).reshape(Bu.shape[1], nv, dim)
-        total = float(np.einsum("ijk,ijk->", grid, grid))
-        cross = sum(float(np.sum((Bv.T @ BtP[:, :, d].T).T * V[:, :, d])) for d in range(dim))
-        Au, Av = (Bu.T @ Bu).tocsr(), (Bv.T @ Bv).tocsr()
-        fit = sum(float(np.sum((Av @ (Au @ V[:, :, d]).T).T * V[:, :, d])) for d in range(dim))
-        ss = total - 2.0 * cross + fit
-        if ss > 1e-6 * total:
-            return float(np.sqrt(ss / max(m - 1, 1)))
     ss = 0.0
     for rows in _row_chunks(mask.shape):  # evaluated a chunk of rows at a time: no full-size residual
         res = grid[rows] - surface(u[rows], v)
@@ -236,7 +239,8 @@ def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha
     layout = _layout(g, m, parameterization, adp)
     (_, Nu), (_, Nv) = layout
     hi = (Nu - d[0], Nv - d[1])
-    fit = lambda s: _fit(g, m, layout, "approximate", s, a, b, d, energy)
+    total = float(np.einsum("ijk,ijk->", g, g)) if m.all() else None  # ||P||^2, the same for every fit
+    fit = lambda s: _fit(g, m, layout, "approximate", s, a, b, d, energy, total)
     if (segments is None) == (tolerance is None):
         raise FairsplineError("give exactly one of segments=(Lu, Lv) or tolerance= (a bound on the RMS error)")
     if segments is not None:
