@@ -332,26 +332,20 @@ SCAN_ERRORS = [
 ]
 
 
-@pytest.mark.parametrize("case", SCAN_ERRORS, ids=[c[0] for c in SCAN_ERRORS])
-def test_bad_scans_in_the_surface_filter(case):
-    _, scan, words = case
-    with pytest.raises(FairsplineError) as e:
-        pipeline.run_surface(scan)
-    _clear(e, *words)
-
-
 CURVE_FILTER = [
     ("one point", {"vertices": np.ones((1, 3)), "faces": None}, ["at least 2"]),
     ("nan point", {"vertices": np.array([[0, 0, 0], [np.nan, 0, 0], [1, 0, 0.0]]), "faces": None}, ["point 1"]),
     ("all equal", {"vertices": np.ones((6, 3)), "faces": None}, ["coincide"]),
 ]
+BAD_SCANS = ([("surface", pipeline.run_surface) + c for c in SCAN_ERRORS]
+             + [("curve", pipeline.run_curve) + c for c in CURVE_FILTER])
 
 
-@pytest.mark.parametrize("case", CURVE_FILTER, ids=[c[0] for c in CURVE_FILTER])
-def test_bad_polylines_in_the_curve_filter(case):
-    _, scan, words = case
+@pytest.mark.parametrize("case", BAD_SCANS, ids=[f"{c[0]}: {c[2]}" for c in BAD_SCANS])
+def test_bad_scans_in_the_filters(case):
+    _, run, _, scan, words = case
     with pytest.raises(FairsplineError) as e:
-        pipeline.run_curve(scan)
+        run(scan)
     _clear(e, *words)
 
 
