@@ -133,6 +133,8 @@ class _BandLU:
                 nz = v != 0
                 yield (r, c, v) if nz.all() else (r[nz], c[nz], v[nz])
 
+        # two passes over the entries, band widths then values: regenerating them costs less than
+        # holding every (row, col, value) at once, which would outweigh the band itself
         kl = ku = 0
         for r, c, v in nonzero():
             if v.size:
