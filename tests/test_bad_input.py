@@ -15,8 +15,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import fairspline as fs
-from fairspline import FairsplineError, FairsplineWarning, pipeline
-from fairspline.tessellate import tessellate
+from fairspline import FairsplineError, FairsplineWarning
+from fairspline.app import pipeline
+from fairspline.core.tessellate import tessellate
 
 P = np.array([[0.0, 0], [1, 1], [2, 0], [3, 1], [4, 0], [5, 1]])
 
@@ -285,7 +286,7 @@ def test_memory_estimate_and_refusal():
 
 def _closed_bunny():
     from fairspline import io
-    from fairspline.sample_data import pymeshlab_sample
+    from fairspline.io.sample_data import pymeshlab_sample
     try:
         return io.read_scan(pymeshlab_sample("bunny.obj"))
     except FairsplineError as e:

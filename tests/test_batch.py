@@ -15,8 +15,9 @@ import sys
 import numpy as np
 import pytest
 
-from fairspline import batch, cli
-from fairspline.errors import FairsplineError
+from fairspline.doors import batch
+from fairspline.doors import cli
+from fairspline.core.errors import FairsplineError
 from fairspline.io import read_scan
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -34,7 +35,7 @@ def _env(**extra):
 
 
 def _cli(*args, env=None, timeout=120):
-    return subprocess.run([sys.executable, "-m", "fairspline.cli", *args], env=env or _env(), capture_output=True,
+    return subprocess.run([sys.executable, "-m", "fairspline.doors.cli", *args], env=env or _env(), capture_output=True,
                           text=True, timeout=timeout)
 
 
@@ -184,7 +185,7 @@ def test_curve_filter(make_samples, tmp_path):
 def test_scheduler_without_the_dask_extra(scans, tmp_path):
     out = str(tmp_path / "out")
     code = ("import sys; sys.modules['distributed'] = None\n"
-            "from fairspline.cli import main\n"
+            "from fairspline.doors.cli import main\n"
             f"sys.exit(main(['batch', {scans['good']!r}, '-o', {out!r}, '--scheduler', 'tcp://127.0.0.1:9']))")
     r = subprocess.run([sys.executable, "-c", code], env=_env(), capture_output=True, text=True, timeout=60)
     assert r.returncode == 2, r.stderr
@@ -285,7 +286,7 @@ def test_ctrl_c_keeps_finished_outputs_and_writes_the_report(tmp_path):
     for k in range(8):
         batch._bench_scan(str(src / f"scan{k}.ply"), k, 200, 150)
     out = tmp_path / "out"
-    p = subprocess.Popen([sys.executable, "-m", "fairspline.cli", "batch", str(src), "-o", str(out), "--workers", "2",
+    p = subprocess.Popen([sys.executable, "-m", "fairspline.doors.cli", "batch", str(src), "-o", str(out), "--workers", "2",
                           "--tolerance", "0.05"], env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, start_new_session=True)
     t0 = time.monotonic()

@@ -13,7 +13,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 def cli(*args, cwd=None):
     env = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "plugin"))
-    return subprocess.run([sys.executable, "-m", "fairspline.cli", *map(str, args)], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "fairspline.doors.cli", *map(str, args)], capture_output=True,
                           text=True, env=env, cwd=cwd, timeout=600)
 
 
@@ -21,7 +21,7 @@ def test_help_shows_units_and_defaults():
     r = cli("surface", "--help")
     assert r.returncode == 0
     text = " ".join(r.stdout.split())
-    from fairspline import filters
+    from fairspline.app import catalogue as filters
     for p in filters.SURFACE.params:
         assert "--" + p.name.replace("_", "-") in text
     assert "[mesh units] (default: 0.0" in text and "(default: mean)" in text and "[MB]" in text

@@ -15,14 +15,15 @@ import sys
 import numpy as np
 import pytest
 
-from fairspline import FairsplineError, cli, io
+from fairspline import FairsplineError, io
+from fairspline.doors import cli
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def _cli(*args, cwd=None):
     env = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "plugin"))
-    return subprocess.run([sys.executable, "-m", "fairspline.cli", "-q", *map(str, args)], capture_output=True,
+    return subprocess.run([sys.executable, "-m", "fairspline.doors.cli", "-q", *map(str, args)], capture_output=True,
                           text=True, env=env, cwd=cwd, timeout=120)
 
 
@@ -88,7 +89,7 @@ def test_cli_internal_failure_exits_1_with_one_line(work, monkeypatch, capsys):
 
     def boom(*a, **k):
         raise RuntimeError("simulated bug")
-    monkeypatch.setattr("fairspline.pipeline.run_surface", boom)
+    monkeypatch.setattr("fairspline.app.pipeline.run_surface", boom)
     assert cli.main(["-q", "surface", str(src), "-o", str(d / "o.ply")]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "internal error" in err and "--debug" in err and "Traceback" not in err
@@ -246,7 +247,7 @@ def test_pymeshlab_failure_while_adding_layers_rolls_back(meshset, monkeypatch):
 # ----------------------------------------------------------------------------- batch
 
 def test_batch_reports_and_skips_a_scan_that_is_not_a_grid(work, bunny_path):
-    batch = pytest.importorskip("fairspline.batch")
+    batch = pytest.importorskip("fairspline.doors.batch")
     d, src = work
     bunny = d / "bunny.obj"
     bunny.write_bytes(open(bunny_path, "rb").read())

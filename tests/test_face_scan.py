@@ -17,7 +17,7 @@ TOL = 0.5
 
 def run_cli(*args, cwd=None):
     env = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "plugin"))
-    return subprocess.run([sys.executable, "-m", "fairspline.cli", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "fairspline.doors.cli", *args], capture_output=True, text=True,
                           env=env, cwd=cwd, timeout=600)
 
 
@@ -31,7 +31,8 @@ def fair(face000_path, tmp_path_factory):
 
 
 def test_boundary_loops_few(fair, face000_path):
-    from fairspline import io, tessellate
+    from fairspline import io
+    from fairspline.core import tessellate
     raw = io.read_scan(face000_path)
     mesh = io.read_scan(fair[0])
     assert tessellate.boundary_loops(raw["faces"]) == 39  # the scan's own holes and cracks

@@ -50,7 +50,7 @@ def originals(tmp_path_factory, make_samples):
           "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3\n"
     out["ply_ascii"] = ("ply", asc.encode())
     try:  # face000's header (camera element, flags, quality) with the start of its body
-        from fairspline.sample_data import face000_path
+        from fairspline.io.sample_data import face000_path
         data = open(face000_path(), "rb").read()
         end = data.index(b"end_header\n") + len(b"end_header\n")
         head = data[:end].replace(b"element vertex 85849", b"element vertex 400").replace(

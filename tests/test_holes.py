@@ -95,7 +95,7 @@ def _approx_fill(G, truth, mask, segments, **kw):
 def test_masked_cells_are_never_read_nor_written(sheet, mode, monkeypatch):
     """Whatever the masked cells hold, the fit is that of the zero-filled grid and the caller's grid is
     untouched; the masked-grid accumulations run in chunks of rows (made small here) with the same result."""
-    from fairspline import fairing
+    from fairspline.core import solvers
     G, mask = sheet
     fit = lambda g: (fs.interpolate_surface(g, mask=mask, adp=False) if mode == "interpolate"
                      else fs.approximate_surface(g, mask=mask, segments=(12, 9), adp=False))
@@ -103,7 +103,7 @@ def test_masked_cells_are_never_read_nor_written(sheet, mode, monkeypatch):
     g = G.copy()
     g[~mask] = [np.nan, np.inf, -1e300]
     before = g.copy()
-    monkeypatch.setattr(fairing, "_CHUNK", 7 * N)  # 9 chunks of 7 rows, the last one ragged
+    monkeypatch.setattr(solvers, "_CHUNK", 7 * N)  # 9 chunks of 7 rows, the last one ragged
     s = fit(g)
     np.testing.assert_array_equal(g, before)
     np.testing.assert_allclose(s.surface.coefficients, ref.surface.coefficients, rtol=0, atol=1e-12)
@@ -145,7 +145,7 @@ def test_surface_filter_defaults_fill_noisy_and_real_scans_best():
     (Interpolating the noise-free sheet above, the paper's product functional fills better; the
     engine keeps it as its default, printed in test_print_fill_ratios.)
     """
-    from fairspline import filters
+    from fairspline.app import catalogue as filters
     d = filters.SURFACE.defaults()
     a, b = (d["alpha"],) * 2, (d["beta"],) * 2
     other = [e for e in ("paper", "thin-plate") if e != d["energy"]][0]

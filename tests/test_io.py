@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fairspline import io
-from fairspline.errors import FairsplineError
+from fairspline.core.errors import FairsplineError
 
 
 def _raises_with_path(path, fn=io.read_scan, match=None):

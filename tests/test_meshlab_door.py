@@ -5,7 +5,8 @@ import pytest
 
 pymeshlab = pytest.importorskip("pymeshlab")
 import fairspline.meshlab  # noqa: E402,F401  (adds the filters to pymeshlab.MeshSet)
-from fairspline import FairsplineError, filters  # noqa: E402
+from fairspline import FairsplineError
+from fairspline.app import catalogue as filters  # noqa: E402
 
 
 @pytest.fixture()

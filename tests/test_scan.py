@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fairspline import io, scan
-from fairspline.errors import FairsplineError
+from fairspline.core.errors import FairsplineError
 
 
 def _lattice_map(truth_ij, cells):

@@ -7,12 +7,15 @@ with additional data points (ADP) inserted where data is lacking and solved as u
 >>> import fairspline as fs
 >>> fit = fs.interpolate_curve([[0, 0], [2, 0.5], [3, 6.5], [4, 7.6]])
 >>> fit.curve(fit.parameters)   # passes through the points
+
+The package is layered, dependencies pointing inward only: ``doors`` (pymeshlab, CLI, batch, the
+MeshLab bridge) -> ``app`` (the filter catalogue and the job runner) -> ``scan``, ``io`` -> ``core``.
 """
-from . import bspline, curvature, fairing, parameterize
-from .bspline import UniformBSpline, UniformBSplineSurface
-from .curves import CurveFit, approximate_curve, interpolate_curve
-from .errors import FairsplineError, FairsplineWarning
-from .surfaces import SurfaceFit, approximate_surface, interpolate_surface
+from .core import bspline, curvature, energies, parameterize
+from .core.bspline import UniformBSpline, UniformBSplineSurface
+from .core.curves import CurveFit, approximate_curve, interpolate_curve
+from .core.errors import FairsplineError, FairsplineWarning
+from .core.surfaces import SurfaceFit, approximate_surface, interpolate_surface
 
 __version__ = "0.1.0"
 
@@ -22,7 +25,9 @@ def __getattr__(name):  # file I/O stays out of the numeric core's import
         from . import io
         return getattr(io, name)
     raise AttributeError(f"module 'fairspline' has no attribute {name!r}")
+
+
 __all__ = ["interpolate_curve", "approximate_curve", "interpolate_surface", "approximate_surface",
            "CurveFit", "SurfaceFit", "UniformBSpline", "UniformBSplineSurface", "FairsplineError",
-           "FairsplineWarning", "bspline", "curvature", "fairing", "parameterize", "load_spline", "save_spline",
+           "FairsplineWarning", "bspline", "curvature", "energies", "parameterize", "load_spline", "save_spline",
            "read_scan", "write_mesh", "__version__"]

@@ -1,5 +1,5 @@
 # filter_fairspline: fairspline's bridge plugin for MeshLab, built out of MeshLab's tree.
-# Laid out like MeshLab's filter_sample; the catalogue header is generated from fairspline.filters.
+# Laid out like MeshLab's filter_sample; the catalogue header is generated from fairspline.app.catalogue.
 #   cmake -S plugin/meshlab -B build/meshlab-plugin -DMESHLAB_SRC=<meshlab source> \
 #         -DMESHLAB_COMMON_LIB=<libmeshlab-common.so> -DFAIRSPLINE_PYTHON=<python>
 # (scripts/install-meshlab-plugin does all of this.)
@@ -37,13 +37,13 @@ find_package(Qt5 REQUIRED COMPONENTS Core Gui Widgets OpenGL Xml)
 find_package(Eigen3 REQUIRED NO_MODULE)
 
 set(CATALOGUE_H "${CMAKE_CURRENT_BINARY_DIR}/fairspline_catalogue.h")
-file(GLOB CATALOGUE_DEPS "${FAIRSPLINE_PYTHONPATH}/fairspline/*.py")
+file(GLOB_RECURSE CATALOGUE_DEPS "${FAIRSPLINE_PYTHONPATH}/fairspline/*.py")
 add_custom_command(
   OUTPUT "${CATALOGUE_H}"
   COMMAND "${FAIRSPLINE_PYTHON}" "${CMAKE_CURRENT_SOURCE_DIR}/gen_catalogue.py"
           --python "${FAIRSPLINE_PYTHON}" --pythonpath "${FAIRSPLINE_PYTHONPATH}" --output "${CATALOGUE_H}"
   DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/gen_catalogue.py" ${CATALOGUE_DEPS}
-  COMMENT "Generating fairspline_catalogue.h from fairspline.filters")
+  COMMENT "Generating fairspline_catalogue.h from fairspline.app.catalogue")
 
 set(SOURCES filter_fairspline.cpp "${VCGLIB}/wrap/ply/plylib.cpp")
 set(HEADERS filter_fairspline.h "${CATALOGUE_H}")

@@ -200,7 +200,7 @@ void runBridge(const cat::Filter &f, const QJsonObject &params, MeshModel &m, vc
 	QProcess proc;
 	proc.setProcessEnvironment(env);
 	proc.setWorkingDirectory(tmp.path());
-	const QStringList args = {"-m", "fairspline.bridge", QString::fromUtf8(f.name),
+	const QStringList args = {"-m", "fairspline.doors.bridge", QString::fromUtf8(f.name),
 	                          "--input", inPath, "--output", outPath,
 	                          "--params", paramsPath, "--report", reportPath};
 	proc.start(python, args);

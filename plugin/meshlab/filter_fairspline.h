@@ -3,9 +3,9 @@
 * Copyright (C) fairspline contributors. GPL-3.0-or-later.                   *
 *                                                                            *
 * The filters, their info texts and parameters are generated at build time   *
-* from the Python catalogue (fairspline.filters) into fairspline_catalogue.h. *
+* from the Python catalogue (fairspline.app.catalogue) into fairspline_catalogue.h. *
 * applyFilter writes the current layer to a temporary PLY, runs               *
-*   <python> -m fairspline.bridge <filter> --input --output --params --report *
+*   <python> -m fairspline.doors.bridge <filter> --input --output --params --report *
 * and imports the PLY layers it writes as new mesh layers.                    *
 *                                                                            *
 * Compile-time switch FAIRSPLINE_MESHLAB_API:                                 *

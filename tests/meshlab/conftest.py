@@ -35,9 +35,9 @@ gen_catalogue = _load_gen_catalogue()
 
 
 def catalogue():
-    """The catalogue as the plugin's generator sees it (JSON from ``python -m fairspline.filters``)."""
+    """The catalogue as the plugin's generator sees it (JSON from ``python -m fairspline.app.catalogue``)."""
     env = dict(os.environ, PYTHONPATH=str(PLUGIN_PY) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    out = subprocess.run([sys.executable, "-m", "fairspline.filters"], env=env, check=True,
+    out = subprocess.run([sys.executable, "-m", "fairspline.app.catalogue"], env=env, check=True,
                          capture_output=True, text=True).stdout
     return json.loads(out)
 

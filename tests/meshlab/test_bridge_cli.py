@@ -1,4 +1,4 @@
-"""``python -m fairspline.bridge``: the protocol the C++ plugin relies on (no MeshLab needed)."""
+"""``python -m fairspline.doors.bridge``: the protocol the C++ plugin relies on (no MeshLab needed)."""
 from __future__ import annotations
 
 import json
@@ -12,7 +12,7 @@ from conftest import bridge_env, load_ply
 
 
 def bridge(*args, **env):
-    return subprocess.run([sys.executable, "-m", "fairspline.bridge", *map(str, args)],
+    return subprocess.run([sys.executable, "-m", "fairspline.doors.bridge", *map(str, args)],
                           env=bridge_env(**env), capture_output=True, text=True, timeout=120)
 
 
@@ -69,7 +69,7 @@ def test_echo_writes_layers_report_and_progress(small_mesh, tmp_path):
 
 
 def test_write_ply_round_trip(tmp_path):
-    from fairspline.bridge import write_ply
+    from fairspline.doors.bridge import write_ply
 
     v = np.random.default_rng(0).normal(size=(50, 3))
     f = np.array([[0, 1, 2], [2, 3, 4]])
@@ -88,8 +88,8 @@ def test_write_ply_round_trip(tmp_path):
 
 
 def test_write_ply_rejects_bad_layers(tmp_path):
-    from fairspline.bridge import write_ply
-    from fairspline.errors import FairsplineError
+    from fairspline.doors.bridge import write_ply
+    from fairspline.core.errors import FairsplineError
 
     with pytest.raises(FairsplineError, match="indices into the 3 vertices"):
         write_ply(tmp_path / "a.ply", {"vertices": np.zeros((3, 3)), "faces": [[0, 1, 5]]})

@@ -1,4 +1,4 @@
-"""The plugin's filters and dialogs are the catalogue's (fairspline.filters): one source of truth."""
+"""The plugin's filters and dialogs are the catalogue's (fairspline.app.catalogue): one source of truth."""
 from __future__ import annotations
 
 import re
@@ -39,7 +39,7 @@ def test_dump_lists_filter_with_catalogue_parameters(dump, filt):
     assert info == filt["info"]
     expected = [(TYPE_NAMES[p["type"]], gen_catalogue.description(p), gen_catalogue.tooltip(p))
                 for p in filt["params"]]
-    assert rows == expected, "the installed plugin's parameters drifted from fairspline.filters: rebuild " \
+    assert rows == expected, "the installed plugin's parameters drifted from fairspline.app.catalogue: rebuild " \
                              "it with scripts/install-meshlab-plugin"
     # and independently of the generator's wording: every help text, default and choice is there
     for p, (_, desc, tip) in zip(filt["params"], rows):

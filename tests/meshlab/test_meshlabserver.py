@@ -1,7 +1,7 @@
 """Real meshlabserver runs of the bridge plugin: the example FilterScript, and every way it can fail.
 
 The failure tests use the bridge's test-only hook FAIRSPLINE_BRIDGE_SELFTEST (crash, hang, garbage...)
-and so do not need the numeric pipeline.  ``test_example_on_face000`` needs ``fairspline.pipeline``
+and so do not need the numeric pipeline.  ``test_example_on_face000`` needs ``fairspline.app.pipeline``
 and skips until it exists.
 """
 from __future__ import annotations
@@ -22,7 +22,7 @@ def _pipeline_available():
 
     sys.path.insert(0, str(PLUGIN_PY))
     try:
-        return importlib.util.find_spec("fairspline.pipeline") is not None
+        return importlib.util.find_spec("fairspline.app.pipeline") is not None
     finally:
         sys.path.remove(str(PLUGIN_PY))
 
@@ -41,7 +41,7 @@ def tmp_snapshot(tmp_path):
     return d
 
 
-@pytest.mark.skipif(not _pipeline_available(), reason="fairspline.pipeline (run_surface) has not landed yet")
+@pytest.mark.skipif(not _pipeline_available(), reason="fairspline.app.pipeline (run_surface) has not landed yet")
 def test_example_on_face000(meshlab, face000, tmp_path, tmp_snapshot):
     out = tmp_path / "fair.ply"
     p = run_meshlabserver(["-i", face000, "-o", out, "-m", "vc", "vq", "-s", EXAMPLE_MLX],

@@ -2,10 +2,10 @@
 
 The C++ plugin writes the current MeshLab layer to a PLY and runs::
 
-    python -m fairspline.bridge <filter> --input in.ply --output out.ply --params params.json \
+    python -m fairspline.doors.bridge <filter> --input in.ply --output out.ply --params params.json \
         [--report report.json]
 
-This module reads the mesh, checks the parameters against the catalogue (:mod:`fairspline.filters`),
+This module reads the mesh, checks the parameters against the catalogue (:mod:`fairspline.app.catalogue`),
 runs the filter's function on plain arrays and writes
 
 * each output layer as a binary PLY (vertices, faces, edges, RGBA colour, quality): the first to
@@ -33,9 +33,9 @@ import time
 
 import numpy as np
 
-from . import filters
-from .errors import FairsplineError
-from .io import jsonable
+from ..app import catalogue as filters
+from ..core.errors import FairsplineError
+from ..io import jsonable
 
 __all__ = ["main", "read_mesh", "write_ply", "run"]
 
@@ -53,7 +53,7 @@ def progress(percent, text=""):
 def read_mesh(path):
     """Read ``path`` into the scan dict the runners take (:func:`fairspline.io.read_scan`: the PLY
     counts are checked and the VCG ``camera`` element of range maps is kept)."""
-    from .io import read_scan
+    from ..io import read_scan
     return read_scan(path)
 
 
@@ -66,7 +66,7 @@ def write_ply(path, layer):
     (n, 4) or (n, 3) uint8 (white if absent), ``vertex_quality`` (n,) (0 if absent) and ``attributes``.
     Returns ``(n, m, k)``.
     """
-    from .io import write_mesh
+    from ..io import write_mesh
     try:
         v = np.asarray(layer["vertices"], dtype=np.float64).reshape(-1, 3)
     except (KeyError, ValueError, TypeError):
@@ -189,7 +189,7 @@ def _selftest(mode, mesh, output_path, report_path):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m fairspline.bridge",
+    ap = argparse.ArgumentParser(prog="python -m fairspline.doors.bridge",
                                  description="Run one fairspline filter for the MeshLab plugin.")
     ap.add_argument("filter", help="catalogue filter name (e.g. generate_fair_bspline_surface)")
     ap.add_argument("--input", required=True, help="input mesh (PLY)")

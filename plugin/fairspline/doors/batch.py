@@ -7,7 +7,7 @@
 >>> records = batch.run(["scans/"], "out/", params={"tolerance": 0.5}, workers=2)
 >>> [r["status"] for r in records]                       # "ok", "failed" or "skipped"
 
-The unit of work is :func:`fairspline.cli.run_filter` (read, fit, write atomically).  This module is a
+The unit of work is :func:`fairspline.doors.cli.run_filter` (read, fit, write atomically).  This module is a
 door: it finds the scans, names the outputs, hands the scans to workers and writes the report; it
 computes nothing itself.
 
@@ -57,9 +57,9 @@ import tempfile
 import time
 import uuid
 
-from . import filters
-from .errors import FairsplineError
-from .io import SCAN_FORMATS, MESH_FORMATS, atomic_path, jsonable
+from ..app import catalogue as filters
+from ..core.errors import FairsplineError
+from ..io import MESH_FORMATS, SCAN_FORMATS, atomic_path, jsonable
 
 __all__ = ["run", "collect_inputs", "output_names", "main_from_args", "benchmark", "REPORT_FIELDS"]
 
@@ -184,7 +184,7 @@ def _record(task, status, error="", measures=None, seconds=0.0, worker=""):
 
 def _fit_one(task):
     """Fit one scan; never raises for a bad scan.  Runs in the worker (local process or Dask)."""
-    from .cli import run_filter
+    from ..app.jobs import run_filter
     worker = _where()
     crash = os.environ.get(CRASH_ENV)
     if crash and os.path.splitext(os.path.basename(task["input"]))[0] in crash.split(","):
@@ -548,7 +548,7 @@ def main_from_args(args, progress_quiet=False):
 def _bench_scan(path, seed, nu=160, nv=120):
     """A bumpy tilted sheet point cloud with a hole and dropouts (grid=plane), like sample_scans' sheet."""
     import numpy as np
-    from .io import write_mesh
+    from ..io import write_mesh
     rng = np.random.default_rng(seed)
     i, j = np.meshgrid(np.arange(nu, dtype=float), np.arange(nv, dtype=float), indexing="ij")
     z = (3.0 * np.exp(-((i - nu * 0.3) ** 2 + (j - nv * 0.4) ** 2) / (0.02 * nu * nv))

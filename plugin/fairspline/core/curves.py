@@ -13,7 +13,9 @@ import numpy as np
 
 from .bspline import UniformBSpline, check_degree
 from .errors import FairsplineError, FairsplineWarning
-from .fairing import AxisSolver, check_weights, least_segments, tolerance_test
+from .energies import check_weights
+from .search import least_segments, tolerance_test
+from .solvers import AxisSolver
 from .parameterize import adp_counts, check_method, expand
 
 __all__ = ["CurveFit", "interpolate_curve", "approximate_curve"]
@@ -21,7 +23,7 @@ __all__ = ["CurveFit", "interpolate_curve", "approximate_curve"]
 
 @dataclass(frozen=True, eq=False)
 class CurveFit:
-    """Result of a fair curve fit; ``curve`` is a :class:`~fairspline.bspline.UniformBSpline`."""
+    """Result of a fair curve fit; ``curve`` is a :class:`~fairspline.core.bspline.UniformBSpline`."""
 
     curve: UniformBSpline
     parameters: np.ndarray   #: parameter of each input point

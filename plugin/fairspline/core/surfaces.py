@@ -26,18 +26,17 @@ import numpy as np
 from .bspline import UniformBSplineSurface, check_degree
 from .curves import _check_tolerance, _integral
 from .errors import FairsplineError
-from .fairing import (AxisSolver, _row_chunks, check_weights, grid_energy, grid_energy_terms, least_segments,
-                      solve_masked_grid, tolerance_test)
+from .energies import ENERGIES, check_weights, grid_energy, grid_energy_terms
+from .search import least_segments, tolerance_test
+from .solvers import AxisSolver, _row_chunks, solve_masked_grid
 from .parameterize import check_method, expand, grid_adp_counts
 
 __all__ = ["SurfaceFit", "interpolate_surface", "approximate_surface", "ENERGIES"]
 
-ENERGIES = ("paper", "thin-plate")
-
 
 @dataclass(frozen=True, eq=False)
 class SurfaceFit:
-    """Result of a fair surface fit; ``surface`` is a :class:`~fairspline.bspline.UniformBSplineSurface`."""
+    """Result of a fair surface fit; ``surface`` is a :class:`~fairspline.core.bspline.UniformBSplineSurface`."""
 
     surface: UniformBSplineSurface
     parameters: tuple        #: (u of each grid row, v of each grid column)
@@ -179,7 +178,7 @@ def _rms(grid, mask, complete, surface, u, v, m, sums=None):
     r"""sqrt of eq. (15) over the measured cells.
 
     Approximations bring (ss, total) of the normal-equation identity from their solve (``sums``:
-    :func:`_separable_sums`, :func:`~fairspline.fairing.solve_masked_grid`).  Where the residual is too
+    :func:`_separable_sums`, :func:`~fairspline.core.solvers.solve_masked_grid`).  Where the residual is too
     small for that difference to be exact (below 1e-6 of :math:`\|P\|^2`), and for interpolation, the
     cells are evaluated.
     """

@@ -1,7 +1,7 @@
 """The filter catalogue: every filter's name, MeshLab class, info text and parameters, declared once.
 
 Every door reads this module: the pymeshlab keywords (``fairspline.meshlab``), the CLI options
-(``fairspline.cli``), the MeshLab dialog (the C++ bridge generates its parameter list from
+(``fairspline.doors.cli``), the MeshLab dialog (the C++ bridge generates its parameter list from
 :func:`catalogue_json` at build time) and the batch runner.  A new parameter is one line here.
 
 Each :class:`Filter` names the function that runs it on plain arrays (``run``, a ``module:function``
@@ -13,7 +13,7 @@ import importlib
 import json
 from dataclasses import dataclass, field
 
-from .errors import FairsplineError
+from ..core.errors import FairsplineError
 
 __all__ = ["Param", "Filter", "FILTERS", "get", "catalogue_json", "check_params"]
 

@@ -28,141 +28,27 @@ from itertools import chain
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
-from scipy.linalg import cho_solve_banded, cholesky_banded, lapack
 
-from .bspline import _local, collocation, stiffness, stiffness_bands
+from .banded import (_band, _band_csr, _band_matvec, _band_storage, _BandLU, _cho_solve, _cholesky_bands, _dissection,
+                     _factorize, _gram_bands, _rows, _solve, _solve_ordered)
+from .bspline import _local, collocation, stiffness_bands
+from .energies import _kron_energy, _masked_terms
 from .errors import FairsplineError, FairsplineWarning
 
-__all__ = ["energy_matrix", "AxisSolver", "grid_energy_terms", "grid_energy", "solve_masked_grid",
-           "check_weights"]
+__all__ = ["AxisSolver", "solve_masked_grid"]
+
 
 _DELTA = 1e-12
+
+
 # weight of the energy against the data in masked approximation, relative to the mean diagonals: enough
 # that control points reached by only a few cells (hole edges) follow the energy, not the noise there
 # (measured in BENCHMARKS.md: noisy sheet and a real DEM with 10% blob holes)
 _MU_REL = 0.1
+
+
 # grid cells per chunk of the masked-grid accumulations: bounds their temporaries to some 10 MB each
 _CHUNK = 1 << 20
-
-
-def check_weights(alpha, beta, where=""):
-    try:
-        a, b = float(alpha), float(beta)
-    except (TypeError, ValueError):
-        raise FairsplineError(f"{where}alpha={alpha!r}, beta={beta!r}: the energy weights must be numbers >= 0 "
-                              f"(the paper uses alpha = beta = 1)") from None
-    if not (np.isfinite(a) and np.isfinite(b)) or a < 0 or b < 0:
-        raise FairsplineError(f"{where}alpha={alpha!r}, beta={beta!r}: the energy weights must be finite and "
-                              f">= 0 (the paper uses alpha = beta = 1)")
-    if a == 0 and b == 0:
-        raise FairsplineError(f"{where}alpha = beta = 0 leaves no energy to minimise; give alpha > 0 or "
-                              f"beta > 0 (the paper uses alpha = beta = 1)")
-    return a, b
-
-
-def energy_matrix(segments, degree=3, alpha=1.0, beta=1.0):
-    r"""K = alpha K_1 + beta K_2 of eq. (5), sparse (L+p, L+p)."""
-    return (alpha * stiffness(segments, degree, 1) + beta * stiffness(segments, degree, 2)).tocsc()
-
-
-def _factorize(M, what):
-    try:
-        lu = spla.splu(M.tocsc())
-    except RuntimeError as e:  # exactly singular
-        raise FairsplineError(f"{what}: the system is singular ({e}); the measured points do not determine "
-                              f"the curve/surface — give more points, fewer segments, or alpha > 0") from None
-    return lu
-
-
-def _solve(lu, rhs, what):
-    x = lu.solve(np.ascontiguousarray(rhs, dtype=float))
-    if not np.all(np.isfinite(x)):
-        raise FairsplineError(f"{what}: the solve produced non-finite values; the data or weights make "
-                              f"the system singular — give more points, fewer segments, or alpha > 0")
-    return x
-
-
-def _gram_bands(seg, vals, n):
-    """Upper diagonals (p+1, n) of :math:`B^T B` for collocation rows given by ``_local`` (segment, values)."""
-    p = vals.shape[1] - 1
-    D = np.zeros((p + 1, n))
-    for k in range(p + 1):
-        for a in range(p + 1 - k):
-            D[k] += np.bincount(seg + a, vals[:, a] * vals[:, a + k], minlength=n)
-    return D
-
-
-def _band(I, J, D):
-    """Entries of the symmetric band matrix with upper diagonals D at rows I x cols J (and J x I if apart)."""
-    for k in range(D.shape[0]):
-        v = D[k, :I.size - k]
-        for r, c in [(I[:I.size - k], J[k:])] + ([(I[k:], J[:J.size - k])] if k else []):
-            yield r, c, v
-            if I is not J:
-                yield c, r, v
-
-
-def _rows(i, j, seg, vals, sign=1.0):
-    """Entries of collocation rows (segment, values) at rows i x cols j, and of their transpose."""
-    for a in range(vals.shape[1]):
-        r, c, v = i, j[seg + a], sign * vals[:, a]
-        yield r, c, v
-        yield c, r, v
-
-
-class _BandLU:
-    r"""LU with partial pivoting (LAPACK gbtrf) of a sparse square system, in an order that bands it.
-
-    The 1-D saddle-point systems couple each unknown only to those of the next p segments, so sorting
-    the unknowns by where they sit along the parameter axis (``key``) gives a band of half-width about
-    2p: storage :math:`(3 k_l + 1) \times` size, no fill outside it, and linear time -- where a
-    general sparse LU with its own ordering used 1.3 GB for 10^6 curve points.  ``entries()`` yields
-    (rows, cols, values) without repeated (row, col) within one yield; yields are summed.
-    """
-
-    def __init__(self, key, entries):
-        size = key.size
-        order = np.argsort(key, kind="stable")
-        self.pos = pos = np.empty(size, np.intp)  # position of each unknown in the banded order
-        pos[order] = np.arange(size)
-        del order
-
-        def nonzero():  # explicit zeros (basis values at the ends of their support) widen no band
-            for r, c, v in entries():
-                nz = v != 0
-                yield (r, c, v) if nz.all() else (r[nz], c[nz], v[nz])
-
-        # two passes over the entries, band widths then values: regenerating them costs less than
-        # holding every (row, col, value) at once, which would outweigh the band itself
-        kl = ku = 0
-        for r, c, v in nonzero():
-            if v.size:
-                d = pos[r]
-                d -= pos[c]
-                kl, ku = max(kl, int(d.max())), max(ku, int(-d.min()))
-        ld = 2 * kl + ku + 1
-        ab = np.zeros((ld, size), order="F")
-        flat = ab.T.reshape(-1)  # a view: column j of ab is flat[j*ld:(j+1)*ld]
-        for r, c, v in nonzero():  # A[i, j] goes to ab[kl + ku + i - j, j] (LAPACK band storage)
-            idx = pos[c]
-            idx *= ld - 1
-            idx += pos[r]
-            idx += kl + ku
-            flat[idx] += v
-        self.lu, self.piv, info = lapack.dgbtrf(ab, kl, ku, overwrite_ab=1)
-        self.kl, self.ku, self.shape = kl, ku, (size, size)
-        u = np.abs(self.lu[kl + ku])
-        self.exactly_singular = info > 0
-        # or singular to rounding: a pivot 1e-13 below the largest
-        self.singular = info > 0 or not (u.min() > 1e-13 * u.max())
-
-    def solve(self, offset, block, rows):
-        """Rows [0, rows) of the solution whose right-hand side is ``block`` at rows offset.. and 0 elsewhere."""
-        b = np.zeros((self.shape[0], block.shape[1]), order="F")
-        b[self.pos[offset:offset + block.shape[0]]] = block
-        x, info = lapack.dgbtrs(self.lu, self.kl, self.ku, b, self.piv, overwrite_b=1)
-        return x[self.pos[:rows]]
 
 
 class AxisSolver:
@@ -294,53 +180,6 @@ class AxisSolver:
         return V.reshape((n,) + tail), X.reshape((r,) + tail)
 
 
-def _cholesky_bands(D, what):
-    """Banded Cholesky factor of the SPD matrix with upper diagonals D (LAPACK pbtrf storage)."""
-    p = D.shape[0] - 1
-    ab = np.zeros_like(D)
-    for k in range(p + 1):  # upper storage: ab[p - k, j + k] = A[j, j + k]
-        ab[p - k, k:] = D[k, :D.shape[1] - k]
-    try:
-        return cholesky_banded(ab, overwrite_ab=True, check_finite=False)
-    except np.linalg.LinAlgError:
-        raise FairsplineError(f"{what}: the least-squares system is singular; the points do not determine "
-                              f"the segments — give fewer segments or more points") from None
-
-
-def _cho_solve(c, b):
-    return cho_solve_banded((c, False), np.ascontiguousarray(b, dtype=float), check_finite=False)
-
-
-def grid_energy_terms(energy, segments, degree, alpha, beta):
-    r"""The 2-D energy as a list of (weight, M_u, M_v): :math:`\mathrm{vec}(V)^T \sum w\, M_u \otimes M_v\, \mathrm{vec}(V)`.
-
-    ``paper``: the product functional (16), :math:`(\alpha_u K_{1u} + \beta_u K_{2u}) \otimes
-    (\alpha_v K_{1v} + \beta_v K_{2v})` (c1..c4 of the Appendix).  ``thin-plate``:
-    :math:`\alpha_u |w_u|^2 + \alpha_v |w_v|^2 + \beta_u |w_{uu}|^2 + 2\sqrt{\beta_u\beta_v} |w_{uv}|^2
-    + \beta_v |w_{vv}|^2`, with the Gram matrices G for the integrals along the other direction.
-    """
-    (Lu, Lv), (pu, pv) = segments, degree
-    (au, av), (bu, bv) = alpha, beta
-    S = {(d, ax): stiffness(L, p, d) for ax, (L, p) in enumerate(((Lu, pu), (Lv, pv))) for d in (0, 1, 2)}
-    if energy == "paper":
-        return [(1.0, au * S[1, 0] + bu * S[2, 0], av * S[1, 1] + bv * S[2, 1])]
-    if energy == "thin-plate":
-        terms = [(au, S[1, 0], S[0, 1]), (av, S[0, 0], S[1, 1]), (bu, S[2, 0], S[0, 1]),
-                 (2.0 * np.sqrt(bu * bv), S[1, 0], S[1, 1]), (bv, S[0, 0], S[2, 1])]
-        return [t for t in terms if t[0] != 0]
-    raise FairsplineError(f"energy is {energy!r}; choose 'thin-plate' or 'paper'")
-
-
-def grid_energy(V, terms):
-    """Sum over coordinates of vec(V)^T (sum w M_u ⊗ M_v) vec(V), without forming the Kronecker products."""
-    total = 0.0
-    for d in range(V.shape[2]):
-        Vd = V[:, :, d]
-        for w, Mu, Mv in terms:
-            total += w * float(np.sum(Vd * (Mv @ (Mu @ Vd).T).T))  # trace(V^T M_u V M_v)
-    return total
-
-
 def _cell_rows(t_u, t_v, cells, segments, degree):
     """Rows of kron(B_u, B_v) for the grid cells ``cells`` = (i, j) arrays, without forming the product."""
     (Lu, Lv), (pu, pv) = segments, degree
@@ -352,60 +191,6 @@ def _cell_rows(t_u, t_v, cells, segments, degree):
     data = bu[:, :, None] * bv[:, None, :]
     rows = np.repeat(np.arange(iu.size), (pu + 1) * (pv + 1))
     return sp.csr_matrix((data.ravel(), (rows, cols.ravel())), shape=(iu.size, (Lu + pu) * nv))
-
-
-def _masked_terms(energy, segments, degree, alpha, beta):
-    """The energy of a masked-grid solve as (w, M_u, M_v) terms."""
-    terms = grid_energy_terms(energy, segments, degree, alpha, beta)
-    if energy == "paper":
-        # the product functional leaves every f(u) + g(v) unpenalised (K_v 1 = 0), so with missing cells
-        # its minimiser need not be unique; a thin-plate term 1e-6 below it selects the smoothest one.
-        # "Below" by mean diagonal: (16) is quadratic in the weights and thin-plate linear, so a fixed
-        # factor would make the choice depend on the weights' scale (alpha = beta = 1e10 or 1e-14)
-        tp = grid_energy_terms("thin-plate", segments, degree, alpha, beta)
-        mean_diag = lambda ts: sum(w * Mu.diagonal().mean() * Mv.diagonal().mean() for w, Mu, Mv in ts)
-        eps = 1e-6 * mean_diag(terms) / mean_diag(tp)
-        terms += [(eps * w, Mu, Mv) for w, Mu, Mv in tp]
-    return terms
-
-
-def _kron_energy(terms):
-    return sum(w * sp.kron(Mu, Mv, format="csr") for w, Mu, Mv in terms)
-
-
-def _band_storage(M, p):
-    """Band storage (n, 2p+1) of a sparse matrix of half-bandwidth p: out[A, k] = M[A, A + k - p]."""
-    M = M.tocoo()
-    out = np.zeros((M.shape[0], 2 * p + 1))
-    np.add.at(out, (M.row, M.col - M.row + p), M.data)
-    return out
-
-
-def _dissection(nu, nv, pu, pv):
-    r"""Nested-dissection order of the unknowns of an nu x nv control net (row-major), as a permutation.
-
-    Control points more than p apart along an axis do not couple (G_K and K have the band of
-    :math:`B^T B`), so p rows (or columns) of the net cut it into two independent halves; ordering the
-    halves first, recursively, and the cuts last bounds the fill of the factor (George 1973).  SuperLU's
-    own orderings see only the graph: on a 319 x 319 bicubic net its factor is 18% larger and slower.
-    """
-    idx = np.arange(nu * nv).reshape(nu, nv)
-    out = []
-
-    def cut(i0, i1, j0, j1):
-        h, w = i1 - i0, j1 - j0
-        if h * w <= 64 or (h <= 2 * pu + 1 and w <= 2 * pv + 1):
-            out.append(idx[i0:i1, j0:j1].ravel())
-        elif (h >= w or w <= 2 * pv + 1) and h > 2 * pu + 1:
-            m = i0 + (h - pu) // 2
-            cut(i0, m, j0, j1), cut(m + pu, i1, j0, j1)
-            out.append(idx[m:m + pu, j0:j1].ravel())
-        else:
-            m = j0 + (w - pv) // 2
-            cut(i0, i1, j0, m), cut(i0, i1, m + pv, j1)
-            out.append(idx[i0:i1, m:m + pv].ravel())
-    cut(0, nu, 0, nv)
-    return np.concatenate(out)
 
 
 def _row_chunks(shape):
@@ -422,22 +207,6 @@ def _outer_rows(t, L, p):
     cols = (s[:, None] + a) * w + (c - a + p)
     return s, sp.csr_matrix(((b[:, a] * b[:, c]).ravel(), cols.ravel(), np.arange(0, cols.size + 1, a.size)),
                             shape=(s.size, (L + p) * w))
-
-
-def _band_csr(Mb):
-    """CSR of the (nu nv)^2 matrix held in band storage Mb[A, KA, B, KB] = M[A nv + B, (A+KA-pu) nv + B+KB-pv]."""
-    nu, wu, nv, wv = Mb.shape
-    pu, pv = wu // 2, wv // 2
-    cu = np.arange(nu)[:, None] + np.arange(wu) - pu          # column block of (A, KA)
-    cv = np.arange(nv)[:, None] + np.arange(wv) - pv
-    okA, okB = (cu >= 0) & (cu < nu), (cv >= 0) & (cv < nv)
-    ok = okA[:, None, :, None] & okB[None, :, None, :]         # (A, B, KA, KB): the CSR order of a row
-    data = Mb.transpose(0, 2, 1, 3)[ok]
-    idx = np.int32 if nu * nv < 2**31 else np.int64
-    cols = (cu.astype(idx)[:, None, :, None] * nv + cv.astype(idx)[None, :, None, :])[ok]
-    indptr = np.zeros(nu * nv + 1, np.int64 if data.size >= 2**31 else idx)
-    np.cumsum(np.outer(okA.sum(1), okB.sum(1)).ravel(), out=indptr[1:])
-    return sp.csr_matrix((data, cols, indptr), shape=(nu * nv, nu * nv))
 
 
 def _masked_gram(t_u, t_v, known, segments, degree):
@@ -552,76 +321,3 @@ def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, ene
     V = _solve_ordered(A, perm, b, 0.0, what).reshape(nu, nv, dim)
     ss = total - 2.0 * float(np.sum(b * V.reshape(nu * nv, dim))) + float(np.sum(V * _band_matvec(Gb, V)))
     return V, (ss, total)
-
-
-def _band_matvec(Mb, V):
-    """M V for M in the band storage of :func:`_band_csr` and V (nu, nv, dim)."""
-    nu, wu, nv, wv = Mb.shape
-    pu, pv = wu // 2, wv // 2
-    Vp = np.pad(V, ((pu, pu), (pv, pv), (0, 0)))
-    out = np.zeros_like(V)
-    for ka in range(wu):
-        for kb in range(wv):
-            out += Mb[:, ka, :, kb, None] * Vp[ka:ka + nu, kb:kb + nv]
-    return out
-
-
-def _solve_ordered(A, perm, rhs, pivot, what):
-    """x with M x = rhs, given A = M[perm][:, perm] (CSC) of a structurally symmetric M: SuperLU factorises A
-    in this order, ``pivot`` its diag_pivot_thresh (0 for SPD systems)."""
-    try:
-        lu = spla.splu(A, permc_spec="NATURAL", diag_pivot_thresh=pivot, options=dict(SymmetricMode=True))
-    except RuntimeError as e:
-        raise FairsplineError(f"{what}: the system is singular ({e}); the measured cells do not determine "
-                              f"the surface — give more data, fewer segments, or alpha > 0") from None
-    x = np.empty_like(rhs)
-    x[perm] = _solve(lu, rhs[perm], what)
-    return x
-
-
-def tolerance_test(fit, tol):
-    """``meets(L)``: whether ``fit(L).rms_error <= tol``; each fit is made once and kept in ``meets.fits``."""
-    fits = {}
-
-    def meets(L):
-        if L not in fits:
-            fits[L] = fit(L)
-        return fits[L].rms_error <= tol
-    meets.fits = fits
-    return meets
-
-
-def least_segments(meets, lo, hi, start=None):
-    """Least L in [lo, hi] with ``meets(L)`` true and ``meets(L - 1)`` false (or L = lo); None if hi fails.
-
-    As in the paper's search: bracket the answer between a violating and a meeting L, bisect (which
-    assumes the error falls as L grows), then step down while L - 1 still meets, so the result holds
-    even where it does not.  The bracket is found by doubling up from ``lo`` (so the costly large fits
-    are made only when needed) or, given a ``start`` known to meet, by doubling steps down from it.
-    """
-    if start is None:
-        bad, good = lo - 1, lo
-        while not meets(good):
-            if good >= hi:
-                return None
-            bad, good = good, min(hi, 2 * good)
-    else:
-        good, step = start, 1
-        while True:
-            k = good - step
-            if k < lo:
-                bad = lo - 1
-                break
-            if not meets(k):
-                bad = k
-                break
-            good, step = k, 2 * step
-    while good - bad > 1:
-        mid = (good + bad) // 2
-        if meets(mid):
-            good = mid
-        else:
-            bad = mid
-    while good - 1 >= lo and meets(good - 1):
-        good -= 1
-    return good

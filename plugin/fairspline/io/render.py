@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .io import atomic_path
+from .output import atomic_path
 
 __all__ = ["render_meshes", "plot_curve"]
 

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import os
 
-from .errors import FairsplineError
+from ..core.errors import FairsplineError
 
 __all__ = ["pymeshlab_sample", "face000_path"]
 

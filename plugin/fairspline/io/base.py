@@ -1,0 +1,51 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""What the readers and writers share: the exceptions a corrupt file raises, and the checks of meshes."""
+from __future__ import annotations
+
+import struct
+import tokenize
+import zipfile
+
+import numpy as np
+
+from ..core.errors import FairsplineError
+
+
+# what a truncated or corrupt file makes the parsers raise: numpy, struct, zipfile (.npz) and the .npy
+# header's tokenizer raise these rather than ValueError
+_CORRUPT = (OSError, ValueError, EOFError, UnicodeDecodeError, struct.error, KeyError, IndexError,
+            zipfile.BadZipFile, tokenize.TokenError, SyntaxError)
+
+
+def _err(path, what, todo):
+    return FairsplineError(f"{path}: {what}; {todo}")
+
+
+def _check_mesh(path, v, faces, edges=None):
+    n = len(v)
+    if n == 0:
+        raise _err(path, "holds no vertices", "check that the file is not empty or truncated")
+    if not np.all(np.isfinite(v)):
+        raise _err(path, "holds non-finite (NaN or infinite) vertex coordinates, so its data is corrupt",
+                   "re-export the scan")
+    if np.abs(v).max() > 1e30:
+        raise _err(path, "holds absurdly large coordinates (> 1e30), so its binary data is corrupt",
+                   "re-export the scan")
+    for name, a in (("faces", faces), ("edges", edges)):
+        if a is not None and len(a) and (a.min() < 0 or a.max() >= n):
+            raise _err(path, f"{name} refer to vertices outside 0..{n - 1}, so the file is corrupt",
+                       "re-export the mesh")
+
+
+def _colors_u8(c, n, path):
+    c = np.asarray(c)
+    if c.ndim != 2 or c.shape[0] != n or c.shape[1] not in (3, 4):
+        raise FairsplineError(f"{path}: vertex_colors must be (n, 3) or (n, 4) for {n} vertices, got {c.shape}")
+    if np.issubdtype(c.dtype, np.floating):
+        if not np.all(np.isfinite(c)):
+            raise FairsplineError(f"{path}: vertex_colors hold NaN or infinite values")
+        c = np.round(np.clip(c, 0.0, 1.0) * 255)
+    c = np.clip(c, 0, 255).astype(np.uint8)
+    if c.shape[1] == 3:
+        c = np.c_[c, np.full(n, 255, np.uint8)]
+    return c

@@ -1,0 +1,146 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The output policy: outputs are checked before any work, written atomically, never onto an input,
+and an existing file is replaced only when asked."""
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import tempfile
+
+import numpy as np
+
+from ..core.errors import FairsplineError
+from .base import _colors_u8
+from .registry import MESH_FORMATS, WRITERS
+
+__all__ = ["check_output", "atomic_path", "jsonable", "write_json", "write_mesh"]
+
+
+def check_output(path, *, overwrite=False, input_paths=(), formats=MESH_FORMATS):
+    """Refuse an output path that is an input (links count), exists without ``overwrite``, has an
+    extension outside ``formats`` or lies in a missing folder.  Returns (path, ext, folder)."""
+    path = os.fspath(path)
+    ext = os.path.splitext(path)[1].lower()
+    if formats and ext not in formats:
+        raise FairsplineError(f"{path}: cannot write {ext or '(no extension)'!r} files here; use one of "
+                              f"{', '.join(formats)}")
+    for p in input_paths or ():
+        p = os.fspath(p)
+        same = False
+        try:
+            same = os.path.exists(path) and os.path.exists(p) and os.path.samefile(path, p)
+        except OSError:
+            pass
+        if same or os.path.realpath(p) == os.path.realpath(path):
+            raise FairsplineError(f"{path}: is the input scan {p} (or a link to it); refusing to overwrite the "
+                                  "input, choose another output name")
+    if os.path.lexists(path) and not overwrite:
+        raise FairsplineError(f"{path}: already exists; pass overwrite=True (--overwrite) or choose another name")
+    if os.path.isdir(path):
+        raise FairsplineError(f"{path}: is a folder; give a file name")
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise FairsplineError(f"{path}: the folder {folder} does not exist; create it first")
+    return path, ext, folder
+
+
+@contextlib.contextmanager
+def atomic_path(path):
+    """Yield a temporary path beside ``path``; on success it replaces ``path`` at once, else it is removed.
+
+    So a reader never sees a half-written file, and an interrupted run leaves the old file (or none).
+    """
+    path = os.path.abspath(os.fspath(path))
+    folder = os.path.dirname(path)
+    try:
+        # hidden, and keeping the extension so writers that go by it (PNG) still work
+        fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".tmp.",
+                                   suffix=os.path.splitext(path)[1], dir=folder)
+    except OSError as e:
+        raise FairsplineError(f"{path}: cannot write in folder {folder} ({e.strerror}); choose a writable "
+                              "folder") from None
+    os.close(fd)
+    try:
+        yield tmp
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except OSError as e:
+        raise FairsplineError(f"{path}: writing failed ({e.strerror or e}); check the disk space and "
+                              "permissions") from None
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def jsonable(x):
+    """Plain Python data (dicts, lists, floats) from results holding numpy values."""
+    if isinstance(x, dict):
+        return {str(k): jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return jsonable(x.tolist())
+    if isinstance(x, np.generic):
+        x = x.item()
+    if isinstance(x, float) and not np.isfinite(x):
+        return None  # JSON has no NaN or infinity
+    return x
+
+
+def write_json(path, data, *, overwrite=False, input_paths=()):
+    """Write ``data`` as JSON, atomically, under the same rules as meshes."""
+    import json
+    path, _, _ = check_output(path, overwrite=overwrite, input_paths=input_paths, formats=(".json",))
+    with atomic_path(path) as tmp, open(tmp, "w") as fh:
+        json.dump(jsonable(data), fh, indent=1, default=str)
+    return path
+
+
+def write_mesh(path, vertices, faces, *, vertex_colors=None, vertex_quality=None, attributes=None,
+               overwrite=False, input_paths=(), edges=None):
+    """Write a triangle mesh as PLY (binary: colour, quality and ``attributes`` as float vertex
+    properties), OBJ (vertex colours as ``v x y z r g b``) or STL, chosen by extension.
+    ``edges`` (e, 2) are written as a PLY ``edge`` element or OBJ ``l`` lines (curves).
+
+    Written atomically (a temporary file in the same folder, then ``os.replace``).  Refuses to write
+    onto any of ``input_paths`` (links included), or onto an existing file unless ``overwrite``.
+    Returns the path written.
+    """
+    path, ext, folder = check_output(path, overwrite=overwrite, input_paths=input_paths)
+    v = np.asarray(vertices, np.float64)
+    if v.ndim != 2 or v.shape[1] != 3 or not np.all(np.isfinite(v)):
+        raise FairsplineError(f"{path}: vertices must be a finite (n, 3) array, got shape {v.shape}")
+    n = len(v)
+    f = np.zeros((0, 3), np.int64) if faces is None else np.asarray(faces)
+    if f.size and (f.ndim != 2 or f.shape[1] != 3 or not np.issubdtype(f.dtype, np.integer)
+                   or f.min() < 0 or f.max() >= n):
+        raise FairsplineError(f"{path}: faces must be (k, 3) integer indices into the {n} vertices")
+    f = f.reshape(-1, 3).astype(np.int64)
+    e = np.zeros((0, 2), np.int64) if edges is None else np.asarray(edges)
+    if e.size and (e.ndim != 2 or e.shape[1] != 2 or not np.issubdtype(e.dtype, np.integer)
+                   or e.min() < 0 or e.max() >= n):
+        raise FairsplineError(f"{path}: edges must be (e, 2) integer indices into the {n} vertices")
+    e = e.reshape(-1, 2).astype(np.int64)
+    if e.size and ext == ".stl":
+        raise FairsplineError(f"{path}: STL cannot hold edges (a curve); write .ply or .obj")
+    col = None if vertex_colors is None else _colors_u8(vertex_colors, n, path)
+    q = None
+    if vertex_quality is not None:
+        q = np.asarray(vertex_quality, np.float64).reshape(-1)
+        if q.size != n:
+            raise FairsplineError(f"{path}: vertex_quality has {q.size} values for {n} vertices")
+    attrs = {}
+    for name, a in (attributes or {}).items():
+        key = re.sub(r"[^A-Za-z0-9_]", "_", str(name))
+        if not key or key in ("x", "y", "z", "red", "green", "blue", "alpha", "quality"):
+            raise FairsplineError(f"{path}: attribute name {name!r} is empty or clashes with a standard property")
+        a = np.asarray(a, np.float64).reshape(-1)
+        if a.size != n:
+            raise FairsplineError(f"{path}: attribute {name!r} has {a.size} values for {n} vertices")
+        attrs[key] = a
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        WRITERS[ext](fh, v, f, col, q, attrs, e)
+    return path

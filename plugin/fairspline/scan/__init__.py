@@ -1,0 +1,138 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Scan -> rectangular parameter grid + mask: the first stage of the pipeline.
+
+A scan (vertices, optional faces, optional camera) becomes a :class:`ScanGrid`: a ``(nu, nv, 3)``
+array of points on a rectangular parameter lattice, a ``(nu, nv)`` mask (True = measured) and the
+cell of every input vertex.  The fairing stage treats unmeasured cells as unknown data points.
+
+Strategies (``grid_from_points(..., strategy=...)``)
+----------------------------------------------------
+``camera``
+    Range maps whose vertices lie on a camera (pixel) lattice.  The vertices are projected with the
+    camera if one is given and usable (a dict as read by :func:`fairspline.io.read_scan`); otherwise
+    onto the best-fit (PCA) plane, and the lattice is recovered from the mesh itself: range-map faces
+    are grid quads split into triangles, so the edge directions cluster on two lattice axes with a
+    common step.  With a camera, every vertex is snapped to the lattice by rounding; without one,
+    integer steps are integrated along the mesh edges (so perspective drift cannot accumulate) and
+    separate pieces are placed by a cubic map fitted on the largest piece.
+``order``
+    Organised scans: vertex ``k`` is cell ``(k // width, k % width)`` (row-major), or
+    ``vertices.reshape(shape + (3,))``.  NaN vertices (and, with ``zero_is_missing``, exact
+    ``(0, 0, 0)`` vertices, the PTX convention) are missing.
+``plane``
+    Unorganised single-sheet scans: project on the PCA plane and bin at ``cell_size`` (0: the median
+    nearest-neighbour spacing); a cell's point is the mean of its vertices.
+``cylinder``
+    360 degree scans: bin by (height along the axis, arc length = angle x mean radius).  The axis is
+    the largest principal direction unless ``axis`` is given; its position is a least-squares circle
+    fit.  The angular direction ``v`` wraps: ``info["periodic"] == "v"``.
+``auto``
+    ``camera`` if a camera is given, else ``order`` if ``width`` or ``shape`` is given, else
+    ``camera`` (lattice from the mesh) if the faces form a quad-like lattice (at least 90 % of edges
+    are unit lattice steps), else ``plane``.
+
+Height fields (DEMs) go through :func:`grid_from_heightfield`.
+
+Conventions
+-----------
+* ``grid[i, j]``: ``i`` runs along ``u`` (first axis), ``j`` along ``v``.  Every strategy orients the
+  grid so that ``dS/du x dS/dv`` points *outwards*: along the mesh's face normals when faces are given,
+  towards the camera for range maps without faces, away from the axis for cylinders, and ``+z`` for
+  height fields.  Mean-curvature signs downstream depend on this.
+* ``mask`` is authoritative; ``grid`` is NaN where the mask is False.
+* Floating islands (8-connected pieces of measured cells smaller than ``min_island``) are removed from
+  ``mask`` and their vertices get ``vertex_cell == -1``; ``footprint`` holds the cells to output (see
+  :func:`footprint`).
+* ``info["collisions"]`` counts vertices that landed in an already occupied cell (vertices minus
+  occupied cells); colliding vertices are averaged.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..core.errors import FairsplineError
+from .camera import _camera_projection, _grid_camera, _lattice_frame
+from .cylinder import _grid_cylinder
+from .footprint import footprint
+from .grid import ScanGrid, _as_faces, _as_vertices, _pca, _unique_edges
+from .heightfield import grid_from_heightfield
+from .order import _grid_order
+from .plane import _grid_plane
+
+__all__ = ["ScanGrid", "grid_from_points", "grid_from_heightfield", "grid_from_scan", "footprint",
+           "STRATEGIES"]
+
+
+STRATEGIES = ("auto", "camera", "order", "plane", "cylinder")
+
+
+def grid_from_points(vertices, faces=None, *, strategy="auto", width=0, cell_size=0.0, camera=None,
+                     shape=None, axis=None, zero_is_missing=False, min_island=200):
+    """Resample scan vertices on a rectangular parameter grid.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array.  faces : (k, 3) int array or None.
+    strategy : ``auto``, ``camera``, ``order``, ``plane`` or ``cylinder`` (see the module docstring).
+    width : columns per row for ``order``.  shape : (rows, cols) for ``order`` (overrides width).
+    cell_size : bin size for ``plane``/``cylinder`` (0: median nearest-neighbour spacing).
+    camera : dict with ``position`` (3,), ``rotation`` (3, 3) (rows = camera x, y, z axes in world
+        coordinates), ``focal``, ``pixel_size`` (2,), ``center`` (2,), as read by ``fairspline.io``.
+    axis : cylinder axis direction (default: the largest principal direction).
+    zero_is_missing : for ``order``, treat exact (0, 0, 0) vertices as missing (PTX convention).
+    min_island : pieces of measured cells smaller than this are dropped (0 keeps all).
+
+    Returns
+    -------
+    ScanGrid
+    """
+    v = _as_vertices(vertices)
+    strategy = str(strategy).strip().lower()
+    if strategy not in STRATEGIES:
+        raise FairsplineError(f"unknown grid strategy {strategy!r}; choose one of {', '.join(STRATEGIES)}")
+    if not np.all(np.isfinite(v)) and strategy != "order" and not (strategy == "auto" and (width or shape)):
+        raise FairsplineError("the scan has NaN or infinite vertex coordinates; only grid=order accepts "
+                              "missing (NaN) vertices; remove them or use grid=order with width")
+    f = _as_faces(faces, len(v))
+    min_island = int(min_island)
+    if strategy == "auto":
+        if camera is not None and _camera_projection(v, camera) is not None:
+            strategy = "camera"
+        elif width or shape is not None:
+            strategy = "order"
+        elif f is not None and len(v) >= 16:
+            c, axes3, _ = _pca(v)
+            q = (v - c) @ axes3[:2].T
+            fr = _lattice_frame(q, _unique_edges(f, len(v)))
+            strategy = "camera" if fr is not None and fr[2] >= 0.85 else "plane"
+        else:
+            strategy = "plane"
+        auto = True
+    else:
+        auto = False
+    if strategy == "camera":
+        out = _grid_camera(v, f, camera, min_island)
+    elif strategy == "order":
+        out = _grid_order(v, width, shape, zero_is_missing, min_island)
+    elif strategy == "plane":
+        out = _grid_plane(v, f, camera, cell_size, min_island)
+    else:
+        out = _grid_cylinder(v, f, axis, cell_size, min_island)
+    out.info["auto"] = auto
+    return out
+
+
+def grid_from_scan(scan, *, strategy="auto", width=0, cell_size=0.0, shape=None, axis=None,
+                   min_island=200):
+    """Grid a scan dict from :func:`fairspline.io.read_scan` (height fields, PTX shape and camera included)."""
+    hf = scan.get("heightfield")
+    if hf is not None and strategy in ("auto", "heightfield", "order"):
+        return grid_from_heightfield(hf["z"], hf.get("spacing", 1.0), hf.get("origin", (0.0, 0.0)),
+                                     hf.get("nodata"), min_island=min_island)
+    shp = shape if shape is not None else (scan.get("shape") if not width else None)
+    if strategy == "auto" and shp is not None:
+        strategy = "order"
+    return grid_from_points(scan["vertices"], scan.get("faces"), strategy=strategy, width=width,
+                            cell_size=cell_size, camera=scan.get("camera"), shape=shp if strategy == "order" else None,
+                            axis=axis, zero_is_missing=bool(scan.get("zero_is_missing", False)),
+                            min_island=min_island)
