@@ -21,7 +21,7 @@ import sympy as sp
 
 # Make `import fairspline` work from a plain checkout (package lives in plugin/).  This is path
 # plumbing only; nothing from the library is used in this module.
-_PLUGIN = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "plugin")
+_PLUGIN = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "plugin")
 if _PLUGIN not in sys.path:
     sys.path.insert(0, _PLUGIN)
 

@@ -20,7 +20,7 @@ from fairspline.doors import cli
 from fairspline.core.errors import FairsplineError
 from fairspline.io import read_scan
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 PLUGIN = os.path.join(ROOT, "plugin")
 FAST = ["--tolerance", "0.5"]
 GOOD = ["dem.ply", "rangemap.ply", "sheet_ply.ply", "sheet_ptx.ply", "sub__sheet.ply"]

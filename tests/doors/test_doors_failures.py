@@ -18,7 +18,7 @@ import pytest
 from fairspline import FairsplineError, io
 from fairspline.doors import cli
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def _cli(*args, cwd=None):

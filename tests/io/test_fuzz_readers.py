@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 
 from fairspline import FairsplineError, io
 
-ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def _valid(scan):
