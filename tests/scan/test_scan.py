@@ -65,6 +65,39 @@ def test_face000_lattice_from_mesh_only(face000):
     assert scan.grid_from_points(s["vertices"], s["faces"]).strategy == "camera"
 
 
+
+def _same_grid(a, b):
+    return (a.shape == b.shape and np.array_equal(a.grid, b.grid, equal_nan=True) and np.array_equal(a.mask, b.mask)
+            and np.array_equal(a.vertex_cell, b.vertex_cell) and np.array_equal(a.footprint, b.footprint))
+
+
+@pytest.mark.parametrize("turn", [None, 0, 1, 2])
+def test_face000_same_grid_with_or_without_camera(face000, turn):
+    """The pymeshlab door hands over no camera: the lattice from the mesh alone must be the camera's,
+    with the same orientation and cells, also when the whole scene (scan and camera) is turned."""
+    from scipy.spatial.transform import Rotation
+    s = dict(face000)
+    if turn is not None:
+        R = Rotation.random(random_state=turn).as_matrix()
+        t = np.array([30.0, -70.0, 200.0]) * (turn + 1)
+        cam = dict(s["camera"], position=R @ s["camera"]["position"] + t, rotation=s["camera"]["rotation"] @ R.T)
+        s.update(vertices=s["vertices"] @ R.T + t, camera=cam)
+    with_cam = scan.grid_from_scan(s)
+    without = scan.grid_from_scan(dict(s, camera=None))
+    assert with_cam.info["lattice_from"] == "camera" and without.info["lattice_from"] == "mesh"
+    assert _same_grid(with_cam, without)
+    assert with_cam.info["collisions"] == 0
+    # the labelling rule: u is the lattice axis nearer to world x and runs towards +x; v completes an
+    # outward (towards the camera) frame.  (Turn 1 puts the lattice within 0.01 degree of 45 degrees to x:
+    # the directions estimated here, without the dropped islands, may differ from the rule's in the 5th digit.)
+    ok = with_cam.vertex_cell[:, 0] >= 0
+    A = np.linalg.lstsq(np.c_[with_cam.vertex_cell[ok], np.ones(ok.sum())], s["vertices"][ok], rcond=None)[0][:2]
+    A /= np.linalg.norm(A, axis=1, keepdims=True)
+    assert abs(A[0, 0]) >= abs(A[1, 0]) - 1e-3 and A[0, 0] > 0
+    toward = s["camera"]["position"] - s["vertices"].mean(axis=0)
+    assert _outward(with_cam).sum(axis=0) @ toward > 0
+
+
 def test_face000_footprint(face000):
     s = face000
     g = scan.grid_from_scan(s)
@@ -94,6 +127,12 @@ def test_camera_strategy_synthetic_rangemap(samples):
         assert np.allclose(g.grid[g.vertex_cell[ok, 0], g.vertex_cell[ok, 1]], s["vertices"][ok])
         assert g.info["cracks_filled"] >= 8 and g.info["holes_filled"] > 0
         assert _outward(g).sum(axis=0) @ (s["camera"]["position"] - s["vertices"].mean(0)) > 0
+
+
+
+def test_synthetic_rangemap_same_grid_with_or_without_camera(samples):
+    s = io.read_scan(samples["rangemap"]["path"])
+    assert _same_grid(scan.grid_from_scan(s, min_island=10), scan.grid_from_scan(dict(s, camera=None), min_island=10))
 
 
 def test_camera_without_faces_or_camera_is_clear_error(samples):

@@ -13,8 +13,11 @@ Strategies (``grid_from_points(..., strategy=...)``)
     onto the best-fit (PCA) plane, and the lattice is recovered from the mesh itself: range-map faces
     are grid quads split into triangles, so the edge directions cluster on two lattice axes with a
     common step.  With a camera, every vertex is snapped to the lattice by rounding; without one,
-    integer steps are integrated along the mesh edges (so perspective drift cannot accumulate) and
-    separate pieces are placed by a cubic map fitted on the largest piece.
+    integer steps are integrated along the mesh edges (so perspective drift cannot accumulate).  Either
+    way a pinhole projection (the camera's 3 x 4 matrix) is then fitted to the scan's own vertices and
+    every vertex is rounded onto it, so the cells are the same whether or not the camera came with
+    the scan; lattices that are not a projection keep the rounding (camera) or place separate pieces
+    by a cubic map fitted on the largest piece (mesh).
 ``order``
     Organised scans: vertex ``k`` is cell ``(k // width, k % width)`` (row-major), or
     ``vertices.reshape(shape + (3,))``.  NaN vertices (and, with ``zero_is_missing``, exact
@@ -35,7 +38,9 @@ Height fields (DEMs) go through :func:`grid_from_heightfield`.
 
 Conventions
 -----------
-* ``grid[i, j]``: ``i`` runs along ``u`` (first axis), ``j`` along ``v``.  Every strategy orients the
+* ``grid[i, j]``: ``i`` runs along ``u`` (first axis), ``j`` along ``v``.  On a camera lattice ``u`` is
+  the lattice axis nearer to the world x axis, running towards +x, whatever the lattice came from.
+  Every strategy orients the
   grid so that ``dS/du x dS/dv`` points *outwards*: along the mesh's face normals when faces are given,
   towards the camera for range maps without faces, away from the axis for cylinders, and ``+z`` for
   height fields.  Mean-curvature signs downstream depend on this.

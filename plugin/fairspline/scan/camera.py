@@ -8,7 +8,7 @@ from scipy.sparse import csgraph, csr_matrix
 from scipy.spatial import cKDTree
 
 from ..core.errors import FairsplineError
-from .grid import _bin, _face_normal_sum, _finish, _orient, _pca, _phase, _unique_edges
+from .grid import _bin, _canonical_axes, _face_normal_sum, _finish, _orient, _pca, _phase, _unique_edges
 
 
 def _camera_projection(v, camera):
@@ -136,6 +136,53 @@ def _integrate_edges(n, edges, steps_int):
     return acc[:n], comp
 
 
+def _pinhole_lattice(v, idx, seed, tol=0.25, min_fraction=0.99):
+    """Re-derive every vertex's lattice index from a pinhole model fitted to the scan itself.
+
+    A range map's vertex ``X`` lies on the ray of pixel ``(i, j)``, so ``(i, j)`` is a projective
+    function of ``X``: ``i = a_0 . [x, 1] / (1 + c . x)``, ``j = a_1 . [x, 1] / (1 + c . x)`` with ``x``
+    the normalised coordinates (the camera's 3 x 4 projection matrix, up to the lattice's integer
+    relabelling).  It is fitted by linear least squares (the algebraic error, as in the direct linear
+    transform) on the ``seed`` vertices whose current index it explains, then every vertex is rounded
+    onto it; two passes.  An affine (orthographic) lattice is the case ``c = 0``, and the least-norm
+    solution copes with a planar scan.
+
+    Whether the starting indices came from the camera or were integrated along the mesh edges, the
+    result depends only on the vertices once most seed indices are right, which is what makes the
+    lattice (and so the fit) the same whether a door hands over the PLY camera or not.  Returns the
+    refined (n, 2) indices and the worst rounding residual of the fitted vertices, or None when the
+    model explains fewer than ``min_fraction`` of the vertices to within ``tol`` (a lattice that is not
+    a projection, e.g. a line scanner's cylindrical one: the caller keeps its own indices).
+    """
+    n = len(v)
+    c0 = v.mean(axis=0)
+    x = (v - c0) / max(float(np.sqrt(((v - c0) ** 2).sum(axis=1).mean())), 1e-300)
+    xh = np.c_[x, np.ones(n)]
+    cur = idx.astype(np.float64)
+    sel = np.asarray(seed, bool).copy()
+    for _ in range(3):
+        pick = np.flatnonzero(sel)
+        pick = pick[np.linspace(0, len(pick) - 1, min(len(pick), 60000)).astype(np.int64)]
+        if len(pick) < 12:
+            return None
+        t0 = cur[pick].mean(axis=0)
+        t = cur[pick] - t0
+        z = np.zeros((len(pick), 4))
+        A = np.block([[xh[pick], z, -t[:, :1] * x[pick]], [z, xh[pick], -t[:, 1:] * x[pick]]])
+        sol = np.linalg.lstsq(A, np.r_[t[:, 0], t[:, 1]], rcond=1e-10)[0]
+        den = 1.0 + x @ sol[8:]
+        if np.any(den <= 1e-6):  # the fitted centre of projection lies among the points: not a range map
+            return None
+        frac = np.stack([xh @ sol[:4], xh @ sol[4:8]], axis=1) / den[:, None] + t0
+        new = np.round(frac)
+        res = np.abs(frac - new).max(axis=1)
+        if np.mean(res < tol) < min_fraction:
+            return None
+        cur = new
+        sel = res < tol
+    return cur.astype(np.int64), float(np.percentile(res, 99))
+
+
 def _median_by_group(values, groups):
     """Median (lower) of integer ``values`` within each group label; returns per-element group medians."""
     order = np.lexsort((values, groups))
@@ -187,12 +234,13 @@ def _grid_camera(v, faces, camera, min_island):
             f"grid=camera: only {100 * fit:.0f}% of the mesh edges are steps of a pixel lattice, so this is "
             "not a range map; use grid=plane for a single-sheet scan or grid=cylinder for a 360 degree scan")
     frac = np.stack([q @ axes[0] / steps[0], q @ axes[1] / steps[1]], axis=1)
-    if proj is not None:  # nearly affine; the depth terms absorb a range map's small parallax
+    # Both sources of the lattice end in the same pinhole model (:func:`_pinhole_lattice`) and the same
+    # labelling rule (:func:`_canonical_axes`), so the cells do not depend on whether the camera came
+    # with the scan (the pymeshlab door has none).  The polynomial maps are the fallback for lattices
+    # that are not a projection.
+    if proj is not None or faces is None:
         dn = (depth - depth.mean()) / max(depth.std(), 1e-12)
         feats = np.column_stack([np.ones(n), q, dn, q * dn[:, None], q * q, q[:, :1] * q[:, 1:]])
-    else:
-        feats = _poly3(np.column_stack([q, depth]))
-    if proj is not None or faces is None:
         frac = frac - [_phase(frac[:, 0]), _phase(frac[:, 1])]
         idx = np.round(frac)
         for _ in range(2):  # refine the map from (pixel, depth) to lattice index, then re-round
@@ -201,23 +249,30 @@ def _grid_camera(v, faces, camera, min_island):
             frac = feats @ coef
             idx = np.round(frac)
         idx = idx.astype(np.int64)
+        pin = _pinhole_lattice(v, idx, np.ones(n, bool))
     else:
         k, good = frame[3], frame[4]
         local, comp = _integrate_edges(n, edges[good], k[good].astype(np.int64))
-        main = np.argmax(np.bincount(comp))
-        sel = comp == main
-        coef = _lsq(feats[sel], local[sel].astype(float))
-        pred = feats @ coef
-        off = np.stack([_median_by_group(np.round(pred[:, j] - local[:, j]).astype(np.int64), comp)
-                        for j in range(2)], axis=1)
-        off[sel] = 0
-        idx = local + off
-        frac = pred
         bad = np.any(local[edges[good, 1]] - local[edges[good, 0]] != k[good], axis=1)
         info["inconsistent_edges"] = int(bad.sum())
-    res = np.abs(frac - idx)
-    info["lattice_residual_p99"] = float(np.percentile(res.max(axis=1), 99))
-    idx -= idx.min(axis=0)
+        main = np.argmax(np.bincount(comp))
+        sel = comp == main
+        pin = _pinhole_lattice(v, local, sel)  # the largest piece's indices are integrated, the rest follow
+        if pin is None:  # separate pieces placed by a cubic map of (plane position, depth) fitted on it
+            feats = _poly3(np.column_stack([q, depth]))
+            frac = feats @ _lsq(feats[sel], local[sel].astype(float))
+            off = np.stack([_median_by_group(np.round(frac[:, j] - local[:, j]).astype(np.int64), comp)
+                            for j in range(2)], axis=1)
+            off[sel] = 0
+            idx = local + off
+    if pin is not None:
+        idx, p99 = pin
+        info["lattice_model"] = "pinhole"
+    else:
+        info["lattice_model"] = "polynomial"
+        p99 = float(np.percentile(np.abs(frac - idx).max(axis=1), 99))
+    info["lattice_residual_p99"] = p99
+    idx = _canonical_axes(v, idx)
     shape = idx.max(axis=0) + 1
     grid, occ, vc, coll = _bin(v, idx, shape)
     info["collisions"] = coll

@@ -143,6 +143,29 @@ def _grid_normal(grid, mask, periodic=None):
     return np.cross(du[ok], dv[ok]), ok
 
 
+def _canonical_axes(v, idx):
+    """Relabel integer lattice indices by a rule that depends only on the scan's world coordinates.
+
+    A lattice recovered from a camera and one integrated along the mesh edges are the same up to the
+    order of the two axes, their signs and a shift.  The rule picks one: ``u`` is the lattice axis whose
+    world direction (least squares ``X ~ A [i, j, 1]``) is nearer to the world x axis, and it runs
+    towards +x; the indices start at 0.  The sign of ``v`` is left to :func:`_orient` (``dS/du x dS/dv``
+    outwards), which completes the frame.  So a door that hands over the scan without its camera gets
+    the same grid, orientation and cells as one that keeps it.  Returns the (n, 2) indices.
+    """
+    pick = np.linspace(0, len(idx) - 1, min(len(idx), 60000)).astype(np.int64)
+    rel = (idx[pick] - idx[pick].mean(axis=0)).astype(np.float64)
+    A = np.linalg.lstsq(np.c_[rel, np.ones(len(pick))], v[pick] - v[pick].mean(axis=0), rcond=None)[0][:2]
+    unit = A / np.maximum(np.linalg.norm(A, axis=1, keepdims=True), 1e-300)
+    out = idx.copy()
+    if abs(unit[1, 0]) > abs(unit[0, 0]):
+        out = out[:, ::-1].copy()
+        A = A[::-1]
+    if A[0, 0] < 0:
+        out[:, 0] = -out[:, 0]
+    return out - out.min(axis=0)
+
+
 def _orient(grid, mask, vertex_cell, ref, periodic=None):
     """Flip v if dS/du x dS/dv disagrees with the reference normal(s)."""
     if ref is None:
