@@ -25,10 +25,13 @@ def _check_mesh(path, v, faces, edges=None):
     n = len(v)
     if n == 0:
         raise _err(path, "holds no vertices", "check that the file is not empty or truncated")
-    if not np.all(np.isfinite(v)):
-        raise _err(path, "holds non-finite (NaN or infinite) vertex coordinates, so its data is corrupt",
-                   "re-export the scan")
-    if np.abs(v).max() > 1e30:
+    # NaN is how organised scans (PCL, PTX readers) mark dropouts: the grid stage makes them missing
+    # cells.  Infinity is no such convention, so it means corrupt data.
+    if np.isinf(v).any():
+        raise _err(path, "holds infinite vertex coordinates, so its data is corrupt", "re-export the scan")
+    if not np.isfinite(v).any(axis=1).any():
+        raise _err(path, "holds only NaN vertex coordinates (no measured point)", "check the scan")
+    if np.nanmax(np.abs(v)) > 1e30:
         raise _err(path, "holds absurdly large coordinates (> 1e30), so its binary data is corrupt",
                    "re-export the scan")
     for name, a in (("faces", faces), ("edges", edges)):

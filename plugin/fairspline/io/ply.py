@@ -23,9 +23,11 @@ def _ply_header(path, data):
     if m is None:
         raise _err(path, "has no 'end_header' line, so its PLY header is truncated or corrupt", "re-export it")
     lines = data[:m.start()].decode("ascii", errors="replace").splitlines()
-    fmt, elements = None, []
+    fmt, elements, info = None, [], {}
     for ln in lines[1:]:
         t = ln.split()
+        if t and t[0] == "obj_info" and len(t) == 3:
+            info[t[1]] = t[2]
         if not t or t[0] in ("comment", "obj_info"):
             continue
         if t[0] == "format" and len(t) >= 2:
@@ -50,13 +52,13 @@ def _ply_header(path, data):
     if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
         raise _err(path, f"PLY format {fmt!r} is not ascii, binary_little_endian or binary_big_endian",
                    "re-export it")
-    return fmt, elements, m.end()
+    return fmt, elements, m.end(), info
 
 
 def _read_ply(path):
     with open(path, "rb") as fh:
         data = fh.read()
-    fmt, elements, start = _ply_header(path, data)
+    fmt, elements, start, obj_info = _ply_header(path, data)
     if fmt == "ascii":
         tables = _ply_ascii(path, data[start:], elements)
     else:
@@ -66,7 +68,8 @@ def _read_ply(path):
     vt = tables["vertex"]
     if not all(k in vt for k in "xyz"):
         raise _err(path, "vertex element lacks x, y, z properties", "re-export it")
-    v = np.stack([np.asarray(vt[k], np.float64) for k in "xyz"], axis=1)
+    with np.errstate(invalid="ignore"):  # a float32 signalling NaN (a dropout's bit pattern) warns on the cast
+        v = np.stack([np.asarray(vt[k], np.float64) for k in "xyz"], axis=1)
     out = {"vertices": v}
     ft = tables.get("face")
     if ft is not None and ft["_count"]:
@@ -80,11 +83,38 @@ def _read_ply(path):
     ct = tables.get("camera")
     if ct is not None and ct["_count"] >= 1:
         out["camera"] = _vcg_camera(ct)
+    shape = _organised_shape(obj_info, ct, len(v))
+    if shape is not None:
+        out["shape"] = shape
     extra = {k: np.asarray(a) for k, a in vt.items() if k not in ("x", "y", "z", "_count")}
     if extra:
         out["vertex_properties"] = extra
     _check_mesh(path, v, out.get("faces"), out.get("edges"))
     return out
+
+
+def _organised_shape(obj_info, camera_table, n):
+    """(rows, cols) of an organised point cloud whose vertex ``k`` is pixel ``(k // cols, k % cols)``, or None.
+
+    Two header conventions say so: ``obj_info num_cols`` / ``num_rows`` (the Stanford range-grid
+    PLYs, PCL without a camera) and PCL's camera element for organised clouds, which has no focal
+    length and a viewport of width x height.  Either counts only when it accounts for every vertex;
+    NaN vertices are then the scanner's dropouts.  A VCG range map's camera (a focal length, and only
+    the measured pixels stored) is left to grid=camera.
+    """
+    sizes = []
+    try:
+        sizes.append((int(obj_info["num_rows"]), int(obj_info["num_cols"])))
+    except (KeyError, ValueError):
+        pass
+    if camera_table is not None and camera_table["_count"] >= 1 and "viewportx" in camera_table:
+        g = lambda k: float(np.asarray(camera_table.get(k, [0.0]))[0])
+        if not g("focal") > 0:
+            sizes.append((int(g("viewporty")), int(g("viewportx"))))
+    for rows, cols in sizes:
+        if rows > 1 and cols > 1 and rows * cols == n:
+            return rows, cols
+    return None
 
 
 def _triangulate(lists):

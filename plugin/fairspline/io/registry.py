@@ -3,13 +3,16 @@
 
 :func:`read_scan` returns a dict::
 
-    vertices  (n, 3) float64   NaN rows for missing samples of organised inputs (PTX, height fields)
+    vertices  (n, 3) float64   NaN rows for missing samples of organised inputs (PTX, height fields,
+                               organised PLY point clouds)
     faces     (k, 3) int64 or None      edges (e, 2) int64 or None
     camera    dict or None     PLY ``camera`` element (VCG/MeshLab range maps): position (3,),
                                rotation (3, 3) rows = camera x, y, z axes, focal, pixel_size (2,),
                                center (2,), viewport (2,), distortion (4,)
     shape     (a, b) or None   organised scans: ``vertices.reshape(a, b, 3)`` is the grid
-                               (PTX: a = columns, b = rows of the header, as PTX stores columns)
+                               (PTX: a = columns, b = rows of the header, as PTX stores columns;
+                               PLY: rows and columns from ``obj_info num_rows/num_cols`` or PCL's
+                               focal-less camera viewport, when they account for every vertex)
     heightfield dict or None   height fields: z (ny, nx), spacing (sx, sy), origin (x0, y0), nodata
     valid     (n,) bool        measured vertices
     path, format
