@@ -183,7 +183,9 @@ CURVE = Filter(
           "the points are sparse and chosen to minimise a stretching-and-bending energy (Vassilev). Adds an "
           "edge layer with the curve, its curvature in vertex quality and colour."),
     params=(
-        Param("source", "enum", "auto", "Which polyline: auto (edges, else boundary, else vertex order).",
+        Param("source", "enum", "auto", "Which polyline: auto (the edges, else the longest boundary loop, else "
+              "the vertex order of points that are in polyline order; a closed mesh or a point cloud is an "
+              "error), or that source alone (vertex_order: the points in file order).",
               label="Source", choices=("auto", "edges", "vertex_order", "boundary")),
         Param("mode", "enum", "interpolate", "interpolate: through every point; approximate: least "
               "segments meeting the tolerance.", label="Mode", choices=("interpolate", "approximate")),

@@ -24,7 +24,7 @@ from ..scan import grid_from_scan
 from . import catalogue as filters
 from .memory import _check_memory, _memory_error, _search_cap, estimate_memory
 
-__all__ = ["run_surface", "run_curve", "run_grid", "curvature_field"]
+__all__ = ["run_surface", "run_curve", "run_grid", "curvature_field", "polyline", "walk_boundary_loops"]
 
 
 AUTO_TOLERANCE = 1e-3  # of the bounding-box diagonal
@@ -164,20 +164,80 @@ def _inserted_layer(fit, mask, fp):
 
 
 def polyline(scan, source="auto"):
-    """The ordered points of a polyline in a scan: an edge chain, the longest boundary loop, or vertex order."""
+    """The ordered points of the polyline the curve filter fits, and whether it is a closed loop.
+
+    Parameters
+    ----------
+    scan : dict
+        ``vertices`` (n, 3) and optional ``edges`` (e, 2), ``faces`` (k, 3), as read by
+        :func:`fairspline.io.read_scan`.
+    source : {"auto", "edges", "boundary", "vertex_order"}
+        ``edges``: the longest chain of the edge layer; ``boundary``: the longest boundary loop of the
+        mesh (by length), walked through its faces so that loops touching at a vertex stay apart;
+        ``vertex_order``: the vertices in file order.  ``auto``: edges, else the boundary, else the
+        vertex order of a point layer whose points are in polyline order (:func:`_in_polyline_order`);
+        a closed mesh or a point cloud is a clear error rather than a fit of vertex order.
+
+    Returns
+    -------
+    points : (m, dim) ndarray
+        The polyline; a closed one ends with its first point again.
+    source : str
+        The source used.
+    closed : bool
+        True for a loop (a boundary, or an edge layer that is a cycle).
+    """
     v = np.asarray(scan["vertices"], float)
     edges, faces = scan.get("edges"), scan.get("faces")
-    if source in ("auto", "edges") and edges is not None and len(edges):
-        return v[_chain(np.asarray(edges), len(v))], "edges"
+    has_edges = edges is not None and len(edges) > 0
+    has_faces = faces is not None and len(faces) > 0
+    if source in ("auto", "edges") and has_edges:
+        chain, closed = _chain(np.asarray(edges), len(v))
+        return v[np.r_[chain, chain[:1]] if closed else chain], "edges", closed
     if source == "edges":
-        raise FairsplineError("the mesh has no edges; use source=boundary or source=vertex_order")
-    if source in ("auto", "boundary") and faces is not None and len(faces):
-        loop = _longest_boundary(np.asarray(faces), len(v))
-        if loop is not None:
-            return v[np.r_[loop, loop[:1]]], "boundary"
-        if source == "boundary":
-            raise FairsplineError("the mesh has no boundary loop (it is closed); use source=vertex_order")
-    return v, "vertex_order"
+        raise FairsplineError("the mesh has no edges; use source=boundary (a mesh's boundary loop) or "
+                              "source=vertex_order (points in file order)")
+    if source in ("auto", "boundary") and has_faces:
+        loops = walk_boundary_loops(np.asarray(faces), len(v))
+        if loops:
+            loop = max(loops, key=lambda lp: float(np.linalg.norm(np.diff(v[np.r_[lp, lp[:1]]], axis=0),
+                                                                  axis=1).sum()))
+            return v[np.r_[loop, loop[:1]]], "boundary", True
+        raise FairsplineError("the mesh is closed (it has no boundary loop) and has no edges, so it holds no "
+                              "polyline to fit; give an edge layer (e.g. a planar section) or an open mesh, or "
+                              "source=vertex_order to fit the vertices in file order")
+    if source == "boundary":
+        raise FairsplineError("the layer has no faces, so it has no boundary loop; use source=edges or "
+                              "source=vertex_order")
+    if source == "auto":
+        share = _in_polyline_order(v)
+        if share < _ORDERED_SHARE:
+            raise FairsplineError(
+                f"the {len(v)} points have no edges or faces and are not in polyline order (only "
+                f"{100 * share:.0f}% lie next to their nearest neighbour in the file, as a point cloud's do); give "
+                "an edge layer or a mesh with a boundary, or source=vertex_order to fit them in file order anyway")
+    return v, "vertex_order", False
+
+
+#: share of points whose nearest neighbour is the point before or after them, at least, for ``auto`` to
+#: read a point layer in vertex order: about 1 on a sampled curve, noise and gaps included, and about
+#: 1/2 or less on a scan's point cloud (row order) and far less in any other order
+_ORDERED_SHARE = 0.8
+
+
+def _in_polyline_order(v):
+    """Share of the points whose nearest other point is their neighbour in file order (1 for fewer
+    than 8 points, too few to tell a hand-made polyline from a cloud)."""
+    from scipy.spatial import cKDTree
+    p = v[np.all(np.isfinite(v), axis=1)]
+    if len(p):
+        p = p[np.r_[True, np.any(p[1:] != p[:-1], axis=1)]]  # repeated points: the engine drops them
+    if len(p) < 8:
+        return 1.0
+    d, j = cKDTree(p).query(p, k=3)
+    nn = np.where(d[:, 1] > 0, j[:, 1], j[:, 2])  # an exact duplicate elsewhere (a loop's end) is no neighbour
+    i = np.arange(len(p))
+    return float(np.mean((np.abs(nn - i) == 1) | (np.abs(nn - i) == len(p) - 1)))
 
 
 def _walk(adj, start, prev=-1):
@@ -194,7 +254,8 @@ def _walk(adj, start, prev=-1):
 
 
 def _chain(edges, n):
-    """Vertex order of the longest chain in an edge set (starting from a degree-1 vertex if any)."""
+    """Vertex order of the longest chain in an edge set (from a degree-1 vertex if any), and whether
+    it is a cycle (every vertex of degree 2 and the walk back at its start)."""
     adj = [[] for _ in range(n)]
     for a, b in edges:
         if a != b:
@@ -209,37 +270,95 @@ def _chain(edges, n):
             best = path
     if len(best) < 2:
         raise FairsplineError("the edges do not form a polyline of two or more points")
-    return np.array(best)
+    closed = (not starts.size and len(best) > 2 and bool(np.all(deg[best] == 2)) and best[0] in adj[best[-1]])
+    return np.array(best), closed
 
 
-def _longest_boundary(faces, n):
-    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-    uniq, count = np.unique(e, axis=0, return_counts=True)
-    border = uniq[count == 1]
-    if not len(border):
-        return None
-    adj = {}
-    for a, b in border:
-        adj.setdefault(int(a), []).append(int(b))
-        adj.setdefault(int(b), []).append(int(a))
-    seen, best = set(), None
-    for s in adj:
-        if s in seen:
+def walk_boundary_loops(faces, n=None):
+    """Every boundary loop of a triangle mesh, as ordered vertex indices, walked through the faces.
+
+    A boundary edge belongs to one face.  From a loop's edge ``(a, b)`` the next one is found by turning
+    around ``b`` through the faces of its fan (across edges shared by two faces) until the fan ends in a
+    boundary edge ``(b, c)``.  So at a pinch vertex, where two loops (or a loop and itself) touch, the
+    walk stays in its own fan, which following vertex adjacency cannot tell apart; the faces'
+    orientation need not be consistent.
+
+    Parameters
+    ----------
+    faces : (k, 3) int array
+    n : int, optional
+        Number of vertices (default: ``faces.max() + 1``).
+
+    Returns
+    -------
+    list of (m_i,) int arrays
+        One per loop, without the first vertex repeated; in the faces' orientation where it is consistent.
+    """
+    f = np.asarray(faces, np.int64).reshape(-1, 3)
+    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0])]  # degenerate faces have no fan
+    if not len(f):
+        return []
+    n = int(f.max()) + 1 if n is None else int(n)
+    a = f.ravel()  # slot 3 i + s: the edge of face i from its corner s to corner s + 1
+    b = f[:, [1, 2, 0]].ravel()
+    key = np.minimum(a, b) * np.int64(n) + np.maximum(a, b)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    new = np.r_[True, ks[1:] != ks[:-1]]
+    eid = np.empty(len(ks), np.int64)
+    eid[order] = np.cumsum(new) - 1
+    count = np.bincount(eid)
+    mate = np.full(len(ks), -1, np.int64)  # the other face's slot of an edge shared by exactly two faces
+    pair = np.flatnonzero(~new)
+    pair = pair[count[eid[order[pair]]] == 2]
+    mate[order[pair]], mate[order[pair - 1]] = order[pair - 1], order[pair]
+    border = count[eid] == 1
+    used = np.zeros(len(ks), bool)
+    loops = []
+    for k0 in np.flatnonzero(border):
+        if used[k0]:
             continue
-        loop = _walk(adj, s)
-        seen.update(loop)
-        if best is None or len(loop) > len(best):
-            best = loop
-    return np.array(best)
+        used[k0] = True
+        loop, here, k = [int(a[k0])], int(b[k0]), k0
+        while True:
+            k = _next_border_slot(k, here, a, b, mate, border)
+            if k == k0:
+                break
+            if used[k]:  # a boundary edge reached twice: duplicated faces or a broken fan
+                raise FairsplineError("the mesh's boundary could not be followed (a boundary edge is reached "
+                                      "twice); remove duplicated faces and repair non-manifold edges first")
+            used[k] = True
+            loop.append(here)
+            here = int(b[k]) if a[k] == here else int(a[k])
+        loops.append(np.array(loop, np.int64))
+    return loops
+
+
+def _next_border_slot(k, v, a, b, mate, border):
+    """Turn around vertex ``v`` from slot ``k`` through its fan of faces to the next boundary slot."""
+    for _ in range(len(a)):
+        face = int(k) // 3
+        k = next(j for j in range(3 * face, 3 * face + 3) if j != k and v in (a[j], b[j]))
+        if border[k]:
+            return k
+        if mate[k] < 0:
+            raise FairsplineError("the boundary runs through a non-manifold edge (one shared by more than two "
+                                  "faces), so its loops are ambiguous; repair non-manifold edges first (MeshLab: "
+                                  "Cleaning and Repairing)")
+        k = mate[k]
+    raise FairsplineError("the mesh's boundary could not be followed; clean the mesh and try again")
 
 
 def run_curve(scan, progress=None, **params):
     """The curve filter: a fair B-spline curve through or near an ordered polyline, as an edge layer."""
     p = filters.check_params(filters.CURVE, params)
     t0 = time.perf_counter()
-    pts, source = polyline(scan, p["source"])
+    pts, source, closed = polyline(scan, p["source"])
     kw = dict(alpha=p["alpha"], beta=p["beta"], parameterization=p["parameterization"], adp=p["adp"],
               degree=p["degree"])
+    # A loop comes with its first point repeated at the end, so today it is fitted as an open curve whose
+    # ends meet.  Once the engine's closed=True lands (issue 11; it drops that repeat itself), fitting it
+    # as a closed curve is this one line:  kw["closed"] = closed
     _progress(progress, 0.1, f"fitting a fair curve to {len(pts)} points")
     if p["mode"] == "interpolate":
         fit = interpolate_curve(pts, **kw)
@@ -259,7 +378,7 @@ def run_curve(scan, progress=None, **params):
     rgba, rng = colorize(vals, p["percentile"], signed=xyz.shape[1] == 2)
     layer["vertex_colors"], layer["vertex_quality"] = rgba, vals
     measures = {"rms_error": fit.rms_error, "segments": fit.segments, "mode": p["mode"], "energy": fit.energy,
-                "points": int(len(pts)), "inserted": int(len(fit.inserted)), "source": source,
+                "points": int(len(pts)), "inserted": int(len(fit.inserted)), "source": source, "loop": closed,
                 "curvature": field, "curvature_range": list(rng),
                 "timings": {"total": time.perf_counter() - t0}}
     _progress(progress, 1.0, "done")
