@@ -1,0 +1,43 @@
+"""scripts/reproduce_paper: --help is help (it made a folder called '--help'), the figures are written,
+and a missing matplotlib is one line naming the extra."""
+import os
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+SCRIPT = os.path.join(ROOT, "scripts", "reproduce_paper")
+
+
+def _run(*args, cwd, block=None):
+    if block:  # the module made unimportable, as on a machine without the extra
+        code = (f"import runpy, sys; sys.modules[{block!r}] = None; sys.argv = {[SCRIPT, *args]!r}; "
+                f"runpy.run_path({SCRIPT!r}, run_name='__main__')")
+        cmd = [sys.executable, "-c", code]
+    else:
+        cmd = [sys.executable, SCRIPT, *args]
+    return subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=120)
+
+
+def test_help_is_help_and_creates_nothing(tmp_path):
+    for flag in ("--help", "-h"):
+        r = _run(flag, cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+        assert r.stdout.startswith("usage: scripts/reproduce_paper") and "OUTDIR" in r.stdout.upper()
+    assert os.listdir(tmp_path) == []
+    r = _run("--no-such-option", cwd=tmp_path)
+    assert r.returncode == 2 and "unrecognized arguments" in r.stderr and os.listdir(tmp_path) == []
+
+
+def test_figures_are_written(tmp_path):
+    r = _run(str(tmp_path / "figs"), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    for name in ("fig4_table1.png", "fig5_table2.png"):
+        assert (tmp_path / "figs" / name).stat().st_size > 10000
+    assert r.stdout.count("inflections:") == 6
+
+
+def test_without_matplotlib_names_the_render_extra(tmp_path):
+    r = _run(str(tmp_path / "figs"), cwd=tmp_path, block="matplotlib")
+    assert r.returncode == 2, r.stderr
+    assert "pip install fairspline[render]" in r.stderr and "Traceback" not in r.stderr
+    assert not os.path.exists(tmp_path / "figs")
