@@ -19,8 +19,6 @@ from hypothesis import strategies as st
 
 from fairspline import FairsplineError, io
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
 
 def _valid(scan):
     v = scan["vertices"]
@@ -150,9 +148,21 @@ def test_obj_fuzz_in_a_subprocess(tmp_path):
         "    except Exception as e:\n"
         "        out['other'].append(p + ': ' + repr(e))\n"
         "print(json.dumps(out))\n")
-    env = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "plugin"))
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, f"the reader crashed the process (rc {r.returncode}): {r.stderr[-500:]}"
     out = json.loads(r.stdout.strip().splitlines()[-1])
     assert out["other"] == [] and out["ok"] + out["fe"] == len(paths)
     assert out["fe"] > 0
+
+
+@pytest.mark.parametrize("bit", [0x1, 0x20])  # encrypted, compressed patched data
+def test_npz_with_a_damaged_zip_flag_is_a_clear_error(tmp_path, bit):
+    """zipfile raises RuntimeError / NotImplementedError for these flag bits (the fuzz test met them
+    only when np.savez's timestamp put a flag byte under its flip)."""
+    np.savez(tmp_path / "h.npz", z=np.arange(12.0).reshape(3, 4))
+    data = bytearray((tmp_path / "h.npz").read_bytes())
+    k = data.index(b"PK\x01\x02")  # the central directory entry of z.npy: flags at offset 8
+    data[k + 8] |= bit
+    (tmp_path / "bad.npz").write_bytes(bytes(data))
+    with pytest.raises(FairsplineError, match="bad.npz"):
+        io.read_scan(tmp_path / "bad.npz")

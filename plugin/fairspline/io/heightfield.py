@@ -50,10 +50,13 @@ def _read_numpy(path, ext):
         if zk is None:
             raise _err(path, f"holds arrays {sorted(keys)} but no height field: expected an array named 'z' or "
                        "'heights' (optional: 'spacing', 'origin', 'nodata')", "save it with numpy.savez(path, z=...)")
-        z = obj[zk]
-        spacing = obj["spacing"] if "spacing" in keys else 1.0
-        origin = obj["origin"] if "origin" in keys else (0.0, 0.0)
-        nodata = float(np.asarray(obj["nodata"]).reshape(-1)[0]) if "nodata" in keys else None
+        try:
+            z = obj[zk]
+            spacing = obj["spacing"] if "spacing" in keys else 1.0
+            origin = obj["origin"] if "origin" in keys else (0.0, 0.0)
+            nodata = float(np.asarray(obj["nodata"]).reshape(-1)[0]) if "nodata" in keys else None
+        except (NotImplementedError, RuntimeError) as e:  # zipfile: a flipped flag bit reads as encrypted/patched
+            raise _err(path, f"holds a damaged zip entry ({e})", "save it again with numpy.savez") from None
     return _heightfield(path, z, spacing, origin, nodata)
 
 
