@@ -20,12 +20,14 @@ def _layer_out(layer, path, inputs, overwrite):
 def run_filter(filt, input_path, output, *, params, report=None, png=None, spline=None, overwrite=False,
                progress=None):
     """Read, run, write: the CLI's and the batch's unit of work.  Returns the measures dict."""
-    from ..io import check_output, jsonable, read_scan, save_spline, write_json
+    from ..io import check_output, jsonable, read_scan, render, save_spline, write_json
     checked = filters.check_params(filt, params)
     inputs = [input_path]
     outs = [(output, None)] + [(x, f) for x, f in ((report, (".json",)), (png, (".png",)), (spline, (".npz",))) if x]
     for path, formats in outs:  # refuse bad outputs before any work
         check_output(path, overwrite=overwrite, input_paths=inputs, **({"formats": formats} if formats else {}))
+    if png:  # the render extra, before any work
+        render.require_backend(curve=filt is filters.CURVE)
     t0 = time.perf_counter()
     scan = read_scan(input_path)
     result = filt.runner()(scan, progress=progress, **checked)

@@ -25,6 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .errors import FairsplineError
+from .extras import require
 
 __all__ = ["basis_polynomials", "local_stiffness", "stiffness", "stiffness_bands", "collocation", "UniformBSpline",
            "UniformBSplineSurface", "check_degree"]
@@ -250,13 +251,13 @@ class UniformBSplineSurface:
 
     def to_trimesh(self, samples=(50, 50)):
         """The surface sampled on a lattice as a ``trimesh.Trimesh`` (needs trimesh)."""
-        import trimesh
+        trimesh = require("trimesh", "trimesh", "to_trimesh()")
         v, f = self.tessellate(samples)
         return trimesh.Trimesh(v, f, process=False)
 
     def to_pyvista(self, samples=(50, 50)):
         """The surface sampled on a lattice as a ``pyvista.PolyData`` (needs pyvista)."""
-        import pyvista
+        pyvista = require("pyvista", "render", "to_pyvista()")
         v, f = self.tessellate(samples)
         return pyvista.PolyData(v, np.c_[np.full(len(f), 3), f].ravel())
 

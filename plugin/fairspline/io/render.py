@@ -1,18 +1,41 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """Pictures: off-screen renders of coloured meshes (pyvista) and paper-style curve plots (matplotlib).
 
-Every PNG is written atomically (a temporary file in the same folder, then a rename).
+Both come with the ``render`` extra (``pip install fairspline[render]``); :func:`require_backend` says
+so before any work when it is missing.  Every PNG is written atomically (a temporary file in the same
+folder, then a rename).
 """
 from __future__ import annotations
 
 import numpy as np
 
+from ..core.extras import require
 from .output import atomic_path
 
-__all__ = ["render_meshes", "plot_curve"]
+__all__ = ["render_meshes", "plot_curve", "require_backend"]
+
+
+def require_backend(curve=False, what="--png"):
+    """Import what the picture needs (matplotlib for a curve plot, pyvista for a mesh render) or raise
+    :class:`fairspline.core.extras.MissingExtraError` naming the ``render`` extra.
+
+    Parameters
+    ----------
+    curve : bool
+        A curve plot (:func:`plot_curve`) rather than a mesh render (:func:`render_meshes`).
+    what : str
+        What asks for it, for the message.
+
+    Returns
+    -------
+    module
+        ``matplotlib`` or ``pyvista``.
+    """
+    return require("matplotlib" if curve else "pyvista", "render", what)
 
 
 def _polydata(vertices, faces):
-    import pyvista as pv
+    pv = require_backend()
     f = np.asarray(faces, np.int64).reshape(-1, 3)
     return pv.PolyData(np.asarray(vertices, float), np.c_[np.full(len(f), 3), f].ravel())
 
@@ -24,7 +47,7 @@ def render_meshes(path, meshes, *, window=None, view=None):
     ``title``.  ``view``: the direction to look along (default: against the mean vertex normal of the
     first mesh, i.e. facing it).
     """
-    import pyvista as pv
+    pv = require_backend()
     pv.OFF_SCREEN = True
     first = _polydata(meshes[0]["vertices"], meshes[0]["faces"])
     if view is None:
@@ -61,8 +84,7 @@ def render_meshes(path, meshes, *, window=None, view=None):
 def plot_curve(path, points, fit, *, title="", samples=40):
     """The paper's figure style: the curve with its data (crosses) and inserted points (squares) above,
     its curvature along the parameter below."""
-    import matplotlib
-    matplotlib.use("Agg")
+    require_backend(curve=True).use("Agg")
     import matplotlib.pyplot as plt
     pts = np.asarray(points, float)
     t = np.linspace(0.0, fit.segments, fit.segments * samples + 1)
