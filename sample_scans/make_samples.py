@@ -31,12 +31,9 @@ import sys
 
 import numpy as np
 
+from fairspline.io import write_mesh
+
 HERE = os.path.dirname(os.path.abspath(__file__))
-try:
-    from fairspline.io import write_mesh
-except ImportError:  # running from a checkout without installing
-    sys.path.insert(0, os.path.join(HERE, os.pardir, "plugin"))
-    from fairspline.io import write_mesh
 
 __all__ = ["make_rangemap", "make_sheet", "make_head", "make_dem", "make_profile", "make_all", "write_ply"]
 

@@ -16,11 +16,7 @@ import sys
 
 import pymeshlab
 
-try:
-    import fairspline.meshlab  # noqa: F401  (adds the fairspline filters to pymeshlab.MeshSet)
-except ImportError:  # running from a checkout without installing
-    sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), os.pardir, "plugin"))
-    import fairspline.meshlab  # noqa: F401
+import fairspline.meshlab  # noqa: F401  (adds the fairspline filters to pymeshlab.MeshSet)
 from fairspline import FairsplineError
 
 SCANS = (".ply", ".obj", ".stl", ".off")

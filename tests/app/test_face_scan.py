@@ -4,21 +4,18 @@
 Distances from the scan to the output are measured by pymeshlab (point-to-surface, independent of
 our code); boundary loops by our counter, cross-checked against pymeshlab's own count.
 """
-import os
 import subprocess
 import sys
 
 import numpy as np
 import pytest
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 TOL = 0.5
 
 
 def run_cli(*args, cwd=None):
-    env = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "plugin"))
     return subprocess.run([sys.executable, "-m", "fairspline.doors.cli", *args], capture_output=True, text=True,
-                          env=env, cwd=cwd, timeout=600)
+                          cwd=cwd, timeout=600)
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 from scipy.interpolate import griddata
 
-import reference_dense  # noqa: F401  (puts plugin/ on sys.path for a plain checkout)
 import fairspline as fs
 
 N = 60

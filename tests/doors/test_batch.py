@@ -21,14 +21,12 @@ from fairspline.core.errors import FairsplineError
 from fairspline.io import read_scan
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-PLUGIN = os.path.join(ROOT, "plugin")
 FAST = ["--tolerance", "0.5"]
 GOOD = ["dem.ply", "rangemap.ply", "sheet_ply.ply", "sheet_ptx.ply", "sub__sheet.ply"]
 
 
 def _env(**extra):
     env = dict(os.environ)
-    env["PYTHONPATH"] = PLUGIN + os.pathsep + env.get("PYTHONPATH", "")
     env.pop(batch.CRASH_ENV, None)
     env.update(extra)
     return env
@@ -206,10 +204,9 @@ def dask_cluster():
     for crashme.ply; a scan whose worker dies is tried on a second worker, then reported."""
     distributed = pytest.importorskip("distributed")
     import dask
-    saved = {k: os.environ.get(k) for k in ("PYTHONPATH", batch.CRASH_ENV)}
+    saved = {k: os.environ.get(k) for k in (batch.CRASH_ENV,)}
     # kept for the cluster's whole life: the nannies live in this process and give the environment to
     # the workers they restart, so a restarted worker crashes on crashme.ply too, as a real one would
-    os.environ["PYTHONPATH"] = PLUGIN + os.pathsep + os.environ.get("PYTHONPATH", "")
     os.environ[batch.CRASH_ENV] = "crashme"
     try:
         with dask.config.set({"distributed.scheduler.allowed-failures": 1}):

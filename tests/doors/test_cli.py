@@ -8,13 +8,10 @@ import sys
 import numpy as np
 import pytest
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
 
 def cli(*args, cwd=None):
-    env = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "plugin"))
     return subprocess.run([sys.executable, "-m", "fairspline.doors.cli", *map(str, args)], capture_output=True,
-                          text=True, env=env, cwd=cwd, timeout=600)
+                          text=True, cwd=cwd, timeout=600)
 
 
 def test_help_shows_units_and_defaults():

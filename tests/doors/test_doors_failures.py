@@ -18,13 +18,10 @@ import pytest
 from fairspline import FairsplineError, io
 from fairspline.doors import cli
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
 
 def _cli(*args, cwd=None):
-    env = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "plugin"))
     return subprocess.run([sys.executable, "-m", "fairspline.doors.cli", "-q", *map(str, args)], capture_output=True,
-                          text=True, env=env, cwd=cwd, timeout=120)
+                          text=True, cwd=cwd, timeout=120)
 
 
 def _one_line_error(r, code=2, *words):
