@@ -369,9 +369,11 @@ SETTINGS = settings(max_examples=30, deadline=None, suppress_health_check=list(H
        alpha=st.sampled_from([0.0, 0.01, 1.0, -1.0]), beta=st.sampled_from([0.0, 1.0]),
        energy=st.sampled_from(["paper", "thin-plate", "bogus"]), degree=st.sampled_from([2, 3, 5]),
        adp=st.booleans())
-def test_random_grids_fit_or_fail_cleanly(seed, nu, nv, missing, degenerate, mode, tol, alpha, beta, energy, degree, adp):
+def test_random_grids_fit_or_fail_cleanly(seed, nu, nv, missing, degenerate, mode, tol, alpha, beta, energy, degree,
+                                          adp):
     rng = np.random.default_rng(seed)
-    grid = rng.normal(size=(nu, nv, 3)) + np.arange(nu)[:, None, None] * [1, 0, 0] + np.arange(nv)[None, :, None] * [0, 1, 0]
+    grid = (rng.normal(size=(nu, nv, 3)) + np.arange(nu)[:, None, None] * [1, 0, 0]
+            + np.arange(nv)[None, :, None] * [0, 1, 0])
     if degenerate == "line":
         t = rng.random((nu, nv, 1))
         grid = t * [1.0, -2.0, 0.5]

@@ -7,7 +7,6 @@ scheduler with a worker on 127.0.0.1, and the MeshLab bridge's Python side run a
 (``python -m fairspline.doors.bridge``).  Vertices and faces are compared with ``np.array_equal``.
 """
 import json
-import os
 import subprocess
 import sys
 

@@ -63,13 +63,15 @@ class Param:
                 raise TypeError
             v = kind(float(value)) if kind is int else kind(value)
         except (TypeError, ValueError, OverflowError):
-            raise FairsplineError(f"{where} must be {'an integer' if kind is int else 'a number'}, not {value!r}") from None
+            raise FairsplineError(f"{where} must be {'an integer' if kind is int else 'a number'}, "
+                                  f"not {value!r}") from None
         if kind is float and not (v == v and abs(v) != float("inf")):
             raise FairsplineError(f"{where} must be a finite number, not {value!r}")
+        unit = " " + self.unit if self.unit else ""
         if self.minimum is not None and v < self.minimum:
-            raise FairsplineError(f"{where} is {v}; it must be at least {self.minimum}{' ' + self.unit if self.unit else ''}")
+            raise FairsplineError(f"{where} is {v}; it must be at least {self.minimum}{unit}")
         if self.maximum is not None and v > self.maximum:
-            raise FairsplineError(f"{where} is {v}; it must be at most {self.maximum}{' ' + self.unit if self.unit else ''}")
+            raise FairsplineError(f"{where} is {v}; it must be at most {self.maximum}{unit}")
         return v
 
 
@@ -143,7 +145,8 @@ SURFACE = Filter(
               "interpolate: pass through every measured sample.", label="Mode",
               choices=("approximate", "interpolate")),
     ) + _fit_params("Bound on the RMS distance from measured samples to the surface (0: 0.1% of the "
-                    "scan's bounding-box diagonal). Ignored when segments are given.", adp_default=False, alpha_default=0.01,
+                    "scan's bounding-box diagonal). Ignored when segments are given.", adp_default=False,
+                    alpha_default=0.01,
                     adp_help="Also insert whole rows and columns of data points where chord lengths show sparse "
                     "sampling (paper section 3; missing cells are always unknowns). Off by default for scans: "
                     "depth jumps make the max-over-curves rule insert rows across the whole scan and leave "

@@ -42,7 +42,7 @@ def curve_curvature(d1, d2, d3=None):
     cn = np.linalg.norm(c, axis=-1)
     out = {"curvature": cn / np.maximum(speed, _TINY) ** 3}
     if d3 is not None:
-        out["torsion"] = np.divide((c * np.asarray(d3, float)).sum(-1), cn ** 2, out=np.zeros_like(cn), where=cn ** 2 > 0)
+        out["torsion"] = np.divide((c * d3).sum(-1), cn * cn, out=np.zeros_like(cn), where=cn * cn > 0)
     return out
 
 

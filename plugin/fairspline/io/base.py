@@ -10,7 +10,6 @@ import numpy as np
 
 from ..core.errors import FairsplineError
 
-
 # what a truncated or corrupt file makes the parsers raise: numpy, struct, zipfile (.npz) and the .npy
 # header's tokenizer raise these rather than ValueError
 _CORRUPT = (OSError, ValueError, EOFError, UnicodeDecodeError, struct.error, KeyError, IndexError,

@@ -10,7 +10,6 @@ import numpy as np
 
 from .base import _check_mesh, _err
 
-
 _PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
               "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
               "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
@@ -186,13 +185,13 @@ def _ply_binary(path, data, pos, elements, bo):
         ok = have >= count * dt.itemsize
         if ok:
             arr = np.frombuffer(data, dt, count, pos)
-            for p, t, lt in props:
+            for p, _t, lt in props:
                 if lt is not None:
                     k = dt[p].shape[0] if p in dt.names else 0
                     if not np.all(arr[p + "#n"] == k):
                         ok = False
         if ok:
-            for p, t, lt in props:
+            for p, _t, lt in props:
                 tab[p] = arr[p] if lt is None or p in dt.names else np.zeros((count, 0))
             pos += count * dt.itemsize
         else:  # varying list lengths: walk the rows
@@ -218,7 +217,7 @@ def _ply_binary(path, data, pos, elements, bo):
                                        "re-export or re-copy it")
                         cols[p].append(np.frombuffer(data, bo + t, k, pos))
                         pos += k * sz
-            for p, t, lt in props:
+            for p, _t, lt in props:
                 tab[p] = np.array(cols[p]) if lt is None else cols[p]
         tables[name] = tab
     return tables
@@ -243,7 +242,7 @@ def _ply_ascii(path, body, elements):
                 raise _err(path, f"has {name} lines with the wrong number of values (expected {len(props)} "
                            "each)", "re-export it")
             vals = vals.reshape(count, len(props))
-            for i, (p, t, _) in enumerate(props):
+            for i, (p, _t, _) in enumerate(props):
                 tab[p] = vals[:, i]
         else:
             cols = {p: [] for p, _, _ in props}
@@ -261,7 +260,7 @@ def _ply_ascii(path, body, elements):
                         if len(cols[p][-1]) != k:
                             raise _err(path, f"has a {name} line with a short list ({r!r})", "re-export it")
                         i += 1 + k
-            for p, t, lt in props:
+            for p, _t, lt in props:
                 if lt is None:
                     tab[p] = np.array(cols[p])
                 else:

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The registry of readers and writers, one module per format family.  Reading scans and writing meshes: numpy arrays in and out, every user error a FairsplineError.
+"""The registry of readers and writers, one module per format family.  Reading scans and writing meshes:
+numpy arrays in and out, every user error a FairsplineError.
 
 :func:`read_scan` returns a dict::
 

@@ -20,8 +20,8 @@ def save_spline(path, spline, *, overwrite=False, input_paths=()):
     knots = {f"knots_{k}": np.arange(-d, s + d + 1, dtype=float)
              for k, (d, s) in enumerate(zip(deg, np.atleast_1d(spline.segments)))}
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        np.savez(fh, coefficients=spline.coefficients, degree=deg, kind=np.array("surface" if deg.size == 2 else "curve"),
-                 **knots)
+        np.savez(fh, coefficients=spline.coefficients, degree=deg,
+                 kind=np.array("surface" if deg.size == 2 else "curve"), **knots)
     return path
 
 
