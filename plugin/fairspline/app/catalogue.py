@@ -5,7 +5,17 @@ Every door reads this module: the pymeshlab keywords (``fairspline.meshlab``), t
 :func:`catalogue_json` at build time) and the batch runner.  A new parameter is one line here.
 
 Each :class:`Filter` names the function that runs it on plain arrays (``run``, a ``module:function``
-path resolved lazily so that importing the catalogue stays cheap and free of the numeric core).
+path resolved when the filter runs, since the pipeline imports this module).
+
+Choice lists are not written here: they are read from the registries that implement them, so a new
+entry there is a new choice in every door (``tests/app/test_catalogue_sources.py`` ties them):
+
+* ``grid``: :data:`fairspline.scan.STRATEGIES` (``auto`` and the gridders of :data:`fairspline.scan.GRIDDERS`);
+* ``parameterization``: :data:`fairspline.core.parameterize.METHODS`;
+* ``energy``: :data:`fairspline.core.energies.ENERGIES`;
+* ``curvature``: :data:`fairspline.app.fields.CURVATURE_FIELDS` and ``none``;
+* the scan and mesh file formats (:data:`SCAN_FORMATS`, :data:`MESH_FORMATS`, for the doors' help and
+  options): :data:`fairspline.io.READERS` and :data:`fairspline.io.WRITERS`.
 """
 from __future__ import annotations
 
@@ -13,9 +23,20 @@ import importlib
 import json
 from dataclasses import dataclass, field
 
+from ..core.energies import ENERGIES
 from ..core.errors import FairsplineError
+from ..core.parameterize import METHODS as PARAMETERIZATIONS
+from ..io.registry import MESH_FORMATS, SCAN_FORMATS
+from ..scan import STRATEGIES
+from .fields import CURVATURE_FIELDS
 
-__all__ = ["Param", "Filter", "FILTERS", "get", "catalogue_json", "check_params"]
+__all__ = ["Param", "Filter", "FILTERS", "get", "catalogue_json", "check_params", "SCAN_FORMATS", "MESH_FORMATS"]
+
+
+def _default_first(names, default):
+    """The registry's names as enum choices, the default first (MeshLab stores an enum by its index)."""
+    names = tuple(names)
+    return (default,) + tuple(n for n in names if n != default)
 
 
 @dataclass(frozen=True)
@@ -105,7 +126,7 @@ def _grid_params():
     return (
         Param("grid", "enum", "auto", "How scan vertices become a rectangular parameter grid: auto picks "
               "camera for range maps with a camera lattice, order for PTX/organised clouds, else plane.",
-              label="Grid strategy", choices=("auto", "camera", "order", "plane", "cylinder")),
+              label="Grid strategy", choices=_default_first(STRATEGIES, "auto")),
         Param("width", "int", 0, "Columns of an organised scan for grid=order (0: from the file header "
               "or guessed from the vertex order).", label="Grid width", unit="cells", minimum=0, maximum=10**6),
         Param("cell_size", "float", 0.0, "Bin size for grid=plane/cylinder (0: the median spacing of "
@@ -124,7 +145,7 @@ def _fit_params(tolerance_help, adp_default=True, alpha_default=1.0,
               "sag (tests/test_holes.py)."), label="Alpha", minimum=0.0),
         Param("beta", "float", 1.0, "Bending weight of the energy (paper eq. 1).", label="Beta", minimum=0.0),
         Param("parameterization", "enum", "chord", "How gaps are measured to place the additional data "
-              "points (paper Fig. 2).", label="Parameterization", choices=("chord", "centripetal", "uniform")),
+              "points (paper Fig. 2).", label="Parameterization", choices=_default_first(PARAMETERIZATIONS, "chord")),
         Param("adp", "bool", adp_default, adp_help, label="Additional data points"),
         Param("degree", "int", 3, "Degree of the B-spline.", label="Degree", minimum=2, maximum=5),
     )
@@ -158,11 +179,11 @@ SURFACE = Filter(
         Param("energy", "enum", "thin-plate", "Energy that decides the surface where data is missing: "
               "thin-plate (Celniker-Gossard; fills noisy and real scans best in BENCHMARKS.md) or paper "
               "(the product functional, eq. 16; best on smooth noise-free sheets).", label="Energy",
-              choices=("thin-plate", "paper")),
+              choices=_default_first(ENERGIES, "thin-plate")),
         Param("resolution", "float", 1.0, "Tessellation density relative to the parameter grid "
               "(1: one vertex per grid cell).", label="Resolution", unit="x grid", minimum=0.05, maximum=16.0),
         Param("curvature", "enum", "mean", "Curvature field shown in vertex colour and quality.",
-              label="Curvature", choices=("mean", "gaussian", "k1", "k2", "rms", "abs", "none")),
+              label="Curvature", choices=(*_default_first(CURVATURE_FIELDS, "mean"), "none")),
         Param("percentile", "float", 2.0, "Robust colour range: clip the curvature at this percentile "
               "and its complement.", label="Colour percentile", unit="%", minimum=0.0, maximum=49.0),
         Param("inserted_layer", "bool", False, "Also add a point layer with the inserted data points.",

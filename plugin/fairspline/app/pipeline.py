@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from ..core.colour import SIGNED_FIELDS, colorize, saturated_fraction
+from ..core.colour import colorize, saturated_fraction
 from ..core.curves import approximate_curve, interpolate_curve
 from ..core.errors import FairsplineError
 from ..core.parameterize import grid_adp_counts
@@ -22,6 +22,7 @@ from ..core.tessellate import grid_faces, tessellate
 from ..scan import footprint as _footprint
 from ..scan import grid_from_scan
 from . import catalogue as filters
+from .fields import CURVATURE_FIELDS, curvature_field
 from .memory import _check_memory, _memory_error, _search_cap, estimate_memory
 
 __all__ = ["run_surface", "run_curve", "run_grid", "curvature_field", "polyline", "walk_boundary_loops"]
@@ -49,18 +50,8 @@ def _check_segments(grid, mask, segments, p):
                               f"the tolerance)")
 
 
-def curvature_field(curv, name):
-    """The scalar field ``name`` from a curvature dict (mean, gaussian, k1, k2, rms, abs)."""
-    if name == "rms":
-        return np.sqrt(0.5 * (curv["k1"] ** 2 + curv["k2"] ** 2))
-    if name == "abs":
-        return np.abs(curv["k1"]) + np.abs(curv["k2"])
-    return curv[name]
-
-
 def _colour_layer(layer, field, values, percentile):
-    signed = field in SIGNED_FIELDS
-    rgba, rng = colorize(values, percentile, signed)
+    rgba, rng = colorize(values, percentile, CURVATURE_FIELDS[field].signed)
     layer["vertex_colors"] = rgba
     layer["vertex_quality"] = np.asarray(values, float)
     return {"curvature": field, "curvature_range": list(rng),

@@ -82,7 +82,7 @@ def build_parser():
     for filt in filters.FILTERS:
         short = filt.name.split("_")[-1]
         p = sub.add_parser(short, help=filt.menu_name, description=filt.info)
-        p.add_argument("input", help="scan or mesh file (.ply, .obj, .stl, .off, .ptx, .npy, .npz, .asc)")
+        p.add_argument("input", help=f"scan or mesh file ({', '.join(filters.SCAN_FORMATS)})")
         _common_outputs(p, png=short != "grid")
         if short == "surface":
             p.add_argument("--spline", help="also save the spline itself (.npz: control points, knots, degree; "
@@ -104,7 +104,7 @@ def build_parser():
     b.add_argument("--scheduler", help="dask.distributed scheduler address, e.g. tcp://127.0.0.1:8786")
     b.add_argument("--filter", dest="batch_filter", choices=("surface", "curve"), default="surface",
                    help="which filter to run (default: surface)")
-    b.add_argument("--format", default=".ply", choices=(".ply", ".obj", ".stl"), help="output mesh format")
+    b.add_argument("--format", default=".ply", choices=filters.MESH_FORMATS, help="output mesh format")
     b.add_argument("--spline", action="store_true", help="also save each spline as .npz")
     b.add_argument("--no-resume", dest="resume", action="store_false",
                    help="redo scans whose output is newer than the input (default: skip them)")

@@ -65,10 +65,18 @@ from .order import _grid_order
 from .plane import _grid_plane
 
 __all__ = ["ScanGrid", "grid_from_points", "grid_from_heightfield", "grid_from_scan", "footprint",
-           "STRATEGIES"]
+           "STRATEGIES", "GRIDDERS"]
 
 
-STRATEGIES = ("auto", "camera", "order", "plane", "cylinder")
+#: strategy -> the function that grids a scan with it, from the vertices, faces and the options of
+#: :func:`grid_from_points`.  The filter catalogue offers ``auto`` and these names, in this order.
+GRIDDERS = {
+    "camera": lambda v, f, o: _grid_camera(v, f, o["camera"], o["min_island"]),
+    "order": lambda v, f, o: _grid_order(v, o["width"], o["shape"], o["zero_is_missing"], o["min_island"]),
+    "plane": lambda v, f, o: _grid_plane(v, f, o["camera"], o["cell_size"], o["min_island"]),
+    "cylinder": lambda v, f, o: _grid_cylinder(v, f, o["axis"], o["cell_size"], o["min_island"]),
+}
+STRATEGIES = ("auto", *GRIDDERS)
 
 
 def grid_from_points(vertices, faces=None, *, strategy="auto", width=0, cell_size=0.0, camera=None,
@@ -115,14 +123,8 @@ def grid_from_points(vertices, faces=None, *, strategy="auto", width=0, cell_siz
         auto = True
     else:
         auto = False
-    if strategy == "camera":
-        out = _grid_camera(v, f, camera, min_island)
-    elif strategy == "order":
-        out = _grid_order(v, width, shape, zero_is_missing, min_island)
-    elif strategy == "plane":
-        out = _grid_plane(v, f, camera, cell_size, min_island)
-    else:
-        out = _grid_cylinder(v, f, axis, cell_size, min_island)
+    out = GRIDDERS[strategy](v, f, dict(camera=camera, width=width, shape=shape, cell_size=cell_size, axis=axis,
+                                        zero_is_missing=zero_is_missing, min_island=min_island))
     out.info["auto"] = auto
     return out
 

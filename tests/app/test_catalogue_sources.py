@@ -1,0 +1,103 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Every choice list of the filter catalogue comes from the registry that implements it: grid
+strategies (scan), parameterizations and energies (core), curvature fields (app/fields.py), file
+formats (io).  The lists match, every choice runs, and a registry entry added is a catalogue choice."""
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from fairspline import io, scan
+from fairspline.app import catalogue, pipeline
+from fairspline.app.fields import CURVATURE_FIELDS
+from fairspline.core.energies import ENERGIES
+from fairspline.core.parameterize import METHODS
+from fairspline.doors import cli
+
+SOURCES = [  # (filter, parameter, registry names, extra choices the catalogue adds)
+    (catalogue.SURFACE, "grid", scan.STRATEGIES, ()),
+    (catalogue.GRID, "grid", scan.STRATEGIES, ()),
+    (catalogue.SURFACE, "parameterization", METHODS, ()),
+    (catalogue.CURVE, "parameterization", METHODS, ()),
+    (catalogue.SURFACE, "energy", tuple(ENERGIES), ()),
+    (catalogue.SURFACE, "curvature", tuple(CURVATURE_FIELDS), ("none",)),
+]
+
+
+@pytest.mark.parametrize("filt, name, names, extra", SOURCES, ids=[f"{s[0].name}.{s[1]}" for s in SOURCES])
+def test_choices_are_the_registry(filt, name, names, extra):
+    p = filt.param(name)
+    assert set(p.choices) == set(names) | set(extra) and len(p.choices) == len(set(p.choices))
+    assert p.choices[0] == p.default  # MeshLab's dialog and its .mlx store an enum by index
+    assert scan.STRATEGIES == ("auto", *scan.GRIDDERS)
+
+
+def test_formats_are_the_io_registry():
+    assert catalogue.SCAN_FORMATS == tuple(io.READERS) and catalogue.MESH_FORMATS == tuple(io.WRITERS)
+    parser = cli.build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command").choices
+    fmt = next(a for a in sub["batch"]._actions if a.dest == "format")
+    assert tuple(fmt.choices) == io.MESH_FORMATS
+    help_text = next(a for a in sub["surface"]._actions if a.dest == "input").help
+    assert all(ext in help_text for ext in io.SCAN_FORMATS)
+
+
+def test_a_registry_entry_is_a_catalogue_choice():
+    """Extend each registry in a fresh interpreter, import the catalogue: the new names are choices."""
+    code = """
+import fairspline.scan as scan, fairspline.core.energies as en, fairspline.core.parameterize as pa
+import fairspline.app.fields as fi
+scan.STRATEGIES = scan.STRATEGIES + ("sphere",)
+en.ENERGIES = tuple(en.ENERGIES) + ("membrane",)
+pa.METHODS = pa.METHODS + ("affine",)
+fi.CURVATURE_FIELDS = dict(fi.CURVATURE_FIELDS, shape_index=None)
+from fairspline.app import catalogue as c
+assert "sphere" in c.SURFACE.param("grid").choices and "sphere" in c.GRID.param("grid").choices
+assert "membrane" in c.SURFACE.param("energy").choices
+assert "affine" in c.SURFACE.param("parameterization").choices and "affine" in c.CURVE.param("parameterization").choices
+assert "shape_index" in c.SURFACE.param("curvature").choices
+print("ok")
+"""
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0 and r.stdout.strip() == "ok", r.stderr
+
+
+@pytest.fixture(scope="module")
+def sheet():
+    """A bumpy sheet with a hole, as a scan dict on a 24 x 20 lattice."""
+    i, j = np.meshgrid(np.arange(24.0), np.arange(20.0), indexing="ij")
+    z = np.sin(i / 5) * np.cos(j / 4) + 0.02 * i * j / 20
+    keep = (i - 12) ** 2 + (j - 9) ** 2 > 9
+    return {"vertices": np.stack([i, j, z], -1)[keep], "faces": None}
+
+
+def test_every_grid_strategy_runs(samples):
+    scans = {"camera": io.read_scan(samples["rangemap"]["path"]), "order": io.read_scan(samples["sheet"]["ptx"]),
+             "plane": io.read_scan(samples["sheet"]["ply"]), "cylinder": io.read_scan(samples["head"]["ply"])}
+    assert set(scans) == set(scan.GRIDDERS)
+    for name, s in scans.items():
+        g = scan.grid_from_scan(s, strategy=name, min_island=0)
+        assert g.strategy == name and g.mask.any()
+
+
+@pytest.mark.parametrize("energy", list(ENERGIES))
+def test_every_energy_runs(sheet, energy):
+    out = pipeline.run_surface(sheet, energy=energy, tolerance=0.05)
+    assert out["measures"]["energy_name"] == energy and out["measures"]["rms_error"] <= 0.05
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_every_parameterization_runs(sheet, method):
+    out = pipeline.run_surface(sheet, parameterization=method, adp=True, tolerance=0.05)
+    assert out["measures"]["rms_error"] <= 0.05
+    pts = np.c_[np.arange(8.0), np.sin(np.arange(8.0)), np.zeros(8)]
+    assert pipeline.run_curve({"vertices": pts, "faces": None}, parameterization=method)["measures"]["rms_error"] < 1e-9
+
+
+def test_every_curvature_field_runs_with_its_sign(sheet):
+    for name, f in CURVATURE_FIELDS.items():
+        m = pipeline.run_surface(sheet, curvature=name, tolerance=0.05)["measures"]
+        lo, hi = m["curvature_range"]
+        assert m["curvature"] == name
+        assert (lo == -hi) if f.signed else (lo >= 0), (name, lo, hi)  # signed: a range symmetric about 0
