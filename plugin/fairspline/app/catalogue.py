@@ -58,7 +58,21 @@ class Param:
     maximum: float | None = None
 
     def check(self, value, filter_name=""):
-        """Return ``value`` converted to this parameter's type, or raise FairsplineError."""
+        """``value`` converted to this parameter's type, or a FairsplineError saying what is allowed.
+
+        Strings are accepted for every type (the CLI and MeshLab's dialog pass text); a bool or a
+        fractional number is not an int, and NaN and infinity are not numbers here.
+
+        Parameters
+        ----------
+        value : object
+        filter_name : str
+            For the message.
+
+        Returns
+        -------
+        bool, int, float or str
+        """
         where = f"{filter_name}: parameter {self.name!r}"
         if self.type == "bool":
             if isinstance(value, str):
@@ -109,15 +123,38 @@ class Filter:
     outputs: tuple = field(default=("mesh",))
 
     def param(self, name):
+        """The parameter called ``name``.
+
+        Parameters
+        ----------
+        name : str
+
+        Returns
+        -------
+        Param
+        """
         for p in self.params:
             if p.name == name:
                 return p
         raise KeyError(name)
 
     def defaults(self):
+        """Every parameter's default.
+
+        Returns
+        -------
+        dict of str to object
+        """
         return {p.name: p.default for p in self.params}
 
     def runner(self):
+        """The function that runs the filter on plain arrays (imported on first use).
+
+        Returns
+        -------
+        callable
+            ``(scan dict, progress=None, **params) -> {"layers": [...], "measures": {...}}``.
+        """
         module, func = self.run.split(":")
         return getattr(importlib.import_module(module, __package__), func)
 
@@ -243,7 +280,17 @@ FILTERS = (SURFACE, CURVE, GRID)
 
 
 def get(name):
-    """The filter called ``name`` (pymeshlab verb or CLI sub-command)."""
+    """The filter called ``name``.
+
+    Parameters
+    ----------
+    name : str
+        The pymeshlab verb (``generate_fair_bspline_surface``) or the CLI sub-command (``surface``).
+
+    Returns
+    -------
+    Filter
+    """
     for f in FILTERS:
         if name in (f.name, f.name.split("_")[-1]):
             return f
@@ -251,7 +298,19 @@ def get(name):
 
 
 def check_params(filt, params):
-    """Fill defaults and validate ``params`` (a dict) for ``filt``; unknown names are an error."""
+    """Fill defaults and validate ``params`` for ``filt``, as every door does before any work.
+
+    Parameters
+    ----------
+    filt : Filter
+    params : dict
+        Parameter values by name; unknown names are an error, so a typo is not silently ignored.
+
+    Returns
+    -------
+    dict
+        Every parameter of ``filt``, converted (:meth:`Param.check`) or defaulted.
+    """
     known = {p.name: p for p in filt.params}
     unknown = sorted(set(params) - set(known))
     if unknown:
@@ -264,7 +323,13 @@ def check_params(filt, params):
 
 
 def catalogue_json():
-    """The catalogue as JSON, for the C++ bridge's code generator and for drift tests."""
+    """The catalogue as JSON, for the C++ bridge's code generator and for drift tests.
+
+    Returns
+    -------
+    str
+        A list of filters with their parameters (type, default, help, label, unit, choices, range).
+    """
     return json.dumps([{
         "name": f.name, "menu_name": f.menu_name, "meshlab_class": list(f.meshlab_class), "info": f.info,
         "outputs": list(f.outputs),

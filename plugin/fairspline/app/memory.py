@@ -8,7 +8,13 @@ __all__ = ["available_memory", "estimate_memory"]
 
 
 def available_memory():
-    """Bytes of memory available (MemAvailable), or None where unknown."""
+    """Bytes of memory available to a new allocation (Linux ``MemAvailable``).
+
+    Returns
+    -------
+    int or None
+        None where the system does not say (not Linux), and then no limit is applied by default.
+    """
     try:
         with open("/proc/meminfo") as fh:
             for line in fh:
@@ -26,6 +32,21 @@ def estimate_memory(grid_shape, segments, masked, mode):
     banded system of n unknowns in a nested-dissection order, whose factor grows like n^1.5; 40 n^1.5
     bytes is 1.6-2.1x the peaks measured on 80^2-1000^2 grids with holes (about 20-25 n^1.5, e.g.
     582 MB for a 300 x 300-segment approximation, 1075 MB for interpolating a 250 x 250 grid).
+
+    Parameters
+    ----------
+    grid_shape : (int, int)
+        The scan grid's cells (nu, nv).
+    segments : (int, int)
+        The spline's segments (Lu, Lv) (for interpolation, the grid's shape).
+    masked : bool
+        Whether the grid has missing cells (the joint 2-D solve) or not (the separable passes).
+    mode : {"approximate", "interpolate"}
+
+    Returns
+    -------
+    int
+        Bytes.
     """
     nu, nv = grid_shape
     cells = nu * nv

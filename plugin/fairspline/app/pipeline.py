@@ -59,7 +59,37 @@ def _colour_layer(layer, field, values, percentile):
 
 
 def run_surface(scan, progress=None, **params):
-    """The surface filter: fair B-spline surface over the scan's footprint, coloured by curvature."""
+    """The surface filter: a fair B-spline surface over the scan's footprint, coloured by curvature.
+
+    The scan becomes a grid and a mask (:func:`fairspline.scan.grid_from_scan`); missing cells are
+    unknowns of the fit (:func:`fairspline.approximate_surface` with the least segments meeting the
+    tolerance, or :func:`fairspline.interpolate_surface`); the surface is tessellated over the
+    footprint (holes and cracks filled, floating islands dropped) and coloured by its exact curvature.
+
+    Parameters
+    ----------
+    scan : dict
+        As read by :func:`fairspline.io.read_scan` (``vertices``, ``faces``, ``camera``, ``shape``,
+        ``heightfield``).
+    progress : callable, optional
+        ``progress(fraction, text)``, called as the stages start.
+    **params
+        The surface filter's catalogue parameters (:data:`fairspline.app.catalogue.SURFACE`); the
+        others take their defaults.
+
+    Returns
+    -------
+    dict
+        ``layers`` (the surface, then the inserted points and the control net if asked for),
+        ``measures`` (rms_error, segments, grid and fill counts, curvature range, timings), ``fit``
+        (the :class:`SurfaceFit`) and ``scan_grid`` (the :class:`fairspline.scan.ScanGrid`).
+
+    References
+    ----------
+    T. I. Vassilev, Fair B-spline interpolation and approximation by insertion of additional data
+    points, section "Fair B-spline surfaces": the energy (16), the fit (17)-(20) and (24), the choice
+    of additional data points along u and v, and the tolerance control of the segments L_u, L_v.
+    """
     p = filters.check_params(filters.SURFACE, params)
     times = {}
     t0 = time.perf_counter()
@@ -341,7 +371,34 @@ def _next_border_slot(k, v, a, b, mate, border):
 
 
 def run_curve(scan, progress=None, **params):
-    """The curve filter: a fair B-spline curve through or near an ordered polyline, as an edge layer."""
+    """The curve filter: a fair B-spline curve through or near an ordered polyline, as an edge layer.
+
+    The polyline is the scan's edge chain, its longest boundary loop or its vertex order
+    (:func:`polyline`); the curve interpolates it with additional data points where it is sparse, or
+    approximates it with the least segments meeting the tolerance.
+
+    Parameters
+    ----------
+    scan : dict
+        ``vertices`` and optional ``edges`` and ``faces``, as read by :func:`fairspline.io.read_scan`.
+    progress : callable, optional
+        ``progress(fraction, text)``.
+    **params
+        The curve filter's catalogue parameters (:data:`fairspline.app.catalogue.CURVE`).
+
+    Returns
+    -------
+    dict
+        ``layers`` (one edge layer: the sampled curve, curvature in quality and colour, curvature and
+        torsion as attributes), ``measures`` (rms_error, segments, points, inserted, source, loop),
+        ``fit`` (the :class:`CurveFit`) and ``points`` (the polyline).
+
+    References
+    ----------
+    T. I. Vassilev, Fair B-spline interpolation and approximation by insertion of additional data
+    points, section "Fair B-spline curves": the energy (1)-(5), interpolation (6)-(11), approximation
+    (13)-(15) with its tolerance search, and the insertion of additional data points (Fig. 2).
+    """
     p = filters.check_params(filters.CURVE, params)
     t0 = time.perf_counter()
     pts, source, closed = polyline(scan, p["source"])
@@ -377,7 +434,26 @@ def run_curve(scan, progress=None, **params):
 
 
 def run_grid(scan, progress=None, **params):
-    """The grid filter: the scan's parameter grid as a mesh, measured cells with quality 1, filled ones 0."""
+    """The grid filter: the scan's parameter grid as a mesh, to see how the surface filter reads a scan.
+
+    One vertex per footprint cell: measured cells at their position with quality 1, the cells the
+    surface filter fills at the nearest measured cell's position with quality 0.
+
+    Parameters
+    ----------
+    scan : dict
+        As read by :func:`fairspline.io.read_scan`.
+    progress : callable, optional
+        Accepted for the doors' sake; the grid is quick.
+    **params
+        The grid filter's catalogue parameters (:data:`fairspline.app.catalogue.GRID`).
+
+    Returns
+    -------
+    dict
+        ``layers`` (the grid mesh), ``measures`` (grid shape, strategy, measured, footprint and filled
+        cells, islands dropped) and ``scan_grid``.
+    """
     from scipy import ndimage
     p = filters.check_params(filters.GRID, params)
     t0 = time.perf_counter()

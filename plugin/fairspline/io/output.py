@@ -19,7 +19,27 @@ __all__ = ["check_output", "atomic_path", "jsonable", "write_json", "write_mesh"
 
 def check_output(path, *, overwrite=False, input_paths=(), formats=MESH_FORMATS):
     """Refuse an output path that is an input (links count), exists without ``overwrite``, has an
-    extension outside ``formats`` or lies in a missing folder.  Returns (path, ext, folder)."""
+    extension outside ``formats`` or lies in a missing folder: checked before any work, so a bad output
+    name costs nothing and never leaves a half-done run.
+
+    Parameters
+    ----------
+    path : str or PathLike
+    overwrite : bool
+        Allow replacing an existing file (never an input).
+    input_paths : sequence of str or PathLike
+        The run's inputs.
+    formats : tuple of str
+        Allowed extensions (default: the mesh writers'); empty allows any.
+
+    Returns
+    -------
+    path : str
+    ext : str
+        The lower-case extension.
+    folder : str
+        The absolute folder it goes into.
+    """
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
     if formats and ext not in formats:
@@ -50,6 +70,17 @@ def atomic_path(path):
     """Yield a temporary path beside ``path``; on success it replaces ``path`` at once, else it is removed.
 
     So a reader never sees a half-written file, and an interrupted run leaves the old file (or none).
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The file to write.
+
+    Yields
+    ------
+    str
+        A hidden temporary file in the same folder, with the same extension (writers that go by it,
+        such as PNG, still work).
     """
     path = os.path.abspath(os.fspath(path))
     folder = os.path.dirname(path)
@@ -76,7 +107,18 @@ def atomic_path(path):
 
 
 def jsonable(x):
-    """Plain Python data (dicts, lists, floats) from results holding numpy values."""
+    """Plain Python data (dicts, lists, floats) from results holding numpy values, for JSON.
+
+    Parameters
+    ----------
+    x : object
+        Dicts, lists, tuples, numpy arrays and scalars, nested.
+
+    Returns
+    -------
+    object
+        The same with numpy values as Python ones; NaN and infinity become None (JSON has neither).
+    """
     if isinstance(x, dict):
         return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
@@ -91,7 +133,22 @@ def jsonable(x):
 
 
 def write_json(path, data, *, overwrite=False, input_paths=()):
-    """Write ``data`` as JSON, atomically, under the same rules as meshes."""
+    """Write ``data`` as JSON, atomically, under the same rules as meshes (:func:`check_output`).
+
+    Parameters
+    ----------
+    path : str or PathLike
+        A ``.json`` file.
+    data : object
+        Anything :func:`jsonable` converts.
+    overwrite, input_paths
+        As for :func:`check_output`.
+
+    Returns
+    -------
+    str
+        The path written.
+    """
     import json
     path, _, _ = check_output(path, overwrite=overwrite, input_paths=input_paths, formats=(".json",))
     with atomic_path(path) as tmp, open(tmp, "w") as fh:
@@ -107,7 +164,27 @@ def write_mesh(path, vertices, faces, *, vertex_colors=None, vertex_quality=None
 
     Written atomically (a temporary file in the same folder, then ``os.replace``).  Refuses to write
     onto any of ``input_paths`` (links included), or onto an existing file unless ``overwrite``.
-    Returns the path written.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        ``.ply``, ``.obj`` or ``.stl`` (:data:`fairspline.io.MESH_FORMATS`).
+    vertices : (n, 3) array_like
+        Finite coordinates.
+    faces : (k, 3) int array_like or None
+    vertex_colors : (n, 3) or (n, 4) array_like, optional
+        uint8, or floats in [0, 1].
+    vertex_quality : (n,) array_like, optional
+    attributes : dict of str to (n,) array_like, optional
+        Extra float vertex properties (PLY only), e.g. ``curvature_mean``.
+    overwrite, input_paths
+        As for :func:`check_output`.
+    edges : (e, 2) int array_like, optional
+
+    Returns
+    -------
+    str
+        The path written.
     """
     path, ext, folder = check_output(path, overwrite=overwrite, input_paths=input_paths)
     v = np.asarray(vertices, np.float64)

@@ -52,7 +52,22 @@ MESH_FORMATS = tuple(WRITERS)
 
 
 def read_scan(path):
-    """Read a scan file into numpy arrays (see the module docstring for the dict and the formats)."""
+    """Read a scan file into numpy arrays, with the reader :data:`READERS` has for its extension.
+
+    Every problem with the file (missing, empty, truncated, corrupt, the wrong format) is a
+    FairsplineError that names the file and says what to do; nothing is written.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        A file with one of :data:`SCAN_FORMATS`.
+
+    Returns
+    -------
+    dict
+        ``vertices``, ``faces``, ``edges``, ``camera``, ``shape``, ``heightfield``, ``valid``, ``path``,
+        ``format`` and per-format extras (see the module docstring).
+    """
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
     if ext not in SCAN_FORMATS:

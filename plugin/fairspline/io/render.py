@@ -41,11 +41,24 @@ def _polydata(vertices, faces):
 
 
 def render_meshes(path, meshes, *, window=None, view=None):
-    """Render meshes side by side into one PNG.
+    """Render meshes side by side into one PNG, off screen (pyvista).
 
-    ``meshes``: list of dicts with ``vertices``, ``faces``, optional ``vertex_colors`` (n, 4) uint8 and
-    ``title``.  ``view``: the direction to look along (default: against the mean vertex normal of the
-    first mesh, i.e. facing it).
+    Parameters
+    ----------
+    path : str or PathLike
+        The PNG, written atomically.
+    meshes : list of dict
+        ``vertices``, ``faces``, optional ``vertex_colors`` (n, 4) uint8 and ``title``.
+    window : (int, int), optional
+        Pixels (default: 800 x 800 per mesh).
+    view : (3,) array_like, optional
+        The direction to look along (default: against the mean vertex normal of the first mesh, i.e.
+        facing it, so a scan is seen from its scanner's side).
+
+    Returns
+    -------
+    str
+        ``path``.
     """
     pv = require_backend()
     pv.OFF_SCREEN = True
@@ -82,8 +95,32 @@ def render_meshes(path, meshes, *, window=None, view=None):
 
 
 def plot_curve(path, points, fit, *, title="", samples=40):
-    """The paper's figure style: the curve with its data (crosses) and inserted points (squares) above,
-    its curvature along the parameter below."""
+    """The paper's figure style (its Fig. 4-7): the curve with its data (crosses) and inserted points
+    (squares) above, its curvature along the parameter below (x and y of the points are drawn).
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The PNG, written atomically.
+    points : (m, dim) array_like
+        The data points.
+    fit : CurveFit
+        The fitted curve (:func:`fairspline.interpolate_curve` or :func:`fairspline.approximate_curve`).
+    title : str
+        Default: the segments and the RMS error.
+    samples : int
+        Curve samples per segment.
+
+    Returns
+    -------
+    str
+        ``path``.
+
+    References
+    ----------
+    T. I. Vassilev, Fair B-spline interpolation and approximation by insertion of additional data
+    points, Fig. 4-7 (curve above, curvature below).
+    """
     require_backend(curve=True).use("Agg")
     import matplotlib.pyplot as plt
     pts = np.asarray(points, float)

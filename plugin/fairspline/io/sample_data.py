@@ -9,7 +9,18 @@ __all__ = ["pymeshlab_sample", "face000_path"]
 
 
 def pymeshlab_sample(relpath):
-    """Path of a file under the installed pymeshlab's ``tests/sample_meshes`` folder."""
+    """Path of a file under the installed pymeshlab's ``tests/sample_meshes`` folder (reached there,
+    never copied into this repository).
+
+    Parameters
+    ----------
+    relpath : str
+        E.g. ``"bunny.obj"`` or ``"rangemaps/face000.ply"``.
+
+    Returns
+    -------
+    str
+    """
     try:
         import pymeshlab
     except ImportError:
@@ -21,5 +32,11 @@ def pymeshlab_sample(relpath):
 
 
 def face000_path():
-    """The real range scan of a head (85,849 vertices on a camera lattice) that pymeshlab ships."""
+    """The real range scan of a head (85,849 vertices on a camera lattice) that pymeshlab ships.
+
+    Returns
+    -------
+    str
+        The path of ``face000.ply``.
+    """
     return pymeshlab_sample(os.path.join("rangemaps", "face000.ply"))

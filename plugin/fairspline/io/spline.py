@@ -14,7 +14,21 @@ __all__ = ["save_spline", "load_spline"]
 
 
 def save_spline(path, spline, *, overwrite=False, input_paths=()):
-    """Save a curve or surface (control points, knots, degree) as ``.npz``, loadable by :func:`load_spline`."""
+    """Save a curve or surface (control points, knots, degree) as ``.npz``, loadable by :func:`load_spline`.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        A ``.npz`` file, checked and written as meshes are (:func:`fairspline.io.check_output`).
+    spline : UniformBSpline or UniformBSplineSurface
+    overwrite, input_paths
+        As for :func:`fairspline.io.check_output`.
+
+    Returns
+    -------
+    str
+        The path written.
+    """
     path, _, _ = check_output(path, overwrite=overwrite, input_paths=input_paths, formats=(".npz",))
     deg = np.atleast_1d(np.asarray(spline.degree))
     knots = {f"knots_{k}": np.arange(-d, s + d + 1, dtype=float)
@@ -26,7 +40,16 @@ def save_spline(path, spline, *, overwrite=False, input_paths=()):
 
 
 def load_spline(path):
-    """A spline saved by :func:`save_spline`: a UniformBSpline or UniformBSplineSurface."""
+    """A spline saved by :func:`save_spline`.
+
+    Parameters
+    ----------
+    path : str or PathLike
+
+    Returns
+    -------
+    UniformBSpline or UniformBSplineSurface
+    """
     from ..core.bspline import UniformBSpline, UniformBSplineSurface
     path = os.fspath(path)
     try:

@@ -81,23 +81,46 @@ STRATEGIES = ("auto", *GRIDDERS)
 
 def grid_from_points(vertices, faces=None, *, strategy="auto", width=0, cell_size=0.0, camera=None,
                      shape=None, axis=None, zero_is_missing=False, min_island=200):
-    """Resample scan vertices on a rectangular parameter grid.
+    """Resample scan vertices on a rectangular parameter grid (the grid the surface fit needs).
+
+    The paper's surfaces (section 3) start from data points on a rectangular grid with a common
+    parameterization along each direction; a scan becomes one here, with unmeasured cells in the mask
+    for the fit to treat as unknowns.
 
     Parameters
     ----------
-    vertices : (n, 3) array.  faces : (k, 3) int array or None.
-    strategy : ``auto``, ``camera``, ``order``, ``plane`` or ``cylinder`` (see the module docstring).
-    width : columns per row for ``order``.  shape : (rows, cols) for ``order`` (overrides width).
-    cell_size : bin size for ``plane``/``cylinder`` (0: median nearest-neighbour spacing).
-    camera : dict with ``position`` (3,), ``rotation`` (3, 3) (rows = camera x, y, z axes in world
-        coordinates), ``focal``, ``pixel_size`` (2,), ``center`` (2,), as read by ``fairspline.io``.
-    axis : cylinder axis direction (default: the largest principal direction).
-    zero_is_missing : for ``order``, treat exact (0, 0, 0) vertices as missing (PTX convention).
-    min_island : pieces of measured cells smaller than this are dropped (0 keeps all).
+    vertices : (n, 3) array_like
+        The scan's points; NaN rows are missing samples (``order`` only).
+    faces : (k, 3) int array_like, optional
+        Triangles; ``camera`` reads the pixel lattice from their edges, and every strategy orients the
+        grid along their normals.
+    strategy : {"auto", "camera", "order", "plane", "cylinder"}
+        One of :data:`STRATEGIES` (see the module docstring).
+    width : int
+        Columns per row for ``order``.
+    cell_size : float
+        Bin size for ``plane`` and ``cylinder`` (0: the median nearest-neighbour spacing).
+    camera : dict, optional
+        ``position`` (3,), ``rotation`` (3, 3) (rows = camera x, y, z axes in world coordinates),
+        ``focal``, ``pixel_size`` (2,), ``center`` (2,), as read by :func:`fairspline.io.read_scan`.
+    shape : (int, int), optional
+        ``(rows, cols)`` for ``order`` (overrides ``width``).
+    axis : (3,) array_like, optional
+        Cylinder axis direction (default: the largest principal direction).
+    zero_is_missing : bool
+        For ``order``, exact (0, 0, 0) vertices are missing (the PTX convention).
+    min_island : int
+        Pieces of measured cells smaller than this are dropped (0 keeps all).
 
     Returns
     -------
     ScanGrid
+        The grid, its mask, the cell of every vertex and the footprint to output.
+
+    References
+    ----------
+    T. I. Vassilev, Fair B-spline interpolation and approximation by insertion of additional data
+    points, section "Fair B-spline surfaces" (data on a rectangular grid, eq. 17-19).
     """
     v = _as_vertices(vertices)
     strategy = str(strategy).strip().lower()
@@ -131,7 +154,23 @@ def grid_from_points(vertices, faces=None, *, strategy="auto", width=0, cell_siz
 
 def grid_from_scan(scan, *, strategy="auto", width=0, cell_size=0.0, shape=None, axis=None,
                    min_island=200):
-    """Grid a scan dict from :func:`fairspline.io.read_scan` (height fields, PTX shape and camera included)."""
+    """Grid a scan dict from :func:`fairspline.io.read_scan`, using what the file told about itself.
+
+    A height field (``.npy``, ``.npz``, ``.asc``) is already a grid; an organised scan's ``shape`` (PTX,
+    organised PLY) selects ``order`` under ``auto``; the PLY camera element goes to ``camera``.
+
+    Parameters
+    ----------
+    scan : dict
+        As read by :func:`fairspline.io.read_scan` (``vertices``, ``faces``, ``camera``, ``shape``,
+        ``heightfield``, ``zero_is_missing``).
+    strategy, width, cell_size, shape, axis, min_island
+        As for :func:`grid_from_points`; ``width`` overrides the file's shape.
+
+    Returns
+    -------
+    ScanGrid
+    """
     hf = scan.get("heightfield")
     if hf is not None and strategy in ("auto", "heightfield", "order"):
         return grid_from_heightfield(hf["z"], hf.get("spacing", 1.0), hf.get("origin", (0.0, 0.0)),

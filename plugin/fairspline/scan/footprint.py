@@ -11,17 +11,32 @@ __all__ = ["footprint"]
 
 
 def footprint(mask, *, min_island=200, periodic=None):
-    """The cells to output for a measured ``mask``: ``(footprint, kept, info)``.
+    """The cells to output for a measured ``mask``: the scan's sheet with its holes and cracks filled.
 
     * ``kept``: the measured cells minus floating islands, i.e. 8-connected pieces smaller than
       ``min_island`` cells (the largest piece is always kept).
     * ``footprint``: ``kept`` plus (1) one-cell cracks: an empty cell whose two opposite neighbours
       (left and right, or above and below) are both kept is filled, even where the crack opens onto
       the exterior (scanner stripes, seams); then (2) interior holes: empty cells not connected to the
-      grid border through empty cells (4-connected) are filled.  Exterior empty cells are not output.
-    * ``info``: islands_dropped, island_cells, cracks_filled, holes_filled, kept_cells, footprint_cells.
+      grid border through empty cells (4-connected) are filled; then (3) cracks a few cells wide that
+      open onto the exterior, closed with a radius-2 disc.  Exterior empty cells are not output.
 
-    ``periodic="v"`` treats the columns as wrapping (cylinders) for cracks.
+    Parameters
+    ----------
+    mask : (nu, nv) bool array_like
+        True = measured.
+    min_island : int
+        Pieces smaller than this many cells are floating islands.
+    periodic : {None, "v"}
+        ``"v"``: the columns wrap (cylinders), for the cracks.
+
+    Returns
+    -------
+    footprint : (nu, nv) bool ndarray
+    kept : (nu, nv) bool ndarray
+    info : dict
+        ``islands_dropped``, ``island_cells``, ``cracks_filled``, ``holes_filled``, ``kept_cells``,
+        ``footprint_cells``.
     """
     m = np.asarray(mask, dtype=bool)
     if m.ndim != 2:

@@ -39,6 +39,7 @@ class ScanGrid:
 
     @property
     def shape(self):
+        """``(nu, nv)``, the grid's cells along u and v."""
         return self.mask.shape
 
 

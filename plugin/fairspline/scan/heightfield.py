@@ -11,12 +11,29 @@ __all__ = ["grid_from_heightfield"]
 
 
 def grid_from_heightfield(z, spacing=1.0, origin=(0.0, 0.0), nodata=None, *, min_island=0):
-    """A height field / DEM ``z`` of shape (ny, nx) as a complete grid.
+    """A height field / DEM ``z`` of shape (ny, nx) as a scan grid.
 
     Sample ``z[r, c]`` sits at ``x = origin[0] + c * sx``, ``y = origin[1] + r * sy`` (rows run along y,
-    as with ``numpy.meshgrid(x, y)``); ``spacing`` is ``s`` or ``(sx, sy)``.  NaN and ``nodata`` samples
-    are missing.  The grid is indexed ``grid[i, j] = (x_i, y_j, z[j, i])``, shape (nx, ny, 3), so that
-    ``dS/du x dS/dv`` points to ``+z``; ``vertex_cell`` refers to the samples in ``z.ravel()`` order.
+    as with ``numpy.meshgrid(x, y)``).  NaN and ``nodata`` samples are missing.  The grid is indexed
+    ``grid[i, j] = (x_i, y_j, z[j, i])``, shape (nx, ny, 3), so that ``dS/du x dS/dv`` points to ``+z``;
+    ``vertex_cell`` refers to the samples in ``z.ravel()`` order.
+
+    Parameters
+    ----------
+    z : (ny, nx) array_like
+        Heights.
+    spacing : float or (float, float)
+        ``s`` or ``(sx, sy)``, > 0.
+    origin : (float, float)
+        ``(x0, y0)``, the position of ``z[0, 0]``.
+    nodata : float, optional
+        The value that marks a missing sample.
+    min_island : int
+        Pieces of measured cells smaller than this are dropped (0, the default, keeps all).
+
+    Returns
+    -------
+    ScanGrid
     """
     zz = np.asarray(z, dtype=np.float64)
     if zz.ndim != 2 or min(zz.shape) < 1:
