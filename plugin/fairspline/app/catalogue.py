@@ -179,7 +179,7 @@ def _fit_params(tolerance_help, adp_default=True, alpha_default=1.0,
         Param("tolerance", "float", 0.0, tolerance_help, label="Tolerance", unit="mesh units", minimum=0.0),
         Param("alpha", "float", alpha_default, "Stretching weight of the energy (paper eq. 1)." + (
               "" if alpha_default == 1.0 else " Small by default for surfaces: stretching makes filled holes "
-              "sag (tests/test_holes.py)."), label="Alpha", minimum=0.0),
+              "sag (tests/core/test_holes.py)."), label="Alpha", minimum=0.0),
         Param("beta", "float", 1.0, "Bending weight of the energy (paper eq. 1).", label="Beta", minimum=0.0),
         Param("parameterization", "enum", "chord", "How gaps are measured to place the additional data "
               "points (paper Fig. 2).", label="Parameterization", choices=_default_first(PARAMETERIZATIONS, "chord")),
