@@ -162,14 +162,14 @@ def _pinhole_lattice(v, idx, seed, tol=0.25, min_fraction=0.99):
     sel = np.asarray(seed, bool).copy()
     for _ in range(3):
         pick = np.flatnonzero(sel)
-        pick = pick[np.linspace(0, len(pick) - 1, min(len(pick), 60000)).astype(np.int64)]
+        pick = pick[np.linspace(0, len(pick) - 1, min(len(pick), 20000)).astype(np.int64)]
         if len(pick) < 12:
             return None
         t0 = cur[pick].mean(axis=0)
         t = cur[pick] - t0
         z = np.zeros((len(pick), 4))
         A = np.block([[xh[pick], z, -t[:, :1] * x[pick]], [z, xh[pick], -t[:, 1:] * x[pick]]])
-        sol = np.linalg.lstsq(A, np.r_[t[:, 0], t[:, 1]], rcond=1e-10)[0]
+        sol = np.linalg.lstsq(A.T @ A, A.T @ np.r_[t[:, 0], t[:, 1]], rcond=1e-12)[0]  # 11 unknowns
         den = 1.0 + x @ sol[8:]
         if np.any(den <= 1e-6):  # the fitted centre of projection lies among the points: not a range map
             return None

@@ -154,9 +154,9 @@ def _canonical_axes(v, idx):
     outwards), which completes the frame.  So a door that hands over the scan without its camera gets
     the same grid, orientation and cells as one that keeps it.  Returns the (n, 2) indices.
     """
-    pick = np.linspace(0, len(idx) - 1, min(len(idx), 60000)).astype(np.int64)
+    pick = np.linspace(0, len(idx) - 1, min(len(idx), 20000)).astype(np.int64)
     rel = (idx[pick] - idx[pick].mean(axis=0)).astype(np.float64)
-    A = np.linalg.lstsq(np.c_[rel, np.ones(len(pick))], v[pick] - v[pick].mean(axis=0), rcond=None)[0][:2]
+    A = np.linalg.solve(rel.T @ rel, rel.T @ (v[pick] - v[pick].mean(axis=0)))  # X ~ A^T [i, j] about the means
     unit = A / np.maximum(np.linalg.norm(A, axis=1, keepdims=True), 1e-300)
     out = idx.copy()
     if abs(unit[1, 0]) > abs(unit[0, 0]):
