@@ -471,13 +471,16 @@ def test_max_segments_bounds_the_search():
     x = np.arange(40) * h
     X, Y = np.meshgrid(x, x, indexing="ij")
     G, mask = np.dstack([X, Y, z]), z > -9999.0
-    free = fs.approximate_surface(G, mask=mask, tolerance=0.0098, adp=False)
-    assert min(free.segments) > 6
-    fit = fs.approximate_surface(G, mask=mask, tolerance=0.0102, adp=False, max_segments=(6, 6))
-    assert fit.segments[0] <= 6 and fit.segments[1] <= 6 and fit.rms_error <= 0.0102
-    with pytest.raises(FairsplineError) as e:
-        fs.approximate_surface(G, mask=mask, tolerance=0.0098, adp=False, max_segments=(6, 6))
-    _clear(e, "6 x 6", "max_segments", "larger tolerance")
+    rms66 = fs.approximate_surface(G, mask=mask, segments=6, adp=False).rms_error
+    for smoothing in ("paper", "auto"):  # the least segments, and the segments resolving the data for lambda
+        free = fs.approximate_surface(G, mask=mask, tolerance=0.0098, adp=False, smoothing=smoothing)
+        assert min(free.segments) > 6
+        fit = fs.approximate_surface(G, mask=mask, tolerance=1.01 * rms66, adp=False, max_segments=(6, 6),
+                                     smoothing=smoothing)
+        assert fit.segments[0] <= 6 and fit.segments[1] <= 6 and fit.rms_error <= 1.01 * rms66
+        with pytest.raises(FairsplineError) as e:
+            fs.approximate_surface(G, mask=mask, tolerance=0.0098, adp=False, max_segments=(6, 6), smoothing=smoothing)
+        _clear(e, "6 x 6", "max_segments", "larger tolerance")
     for bad in (0, 2.5, (3,), "many"):
         with pytest.raises(FairsplineError) as e:
             fs.approximate_surface(G, mask=mask, tolerance=0.05, max_segments=bad)

@@ -138,7 +138,7 @@ def test_least_L_meets_tolerance_and_L_minus_1_does_not(seed, p, dim, pick):
     hi = min([hi] + [0.999 * e for e in degenerate])
     assume(hi > lo)
     tol = lo + pick * (hi - lo)
-    fit = fs.approximate_curve(P, tolerance=tol, degree=p)
+    fit = fs.approximate_curve(P, tolerance=tol, degree=p, smoothing="paper")  # the paper's least L
     L = fit.segments
     assert fit.rms_error <= tol
     scale = np.abs(P).max()

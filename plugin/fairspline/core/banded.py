@@ -207,3 +207,24 @@ def _solve_ordered(A, perm, rhs, pivot, what):
     x = np.empty_like(rhs)
     x[perm] = _solve(lu, rhs[perm], what)
     return x
+
+
+class BandedLU:
+    """LU (LAPACK gbtrf) of a square sparse matrix with lower/upper bandwidths kl, ku: ``solve(b)`` and
+    ``solve(b, trans=True)`` for any number of right-hand sides, O(n (kl + ku)) each."""
+
+    def __init__(self, M, kl, ku, what="a banded system"):
+        M = sp.coo_matrix(M)
+        n = M.shape[0]
+        ab = np.zeros((2 * kl + ku + 1, n), order="F")
+        ab[kl + ku + M.row - M.col, M.col] += M.data
+        self.lu, self.piv, info = lapack.dgbtrf(ab, kl, ku, overwrite_ab=1)
+        if info > 0:
+            raise FairsplineError(f"{what} is singular")
+        self.kl, self.ku, self.n = kl, ku, n
+
+    def solve(self, b, trans=False):
+        shape = b.shape
+        x, info = lapack.dgbtrs(self.lu, self.kl, self.ku, np.asfortranarray(b.reshape(self.n, -1), dtype=float),
+                                self.piv, trans=1 if trans else 0)
+        return x.reshape(shape)

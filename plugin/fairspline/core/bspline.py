@@ -146,11 +146,13 @@ def _knots(segments, degree):
 class UniformBSpline:
     r"""A curve :math:`w(t) = \sum_i V_i B_i(t)` on unit knots, :math:`t \in [0, L]`.
 
-    ``coefficients`` is (L + degree, dim).  Call it with parameters to get (len(t), dim) points.
+    ``coefficients`` is (L + degree, dim); a closed curve holds its L periodic control points wrapped.
+    Call it with parameters to get (len(t), dim) points.
     """
 
     coefficients: np.ndarray
     degree: int = 3
+    closed: bool = False  #: periodic: coefficients[L + j] == coefficients[j], and t is taken modulo L
 
     @property
     def segments(self):
@@ -169,6 +171,8 @@ class UniformBSpline:
 
     def derivative(self, t, order=1):
         """The ``order``-th derivative with respect to t at ``t``, (len(t), dim)."""
+        if self.closed:
+            t = np.mod(np.asarray(t, dtype=float), self.segments)
         seg, vals = _local(t, self.segments, self.degree, order)
         C = self.coefficients
         out = vals[:, :1] * C[seg]
@@ -185,7 +189,7 @@ class UniformBSpline:
     def to_scipy(self):
         """The same curve as a :class:`scipy.interpolate.BSpline`."""
         from scipy.interpolate import BSpline
-        return BSpline(self.knots, self.coefficients, self.degree, extrapolate=True)
+        return BSpline(self.knots, self.coefficients, self.degree, extrapolate="periodic" if self.closed else True)
 
 
 @dataclass(frozen=True, eq=False)

@@ -10,13 +10,16 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 
-from .bspline import UniformBSpline, check_degree
-from .errors import FairsplineError, FairsplineWarning
+from .bspline import UniformBSpline, check_degree, collocation, stiffness
 from .energies import check_weights
-from .search import least_segments, tolerance_test
-from .solvers import AxisSolver
+from .errors import FairsplineError, FairsplineWarning
 from .parameterize import adp_counts, check_method, expand
+from .search import least_segments, tolerance_test
+from .smoothing import PenalizedCurve, periodic_wrap, solve_for_tolerance
+from .solvers import AxisSolver
 
 __all__ = ["CurveFit", "interpolate_curve", "approximate_curve"]
 
@@ -33,9 +36,51 @@ class CurveFit:
     rms_error: float         #: sqrt(E_A), eq. (15), over the measured points
     energy: float            #: sum over coordinates of V^T K V, eq. (5)
     mode: str
+    smoothing: float = 0.0   #: lambda of the penalised fit (0: the paper's formulation)
+    tolerance: float | None = None  #: the tolerance met (the estimated noise for tolerance="auto")
+    noise: float | None = None      #: the noise estimate, when tolerance="auto" asked for it
+    closed: bool = False
 
     def to_scipy(self):
         return self.curve.to_scipy()
+
+
+SMOOTHING = ("auto", "paper")
+
+
+def check_smoothing(smoothing):
+    """``"auto"``, ``"paper"`` or a number lambda >= 0 (see :func:`approximate_curve`)."""
+    if isinstance(smoothing, str):
+        low = smoothing.strip().lower()
+        if low in SMOOTHING:
+            return low
+        raise FairsplineError(f"smoothing={smoothing!r}: choose 'auto', 'paper' or a number lambda >= 0")
+    if isinstance(smoothing, bool) or not _number(smoothing) or not np.isfinite(float(smoothing)) or smoothing < 0:
+        raise FairsplineError(f"smoothing={smoothing!r}: choose 'auto', 'paper' or a finite number lambda >= 0")
+    return float(smoothing)
+
+
+ADP_RULES = ("robust", "paper")
+
+
+def check_adp(adp):
+    """The ADP rule asked for: ``True``/``"robust"`` -> "robust", ``"paper"`` -> "paper", ``False`` -> None."""
+    if adp is True or (isinstance(adp, str) and adp.strip().lower() == "robust"):
+        return "robust"
+    if isinstance(adp, str) and adp.strip().lower() == "paper":
+        return "paper"
+    if adp is False or adp is None:
+        return None
+    raise FairsplineError(f"adp={adp!r}: give True (insert where data is lacking, the robust rule), 'paper' (the "
+                          f"paper's rule, Fig. 2) or False")
+
+
+def _number(x):
+    try:
+        float(x)
+        return np.ndim(x) == 0 and not isinstance(x, (str, bytes))
+    except (TypeError, ValueError):
+        return False
 
 
 def _check_points(points, minimum):
@@ -75,18 +120,28 @@ def _check_points(points, minimum):
     return q, owner
 
 
-def _fit(points, mode, segments, alpha, beta, parameterization, adp, degree, owner):
-    counts = adp_counts(points, parameterization) if adp else np.ones(points.shape[0] - 1, np.int64)
-    pos, N = expand(counts)
-    known = np.zeros(N, bool)
-    known[pos] = True
-    solver = AxisSolver(known, mode=mode, segments=segments, degree=degree, alpha=alpha, beta=beta)
-    V, X = solver.solve(points)
-    with np.errstate(over="ignore", invalid="ignore"):
-        energy = solver.energy(V)
-    t, L = solver.t, solver.segments
-    del solver  # its factorisation is the largest array here; free it before evaluating the curve
-    curve = UniformBSpline(V, degree)
+def _counts(points, parameterization, rule, closed):
+    """Sub-interval counts n_i of the intervals (the closing one too when ``closed``)."""
+    m = points.shape[0]
+    if rule is None or parameterization == "uniform":
+        return np.ones(m if closed else m - 1, np.int64)
+    pts = np.concatenate([points, points[:1]]) if closed else points
+    import inspect
+    kw = {"rule": rule} if "rule" in inspect.signature(adp_counts).parameters else {}
+    return adp_counts(pts, parameterization, **kw)
+
+
+def _layout(points, parameterization, rule, closed):
+    """(positions of the measured points in the extended sequence, its length N).  Closed: the extended
+    sequence wraps, N points on N unit intervals."""
+    pos, N = expand(_counts(points, parameterization, rule, closed))
+    if closed:
+        return pos[:-1], N - 1
+    return pos, N
+
+
+def _finish(points, V, t, pos, known, X, L, energy, mode, owner, degree, closed, **extra):
+    curve = UniformBSpline(V, degree, closed=closed)
     t_known = t[pos]
     res = points - curve(t_known)
     m = points.shape[0]
@@ -95,7 +150,81 @@ def _fit(points, mode, segments, alpha, beta, parameterization, adp, degree, own
         raise FairsplineError(f"the fit of {m} points gave non-finite values (coordinates up to "
                               f"{float(np.abs(points).max()):.3g} overflow the energy); rescale the points, "
                               f"e.g. to units near 1")
-    return CurveFit(curve, t_known[owner], t[~known], X, L, rms, energy, mode)
+    return CurveFit(curve, t_known[owner], t[~known], X, L, rms, energy, mode, closed=closed, **extra)
+
+
+def _fit(points, layout, mode, segments, alpha, beta, degree, owner, closed=False, **extra):
+    """The paper's fair interpolation (eq. 6-11) or approximation (eq. 12-15) with its ADP."""
+    pos, N = layout
+    known = np.zeros(N, bool)
+    known[pos] = True
+    if closed:
+        V, X, t, L, energy = _closed_paper(known, mode, segments, degree, alpha, beta, points)
+    else:
+        solver = AxisSolver(known, mode=mode, segments=segments, degree=degree, alpha=alpha, beta=beta)
+        V, X = solver.solve(points)
+        with np.errstate(over="ignore", invalid="ignore"):
+            energy = solver.energy(V)
+        t, L = solver.t, solver.segments
+        del solver  # its factorisation is the largest array here; free it before evaluating the curve
+    return _finish(points, V, t, pos, known, X, L, energy, mode, owner, degree, closed, **extra)
+
+
+def _closed_paper(known, mode, segments, degree, alpha, beta, points):
+    """The paper's systems for a closed (periodic) curve: the same saddle points as :class:`AxisSolver`,
+    on L periodic control points (cyclic bands, solved by a sparse LU)."""
+    N, p = known.size, degree
+    m, r = int(known.sum()), int((~known).sum())
+    if mode == "interpolate":
+        L = N
+        t = np.arange(N, dtype=float)
+    else:
+        L = int(segments)
+        if L < p + 1 or L > N:
+            raise FairsplineError(f"segments={L}: {N} points (measured and inserted) of a closed curve determine "
+                                  f"{p + 1} to {N} segments of degree {p}; give a number in that range")
+        t = np.arange(N) * (L / N)
+    W = periodic_wrap(L, p)
+    B = (collocation(t, L, p) @ W).tocsr()
+    K = (W.T @ (alpha * stiffness(L, p, 1) + beta * stiffness(L, p, 2)) @ W).tocsr()
+    K = K / max(float(K.diagonal().mean()), 1e-300)
+    BK, BU = B[known], B[~known]
+    what = f"fair {mode} of a closed curve with {m} measured and {r} inserted points"
+    if mode == "interpolate":
+        M = sp.bmat([[K, BK.T], [BK, None]], format="csc")
+        rhs = np.zeros((L + m, points.shape[1]))
+        rhs[L:] = points
+    else:
+        A = (B.T @ B).tocsr()
+        if r == 0:
+            M, rhs = A.tocsc(), BK.T @ points
+        else:  # V, X and the multipliers of A V - B_U^T X = B_K^T P_K
+            M = sp.bmat([[K, None, A], [None, None, -BU], [A, -BU.T, None]], format="csc")
+            rhs = np.zeros((2 * L + r, points.shape[1]))
+            rhs[L + r:] = BK.T @ points
+    try:
+        sol = spla.splu(M).solve(np.ascontiguousarray(rhs))
+    except RuntimeError:
+        raise FairsplineError(f"{what}: the system is singular; give more segments, adp=False or more points") from None
+    if not np.all(np.isfinite(sol)):
+        raise FairsplineError(f"{what}: the system is singular; give more segments, adp=False or more points")
+    Vp = sol[:L]
+    X = BU @ Vp if mode == "interpolate" or r == 0 else sol[L:L + r]
+    energy = float(np.einsum("ij,ij->", Vp, (W.T @ (alpha * stiffness(L, p, 1) + beta * stiffness(L, p, 2)) @ W) @ Vp))
+    return Vp[np.arange(L + p) % L], X, t, L, energy
+
+
+def _penalized(points, layout, L, lam, alpha, beta, degree, owner, closed, **extra):
+    """A penalised fit (:mod:`fairspline.core.smoothing`) on L segments: the curve and (ss)."""
+    pos, N = layout
+    known = np.zeros(N, bool)
+    known[pos] = True
+    t = np.arange(N) * (L / (N if closed else N - 1))
+    pc = PenalizedCurve(t[pos], points, L, degree, alpha, beta, closed=closed)
+    V, _ = pc.fit(lam)
+    X = UniformBSpline(V, degree, closed=closed)(t[~known]) if (~known).any() else np.zeros((0, points.shape[1]))
+    return _finish(points, V, t, pos, known, X, L, pc.energy(V), "approximate", owner, degree, closed,
+                   smoothing=float(lam), **extra)
 
 
 def _common(alpha, beta, parameterization, degree):
@@ -105,13 +234,22 @@ def _common(alpha, beta, parameterization, degree):
     return alpha, beta, degree
 
 
-def interpolate_curve(points, *, alpha=1.0, beta=1.0, parameterization="chord", adp=True, degree=3):
+def _closed_points(pts, owner, closed):
+    """A closed curve given with its first point repeated at the end: drop the repeat (its parameter is
+    the first point's)."""
+    if closed and pts.shape[0] > 2 and np.allclose(pts[-1], pts[0], rtol=0, atol=1e-12 * max(np.abs(pts).max(), 1e-300)):
+        owner = np.where(owner == pts.shape[0] - 1, 0, owner)
+        return pts[:-1], owner
+    return pts, owner
+
+
+def interpolate_curve(points, *, alpha=1.0, beta=1.0, parameterization="chord", adp=True, degree=3, closed=False):
     r"""Fair B-spline interpolation with additional data points (paper eq. 6-11).
 
     The measured points sit at the joints of a uniform spline with unit knot spacing; ADP are inserted
     where the points are sparse (``parameterization`` measures the gaps, Fig. 2) and, with the end
     conditions, solved as the unknowns that minimise :math:`V^T K V`, :math:`K = \alpha K_1 + \beta K_2`
-    (eq. 5).  ``adp=False`` leaves only the end conditions free (the plain fit, for comparison).
+    (eq. 5).
 
     Parameters
     ----------
@@ -119,49 +257,148 @@ def interpolate_curve(points, *, alpha=1.0, beta=1.0, parameterization="chord", 
         Points in order; repeated consecutive points are dropped with a :class:`FairsplineWarning`.
     alpha, beta : float
         Stretching and bending weights (>= 0, not both 0).
+    parameterization : {"chord", "centripetal", "uniform"}
+        How gaps are measured to place the additional data points.
+    adp : {True, "paper", False}
+        True: insert points only where data is lacking (the robust rule); ``"paper"``: the paper's rule
+        (n_i = round(du_i / mean du), Fig. 2); False: only the end conditions are free.
+    degree : int
+        2 to 5 (3 = cubic).
+    closed : bool
+        A closed curve (a periodic uniform B-spline, no seam): the last point joins the first, and a
+        first point repeated at the end is dropped.
 
     Returns
     -------
     CurveFit
-        ``fit.curve(t)`` for t in ``fit.curve.domain`` = (0, L), L = m + r - 1.
+        ``fit.curve(t)`` for t in ``fit.curve.domain`` = (0, L), L = m + r - 1 (m + r when closed).
+
+    References
+    ----------
+    T. I. Vassilev, Fair B-spline interpolation and approximation by insertion of additional data points,
+    eq. (6)-(11) and Fig. 2.
     """
     alpha, beta, degree = _common(alpha, beta, parameterization, degree)
     pts, owner = _check_points(points, 2)
-    return _fit(pts, "interpolate", None, alpha, beta, parameterization, adp, degree, owner)
+    pts, owner = _closed_points(pts, owner, closed)
+    if closed and pts.shape[0] < 3:
+        raise FairsplineError(f"{pts.shape[0]} distinct point(s): a closed curve needs at least 3")
+    layout = _layout(pts, parameterization, check_adp(adp), closed)
+    return _fit(pts, layout, "interpolate", None, alpha, beta, degree, owner, closed)
 
 
-def approximate_curve(points, *, segments=None, tolerance=None, alpha=1.0, beta=1.0,
-                      parameterization="chord", adp=True, degree=3):
-    r"""Fair least-squares B-spline approximation with additional data points (paper eq. 12-15).
+def approximate_curve(points, *, segments=None, tolerance=None, alpha=1.0, beta=1.0, parameterization="chord",
+                      adp=True, degree=3, smoothing="auto", closed=False):
+    r"""Fair B-spline approximation with additional data points (paper eq. 12-15), or penalised.
 
-    The N = m + r points (measured and inserted) get parameters :math:`t_k = kL/(N-1)` on L unit
-    segments; the control points solve the least-squares system (13) whose right-hand side holds the
-    inserted points as unknowns (14), chosen to minimise the energy.  Give ``segments=L``, or
-    ``tolerance`` to get the least L whose ``rms_error`` = :math:`\sqrt{E_A}` (eq. 15) is at most the
-    tolerance while L - 1's is not (a bisection followed by steps, as in the paper).
+    The N = m + r points (measured and inserted) get parameters :math:`t_k = kL/(N-1)` (:math:`kL/N` when
+    closed) on L unit segments.  Give ``segments=L``, or ``tolerance`` (a number, or ``"auto"``: the noise
+    estimated from the points) to meet with ``rms_error`` = :math:`\sqrt{E_A}` (eq. 15).
+
+    Parameters
+    ----------
+    points : (m, dim) array_like
+        Points in order.
+    segments : int, optional
+        The number of polynomial segments L.
+    tolerance : float or "auto", optional
+        A bound on ``rms_error``.
+    alpha, beta : float
+        Stretching and bending weights of the energy (eq. 1).
+    parameterization, adp, degree, closed
+        As for :func:`interpolate_curve`.
+    smoothing : {"auto", "paper"} or float
+        ``"auto"`` (default): with a tolerance, the penalised fit :math:`\|P - BV\|^2 + \lambda E(V)`
+        (:mod:`fairspline.core.smoothing`): the segments are the coarsest of the points' resolution halved
+        k times whose plain least-squares fit comes within 80 % of the tolerance, and :math:`\lambda`
+        brings ``rms_error`` to the tolerance, so the energy fairs the measured points too; with
+        ``segments``, the paper's fit.  ``"paper"``: the paper's formulation: the control points solve
+        the least-squares system (13) whose right-hand side holds the inserted points as unknowns (14),
+        chosen to minimise the energy, and a tolerance gives the least L meeting it while L - 1 does not
+        (a bisection followed by steps, as in the paper).  A number :math:`\lambda \ge 0`: the penalised
+        fit with that weight, on ``segments`` or on the least segments meeting the tolerance.
+
+    Returns
+    -------
+    CurveFit
+        With ``smoothing`` the lambda used (0 for the paper's fit) and ``tolerance`` the tolerance met.
+
+    References
+    ----------
+    T. I. Vassilev, eq. (12)-(15) and "Controlling the approximation error"; P. Dierckx, Curve and Surface
+    Fitting with Splines (1993), for the smoothing criterion.
     """
     alpha, beta, degree = _common(alpha, beta, parameterization, degree)
+    smoothing = check_smoothing(smoothing)
     pts, owner = _check_points(points, degree + 1)
+    pts, owner = _closed_points(pts, owner, closed)
     if (segments is None) == (tolerance is None):
         raise FairsplineError("give exactly one of segments= (the number of polynomial segments L) or "
-                              "tolerance= (a bound on the RMS error)")
-    counts = adp_counts(pts, parameterization) if adp else np.ones(pts.shape[0] - 1, np.int64)
-    N = int(counts.sum()) + 1
-    hi = N - degree
-    fit = lambda L: _fit(pts, "approximate", L, alpha, beta, parameterization, adp, degree, owner)
+                              "tolerance= (a bound on the RMS error, or 'auto')")
+    layout = _layout(pts, parameterization, check_adp(adp), closed)
+    N = layout[1]
+    lo, hi = (degree + 1, N) if closed else (1, N - degree)
     if segments is not None:
-        if not _integral(segments) or not 1 <= segments <= hi:
+        if not _integral(segments) or not lo <= segments <= hi:
             raise FairsplineError(f"segments={segments!r}: {pts.shape[0]} points ({N} with the inserted ones) "
-                                  f"determine 1 to {hi} segments of degree {degree}; give an integer in that range")
+                                  f"determine {lo} to {hi} segments of degree {degree}; give an integer in that range")
+    noise = None
+    if tolerance is not None:
+        if isinstance(tolerance, str) and tolerance.strip().lower() == "auto":
+            from .noise import estimate_noise_curve
+            noise = float(estimate_noise_curve(pts))
+            tol = _check_tolerance(noise if noise > 0 else 1e-12 * max(float(np.ptp(pts, axis=0).max()), 1e-300))
+        else:
+            tol = _check_tolerance(tolerance)
+    extra = dict(tolerance=None if tolerance is None else tol, noise=noise)
+    if smoothing == "paper" or (smoothing == "auto" and segments is not None):
+        fit = lambda L: _fit(pts, layout, "approximate", L, alpha, beta, degree, owner, closed, **extra)
+    else:
+        lam = smoothing
+        fit = lambda L: _penalized(pts, layout, L, lam, alpha, beta, degree, owner, closed, **extra)
+    if segments is not None:
         return fit(int(segments))
-    tol = _check_tolerance(tolerance)
+    if smoothing == "auto":
+        return _smooth_to_tolerance(pts, layout, lo, hi, tol, tolerance, alpha, beta, degree, owner, closed, extra)
     meets = tolerance_test(fit, tol)
     cache = meets.fits
-    L = least_segments(meets, 1, hi)
+    L = least_segments(meets, lo, hi)
     if L is None:
         raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: even {hi} segments give an RMS "
                               f"error of {cache[hi].rms_error:.3g}; give a larger tolerance")
     return cache[L]
+
+
+def _smooth_to_tolerance(pts, layout, lo, hi, tol, tolerance, alpha, beta, degree, owner, closed, extra):
+    """Segments resolving the points (halving from ``hi`` while plain least squares stays within 80 % of
+    the tolerance), then lambda bringing the RMS to the tolerance."""
+    pos, N = layout
+    m = pts.shape[0]
+    sizes = []
+    L = hi
+    while L >= lo:
+        sizes.append(L)
+        if L == lo:
+            break
+        L = max(lo, -(-L // 2))
+    last = None
+    for L in reversed(sizes):  # coarse to fine
+        t = np.arange(N) * (L / (N if closed else N - 1))
+        pc = PenalizedCurve(t[pos], pts, L, degree, alpha, beta, closed=closed)
+        try:
+            _, ss = pc.fit(1e-9 * pc.scale)  # plain least squares, kept definite where gaps leave knots free
+        except FairsplineError:
+            continue
+        rms = float(np.sqrt(ss / max(m - 1, 1)))
+        last = (L, pc, rms)
+        if rms <= 0.8 * tol:
+            break
+    if last is None or last[2] > tol:
+        raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: even {hi} segments give an RMS "
+                              f"error of {last[2] if last else float('nan'):.3g}; give a larger tolerance")
+    L, pc, _ = last
+    lam, _, _ = solve_for_tolerance(pc.fit, tol, pc.scale, m)
+    return _penalized(pts, layout, L, lam, alpha, beta, degree, owner, closed, **extra)
 
 
 def _integral(x):

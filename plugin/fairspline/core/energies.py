@@ -1,8 +1,16 @@
-r"""The fairness energies: eq. (1) for curves, the paper's product functional (16) and the thin-plate
-(Celniker-Gossard) functional for surfaces, as sums of Kronecker products of the exact 1-D matrices
-:math:`K_d = \int B^{(d)} B^{(d)T}` (eq. 4-5).
+r"""The fairness energies: eq. (1) for curves, and for surfaces the paper's product functional (16) and
+the thin-plate (Celniker-Gossard) functional, as sums of Kronecker products of 1-D matrices.
+
+A surface energy is a registry entry (:data:`ENERGIES`) that maps the 1-D matrices of each direction,
+``S(axis, d)`` for the d-th derivative (d = 0, 1, 2), and the weights to a list of terms
+:math:`(w, M_u, M_v)` with :math:`E(V) = \sum_d \mathrm{vec}(V_d)^T \sum w\, M_u \otimes M_v\, \mathrm{vec}(V_d)`.
+For the spline, ``S`` gives the exact integrals :math:`K_d = \int B^{(d)} B^{(d)T}` (eq. 4-5); for the
+cell lattice (fills and preconditioners) it gives :math:`D_d^T D_d` of finite differences, so the same
+entry defines both.  To add an energy, add a function of ``(S, alpha, beta)`` to :data:`ENERGIES`.
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -10,9 +18,48 @@ import scipy.sparse as sp
 from .bspline import stiffness
 from .errors import FairsplineError
 
-__all__ = ["ENERGIES", "check_weights", "energy_matrix", "grid_energy_terms", "grid_energy"]
+__all__ = ["ENERGIES", "Energy", "check_energy", "check_weights", "energy_matrix", "grid_energy_terms",
+           "grid_energy", "lattice_difference"]
 
-ENERGIES = ("paper", "thin-plate")
+
+def _paper(S, alpha, beta):
+    """The product functional (16): :math:`(\\alpha_u K_{1u} + \\beta_u K_{2u}) \\otimes (\\alpha_v K_{1v} +
+    \\beta_v K_{2v})`, i.e. c1..c4 of the Appendix; one term."""
+    (au, av), (bu, bv) = alpha, beta
+    return [(1.0, au * S(0, 1) + bu * S(0, 2), av * S(1, 1) + bv * S(1, 2))]
+
+
+def _thin_plate(S, alpha, beta):
+    r""":math:`\alpha_u |w_u|^2 + \alpha_v |w_v|^2 + \beta_u |w_{uu}|^2 + 2\sqrt{\beta_u\beta_v} |w_{uv}|^2
+    + \beta_v |w_{vv}|^2`, with the Gram matrices (d = 0) for the integrals along the other direction."""
+    (au, av), (bu, bv) = alpha, beta
+    terms = [(au, S(0, 1), S(1, 0)), (av, S(0, 0), S(1, 1)), (bu, S(0, 2), S(1, 0)),
+             (2.0 * np.sqrt(bu * bv), S(0, 1), S(1, 1)), (bv, S(0, 0), S(1, 2))]
+    return [t for t in terms if t[0] != 0]
+
+
+@dataclass(frozen=True)
+class Energy:
+    """A surface energy: its terms, and whether it leaves non-constant functions unpenalised on a complete
+    grid (the product functional leaves every f(u) + g(v): with missing cells it needs a tie-breaker)."""
+
+    name: str
+    terms: object
+    help: str
+    unique_with_gaps: bool = True
+
+
+ENERGIES = {
+    "thin-plate": Energy("thin-plate", _thin_plate, "Celniker-Gossard stretching and bending, "
+                         "alpha (|w_u|^2 + |w_v|^2) + beta (|w_uu|^2 + 2 |w_uv|^2 + |w_vv|^2)"),
+    "paper": Energy("paper", _paper, "the paper's product functional (16)", unique_with_gaps=False),
+}
+
+
+def check_energy(energy):
+    if energy not in ENERGIES:
+        raise FairsplineError(f"energy is {energy!r}; choose one of {', '.join(ENERGIES)}")
+    return ENERGIES[energy]
 
 
 def check_weights(alpha, beta, where=""):
@@ -35,24 +82,56 @@ def energy_matrix(segments, degree=3, alpha=1.0, beta=1.0):
     return (alpha * stiffness(segments, degree, 1) + beta * stiffness(segments, degree, 2)).tocsc()
 
 
-def grid_energy_terms(energy, segments, degree, alpha, beta):
-    r"""The 2-D energy as a list of (weight, M_u, M_v): :math:`\mathrm{vec}(V)^T \sum w\, M_u \otimes M_v\, \mathrm{vec}(V)`.
+def grid_energy_terms(energy, segments, degree, alpha, beta, tie_break=False):
+    r"""The 2-D spline energy as a list of (weight, M_u, M_v) (see the module docstring).
 
-    ``paper``: the product functional (16), :math:`(\alpha_u K_{1u} + \beta_u K_{2u}) \otimes
-    (\alpha_v K_{1v} + \beta_v K_{2v})` (c1..c4 of the Appendix).  ``thin-plate``:
-    :math:`\alpha_u |w_u|^2 + \alpha_v |w_v|^2 + \beta_u |w_{uu}|^2 + 2\sqrt{\beta_u\beta_v} |w_{uv}|^2
-    + \beta_v |w_{vv}|^2`, with the Gram matrices G for the integrals along the other direction.
+    ``tie_break``: for an energy that leaves functions unpenalised (the product functional: every
+    :math:`f(u) + g(v)`), add a thin-plate term 1e-6 below it, which selects the smoothest of the
+    minimisers where missing cells leave them free.  "Below" by mean diagonal: (16) is quadratic in the
+    weights and thin-plate linear, so a fixed factor would make the choice depend on the weights' scale.
     """
     (Lu, Lv), (pu, pv) = segments, degree
-    (au, av), (bu, bv) = alpha, beta
-    S = {(d, ax): stiffness(L, p, d) for ax, (L, p) in enumerate(((Lu, pu), (Lv, pv))) for d in (0, 1, 2)}
-    if energy == "paper":
-        return [(1.0, au * S[1, 0] + bu * S[2, 0], av * S[1, 1] + bv * S[2, 1])]
-    if energy == "thin-plate":
-        terms = [(au, S[1, 0], S[0, 1]), (av, S[0, 0], S[1, 1]), (bu, S[2, 0], S[0, 1]),
-                 (2.0 * np.sqrt(bu * bv), S[1, 0], S[1, 1]), (bv, S[0, 0], S[2, 1])]
-        return [t for t in terms if t[0] != 0]
-    raise FairsplineError(f"energy is {energy!r}; choose 'thin-plate' or 'paper'")
+    cache = {}
+
+    def S(axis, d):
+        if (axis, d) not in cache:
+            cache[axis, d] = stiffness(*((Lu, pu) if axis == 0 else (Lv, pv)), d)
+        return cache[axis, d]
+    return _terms(energy, S, alpha, beta, tie_break)
+
+
+def _terms(energy, S, alpha, beta, tie_break):
+    e = check_energy(energy)
+    terms = e.terms(S, alpha, beta)
+    if tie_break and not e.unique_with_gaps:
+        tp = ENERGIES["thin-plate"].terms(S, alpha, beta)
+        mean_diag = lambda ts: sum(w * Mu.diagonal().mean() * Mv.diagonal().mean() for w, Mu, Mv in ts)
+        eps = 1e-6 * mean_diag(terms) / mean_diag(tp)
+        terms = terms + [(eps * w, Mu, Mv) for w, Mu, Mv in tp]
+    return terms
+
+
+def lattice_difference(n, d):
+    """:math:`D_d^T D_d` for the d-th forward differences of n unit-spaced samples (sparse n x n)."""
+    if d == 0:
+        return sp.identity(n, format="csr")
+    if n <= d:
+        return sp.csr_matrix((n, n))
+    D = sp.identity(n, format="csr")
+    for _ in range(d):
+        D = (D[1:] - D[:-1]).tocsr()
+    return (D.T @ D).tocsr()
+
+
+def lattice_terms(energy, shape, alpha, beta, tie_break=False):
+    """The energy's terms on the cell lattice of a (nu, nv) grid: finite differences for the derivatives."""
+    cache = {}
+
+    def S(axis, d):
+        if (axis, d) not in cache:
+            cache[axis, d] = lattice_difference(shape[axis], d)
+        return cache[axis, d]
+    return _terms(energy, S, alpha, beta, tie_break)
 
 
 def grid_energy(V, terms):
@@ -65,19 +144,15 @@ def grid_energy(V, terms):
     return total
 
 
-def _masked_terms(energy, segments, degree, alpha, beta):
-    """The energy of a masked-grid solve as (w, M_u, M_v) terms."""
-    terms = grid_energy_terms(energy, segments, degree, alpha, beta)
-    if energy == "paper":
-        # the product functional leaves every f(u) + g(v) unpenalised (K_v 1 = 0), so with missing cells
-        # its minimiser need not be unique; a thin-plate term 1e-6 below it selects the smoothest one.
-        # "Below" by mean diagonal: (16) is quadratic in the weights and thin-plate linear, so a fixed
-        # factor would make the choice depend on the weights' scale (alpha = beta = 1e10 or 1e-14)
-        tp = grid_energy_terms("thin-plate", segments, degree, alpha, beta)
-        mean_diag = lambda ts: sum(w * Mu.diagonal().mean() * Mv.diagonal().mean() for w, Mu, Mv in ts)
-        eps = 1e-6 * mean_diag(terms) / mean_diag(tp)
-        terms += [(eps * w, Mu, Mv) for w, Mu, Mv in tp]
-    return terms
+def kron_apply(terms, V, scale=1.0, out=None):
+    """:math:`\\sum w\\, M_u V M_v^T` for every coordinate of V (nu, nv, dim), without Kronecker products."""
+    nu, nv, dim = V.shape
+    out = np.zeros_like(V) if out is None else out
+    for w, Mu, Mv in terms:
+        T = (Mu @ V.reshape(nu, nv * dim)).reshape(nu, nv, dim)
+        T = (Mv @ T.transpose(1, 0, 2).reshape(nv, nu * dim)).reshape(nv, nu, dim).transpose(1, 0, 2)
+        out += (scale * w) * T
+    return out
 
 
 def _kron_energy(terms):

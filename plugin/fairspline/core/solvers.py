@@ -27,24 +27,16 @@ import warnings
 from itertools import chain
 
 import numpy as np
-import scipy.sparse as sp
 
-from .banded import (_band, _band_csr, _band_matvec, _band_storage, _BandLU, _cho_solve, _cholesky_bands, _dissection,
-                     _factorize, _gram_bands, _rows, _solve, _solve_ordered)
+from .banded import _band, _BandLU, _cho_solve, _cholesky_bands, _gram_bands, _rows, BandedLU
 from .bspline import _local, collocation, stiffness_bands
-from .energies import _kron_energy, _masked_terms
+from .energies import grid_energy_terms, kron_apply
 from .errors import FairsplineError, FairsplineWarning
 
 __all__ = ["AxisSolver", "solve_masked_grid"]
 
 
 _DELTA = 1e-12
-
-
-# weight of the energy against the data in masked approximation, relative to the mean diagonals: enough
-# that control points reached by only a few cells (hole edges) follow the energy, not the noise there
-# (measured in BENCHMARKS.md: noisy sheet and a real DEM with 10% blob holes)
-_MU_REL = 0.1
 
 
 # grid cells per chunk of the masked-grid accumulations: bounds their temporaries to some 10 MB each
@@ -180,144 +172,96 @@ class AxisSolver:
         return V.reshape((n,) + tail), X.reshape((r,) + tail)
 
 
-def _cell_rows(t_u, t_v, cells, segments, degree):
-    """Rows of kron(B_u, B_v) for the grid cells ``cells`` = (i, j) arrays, without forming the product."""
-    (Lu, Lv), (pu, pv) = segments, degree
-    iu, iv = cells
-    su, bu = _local(np.asarray(t_u)[iu], Lu, pu, 0)
-    sv, bv = _local(np.asarray(t_v)[iv], Lv, pv, 0)
-    nv = Lv + pv
-    cols = ((su[:, None] + np.arange(pu + 1))[:, :, None] * nv + (sv[:, None] + np.arange(pv + 1))[:, None, :])
-    data = bu[:, :, None] * bv[:, None, :]
-    rows = np.repeat(np.arange(iu.size), (pu + 1) * (pv + 1))
-    return sp.csr_matrix((data.ravel(), (rows, cols.ravel())), shape=(iu.size, (Lu + pu) * nv))
-
-
 def _row_chunks(shape):
     step = max(1, _CHUNK // max(shape[1], 1))
     return [slice(i, min(i + step, shape[0])) for i in range(0, shape[0], step)]
 
 
-def _outer_rows(t, L, p):
-    r"""Segments s and sparse (len(t), (L+p)(2p+1)) C: row k of C is :math:`b(t_k) b(t_k)^T` in band
-    storage, entry (a, c) at column (s_k + a)(2p+1) + c - a + p (s_k the segment of t_k), ascending."""
-    s, b = _local(t, L, p, 0)
-    w = 2 * p + 1
-    a, c = (x.ravel() for x in np.meshgrid(np.arange(p + 1), np.arange(p + 1), indexing="ij"))
-    cols = (s[:, None] + a) * w + (c - a + p)
-    return s, sp.csr_matrix(((b[:, a] * b[:, c]).ravel(), cols.ravel(), np.arange(0, cols.size + 1, a.size)),
-                            shape=(s.size, (L + p) * w))
+def ghost_parameters(N, degree):
+    r"""The n = N - 1 + p parameters whose values determine an interpolating spline of degree p through N
+    joints: the joints 0..N-1 and p - 1 ghosts beyond the ends (-1, -2, ... and N, N+1, ...), where the end
+    segments' polynomials are extrapolated.  Their collocation matrix is square, banded and well conditioned
+    (condition 5 for cubics), so the values there are coordinates of the control net."""
+    lo = (degree - 1) // 2
+    hi = degree - 1 - lo
+    return np.concatenate([-np.arange(lo, 0, -1), np.arange(N), N - 1 + np.arange(1, hi + 1)]).astype(float)
 
 
-def _masked_gram(t_u, t_v, known, segments, degree):
-    r""":math:`G_K = \sum_{(i,j)\ known} (b_u(t_i) b_u(t_i)^T) \otimes (b_v(t_j) b_v(t_j)^T)` in band storage
-    (nu, 2pu+1, nv, 2pv+1) (see :func:`_band_csr`).
+def solve_masked_grid(values, known, *, degree, alpha, beta, energy, rtol=1e-12, maxiter=500):
+    r"""Fair interpolation of a grid with missing cells: :math:`\min E(V)` s.t. the surface passes through
+    the known cells, every other cell and the end conditions free (paper eq. 18-24 with the unknowns
+    solved jointly in 2-D).
 
-    Through the band structure, as two sparse products per chunk of grid rows: the weighted v-Gram
-    :math:`W_i = \sum_j k_{ij}\, b_v b_v^T` of every row is ``k @ C_v`` (C_v: :func:`_outer_rows`), then
-    :math:`\sum_i b_u b_u^T \otimes W_i = C_u^T W`; a chunk of rows reaches only a slab of control rows,
-    so the temporaries stay of chunk size whatever the grid.
+    ``values`` (N_u, N_v, dim) and ``known`` (N_u, N_v) on the extended grid (inserted rows and columns are
+    unknown rows and columns), cell (i, j) at the joint (i, j) of N_u - 1 by N_v - 1 unit segments.
+
+    The control net is written through its values W on the lattice of joints plus ghosts
+    (:func:`ghost_parameters`): :math:`V = \tilde B_u^{-1} W \tilde B_v^{-T}` with square banded
+    collocation matrices, so the constraints fix the known entries of W and the problem is the
+    unconstrained minimum of :math:`E` over the others: :math:`H_{UU} w_U = -H_{UK} w_K`, with
+    :math:`H = (\tilde B_u^{-1} \otimes \tilde B_v^{-1})^T K (\tilde B_u^{-1} \otimes \tilde B_v^{-1})`
+    applied through banded solves.  Conjugate gradients preconditioned by the same energy on the lattice
+    (:class:`~fairspline.core.fill.LatticeSolve`), to which H is spectrally equivalent whatever the holes'
+    size, converge in a few tens of steps; the cost per step is linear in the grid.
     """
-    (Lu, Lv), (pu, pv) = segments, degree
-    nu, nv = Lu + pu, Lv + pv
-    wu, wv = 2 * pu + 1, 2 * pv + 1
-    su, Cu = _outer_rows(t_u, Lu, pu)
-    _, Cv = _outer_rows(t_v, Lv, pv)
-    Gb = np.zeros((nu * wu, nv * wv))
-    for rows in _row_chunks(known.shape):
-        W = known[rows].astype(float) @ Cv                     # (rows, nv wv)
-        lo, hi = su[rows].min() * wu, (su[rows].max() + pu + 1) * wu
-        Gb[lo:hi] += Cu[rows][:, lo:hi].T @ W
-    return Gb.reshape(nu, wu, nv, wv)
-
-
-def solve_masked_grid(values, known, *, mode, segments, degree, alpha, beta, energy, t_u, t_v):
-    r"""Joint 2-D fair solve of a grid with missing cells.
-
-    ``values`` (nu, nv, dim) with ``known`` (nu, nv) bool; row i sits at parameter t_u[i] and column j at
-    t_v[j], so inserted rows and columns (the parameters skipped between them) and missing cells are
-    all unknowns.
-
-    * Interpolation (cells at the joints): :math:`\min E(V)` s.t. :math:`B_K V = P_K`, the unknown
-      cells and end conditions free — one sparse KKT system, exact.
-    * Approximation: the unknown cells are data points lying on the surface, and the surface is the
-      penalised least-squares fit of the known cells, :math:`(G_K + \mu K) V = B_K^T P_K`,
-      :math:`G_K = B_K^T B_K`, with :math:`\mu` a tenth of the ratio of the mean diagonals of G_K and
-      K, fading like :math:`(1 - n/\text{cells})^2` as the n control points approach the number of
-      grid cells (so that a tight tolerance stays reachable).  Where the cells determine the surface well the energy changes it little (the RMS on the
-      known cells grew by 0.5% on a noisy sheet); where few or no known cells reach a control point
-      (holes, hole edges, borders) the energy decides.  A vanishing :math:`\mu` (the least-energy
-      exact least-squares fit) let control points at hole edges follow the noise of their few cells:
-      fill errors of 100% of the height range on noisy data (tests/test_holes.py, BENCHMARKS.md).
-      Two alternatives measured worse: the paper's semantics for the missing cells (unknown
-      right-hand sides of eq. 14, free of the surface) was 10x slower with worse fills, and an energy
-      weighted by each control point's missing share pulled the surface towards the origin (D K D
-      penalises D V, not V).
-      ``G_K`` is accumulated through the band structure (:func:`_masked_gram`) and
-      :math:`B_K^T P_K = B_u^T P B_v`, so the cost is linear in the measured grid.
-
-    Returns control points (Lu+pu, Lv+pv, dim) and, for approximation, the residual sum of squares
-    over the known cells with :math:`\|P_K\|^2` as (ss, total), from
-    :math:`\|P_K - B_K V\|^2 = \|P_K\|^2 - 2 \langle B_K^T P_K, V\rangle + V^T G_K V`, all at control-net
-    size (None for interpolation, which passes through the cells).
-    """
-    (Lu, Lv), (pu, pv) = segments, degree
-    nu, nv = Lu + pu, Lv + pv
+    from .fill import LatticeSolve, lattice_energy
+    Nu, Nv = known.shape
+    (pu, pv) = degree
+    segments = (Nu - 1, Nv - 1)
+    terms = grid_energy_terms(energy, segments, degree, alpha, beta, tie_break=True)
+    tu, tv = ghost_parameters(Nu, pu), ghost_parameters(Nv, pv)
+    nu, nv = tu.size, tv.size
+    lo_u, lo_v = (pu - 1) // 2, (pv - 1) // 2
+    what = f"fair interpolation of a {Nu}x{Nv} grid with {int((~known).sum())} missing cells"
+    Bu = BandedLU(collocation(tu, segments[0], pu), pu, pu, what)
+    Bv = BandedLU(collocation(tv, segments[1], pv), pv, pv, what)
     dim = values.shape[2]
-    terms = _masked_terms(energy, segments, degree, alpha, beta)
-    known = np.asarray(known, bool)
-    what = (f"fair {mode} of a {known.shape[0]}x{known.shape[1]} grid with {int((~known).sum())} missing "
-            f"cells on {Lu}x{Lv} segments")
-    if mode == "interpolate":
-        K = _kron_energy(terms)
-        K /= max(float(K.diagonal().mean()), 1e-300)  # as in AxisSolver: the pivoting sees B's scale, not the weights'
-        cells = np.nonzero(known)
-        BK = _cell_rows(t_u, t_v, cells, segments, degree)
-        BK.eliminate_zeros()  # B_{s+p}(s) = 0: at the joints a cell reaches p, not p + 1, control points per axis
-        n, m = K.shape[0], BK.shape[0]
-        rhs = np.zeros((n + m, dim))
-        rhs[n:] = values[known]
-        KKT = sp.bmat([[K, BK.T], [BK, None]], format="csr")
-        # a symmetric order of the saddle point system: the control net by nested dissection, each
-        # constraint right after the control point it weighs most (its cell's centre, distinct per cell),
-        # so that every zero diagonal entry follows the one it pivots with; ~3x faster than COLAMD with
-        # partial pivoting on 80 x 80 grids with 5-30% missing, to the system's own rounding
-        (su, bu), (sv, bv) = _local(t_u, Lu, pu, 0), _local(t_v, Lv, pv, 0)
-        cu, cv = su + bu.argmax(axis=1), sv + bv.argmax(axis=1)
-        if np.any(np.diff(cu) <= 0) or np.any(np.diff(cv) <= 0):  # centres not distinct: SuperLU's default
-            return _solve(_factorize(KKT, what), rhs, what)[:n].reshape(nu, nv, dim), None
-        after = np.full(n, -1)
-        after[cu[cells[0]] * nv + cv[cells[1]]] = n + np.arange(m)
-        nodes = _dissection(nu, nv, pu, pv)
-        perm = np.stack([nodes, after[nodes]], axis=1).ravel()
-        perm = perm[perm >= 0]
-        return _solve_ordered(KKT[perm][:, perm].tocsc(), perm, rhs, 0.01, what)[:n].reshape(nu, nv, dim), None
-    Bu = collocation(t_u, Lu, pu).tocsr()
-    Bv = collocation(t_v, Lv, pv).tocsr()
-    Gb = _masked_gram(t_u, t_v, known, segments, degree)
-    # B_K^T P_K = B_u^T (k P) B_v with the masked cells zeroed a chunk of rows at a time (they may hold
-    # NaN, and a masked copy of the grid would be full-size); a chunk reaches a slab of control rows
-    su = _local(t_u, Lu, pu, 0)[0]
-    nc = known.shape[1]
-    BtP = np.zeros((nu, nc * dim))
-    total = 0.0
-    for rows in _row_chunks(known.shape):
-        lo, hi = su[rows].min(), su[rows].max() + pu + 1
-        Pk = np.where(known[rows, :, None], values[rows], 0.0).reshape(-1, nc * dim)
-        BtP[lo:hi] += Bu[rows][:, lo:hi].T @ Pk
-        total += float(np.einsum("ij,ij->", Pk, Pk))
-    b = (Bv.T @ BtP.reshape(nu, nc, dim).transpose(1, 0, 2).reshape(nc, nu * dim)).reshape(nv, nu, dim)
-    b = b.transpose(1, 0, 2).reshape(nu * nv, dim)
-    # fading to the exact least-squares fit as the control net approaches the grid's resolution, so
-    # that any tolerance stays reachable with enough segments
-    fade = max((1.0 - min(1.0, nu * nv / known.size)) ** 2, 1e-6)
-    # K = sum w M_u (x) M_v and G_K + mu K built in band storage, so without a sparse product or sum
-    Mb = sum(w * np.multiply.outer(_band_storage(Mu, pu), _band_storage(Mv, pv)) for w, Mu, Mv in terms)
-    Mb *= _MU_REL * fade * float(Gb[:, pu, :, pv].mean()) / max(float(Mb[:, pu, :, pv].mean()), 1e-300)
-    Mb += Gb
-    perm = _dissection(nu, nv, pu, pv)
-    A = _band_csr(Mb)[perm][:, perm].tocsc()
-    del Mb
-    V = _solve_ordered(A, perm, b, 0.0, what).reshape(nu, nv, dim)
-    ss = total - 2.0 * float(np.sum(b * V.reshape(nu * nv, dim))) + float(np.sum(V * _band_matvec(Gb, V)))
-    return V, (ss, total)
+    # known entries of W: the measured cells; unknown: the missing cells and the ghosts
+    Wk = np.zeros((nu, nv, dim))
+    kn = np.zeros((nu, nv), bool)
+    kn[lo_u:lo_u + Nu, lo_v:lo_v + Nv] = known
+    Wk[lo_u:lo_u + Nu, lo_v:lo_v + Nv][known] = values[known]
+    unknown = np.flatnonzero(~kn.ravel())
+
+    def to_V(W):
+        T = Bu.solve(W.reshape(nu, nv * dim)).reshape(nu, nv, dim)
+        return Bv.solve(T.transpose(1, 0, 2).reshape(nv, nu * dim)).reshape(nv, nu, dim).transpose(1, 0, 2)
+
+    def H(W):  # the energy's Hessian in W: B_u^-T K(B_u^-1 W B_v^-T) B_v^-1
+        KV = kron_apply(terms, to_V(W))
+        T = Bu.solve(KV.reshape(nu, nv * dim), trans=True).reshape(nu, nv, dim)
+        return Bv.solve(T.transpose(1, 0, 2).reshape(nv, nu * dim), trans=True).reshape(nv, nu, dim).transpose(1, 0, 2)
+    scale = 1.0 / max(sum(w * Mu.diagonal().mean() * Mv.diagonal().mean() for w, Mu, Mv in terms), 1e-300)
+    b = -H(Wk).reshape(-1, dim)[unknown] * scale
+    pre = LatticeSolve(lattice_energy((nu, nv), energy, alpha, beta), unknown, what)
+    lat = 1.0 / max(float(pre.A.diagonal().mean()), 1e-300)
+    W = Wk.copy()
+    flatW = W.reshape(-1, dim)
+    # the lattice fill is the starting point: close to the answer, so few steps remain
+    x = pre.solve(pre.rhs(flatW))
+    flatW[unknown] = x
+
+    def Hu(xu):
+        Z = np.zeros((nu * nv, dim))
+        Z[unknown] = xu
+        return H(Z.reshape(nu, nv, dim)).reshape(-1, dim)[unknown] * scale
+    r = b - Hu(x)
+    z = pre.solve(r) / lat
+    p = z.copy()
+    rz = float(np.einsum("ij,ij->", r, z))
+    nb = float(np.linalg.norm(b)) or 1.0
+    it = 0
+    while float(np.linalg.norm(r)) > rtol * nb and it < maxiter:
+        Hp = Hu(p)
+        a = rz / float(np.einsum("ij,ij->", p, Hp))
+        x += a * p
+        r -= a * Hp
+        z = pre.solve(r) / lat
+        rz, rz_old = float(np.einsum("ij,ij->", r, z)), rz
+        p = z + (rz / rz_old) * p
+        it += 1
+    if not np.all(np.isfinite(x)):
+        raise FairsplineError(f"{what}: the solve produced non-finite values; give alpha > 0")
+    flatW[unknown] = x
+    solve_masked_grid.iterations = it
+    return to_V(W)

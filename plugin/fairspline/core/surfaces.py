@@ -1,21 +1,27 @@
 r"""Fair tensor-product B-spline surfaces on (nu, nv, dim) grids (paper §3).
 
-Additional rows and columns of data points are inserted where the grid is sparse: the count of an
-interval along u is the maximum over all isoparametric curves (columns), likewise along v.
+Additional rows and columns of data points are inserted where the grid is sparse (``adp``: the robust
+rule, or ``"paper"``: the count of an interval is the maximum over all isoparametric curves).
 
 * **Complete grids** take the paper's separable path.  Eq. (24) is the curve problem of every column
   with one shared u-system, so pass 1 factorises that system once and solves all columns as one
   multi-right-hand-side solve; pass 2 does the same along v for every row, the rows filled in pass 1
   included; the result is the tensor interpolation (18) or approximation of the completed grid.  By
   linearity this is :math:`V = F_u P F_v^T`, with :math:`F` the curve operator of each direction.
-* **Grids with missing cells** (``mask`` False: scanner dropouts, empty bins) solve every unknown — the
-  missing cells, the inserted rows and columns and the end conditions — jointly in 2-D, minimising the
-  ``energy``: ``"thin-plate"``, :math:`\alpha(|w_u|^2+|w_v|^2) + \beta(|w_{uu}|^2+2|w_{uv}|^2+|w_{vv}|^2)`
-  (Celniker-Gossard), or ``"paper"``, the product functional (16), the default here: interpolating
-  smooth sheets through a hole it fills far better (tests/test_holes.py: 0.008x vs 2.0x the error of
-  ``griddata(cubic)`` at alpha = 0.01).  On noisy and real scans approximated with a mask thin-plate
-  fills better (BENCHMARKS.md), so the surface filter defaults to it.  The product functional leaves
-  any :math:`f(u) + g(v)` unpenalised, so a thin-plate term 1e-6 below it makes the minimiser unique.
+* **Interpolation with missing cells** (``mask`` False: scanner dropouts, empty bins) solves every
+  unknown -- the missing cells, the inserted rows and columns and the end conditions -- jointly in 2-D,
+  minimising the ``energy`` (:func:`~fairspline.core.solvers.solve_masked_grid`): ``"thin-plate"``,
+  :math:`\alpha(|w_u|^2+|w_v|^2) + \beta(|w_{uu}|^2+2|w_{uv}|^2+|w_{vv}|^2)` (Celniker-Gossard), or
+  ``"paper"``, the product functional (16), which leaves any :math:`f(u) + g(v)` unpenalised, so a
+  thin-plate term 1e-6 below it makes the minimiser unique.
+* **Approximation with missing cells** follows the paper's order: the missing data points are decided
+  by the energy first (:func:`~fairspline.core.fill.fill_missing`, the energy on the cell lattice), then
+  the completed grid is approximated, and ``rms_error`` counts the measured cells only.  A fill is thus
+  bounded by its hole's rim at every tolerance, and a masked fit costs what a complete one does.
+* **Smoothing** (``smoothing``, :mod:`fairspline.core.smoothing`): with a tolerance, by default the fit
+  minimises :math:`\|P - BV\|^2 + \lambda E(V)` with enough segments to resolve the data and
+  :math:`\lambda` such that ``rms_error`` equals the tolerance, so the energy acts on the measured data
+  too; ``smoothing="paper"`` is the paper's formulation (the least segments meeting the tolerance).
 """
 from __future__ import annotations
 
@@ -23,15 +29,31 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .bspline import UniformBSplineSurface, check_degree
-from .curves import _check_tolerance, _integral
+from .bspline import UniformBSplineSurface, check_degree, stiffness
+from .curves import _check_tolerance, _integral, check_adp, check_smoothing
+from .energies import (
+    ENERGIES,
+    check_energy,
+    check_weights,
+    grid_energy,
+    grid_energy_terms,
+)
 from .errors import FairsplineError
-from .energies import ENERGIES, check_weights, grid_energy, grid_energy_terms
-from .search import least_segments, tolerance_test
-from .solvers import AxisSolver, _row_chunks, solve_masked_grid
+from .fill import fill_missing
 from .parameterize import check_method, expand, grid_adp_counts
+from .search import least_segments, tolerance_test
+from .smoothing import PenalizedGrid, solve_for_tolerance
+from .solvers import AxisSolver, _row_chunks, solve_masked_grid
 
 __all__ = ["SurfaceFit", "interpolate_surface", "approximate_surface", "ENERGIES"]
+
+# cells beyond the measured ones that a masked approximation's fill decides by the energy; farther cells
+# (a scan's exterior) take the nearest decided value: the fit there is never output, and the knots near
+# the footprint see a smooth continuation
+_FILL_REACH = 8
+# a smoothed fit starts from the coarsest segments (halving from the grid's resolution) whose plain
+# least-squares fit is within this share of the tolerance, leaving the rest to lambda
+_RESOLVE = 0.8
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,6 +69,9 @@ class SurfaceFit:
     filled: int              #: missing cells solved as unknowns
     mode: str
     energy_name: str
+    smoothing: float = 0.0   #: lambda of the penalised fit (0: the paper's formulation)
+    tolerance: float | None = None  #: the tolerance met (the estimated noise for tolerance="auto")
+    noise: float | None = None      #: the noise estimate, when tolerance="auto" asked for it
 
     def to_scipy(self):
         return self.surface.to_scipy()
@@ -107,47 +132,44 @@ def _check_grid(grid, mask, minimum):
     return g, m
 
 
-def _layout(grid, mask, parameterization, adp):
-    """Positions of the measured rows/columns in the extended grid, and its size (Nu, Nv)."""
+def _layout(grid, mask, parameterization, rule):
+    """Positions of the measured rows/columns in the extended grid, and its size (Nu, Nv).  Uniform
+    parameters cannot show a gap, so no layout is computed for them."""
     out = []
     for axis in (0, 1):
         n = grid.shape[axis]
-        counts = grid_adp_counts(grid, mask, parameterization, axis) if adp else np.ones(n - 1, np.int64)
+        if rule is None or parameterization == "uniform":
+            counts = np.ones(n - 1, np.int64)
+        else:
+            counts = grid_adp_counts(grid, mask, parameterization, axis, **_rule_kw(rule))
         out.append(expand(counts))
     return out
 
 
-def _fit(grid, mask, layout, mode, segments, alpha, beta, degree, energy, total=None):
+def _rule_kw(rule):
+    import inspect
+    return {"rule": rule} if "rule" in inspect.signature(grid_adp_counts).parameters else {}
+
+
+def _extended(grid, mask, layout):
+    """The grid on the extended lattice (inserted rows and columns unknown) and its known cells."""
     (pos_u, Nu), (pos_v, Nv) = layout
-    complete = bool(mask.all())
-    dim = grid.shape[2]
-    segments = segments or (None, None)
-    if complete:
-        su = AxisSolver(np.isin(np.arange(Nu), pos_u), mode=mode, segments=segments[0], degree=degree[0],
-                        alpha=alpha[0], beta=beta[0])
-        sv = AxisSolver(np.isin(np.arange(Nv), pos_v), mode=mode, segments=segments[1], degree=degree[1],
-                        alpha=alpha[1], beta=beta[1])
-        # B_u^T P, the one product over every cell, serves pass 1 and the RMS
-        BtP = su.BK.T @ grid.reshape(grid.shape[0], -1) if mode == "approximate" else None
-        Z, _ = su.solve(grid, block=BtP)                      # pass 1: every column along u (eq. 24)
-        V, _ = sv.solve(np.transpose(Z, (1, 0, 2)))           # pass 2: every row along v
-        V = np.ascontiguousarray(np.transpose(V, (1, 0, 2)))
-        sums = None if BtP is None else _separable_sums(grid, BtP, V, su.BK, sv.BK, total)
-        t_u, t_v, segs = su.t, sv.t, (su.segments, sv.segments)
-    else:
-        if mode == "interpolate":
-            segs = (Nu - 1, Nv - 1)
-            t_u, t_v = np.arange(Nu, dtype=float), np.arange(Nv, dtype=float)
-        else:
-            segs = tuple(int(s) for s in segments)
-            t_u = np.arange(Nu) * (segs[0] / (Nu - 1))
-            t_v = np.arange(Nv) * (segs[1] / (Nv - 1))
-        V, sums = solve_masked_grid(grid, mask, mode=mode, segments=segs, degree=degree, alpha=alpha, beta=beta,
-                                    energy=energy, t_u=t_u[pos_u], t_v=t_v[pos_v])
+    if Nu == grid.shape[0] and Nv == grid.shape[1]:
+        return grid, mask
+    Z = np.zeros((Nu, Nv, grid.shape[2]))
+    known = np.zeros((Nu, Nv), bool)
+    known[np.ix_(pos_u, pos_v)] = mask
+    Z[np.ix_(pos_u, pos_v)] = np.where(mask[..., None], grid, 0.0)
+    return Z, known
+
+
+def _result(V, grid, mask, layout, t_u, t_v, mode, degree, alpha, beta, energy, sums=None, **extra):
+    (pos_u, _), (pos_v, _) = layout
     surface = UniformBSplineSurface(V, tuple(degree))
+    segs = surface.segments
     u, v = t_u[pos_u], t_v[pos_v]
     m = int(mask.sum())
-    rms = _rms(grid, mask, complete, surface, u, v, m, sums)
+    rms = _rms(grid, mask, bool(mask.all()), surface, u, v, m, sums)
     with np.errstate(over="ignore", invalid="ignore"):
         e = grid_energy(V, grid_energy_terms(energy, segs, degree, alpha, beta))
     if not (np.isfinite(rms) and np.isfinite(e) and np.all(np.isfinite(V))):
@@ -156,7 +178,30 @@ def _fit(grid, mask, layout, mode, segments, alpha, beta, degree, energy, total=
                               f"rescale the grid, e.g. to units near 1")
     ins_u = np.setdiff1d(np.arange(t_u.size), pos_u)
     ins_v = np.setdiff1d(np.arange(t_v.size), pos_v)
-    return SurfaceFit(surface, (u, v), (t_u[ins_u], t_v[ins_v]), segs, rms, e, int((~mask).sum()), mode, energy)
+    return SurfaceFit(surface, (u, v), (t_u[ins_u], t_v[ins_v]), segs, rms, e, int((~mask).sum()), mode, energy,
+                      **extra)
+
+
+def _separable(values, layout, mode, segments, alpha, beta, degree, total=None, need_sums=True):
+    """The paper's separable fit (eq. 24) of a complete grid: control points, parameters and, for
+    approximation, (ss, total) of the residual over every cell."""
+    (pos_u, Nu), (pos_v, Nv) = layout
+    segments = segments or (None, None)
+    su = AxisSolver(np.isin(np.arange(Nu), pos_u), mode=mode, segments=segments[0], degree=degree[0],
+                    alpha=alpha[0], beta=beta[0])
+    sv = AxisSolver(np.isin(np.arange(Nv), pos_v), mode=mode, segments=segments[1], degree=degree[1],
+                    alpha=alpha[1], beta=beta[1])
+    # B_u^T P, the one product over every cell, serves pass 1 and the RMS
+    BtP = su.BK.T @ values.reshape(values.shape[0], -1) if mode == "approximate" else None
+    Z, _ = su.solve(values, block=BtP)                    # pass 1: every column along u (eq. 24)
+    V, _ = sv.solve(np.transpose(Z, (1, 0, 2)))           # pass 2: every row along v
+    V = np.ascontiguousarray(np.transpose(V, (1, 0, 2)))
+    sums = _separable_sums(values, BtP, V, su.BK, sv.BK, total) if BtP is not None and need_sums else None
+    return V, su.t, sv.t, sums
+
+
+def _uniform_t(N, L):
+    return np.arange(N) * (L / (N - 1))
 
 
 def _separable_sums(grid, BtP, V, Bu, Bv, total=None):
@@ -203,8 +248,7 @@ def _common(grid, mask, alpha, beta, parameterization, energy, degree, approxima
     check_weights(au, bu, "along u: ")
     check_weights(av, bv, "along v: ")
     check_method(parameterization)
-    if energy not in ENERGIES:
-        raise FairsplineError(f"energy is {energy!r}; choose one of {', '.join(ENERGIES)}")
+    check_energy(energy)
     g, m = _check_grid(grid, mask, max(pu, pv) + 1 if approximate else 2)
     return g, m, (au, av), (bu, bv), (pu, pv)
 
@@ -215,47 +259,191 @@ def interpolate_surface(grid, *, mask=None, alpha=(1.0, 1.0), beta=(1.0, 1.0), p
 
     The measured cells sit at the joints (u_i, v_j) of a uniform spline with unit knot spacing; inserted
     rows, columns, missing cells and the end conditions are the unknowns minimising the energy.
-    ``alpha``/``beta`` are numbers or (u, v) pairs; ``degree`` a number or a (pu, pv) pair.
+    ``alpha``/``beta`` are numbers or (u, v) pairs; ``degree`` a number or a (pu, pv) pair; ``adp`` True
+    (the robust rule), ``"paper"`` (the paper's rule) or False.
     """
     g, m, a, b, d = _common(grid, mask, alpha, beta, parameterization, energy, degree, False)
-    layout = _layout(g, m, parameterization, adp)
-    return _fit(g, m, layout, "interpolate", None, a, b, d, energy)
+    layout = _layout(g, m, parameterization, check_adp(adp))
+    (pos_u, Nu), (pos_v, Nv) = layout
+    t_u, t_v = np.arange(Nu, dtype=float), np.arange(Nv, dtype=float)
+    if m.all():
+        V, t_u, t_v, _ = _separable(g, layout, "interpolate", None, a, b, d)
+    else:
+        Z, known = _extended(g, m, layout)
+        V = solve_masked_grid(Z, known, degree=d, alpha=a, beta=b, energy=energy)
+    return _result(V, g, m, layout, t_u, t_v, "interpolate", d, a, b, energy)
 
 
 def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha=(1.0, 1.0), beta=(1.0, 1.0),
-                        parameterization="chord", adp=True, energy="paper", degree=3, max_segments=None):
+                        parameterization="chord", adp=True, energy="paper", degree=3, max_segments=None,
+                        smoothing="auto"):
     r"""Fair least-squares tensor-product approximation with additional data points.
 
-    Give ``segments=(Lu, Lv)`` (or one number for both), or ``tolerance`` to search for a minimal pair:
-    one whose ``rms_error`` meets the tolerance while neither (Lu - 1, Lv) nor (Lu, Lv - 1) does.
-    The search bisects along the diagonal Lu : Lv = Nu : Nv (the extended grid's proportions), then
-    bisects Lu with Lv fixed, then Lv with Lu fixed, then steps down in each direction while the
-    tolerance is still met.  ``max_segments=(Lu, Lv)`` bounds the search (by default the grid's
-    resolution): the cost of a masked fit grows like the 1.5th power of the control points, so a
-    memory budget is a bound on the segments (the surface filter derives it from ``max_memory``).
+    Give ``segments=(Lu, Lv)`` (or one number for both), or ``tolerance`` (a number, or ``"auto"``: the
+    noise estimated from the grid) to meet with ``rms_error``.
+
+    ``smoothing``:
+
+    * ``"auto"`` (default): with a tolerance, the penalised fit :math:`\|P - BV\|^2 + \lambda E(V)`:
+      the segments are the coarsest of the grid's resolution halved k times whose plain least-squares
+      fit comes within 80 % of the tolerance, and :math:`\lambda` brings ``rms_error`` to the tolerance.
+      With ``segments`` the fit is the paper's.
+    * ``"paper"``: the paper's formulation.  With a tolerance, a minimal pair of segments: one whose
+      ``rms_error`` meets the tolerance while neither (Lu - 1, Lv) nor (Lu, Lv - 1) does; the search
+      bisects along the diagonal Lu : Lv = Nu : Nv, then bisects Lu with Lv fixed, then Lv with Lu
+      fixed, then steps down in each direction while the tolerance is still met.
+    * a number :math:`\lambda \ge 0`: the penalised fit with that weight, on ``segments`` or on the
+      least segments (as for ``"paper"``) meeting the tolerance.
+
+    ``max_segments=(Lu, Lv)`` bounds the segments (by default the grid's resolution).
     """
     g, m, a, b, d = _common(grid, mask, alpha, beta, parameterization, energy, degree, True)
-    layout = _layout(g, m, parameterization, adp)
-    (_, Nu), (_, Nv) = layout
-    hi = (Nu - d[0], Nv - d[1])
-    total = float(np.einsum("ijk,ijk->", g, g)) if m.all() else None  # ||P||^2, the same for every fit
-    fit = lambda s: _fit(g, m, layout, "approximate", s, a, b, d, energy, total)
+    smoothing = check_smoothing(smoothing)
     if (segments is None) == (tolerance is None):
-        raise FairsplineError("give exactly one of segments=(Lu, Lv) or tolerance= (a bound on the RMS error)")
+        raise FairsplineError("give exactly one of segments=(Lu, Lv) or tolerance= (a bound on the RMS error, or "
+                              "'auto')")
+    layout = _layout(g, m, parameterization, check_adp(adp))
+    (pos_u, Nu), (pos_v, Nv) = layout
+    hi = (Nu - d[0], Nv - d[1])
     if segments is not None:
         segs = (segments, segments) if np.ndim(segments) == 0 else tuple(segments)
-        if len(segs) != 2 or any(not _integral(s) or not 1 <= s <= h
-                                 for s, h in zip(segs, hi)):
+        if len(segs) != 2 or any(not _integral(s) or not 1 <= s <= h for s, h in zip(segs, hi)):
             raise FairsplineError(f"segments={segments!r}: a {Nu} x {Nv} grid (inserted rows and columns "
                                   f"included) determines 1 to {hi[0]} segments along u and 1 to {hi[1]} along v")
-        return fit(tuple(int(s) for s in segs))
-    tol = _check_tolerance(tolerance)
+        segs = tuple(int(s) for s in segs)
+    noise = None
+    if tolerance is not None:
+        if isinstance(tolerance, str) and tolerance.strip().lower() == "auto":
+            from .noise import estimate_noise_grid
+            noise = float(estimate_noise_grid(g, m))
+            tol = _check_tolerance(noise) if noise > 0 else _check_tolerance(1e-12 * _extent(g, m))
+        else:
+            tol = _check_tolerance(tolerance)
     full = hi
     if max_segments is not None:
         cap = (max_segments, max_segments) if np.ndim(max_segments) == 0 else tuple(max_segments)
         if len(cap) != 2 or any(not _integral(c) or c < 1 for c in cap):
             raise FairsplineError(f"max_segments={max_segments!r}: give one integer >= 1 or a (Lu, Lv) pair")
         hi = (min(hi[0], int(cap[0])), min(hi[1], int(cap[1])))
+    extra = dict(tolerance=None if tolerance is None else tol, noise=noise)
+    if smoothing == "paper" or (smoothing == "auto" and segments is not None):
+        return _paper_approximation(g, m, layout, segs if segments is not None else None,
+                                    tol if tolerance is not None else None, hi, full, tolerance, a, b, d, energy, extra)
+    Z, known = _extended(g, m, layout)
+    filled = Z if known.all() else fill_missing(Z, known, energy, a, b, reach=_FILL_REACH)
+    terms_of = lambda s: grid_energy_terms(energy, s, d, a, b)
+
+    def penalized(s):
+        t_u, t_v = _uniform_t(Nu, s[0]), _uniform_t(Nv, s[1])
+        pg = PenalizedGrid(t_u, t_v, filled, s, d, terms_of(s), _basis(energy, s, d, a, b))
+        return pg, t_u, t_v
+
+    def rss(pg, V, t_u, t_v):
+        if known.all():
+            return None  # the identity in pg.fit is over every cell, all measured
+        return _masked_rss(filled, known, UniformBSplineSurface(V, tuple(d)), t_u, t_v)
+
+    def result(pg, V, t_u, t_v, lam, ss):
+        sums = (ss, pg.total) if known.all() else None
+        return _result(V, g, m, layout, t_u, t_v, "approximate", d, a, b, energy, sums, smoothing=float(lam), **extra)
+    if segments is not None:  # a fixed lambda on fixed segments
+        pg, t_u, t_v = penalized(segs)
+        V, ss = pg.fit(smoothing)
+        return result(pg, V, t_u, t_v, smoothing, ss)
+    count = int(m.sum())
+    if smoothing == "auto":
+        s = _resolving_segments(filled, known, g, m, layout, hi, tol, a, b, d, tolerance)
+        pg, t_u, t_v = penalized(s)
+
+        def fit(lam):
+            V, ss = pg.fit(lam)
+            r = rss(pg, V, t_u, t_v)
+            return (V, ss), (ss if r is None else r)
+        lam, (V, ss), _ = solve_for_tolerance(fit, tol, pg.scale, count)
+        return result(pg, V, t_u, t_v, lam, ss)
+    # a fixed lambda: the least segments meeting the tolerance, searched as in the paper's formulation
+    def fixed(s):
+        pg, t_u, t_v = penalized(s)
+        V, ss = pg.fit(smoothing)
+        return result(pg, V, t_u, t_v, smoothing, ss)
+    return _least_segments_search(fixed, hi, full, tol, tolerance)
+
+
+def _extent(g, m):
+    pts = g[m]
+    return float(np.linalg.norm(pts.max(0) - pts.min(0))) or 1.0
+
+
+def _basis(energy, segments, degree, alpha, beta):
+    """The 1-D matrices whose eigenvectors precondition the penalised grid system: the product
+    functional's own factors (exact), else each direction's bending (or stretching) matrix."""
+    if energy == "paper":
+        (_, Mu, Mv), = grid_energy_terms("paper", segments, degree, alpha, beta)
+        return Mu, Mv
+    return tuple(stiffness(L, p, 2 if bb > 0 else 1) for L, p, bb in zip(segments, degree, beta))
+
+
+def _masked_rss(values, known, surface, t_u, t_v):
+    """Residual sum of squares over the known cells, evaluated a chunk of rows at a time."""
+    ss = 0.0
+    for rows in _row_chunks(known.shape):
+        res = values[rows] - surface(t_u[rows], t_v)
+        flat = res[known[rows]].reshape(-1)
+        ss += float(flat @ flat)
+    return ss
+
+
+def _resolving_segments(filled, known, g, m, layout, hi, tol, alpha, beta, degree, tolerance):
+    """The coarsest segments, halving from the extended grid's resolution ``hi`` in its proportions, whose
+    plain least-squares fit of the completed grid has rms (over the measured cells) within ``_RESOLVE`` of
+    the tolerance; ``hi`` itself if none.  Raises if not even ``hi`` meets the tolerance."""
+    Nu, Nv = filled.shape[:2]
+    trivial = ((np.arange(Nu), Nu), (np.arange(Nv), Nv))
+    count = int(m.sum())
+    ks = []
+    k = 0
+    while True:
+        s = (max(1, -(-hi[0] // 2 ** k)), max(1, -(-hi[1] // 2 ** k)))
+        if ks and s == ks[-1]:
+            break
+        ks.append(s)
+        if min(s) <= 4:
+            break
+        k += 1
+    total = float(np.einsum("ijk,ijk->", filled, filled)) if known.all() else None
+    last = None
+    for s in reversed(ks):  # coarse to fine
+        V, t_u, t_v, sums = _separable(filled, trivial, "approximate", s, alpha, beta, degree, total, known.all())
+        if sums is not None and sums[0] > 1e-6 * sums[1]:
+            rms = float(np.sqrt(sums[0] / max(count - 1, 1)))
+        else:
+            rms = float(np.sqrt(_masked_rss(filled, known, UniformBSplineSurface(V, tuple(degree)), t_u, t_v)
+                                / max(count - 1, 1)))
+        last = (s, rms)
+        if rms <= _RESOLVE * tol:
+            return s
+    if last[1] <= tol:
+        return last[0]
+    capped = " (max_segments)" if hi != (Nu - degree[0], Nv - degree[1]) else ""
+    raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: even {hi[0]} x {hi[1]} segments{capped} give "
+                          f"an RMS error of {last[1]:.3g}; give a larger tolerance")
+
+
+def _paper_approximation(g, m, layout, segs, tol, hi, full, tolerance, a, b, d, energy, extra):
+    """The paper's formulation: the separable fit of the grid, its missing cells filled by the energy first."""
+    G = g if m.all() else fill_missing(g, m, energy, a, b, reach=_FILL_REACH)
+    total = float(np.einsum("ijk,ijk->", g, g)) if m.all() else None  # ||P||^2, the same for every fit
+
+    def fit(s):
+        V, t_u, t_v, sums = _separable(G, layout, "approximate", s, a, b, d, total, m.all())
+        return _result(V, g, m, layout, t_u, t_v, "approximate", d, a, b, energy, sums, **extra)
+    if segs is not None:
+        return fit(segs)
+    return _least_segments_search(fit, hi, full, tol, tolerance)
+
+
+def _least_segments_search(fit, hi, full, tol, tolerance):
+    """A minimal (Lu, Lv) meeting the tolerance (see :func:`approximate_surface`, ``smoothing="paper"``)."""
     meets = tolerance_test(fit, tol)
     cache = meets.fits
     ratio = hi[1] / hi[0]

@@ -1,0 +1,252 @@
+r"""Fairing that acts on the measured data too: penalised least squares (beyond the paper).
+
+The paper fairs only the inserted points; its approximation is the least-squares fit on the least
+number of segments L meeting the tolerance, so the knot count is the only smoothing lever.  Here the
+approximation minimises
+
+.. math:: \|P - B V\|^2 + \lambda E(V),
+
+with E the chosen energy (eq. 1 for curves; the product functional (16) or thin plate for surfaces) on
+the same unit-spaced knots, and the normal equations :math:`(B^T B + \lambda K) V = B^T P`.  The
+segments and :math:`\lambda` together meet a tolerance in the spirit of FITPACK's smoothing
+(Dierckx 1993): enough segments to resolve the data, then :math:`\lambda` such that ``rms_error`` (eq.
+15) equals the tolerance (:func:`solve_for_tolerance`; the residual grows with :math:`\lambda`).
+
+* Curves (:class:`PenalizedCurve`): the system is banded (a cyclic band for closed curves), so each
+  :math:`\lambda` costs one banded Cholesky factorisation, linear in the points.
+* Complete grids (:class:`PenalizedGrid`): :math:`(A_u \otimes A_v + \lambda K) \mathrm{vec} V =
+  \mathrm{vec}(B_u^T P B_v)`, solved by conjugate gradients preconditioned by fast diagonalisation
+  (Lynch, Rice and Thomas 1964): in the basis :math:`Q` with :math:`Q^T A Q = I`, :math:`Q^T K_2 Q =
+  \Lambda` of each direction every 1-D matrix of the energy is nearly diagonal, and the preconditioner
+  keeps those diagonals.  For the product functional the basis diagonalises it exactly and one step is
+  the solution; for thin plate a few steps are.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg as sl
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .banded import _cho_solve, _cholesky_bands, _gram_bands
+from .bspline import _local, collocation, stiffness, stiffness_bands
+from .energies import kron_apply
+from .errors import FairsplineError
+
+__all__ = ["PenalizedCurve", "PenalizedGrid", "solve_for_tolerance", "periodic_wrap"]
+
+# the largest lambda tried, relative to the data's weight: beyond it the fit is the energy's own minimiser
+_LAM_MAX_REL = 1e12
+_LAM_MIN_REL = 1e-12
+
+
+def periodic_wrap(L, p):
+    """(L + p, L) 0/1 matrix W mapping the L control points of a closed (periodic) curve to the L + p of the
+    open uniform spline that equals it on [0, L]: open control j is periodic control j mod L."""
+    j = np.arange(L + p)
+    return sp.csr_matrix((np.ones(L + p), (j, j % L)), shape=(L + p, L))
+
+
+def _band_matvec1(D, V):
+    """A V for the symmetric band matrix with upper diagonals D (p+1, n) and V (n, k)."""
+    out = D[0][:, None] * V
+    for k in range(1, D.shape[0]):
+        out[:-k] += D[k, :-k, None] * V[k:]
+        out[k:] += D[k, :-k, None] * V[:-k]
+    return out
+
+
+class PenalizedCurve:
+    r"""The curve system :math:`(B^T B + \lambda K) V = B^T P` for points P (m, dim) at parameters t on L unit
+    segments of degree p, :math:`K = \alpha K_1 + \beta K_2` (eq. 5); ``closed``: a periodic spline of L
+    control points.  :meth:`fit` solves for one :math:`\lambda` and returns (V, rss)."""
+
+    def __init__(self, t, points, segments, degree, alpha, beta, closed=False):
+        L, p = int(segments), int(degree)
+        self.L, self.p, self.closed = L, p, closed
+        self.points = P = np.asarray(points, float)
+        self.t = t = np.asarray(t, float)
+        n = L + p
+        if closed:
+            W = periodic_wrap(L, p)
+            B = (collocation(t, L, p) @ W).tocsr()
+            self.B = B
+            self.A = (B.T @ B).tocsc()
+            K = alpha * stiffness(L, p, 1) + beta * stiffness(L, p, 2)
+            self.K = (W.T @ K @ W).tocsc()
+            self.BtP = B.T @ P
+            self.scale = float(self.A.diagonal().mean()) / max(float(self.K.diagonal().mean()), 1e-300)
+        else:
+            seg, vals = _local(t, L, p, 0)
+            self.B = collocation(t, L, p).tocsr()
+            self.AD = _gram_bands(seg, vals, n)
+            self.KD = alpha * stiffness_bands(L, p, 1) + beta * stiffness_bands(L, p, 2)
+            self.BtP = self.B.T @ P
+            self.scale = float(self.AD[0].mean()) / max(float(self.KD[0].mean()), 1e-300)
+
+    def fit(self, lam):
+        """Control points (L + p, dim), open form even when closed, and the residual sum of squares."""
+        what = f"a penalised fit of {len(self.t)} points on {self.L} segments (lambda {lam:.3g})"
+        if self.closed:
+            M = (self.A + lam * self.K).tocsc()
+            try:
+                lu = spla.splu(M, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                               options=dict(SymmetricMode=True))
+            except RuntimeError:
+                raise FairsplineError(f"{what}: the system is singular; give fewer segments or more points") from None
+            Vp = lu.solve(np.ascontiguousarray(self.BtP))
+            V = Vp[np.arange(self.L + self.p) % self.L]
+            res = self.points - self.B @ Vp
+        else:
+            V = _cho_solve(_cholesky_bands(self.AD + lam * self.KD, what), self.BtP)
+            res = self.points - self.B @ V
+        return V, float(np.einsum("ij,ij->", res, res))
+
+    def energy(self, V):
+        r""":math:`\sum_d V_d^T K V_d` of the open-form control points (eq. 5)."""
+        if self.closed:
+            Vp = V[:self.L]
+            return float(np.einsum("ij,ij->", Vp, self.K @ Vp))
+        return float(np.einsum("ij,ij->", V, _band_matvec1(self.KD, V)))
+
+
+class PenalizedGrid:
+    r"""The complete-grid system :math:`(A_u \otimes A_v + \lambda K)\, \mathrm{vec} V = \mathrm{vec}(B_u^T P
+    B_v)` (every cell a data point), for any energy given as Kronecker terms (w, M_u, M_v).
+
+    ``basis`` = (M_u, M_v): the 1-D matrices whose generalized eigenvectors against :math:`A = B^T B` make
+    the preconditioner (the energy's dominant terms; the product functional's own factors make it exact).
+    """
+
+    def __init__(self, t_u, t_v, values, segments, degree, terms, basis):
+        (Lu, Lv), (pu, pv) = segments, degree
+        Z = np.asarray(values, float)
+        self.shape, self.dim = Z.shape[:2], Z.shape[2]
+        self.Bu = collocation(t_u, Lu, pu).tocsr()
+        self.Bv = collocation(t_v, Lv, pv).tocsr()
+        self.Au = (self.Bu.T @ self.Bu).tocsr()
+        self.Av = (self.Bv.T @ self.Bv).tocsr()
+        self.terms = terms
+        nu, nv = Lu + pu, Lv + pv
+        self.n = (nu, nv)
+        BtP = (self.Bu.T @ Z.reshape(Z.shape[0], -1)).reshape(nu, Z.shape[1], self.dim)
+        self.b = (self.Bv.T @ BtP.transpose(1, 0, 2).reshape(Z.shape[1], -1)).reshape(nv, nu, self.dim).transpose(1, 0, 2)
+        self.total = float(np.einsum("ijk,ijk->", Z, Z))
+        self.Z = Z
+        mean_a = float(self.Au.diagonal().mean()) * float(self.Av.diagonal().mean())
+        mean_k = sum(w * Mu.diagonal().mean() * Mv.diagonal().mean() for w, Mu, Mv in terms)
+        self.scale = mean_a / max(float(mean_k), 1e-300)
+        self.Q = []
+        for A, M in ((self.Au, basis[0]), (self.Av, basis[1])):
+            _, Q = sl.eigh(M.toarray(), A.toarray(), check_finite=False)
+            self.Q.append(Q)
+        # every term's factors in the eigenbases, kept on the diagonal: the preconditioner's spectrum
+        self.diag = [(w, _qdiag(self.Q[0], Mu), _qdiag(self.Q[1], Mv)) for w, Mu, Mv in terms]
+        self.V = None  # the last solution: the warm start of the next lambda
+        self.iterations = 0
+
+    def _apply(self, V, lam):
+        """(A_u (x) A_v + lam K) V, and A_u V A_v on its own (for the residual identity)."""
+        nu, nv, dim = V.shape
+        T = (self.Au @ V.reshape(nu, nv * dim)).reshape(nu, nv, dim)
+        AVA = (self.Av @ T.transpose(1, 0, 2).reshape(nv, nu * dim)).reshape(nv, nu, dim).transpose(1, 0, 2)
+        return kron_apply(self.terms, V, lam, out=AVA.copy()), AVA
+
+    def fit(self, lam, rtol=1e-10, maxiter=200):
+        """Control points (nu, nv, dim) and the residual sum of squares over every cell, for one lambda."""
+        Qu, Qv = self.Q
+        D = np.ones(self.n)
+        for w, du, dv in self.diag:
+            D += (lam * w) * np.multiply.outer(du, dv)
+
+        def precond(R):
+            nu, nv, dim = R.shape
+            T = (Qu.T @ R.reshape(nu, nv * dim)).reshape(nu, nv, dim)
+            T = (T.transpose(0, 2, 1) @ Qv) / D[:, None, :]          # (nu, dim, nv)
+            T = T @ Qv.T
+            return (Qu @ T.reshape(nu, dim * nv)).reshape(nu, dim, nv).transpose(0, 2, 1)
+
+        b = self.b
+        x = precond(b) if self.V is None else self.V.copy()
+        Ax, _ = self._apply(x, lam)
+        r = b - Ax
+        z = precond(r)
+        p = z.copy()
+        rz = float(np.einsum("ijk,ijk->", r, z))
+        nb = float(np.sqrt(np.einsum("ijk,ijk->", b, b))) or 1.0
+        it = 0
+        while float(np.sqrt(np.einsum("ijk,ijk->", r, r))) > rtol * nb and it < maxiter:
+            Ap, _ = self._apply(p, lam)
+            a = rz / float(np.einsum("ijk,ijk->", p, Ap))
+            x += a * p
+            r -= a * Ap
+            z = precond(r)
+            rz, rz_old = float(np.einsum("ijk,ijk->", r, z)), rz
+            p = z + (rz / rz_old) * p
+            it += 1
+        self.iterations += it
+        self.V = x
+        _, AVA = self._apply(x, 0.0)
+        ss = self.total - 2.0 * float(np.einsum("ijk,ijk->", b, x)) + float(np.einsum("ijk,ijk->", x, AVA))
+        return x, ss
+
+
+def _qdiag(Q, M):
+    """diag(Q^T M Q) without forming the product's off-diagonal part."""
+    return np.einsum("ij,ij->j", Q, M @ Q)
+
+
+def solve_for_tolerance(fit, tol, scale, count):
+    r"""The :math:`\lambda` whose fit has ``rms_error`` at most ``tol`` and as close to it as a safeguarded
+    secant search on :math:`\log\lambda` gets (0.1 % of the tolerance), with the fit.
+
+    ``fit(lam)`` returns (result, rss); rms = sqrt(rss / (count - 1)), eq. (15), grows with lam.
+    ``scale`` is the lambda that weighs the energy like the data (ratio of mean diagonals).  Returns
+    (lam, result, rms); lam is the largest tried (relative ``_LAM_MAX_REL``) when even that meets the
+    tolerance, and 0 when only the plain least-squares fit does.
+    """
+    rms = lambda ss: float(np.sqrt(max(ss, 0.0) / max(count - 1, 1)))
+    cache = {}
+
+    def at(x):
+        if x not in cache:
+            res, ss = fit(float(np.exp(x)) if np.isfinite(x) else 0.0)
+            cache[x] = (res, rms(ss))
+        return cache[x]
+    x0 = np.log(scale)
+    lo_x = hi_x = None
+    x = x0
+    # bracket: rms(lo) <= tol < rms(hi), stepping by factors of 100 from the data's own weight
+    while lo_x is None or hi_x is None:
+        if at(x)[1] <= tol:
+            lo_x = x
+            x += np.log(100.0)
+            if hi_x is None and x > x0 + np.log(_LAM_MAX_REL):  # the energy's own minimiser meets it
+                return float(np.exp(lo_x)), *at(lo_x)
+        else:
+            hi_x = x
+            x -= np.log(100.0)
+            if lo_x is None and x < x0 + np.log(_LAM_MIN_REL):
+                raise FairsplineError(f"the tolerance {tol:.3g} cannot be reached on these segments: even without "
+                                      f"smoothing the RMS error is {at(x + np.log(100.0))[1]:.3g}")
+    # Illinois regula falsi on g(x) = log(rms / tol), keeping the bracket
+    g = lambda x: np.log(max(at(x)[1], 1e-300) / tol)
+    glo, ghi = g(lo_x), g(hi_x)
+    side = 0
+    for _ in range(60):
+        if -glo <= 1e-3 or hi_x - lo_x < 1e-6:
+            break
+        x = hi_x - ghi * (hi_x - lo_x) / (ghi - glo) if ghi != glo else 0.5 * (lo_x + hi_x)
+        x = min(max(x, lo_x + 1e-3 * (hi_x - lo_x)), hi_x - 1e-3 * (hi_x - lo_x))
+        gx = g(x)
+        if gx <= 0:
+            lo_x, glo = x, gx
+            if side == -1:
+                ghi *= 0.5
+            side = -1
+        else:
+            hi_x, ghi = x, gx
+            if side == 1:
+                glo *= 0.5
+            side = 1
+    return float(np.exp(lo_x)), *at(lo_x)
