@@ -337,7 +337,9 @@ def approximate_curve(points, *, segments=None, tolerance=None, alpha=1.0, beta=
                               "tolerance= (a bound on the RMS error, or 'auto')")
     layout = _layout(pts, parameterization, check_adp(adp), closed)
     N = layout[1]
-    lo, hi = (degree + 1, N) if closed else (1, N - degree)
+    paper = smoothing == "paper" or (smoothing == "auto" and segments is not None)
+    # least squares needs a data point per control point; a penalised fit takes knots at the data
+    lo, hi = (degree + 1, N) if closed else (1, N - degree if paper or smoothing == 0 else N - 1)
     if segments is not None:
         if not _integral(segments) or not lo <= segments <= hi:
             raise FairsplineError(f"segments={segments!r}: {pts.shape[0]} points ({N} with the inserted ones) "
@@ -351,7 +353,7 @@ def approximate_curve(points, *, segments=None, tolerance=None, alpha=1.0, beta=
         else:
             tol = _check_tolerance(tolerance)
     extra = dict(tolerance=None if tolerance is None else tol, noise=noise)
-    if smoothing == "paper" or (smoothing == "auto" and segments is not None):
+    if paper:
         fit = lambda L: _fit(pts, layout, "approximate", L, alpha, beta, degree, owner, closed, **extra)
     else:
         lam = smoothing

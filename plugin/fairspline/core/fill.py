@@ -59,12 +59,13 @@ class LatticeSolve:
         return -(self.A @ zk)[self.unknown]
 
 
-def fill_missing(values, known, energy="thin-plate", alpha=(0.01, 0.01), beta=(1.0, 1.0), reach=None):
+def fill_missing(values, known, energy="thin-plate", alpha=(0.01, 0.01), beta=(1.0, 1.0), reach=None, coarse=4):
     """``values`` (nu, nv, dim) with the cells where ``known`` is False decided by the lattice energy.
 
-    Known cells are not read beyond the lattice energy's reach of the unknown ones and never written; the
-    result is a new array.  ``reach``: solve only the unknown cells within this many cells of a known one
-    (the rest take the nearest solved value); None solves them all.
+    Known cells are never written; the result is a new array.  ``reach``: solve on the cell lattice only
+    the unknown cells within this many cells of a known one; the farther ones take the energy's fill on a
+    lattice ``coarse`` times coarser (interpolated back), a smooth, bounded continuation at a sixteenth
+    of the cost.  None solves every cell on the full lattice.
     """
     known = np.asarray(known, bool)
     if known.all():
@@ -73,23 +74,38 @@ def fill_missing(values, known, energy="thin-plate", alpha=(0.01, 0.01), beta=(1
         raise FairsplineError("no cell is known; there is nothing to fill from")
     shape, dim = known.shape, values.shape[2]
     out = np.where(known[..., None], values, 0.0).astype(float)
-    solve = ~known
-    far = None
-    if reach is not None:
-        dist, (ii, jj) = ndimage.distance_transform_edt(~known, return_indices=True)
-        solve = ~known & (dist <= reach)
-        far = ~known & ~solve
     flat = out.reshape(-1, dim)
-    if far is not None and far.any():
-        # the nearest known value first, so that the solved band sees bounded values beyond it
-        flat[far.ravel()] = values[ii[far], jj[far]]
+    solve = ~known
+    if reach is not None:
+        solve = ~known & (ndimage.distance_transform_edt(~known) <= reach)
+        far = ~known & ~solve
+        if far.any():
+            flat[far.ravel()] = _coarse_fill(out, known, energy, alpha, beta, coarse)[far]
     idx = np.flatnonzero(solve.ravel())
-    A = lattice_energy(shape, energy, alpha, beta)
-    ls = LatticeSolve(A, idx)
+    ls = LatticeSolve(lattice_energy(shape, energy, alpha, beta), idx)
     flat[idx] = ls.solve(ls.rhs(flat))
-    if far is not None and far.any():
-        # then the nearest solved value (a band cell) beyond the band, so the fill is continuous there
-        band = solve
-        _, (bi, bj) = ndimage.distance_transform_edt(~(known | band), return_indices=True)
-        flat[far.ravel()] = out[bi[far], bj[far]]
     return out
+
+
+def _coarse_fill(values, known, energy, alpha, beta, c):
+    """The lattice fill on blocks of c x c cells (a block is known if any of its cells is: their mean),
+    interpolated back to every cell: (nu, nv, dim)."""
+    nu, nv, dim = values.shape
+    cu, cv = -(-nu // c), -(-nv // c)
+    pad = ((0, cu * c - nu), (0, cv * c - nv))
+    w = np.pad(known, pad).reshape(cu, c, cv, c).sum(axis=(1, 3)).astype(float)
+    s = np.pad(np.where(known[..., None], values, 0.0), pad + ((0, 0),)).reshape(cu, c, cv, c, dim).sum(axis=(1, 3))
+    ck = w > 0
+    coarse = np.zeros((cu, cv, dim))
+    coarse[ck] = s[ck] / w[ck, None]
+    if not ck.all():
+        idx = np.flatnonzero(~ck.ravel())
+        ls = LatticeSolve(lattice_energy((cu, cv), energy, alpha, beta), idx)
+        flat = coarse.reshape(-1, dim)
+        flat[idx] = ls.solve(ls.rhs(flat))
+    # block centres sit at (k + 1/2) c - 1/2 in cell indices: interpolate linearly between them
+    iu = (np.arange(nu) + 0.5) / c - 0.5
+    iv = (np.arange(nv) + 0.5) / c - 0.5
+    U, V = np.meshgrid(iu, iv, indexing="ij")
+    return np.stack([ndimage.map_coordinates(coarse[..., d], [U, V], order=1, mode="nearest") for d in range(dim)],
+                    axis=-1)

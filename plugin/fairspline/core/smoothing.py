@@ -116,79 +116,117 @@ class PenalizedGrid:
 
     ``basis`` = (M_u, M_v): the 1-D matrices whose generalized eigenvectors against :math:`A = B^T B` make
     the preconditioner (the energy's dominant terms; the product functional's own factors make it exact).
+    Arrays are held coordinate-first, (dim, nu, nv), so that every product is a matrix product.
     """
 
     def __init__(self, t_u, t_v, values, segments, degree, terms, basis):
         (Lu, Lv), (pu, pv) = segments, degree
         Z = np.asarray(values, float)
-        self.shape, self.dim = Z.shape[:2], Z.shape[2]
+        self.dim = Z.shape[2]
+        self.Zc = np.ascontiguousarray(np.moveaxis(Z, 2, 0))          # (dim, Nu, Nv)
         self.Bu = collocation(t_u, Lu, pu).tocsr()
         self.Bv = collocation(t_v, Lv, pv).tocsr()
         self.Au = (self.Bu.T @ self.Bu).tocsr()
         self.Av = (self.Bv.T @ self.Bv).tocsr()
         self.terms = terms
-        nu, nv = Lu + pu, Lv + pv
-        self.n = (nu, nv)
-        BtP = (self.Bu.T @ Z.reshape(Z.shape[0], -1)).reshape(nu, Z.shape[1], self.dim)
-        self.b = (self.Bv.T @ BtP.transpose(1, 0, 2).reshape(Z.shape[1], -1)).reshape(nv, nu, self.dim).transpose(1, 0, 2)
-        self.total = float(np.einsum("ijk,ijk->", Z, Z))
-        self.Z = Z
+        self.n = (Lu + pu, Lv + pv)
+        self.b = self._sandwich(self.Bu.T, self.Zc, self.Bv.T)          # B_u^T P B_v, (dim, nu, nv)
+        self.total = float(np.einsum("kij,kij->", self.Zc, self.Zc))
         mean_a = float(self.Au.diagonal().mean()) * float(self.Av.diagonal().mean())
         mean_k = sum(w * Mu.diagonal().mean() * Mv.diagonal().mean() for w, Mu, Mv in terms)
         self.scale = mean_a / max(float(mean_k), 1e-300)
-        self.Q = []
-        for A, M in ((self.Au, basis[0]), (self.Av, basis[1])):
-            _, Q = sl.eigh(M.toarray(), A.toarray(), check_finite=False)
-            self.Q.append(Q)
+        # with knots at the data (L = N - 1) A is singular along splines vanishing at every cell, which the
+        # energy holds; a shift of 1e-8 of the mass matrix keeps the basis definite there
+        self.Q = [sl.eigh(M.toarray(), (A + (1e-8 * A.diagonal().mean() / G.diagonal().mean()) * G).toarray(),
+                          check_finite=False)[1]
+                  for A, M, G in ((self.Au, basis[0], stiffness(Lu, pu, 0)), (self.Av, basis[1], stiffness(Lv, pv, 0)))]
         # every term's factors in the eigenbases, kept on the diagonal: the preconditioner's spectrum
         self.diag = [(w, _qdiag(self.Q[0], Mu), _qdiag(self.Q[1], Mv)) for w, Mu, Mv in terms]
-        self.V = None  # the last solution: the warm start of the next lambda
+        self.V = None  # the last solution (dim, nu, nv): the warm start of the next lambda
         self.iterations = 0
+
+    @staticmethod
+    def _sandwich(Mu, X, Mv):
+        """M_u X_d M_v^T for every coordinate d of X (dim, a, b), M sparse or dense."""
+        dim, a, b = X.shape
+        T = (Mu @ X.transpose(1, 0, 2).reshape(a, dim * b)).reshape(-1, dim, b).transpose(1, 0, 2)
+        return np.ascontiguousarray((Mv @ T.transpose(2, 0, 1).reshape(b, -1)).reshape(-1, dim, T.shape[1])
+                                    .transpose(1, 2, 0))
 
     def _apply(self, V, lam):
         """(A_u (x) A_v + lam K) V, and A_u V A_v on its own (for the residual identity)."""
-        nu, nv, dim = V.shape
-        T = (self.Au @ V.reshape(nu, nv * dim)).reshape(nu, nv, dim)
-        AVA = (self.Av @ T.transpose(1, 0, 2).reshape(nv, nu * dim)).reshape(nv, nu, dim).transpose(1, 0, 2)
-        return kron_apply(self.terms, V, lam, out=AVA.copy()), AVA
+        AVA = self._sandwich(self.Au, V, self.Av)
+        out = AVA.copy()
+        if lam:
+            for w, Mu, Mv in self.terms:
+                out += (lam * w) * self._sandwich(Mu, V, Mv)
+        return out, AVA
 
-    def fit(self, lam, rtol=1e-10, maxiter=200):
-        """Control points (nu, nv, dim) and the residual sum of squares over every cell, for one lambda."""
+    def surface_values(self, V):
+        """B_u V B_v^T: the surface at every cell, (dim, Nu, Nv)."""
+        return self._sandwich(self.Bu, V, self.Bv)
+
+    def fit(self, lam, rtol=1e-10, maxiter=200, rss=True):
+        """Control points (nu, nv, dim) and the residual sum of squares over every cell (None without
+        ``rss``), for one lambda."""
         Qu, Qv = self.Q
         D = np.ones(self.n)
         for w, du, dv in self.diag:
             D += (lam * w) * np.multiply.outer(du, dv)
-
-        def precond(R):
-            nu, nv, dim = R.shape
-            T = (Qu.T @ R.reshape(nu, nv * dim)).reshape(nu, nv, dim)
-            T = (T.transpose(0, 2, 1) @ Qv) / D[:, None, :]          # (nu, dim, nv)
-            T = T @ Qv.T
-            return (Qu @ T.reshape(nu, dim * nv)).reshape(nu, dim, nv).transpose(0, 2, 1)
-
+        Dinv = 1.0 / D
+        precond = lambda R: Qu @ (((Qu.T @ R) @ Qv) * Dinv) @ Qv.T
+        dot = lambda x, y: float(np.einsum("kij,kij->", x, y))
         b = self.b
         x = precond(b) if self.V is None else self.V.copy()
         Ax, _ = self._apply(x, lam)
         r = b - Ax
         z = precond(r)
         p = z.copy()
-        rz = float(np.einsum("ijk,ijk->", r, z))
-        nb = float(np.sqrt(np.einsum("ijk,ijk->", b, b))) or 1.0
+        rz = dot(r, z)
+        nb = np.sqrt(dot(b, b)) or 1.0
         it = 0
-        while float(np.sqrt(np.einsum("ijk,ijk->", r, r))) > rtol * nb and it < maxiter:
+        while np.sqrt(dot(r, r)) > rtol * nb and it < maxiter:
             Ap, _ = self._apply(p, lam)
-            a = rz / float(np.einsum("ijk,ijk->", p, Ap))
+            a = rz / dot(p, Ap)
             x += a * p
             r -= a * Ap
             z = precond(r)
-            rz, rz_old = float(np.einsum("ijk,ijk->", r, z)), rz
+            rz, rz_old = dot(r, z), rz
             p = z + (rz / rz_old) * p
             it += 1
         self.iterations += it
         self.V = x
-        _, AVA = self._apply(x, 0.0)
-        ss = self.total - 2.0 * float(np.einsum("ijk,ijk->", b, x)) + float(np.einsum("ijk,ijk->", x, AVA))
-        return x, ss
+        if not rss:
+            return np.ascontiguousarray(np.moveaxis(x, 0, 2)), None
+        AVA = self._sandwich(self.Au, x, self.Av)
+        ss = self.total - 2.0 * dot(b, x) + dot(x, AVA)
+        return np.ascontiguousarray(np.moveaxis(x, 0, 2)), ss
+
+    def guess_lambda(self, target_ss):
+        """The lambda at which the preconditioner's own solution (the energy kept diagonal in the eigenbases)
+        has residual ``target_ss`` over every cell: O(cells) per trial, no solve, so the search for the
+        exact lambda starts within a few per cent of it."""
+        Qu, Qv = self.Q
+        bh2 = ((Qu.T @ self.b) @ Qv) ** 2
+        Dk = sum(w * np.multiply.outer(du, dv) for w, du, dv in self.diag)
+        # ss(lam) = ss(0) + sum b^2 (1 - 1/D)^2 in the basis where A (x) A = I: the increase over least squares
+        # is summed exactly; ss(0) = |P|^2 - sum b^2 is a difference of large numbers, so only bounded
+        ss0 = min(max(self.total - float(bh2.sum()), 0.0), 0.9 * target_ss)
+        rise = lambda lam: float(np.sum(bh2 * (lam * Dk / (1.0 + lam * Dk)) ** 2))
+        lo, hi = np.log(self.scale) - 40.0, np.log(self.scale) + 40.0
+        need = target_ss - ss0
+        if rise(np.exp(hi)) <= need:
+            return self.scale
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if rise(np.exp(mid)) < need else (lo, mid)
+        return float(np.exp(0.5 * (lo + hi)))
+
+    def masked_rss(self, V, known):
+        """Residual sum of squares over the ``known`` cells for control points V (nu, nv, dim)."""
+        R = self.surface_values(np.ascontiguousarray(np.moveaxis(V, 2, 0))) - self.Zc
+        R *= known
+        return float(np.einsum("kij,kij->", R, R))
 
 
 def _qdiag(Q, M):
@@ -196,12 +234,13 @@ def _qdiag(Q, M):
     return np.einsum("ij,ij->j", Q, M @ Q)
 
 
-def solve_for_tolerance(fit, tol, scale, count):
+def solve_for_tolerance(fit, tol, scale, count, guess=None):
     r"""The :math:`\lambda` whose fit has ``rms_error`` at most ``tol`` and as close to it as a safeguarded
     secant search on :math:`\log\lambda` gets (0.1 % of the tolerance), with the fit.
 
     ``fit(lam)`` returns (result, rss); rms = sqrt(rss / (count - 1)), eq. (15), grows with lam.
-    ``scale`` is the lambda that weighs the energy like the data (ratio of mean diagonals).  Returns
+    ``scale`` is the lambda that weighs the energy like the data (ratio of mean diagonals); the search
+    brackets from ``guess`` in steps of 2 when given (a close estimate), else from ``scale`` in steps of 100.  Returns
     (lam, result, rms); lam is the largest tried (relative ``_LAM_MAX_REL``) when even that meets the
     tolerance, and 0 when only the plain least-squares fit does.
     """
@@ -215,26 +254,28 @@ def solve_for_tolerance(fit, tol, scale, count):
         return cache[x]
     x0 = np.log(scale)
     lo_x = hi_x = None
-    x = x0
+    x = x0 if guess is None else np.log(guess)
+    step = np.log(100.0 if guess is None else 2.0)
     # bracket: rms(lo) <= tol < rms(hi), stepping by factors of 100 from the data's own weight
     while lo_x is None or hi_x is None:
         if at(x)[1] <= tol:
             lo_x = x
-            x += np.log(100.0)
+            x += step
             if hi_x is None and x > x0 + np.log(_LAM_MAX_REL):  # the energy's own minimiser meets it
                 return float(np.exp(lo_x)), *at(lo_x)
         else:
             hi_x = x
-            x -= np.log(100.0)
+            x -= step
             if lo_x is None and x < x0 + np.log(_LAM_MIN_REL):
                 raise FairsplineError(f"the tolerance {tol:.3g} cannot be reached on these segments: even without "
-                                      f"smoothing the RMS error is {at(x + np.log(100.0))[1]:.3g}")
+                                      f"smoothing the RMS error is {at(x + step)[1]:.3g}")
     # Illinois regula falsi on g(x) = log(rms / tol), keeping the bracket
     g = lambda x: np.log(max(at(x)[1], 1e-300) / tol)
     glo, ghi = g(lo_x), g(hi_x)
     side = 0
     for _ in range(60):
-        if -glo <= 1e-3 or hi_x - lo_x < 1e-6:
+        # rms within 0.1 % below the tolerance, or lambda to 0.1 %, or the bracket within 0.1 % above and 1 % below
+        if -glo <= 1e-3 or hi_x - lo_x < 1e-3 or (ghi <= 1e-3 and -glo <= 1e-2):
             break
         x = hi_x - ghi * (hi_x - lo_x) / (ghi - glo) if ghi != glo else 0.5 * (lo_x + hi_x)
         x = min(max(x, lo_x + 1e-3 * (hi_x - lo_x)), hi_x - 1e-3 * (hi_x - lo_x))

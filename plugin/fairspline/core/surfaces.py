@@ -304,7 +304,9 @@ def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha
                               "'auto')")
     layout = _layout(g, m, parameterization, check_adp(adp))
     (pos_u, Nu), (pos_v, Nv) = layout
-    hi = (Nu - d[0], Nv - d[1])
+    paper = smoothing == "paper" or (smoothing == "auto" and segments is not None)
+    # least squares needs a data point per control point; a penalised fit takes knots at the data
+    hi = (Nu - d[0], Nv - d[1]) if paper or smoothing == 0 else (Nu - 1, Nv - 1)
     if segments is not None:
         segs = (segments, segments) if np.ndim(segments) == 0 else tuple(segments)
         if len(segs) != 2 or any(not _integral(s) or not 1 <= s <= h for s, h in zip(segs, hi)):
@@ -326,7 +328,7 @@ def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha
             raise FairsplineError(f"max_segments={max_segments!r}: give one integer >= 1 or a (Lu, Lv) pair")
         hi = (min(hi[0], int(cap[0])), min(hi[1], int(cap[1])))
     extra = dict(tolerance=None if tolerance is None else tol, noise=noise)
-    if smoothing == "paper" or (smoothing == "auto" and segments is not None):
+    if paper:
         return _paper_approximation(g, m, layout, segs if segments is not None else None,
                                     tol if tolerance is not None else None, hi, full, tolerance, a, b, d, energy, extra)
     Z, known = _extended(g, m, layout)
@@ -338,10 +340,11 @@ def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha
         pg = PenalizedGrid(t_u, t_v, filled, s, d, terms_of(s), _basis(energy, s, d, a, b))
         return pg, t_u, t_v
 
-    def rss(pg, V, t_u, t_v):
-        if known.all():
-            return None  # the identity in pg.fit is over every cell, all measured
-        return _masked_rss(filled, known, UniformBSplineSurface(V, tuple(d)), t_u, t_v)
+    def rss(pg, V, t_u, t_v, ss=None):
+        # the identity of pg.fit over every cell where all are measured and it is exact (see _rms)
+        if known.all() and ss is not None and ss > 1e-6 * pg.total:
+            return None
+        return pg.masked_rss(V, known)
 
     def result(pg, V, t_u, t_v, lam, ss):
         sums = (ss, pg.total) if known.all() else None
@@ -356,10 +359,17 @@ def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha
         pg, t_u, t_v = penalized(s)
 
         def fit(lam):
-            V, ss = pg.fit(lam)
-            r = rss(pg, V, t_u, t_v)
+            V, ss = pg.fit(lam, rtol=1e-8, rss=known.all())  # the rms to 1e-8 and better: enough to place lambda
+            r = rss(pg, V, t_u, t_v, ss)
             return (V, ss), (ss if r is None else r)
-        lam, (V, ss), _ = solve_for_tolerance(fit, tol, pg.scale, count)
+        try:
+            # filled cells lie close to the surface (they are smooth), so every cell's residual is the measured one's
+            guess = pg.guess_lambda(tol * tol * (count - 1))
+            lam, (V, ss), _ = solve_for_tolerance(fit, tol, pg.scale, count, guess=guess)
+        except FairsplineError as e:
+            capped = " (max_segments)" if hi != full else ""
+            raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: even {s[0]} x {s[1]} segments{capped} "
+                                  f"give an RMS error above it ({e}); give a larger tolerance") from None
         return result(pg, V, t_u, t_v, lam, ss)
     # a fixed lambda: the least segments meeting the tolerance, searched as in the paper's formulation
     def fixed(s):
@@ -394,39 +404,38 @@ def _masked_rss(values, known, surface, t_u, t_v):
 
 
 def _resolving_segments(filled, known, g, m, layout, hi, tol, alpha, beta, degree, tolerance):
-    """The coarsest segments, halving from the extended grid's resolution ``hi`` in its proportions, whose
+    """The coarsest segments, from the extended grid's resolution ``hi`` down in steps of sqrt(2), whose
     plain least-squares fit of the completed grid has rms (over the measured cells) within ``_RESOLVE`` of
-    the tolerance; ``hi`` itself if none.  Raises if not even ``hi`` meets the tolerance."""
+    the tolerance; else ``hi`` itself, where plain least squares is ill-posed and lambda decides."""
     Nu, Nv = filled.shape[:2]
     trivial = ((np.arange(Nu), Nu), (np.arange(Nv), Nv))
     count = int(m.sum())
-    ks = []
-    k = 0
-    while True:
-        s = (max(1, -(-hi[0] // 2 ** k)), max(1, -(-hi[1] // 2 ** k)))
-        if ks and s == ks[-1]:
+    ls_max = (Nu - degree[0], Nv - degree[1])  # plain least squares needs a data point per control point
+    sizes, k = [], 1
+    while True:  # the resolution over sqrt(2)^k: each step halves the control points
+        f = 2.0 ** (-k / 2)
+        s = (max(1, int(np.ceil(hi[0] * f))), max(1, int(np.ceil(hi[1] * f))))
+        if (sizes and s == sizes[-1]) or max(s) < 2:
             break
-        ks.append(s)
-        if min(s) <= 4:
-            break
+        if s[0] <= ls_max[0] and s[1] <= ls_max[1]:
+            sizes.append(s)
         k += 1
     total = float(np.einsum("ijk,ijk->", filled, filled)) if known.all() else None
-    last = None
-    for s in reversed(ks):  # coarse to fine
+
+    def resolves(s):
         V, t_u, t_v, sums = _separable(filled, trivial, "approximate", s, alpha, beta, degree, total, known.all())
         if sums is not None and sums[0] > 1e-6 * sums[1]:
-            rms = float(np.sqrt(sums[0] / max(count - 1, 1)))
+            ss = sums[0]
         else:
-            rms = float(np.sqrt(_masked_rss(filled, known, UniformBSplineSurface(V, tuple(degree)), t_u, t_v)
-                                / max(count - 1, 1)))
-        last = (s, rms)
-        if rms <= _RESOLVE * tol:
-            return s
-    if last[1] <= tol:
-        return last[0]
-    capped = " (max_segments)" if hi != (Nu - degree[0], Nv - degree[1]) else ""
-    raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: even {hi[0]} x {hi[1]} segments{capped} give "
-                          f"an RMS error of {last[1]:.3g}; give a larger tolerance")
+            ss = _masked_rss(filled, known, UniformBSplineSurface(V, tuple(degree)), t_u, t_v)
+        return np.sqrt(ss / max(count - 1, 1)) <= _RESOLVE * tol
+    # the residual falls as the segments grow: bisect the ladder (coarse to fine) for the first that resolves
+    ladder = sizes[::-1]
+    lo, hi_i = -1, len(ladder)  # ladder[lo] does not resolve (or none), ladder[hi_i] does (or hi)
+    while hi_i - lo > 1:
+        mid = (lo + hi_i) // 2
+        lo, hi_i = (lo, mid) if resolves(ladder[mid]) else (mid, hi_i)
+    return ladder[hi_i] if hi_i < len(ladder) else hi
 
 
 def _paper_approximation(g, m, layout, segs, tol, hi, full, tolerance, a, b, d, energy, extra):
