@@ -30,7 +30,6 @@ import scipy.sparse.linalg as spla
 
 from .banded import _cho_solve, _cholesky_bands, _gram_bands
 from .bspline import _local, collocation, stiffness, stiffness_bands
-from .energies import kron_apply
 from .errors import FairsplineError
 
 __all__ = ["PenalizedCurve", "PenalizedGrid", "solve_for_tolerance", "periodic_wrap"]

@@ -30,7 +30,7 @@ import numpy as np
 
 from .banded import _band, _BandLU, _cho_solve, _cholesky_bands, _gram_bands, _rows, BandedLU
 from .bspline import _local, collocation, stiffness_bands
-from .energies import grid_energy_terms, kron_apply
+from .energies import ENERGIES, grid_energy_terms, kron_apply
 from .errors import FairsplineError, FairsplineWarning
 
 __all__ = ["AxisSolver", "solve_masked_grid"]
@@ -172,6 +172,12 @@ class AxisSolver:
         return V.reshape((n,) + tail), X.reshape((r,) + tail)
 
 
+def _inverse_diag(B, M):
+    """diag(B^-T M B^-1) for a square banded B (its LU) and a sparse M: the energy of each coordinate W_i."""
+    C = B.solve(np.eye(B.n))
+    return np.einsum("ij,ij->j", C, M @ C)
+
+
 def _row_chunks(shape):
     step = max(1, _CHUNK // max(shape[1], 1))
     return [slice(i, min(i + step, shape[0])) for i in range(0, shape[0], step)]
@@ -233,20 +239,44 @@ def solve_masked_grid(values, known, *, degree, alpha, beta, energy, rtol=1e-12,
         return Bv.solve(T.transpose(1, 0, 2).reshape(nv, nu * dim), trans=True).reshape(nv, nu, dim).transpose(1, 0, 2)
     scale = 1.0 / max(sum(w * Mu.diagonal().mean() * Mv.diagonal().mean() for w, Mu, Mv in terms), 1e-300)
     b = -H(Wk).reshape(-1, dim)[unknown] * scale
-    pre = LatticeSolve(lattice_energy((nu, nv), energy, alpha, beta), unknown, what)
-    lat = 1.0 / max(float(pre.A.diagonal().mean()), 1e-300)
+    # diag(H) from the 1-D diagonals h = diag(B^-T M B^-1) of every term
+    hdiag = scale * sum(w * np.multiply.outer(_inverse_diag(Bu, Mu), _inverse_diag(Bv, Mv)) for w, Mu, Mv in terms)
+    A = lattice_energy((nu, nv), energy, alpha, beta)
+    if ENERGIES[energy].unique_with_gaps:
+        # the lattice energy on the unknown joints, H's own diagonal on the ghosts: the lattice is spectrally
+        # equivalent to H on the joints (condition ~3), but overweights the ghosts (extrapolated values the
+        # energy barely sees; condition 1e4 with them), which their diagonal weighs right (condition ~6)
+        ghost = np.ones((nu, nv), bool)
+        ghost[lo_u:lo_u + Nu, lo_v:lo_v + Nv] = False
+        g_unknown = ghost.ravel()[unknown]
+        pre = LatticeSolve(A, unknown[~g_unknown], what)
+        c = float(hdiag.ravel()[unknown[~g_unknown]].mean()) / max(float(A.diagonal()[unknown[~g_unknown]].mean()), 1e-300)
+        gd = hdiag.ravel()[unknown[g_unknown]][:, None]
+
+        def precond(r):
+            z = np.empty_like(r)
+            z[~g_unknown] = pre.solve(r[~g_unknown]) / c
+            z[g_unknown] = r[g_unknown] / gd
+            return z
+        start = np.zeros((unknown.size, dim))
+        start[~g_unknown] = pre.solve(pre.rhs(Wk.reshape(-1, dim)))  # the lattice fill of the joints
+    else:
+        # the product functional's near-null space (f(u) + g(v), held by the tie-breaker) runs through the
+        # ghosts too, so the lattice keeps them (condition ~300)
+        pre = LatticeSolve(A, unknown, what)
+        c = float(hdiag.ravel()[unknown].mean()) / max(float(A.diagonal()[unknown].mean()), 1e-300)
+        precond = lambda r: pre.solve(r) / c
+        start = pre.solve(pre.rhs(Wk.reshape(-1, dim)))
     W = Wk.copy()
     flatW = W.reshape(-1, dim)
-    # the lattice fill is the starting point: close to the answer, so few steps remain
-    x = pre.solve(pre.rhs(flatW))
-    flatW[unknown] = x
+    x = start  # the lattice fill: close to the answer, so few steps remain
 
     def Hu(xu):
         Z = np.zeros((nu * nv, dim))
         Z[unknown] = xu
         return H(Z.reshape(nu, nv, dim)).reshape(-1, dim)[unknown] * scale
     r = b - Hu(x)
-    z = pre.solve(r) / lat
+    z = precond(r)
     p = z.copy()
     rz = float(np.einsum("ij,ij->", r, z))
     nb = float(np.linalg.norm(b)) or 1.0
@@ -256,7 +286,7 @@ def solve_masked_grid(values, known, *, degree, alpha, beta, energy, rtol=1e-12,
         a = rz / float(np.einsum("ij,ij->", p, Hp))
         x += a * p
         r -= a * Hp
-        z = pre.solve(r) / lat
+        z = precond(r)
         rz, rz_old = float(np.einsum("ij,ij->", r, z)), rz
         p = z + (rz / rz_old) * p
         it += 1
