@@ -108,12 +108,12 @@ class _BandLU:
         # or singular to rounding: a pivot 1e-13 below the largest
         self.singular = info > 0 or not (u.min() > 1e-13 * u.max())
 
-    def solve(self, offset, block, rows):
-        """Rows [0, rows) of the solution whose right-hand side is ``block`` at rows offset.. and 0 elsewhere."""
+    def solve(self, offset, block, rows, start=0):
+        """Rows [start, rows) of the solution whose right-hand side is ``block`` at rows offset.. and 0 elsewhere."""
         b = np.zeros((self.shape[0], block.shape[1]), order="F")
         b[self.pos[offset:offset + block.shape[0]]] = block
         x, info = lapack.dgbtrs(self.lu, self.kl, self.ku, b, self.piv, overwrite_b=1)
-        return x[self.pos[:rows]]
+        return x[self.pos[start:rows]]
 
 
 def _cholesky_bands(D, what):
@@ -209,22 +209,40 @@ def _solve_ordered(A, perm, rhs, pivot, what):
     return x
 
 
-class BandedLU:
-    """LU (LAPACK gbtrf) of a square sparse matrix with lower/upper bandwidths kl, ku: ``solve(b)`` and
-    ``solve(b, trans=True)`` for any number of right-hand sides, O(n (kl + ku)) each."""
 
-    def __init__(self, M, kl, ku, what="a banded system"):
-        M = sp.coo_matrix(M)
-        n = M.shape[0]
-        ab = np.zeros((2 * kl + ku + 1, n), order="F")
-        ab[kl + ku + M.row - M.col, M.col] += M.data
-        self.lu, self.piv, info = lapack.dgbtrf(ab, kl, ku, overwrite_ab=1)
-        if info > 0:
-            raise FairsplineError(f"{what} is singular")
-        self.kl, self.ku, self.n = kl, ku, n
+class SymBand:
+    """A symmetric band matrix by its upper diagonals D (k+1, n): ``D[k, j]`` = M[j, j + k].  ``left(X)`` is
+    M X along X's second-to-last axis, ``right(X)`` is X M along its last, for stacks of matrices, in
+    2k + 1 slice updates and no copies of X: what sparse products of the energy's matrices cost without
+    their transposes."""
 
-    def solve(self, b, trans=False):
-        shape = b.shape
-        x, info = lapack.dgbtrs(self.lu, self.kl, self.ku, np.asfortranarray(b.reshape(self.n, -1), dtype=float),
-                                self.piv, trans=1 if trans else 0)
-        return x.reshape(shape)
+    def __init__(self, D):
+        self.D = np.asarray(D, float)
+        self.n = self.D.shape[1]
+
+    @classmethod
+    def from_sparse(cls, M, k):
+        M = sp.dia_matrix(M)
+        D = np.zeros((k + 1, M.shape[0]))
+        for off, row in zip(M.offsets, M.data):
+            if 0 <= off <= k:
+                D[off, :M.shape[0] - off] = row[off:]
+        return cls(D)
+
+    def left(self, X):
+        D = self.D
+        out = D[0][:, None] * X
+        for k in range(1, D.shape[0]):
+            c = D[k, :self.n - k][:, None]
+            out[..., :-k, :] += c * X[..., k:, :]
+            out[..., k:, :] += c * X[..., :-k, :]
+        return out
+
+    def right(self, X):
+        D = self.D
+        out = X * D[0]
+        for k in range(1, D.shape[0]):
+            c = D[k, :self.n - k]
+            out[..., :-k] += X[..., k:] * c
+            out[..., k:] += X[..., :-k] * c
+        return out

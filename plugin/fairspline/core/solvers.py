@@ -28,9 +28,9 @@ from itertools import chain
 
 import numpy as np
 
-from .banded import _band, _BandLU, _cho_solve, _cholesky_bands, _gram_bands, _rows, BandedLU
+from .banded import _band, _BandLU, _cho_solve, _cholesky_bands, _gram_bands, _rows, SymBand
 from .bspline import _local, collocation, stiffness_bands
-from .energies import ENERGIES, grid_energy_terms, kron_apply
+from .energies import grid_energy_terms
 from .errors import FairsplineError, FairsplineWarning
 
 __all__ = ["AxisSolver", "solve_masked_grid"]
@@ -172,111 +172,124 @@ class AxisSolver:
         return V.reshape((n,) + tail), X.reshape((r,) + tail)
 
 
-def _inverse_diag(B, M):
-    """diag(B^-T M B^-1) for a square banded B (its LU) and a sparse M: the energy of each coordinate W_i."""
-    C = B.solve(np.eye(B.n))
-    return np.einsum("ij,ij->j", C, M @ C)
-
-
 def _row_chunks(shape):
     step = max(1, _CHUNK // max(shape[1], 1))
     return [slice(i, min(i + step, shape[0])) for i in range(0, shape[0], step)]
 
 
-def ghost_parameters(N, degree):
-    r"""The n = N - 1 + p parameters whose values determine an interpolating spline of degree p through N
-    joints: the joints 0..N-1 and p - 1 ghosts beyond the ends (-1, -2, ... and N, N+1, ...), where the end
-    segments' polynomials are extrapolated.  Their collocation matrix is square, banded and well conditioned
-    (condition 5 for cubics), so the values there are coordinates of the control net."""
-    lo = (degree - 1) // 2
-    hi = degree - 1 - lo
-    return np.concatenate([-np.arange(lo, 0, -1), np.arange(N), N - 1 + np.arange(1, hi + 1)]).astype(float)
+class InterpolationOperator:
+    r"""The fair interpolation of N values at the joints of N - 1 unit segments (the paper's eq. 6-11 with no
+    inserted point: the end conditions are the free unknowns minimising :math:`V^T K V`), as the linear map
+    F from values to control points.  For stacks X (dim, N, m): :meth:`left` is F X, :meth:`left_t` is
+    :math:`F^T X` (X (dim, n, m)); :meth:`right` and :meth:`right_t` act on the last axis.  F is formed
+    densely when it is small, else applied through the banded KKT, whose symmetry gives :math:`F^T`
+    from the same factorisation (the multiplier rows)."""
+
+    def __init__(self, N, degree, alpha, beta):
+        self.axis = AxisSolver(np.ones(N, bool), mode="interpolate", degree=degree, alpha=alpha, beta=beta)
+        self.N, self.n = N, self.axis.n
+        self.F = None
+        if N <= 2048:
+            self.F = self._solve(np.eye(N), False)
+
+    def _solve(self, B, transpose):  # F B or F^T B for a 2-D B
+        if transpose:
+            return self.axis.lu.solve(0, B, self.n + self.N, start=self.n)
+        return self.axis.lu.solve(self.n, B, self.n)
+
+    def _stack(self, X, transpose, axis):
+        if self.F is not None:
+            F = self.F.T if transpose else self.F
+            return F @ X if axis == -2 else X @ F.T
+        X = np.moveaxis(X, axis, 0)
+        shape = X.shape
+        Y = self._solve(X.reshape(shape[0], -1), transpose)
+        return np.ascontiguousarray(np.moveaxis(Y.reshape((Y.shape[0],) + shape[1:]), 0, axis))
+
+    def left(self, X):
+        return self._stack(X, False, -2)
+
+    def left_t(self, X):
+        return self._stack(X, True, -2)
+
+    def right(self, X):
+        return self._stack(X, False, -1)
+
+    def right_t(self, X):
+        return self._stack(X, True, -1)
+
+
+def band_terms(terms, degree):
+    """Energy terms (w, M_u, M_v) as banded operators, grouped for :func:`band_energy_apply`: the distinct
+    v-matrices, and for each distinct u-matrix the (weight, v-index) pairs it multiplies."""
+    vs, vkey, us, ukey = [], {}, [], {}
+    for w, Mu, Mv in terms:
+        if id(Mv) not in vkey:
+            vkey[id(Mv)] = len(vs)
+            vs.append(SymBand.from_sparse(Mv, degree[1]))
+        if id(Mu) not in ukey:
+            ukey[id(Mu)] = len(us)
+            us.append((SymBand.from_sparse(Mu, degree[0]), []))
+        us[ukey[id(Mu)]][1].append((w, vkey[id(Mv)]))
+    return vs, us
+
+
+def band_energy_apply(terms, V):
+    r""":math:`\sum w\, M_u V_d M_v` for every coordinate of V (dim, nu, nv): one product per distinct
+    matrix (thin plate: 3 + 3 instead of 5 + 5)."""
+    vs, us = terms
+    R = [Mv.right(V) for Mv in vs]
+    out = None
+    for Mu, pairs in us:
+        S = sum(w * R[k] for w, k in pairs)
+        T = Mu.left(S)
+        out = T if out is None else out + T
+    return out
 
 
 def solve_masked_grid(values, known, *, degree, alpha, beta, energy, rtol=1e-12, maxiter=500):
-    r"""Fair interpolation of a grid with missing cells: :math:`\min E(V)` s.t. the surface passes through
-    the known cells, every other cell and the end conditions free (paper eq. 18-24 with the unknowns
-    solved jointly in 2-D).
+    r"""Fair interpolation of a grid with missing cells: the surface through the known cells whose missing
+    cells minimise the energy (paper eq. 18-24, the unknown data points solved jointly in 2-D).
 
     ``values`` (N_u, N_v, dim) and ``known`` (N_u, N_v) on the extended grid (inserted rows and columns are
     unknown rows and columns), cell (i, j) at the joint (i, j) of N_u - 1 by N_v - 1 unit segments.
 
-    The control net is written through its values W on the lattice of joints plus ghosts
-    (:func:`ghost_parameters`): :math:`V = \tilde B_u^{-1} W \tilde B_v^{-T}` with square banded
-    collocation matrices, so the constraints fix the known entries of W and the problem is the
-    unconstrained minimum of :math:`E` over the others: :math:`H_{UU} w_U = -H_{UK} w_K`, with
-    :math:`H = (\tilde B_u^{-1} \otimes \tilde B_v^{-1})^T K (\tilde B_u^{-1} \otimes \tilde B_v^{-1})`
-    applied through banded solves.  Conjugate gradients preconditioned by the same energy on the lattice
-    (:class:`~fairspline.core.fill.LatticeSolve`), to which H is spectrally equivalent whatever the holes'
-    size, converge in a few tens of steps; the cost per step is linear in the grid.
+    As in the paper's separable path (eq. 24), the control net is the tensor interpolation of the
+    completed grid Z, :math:`V = F_u Z F_v^T`, every grid line with its free end conditions (eq. 7); the
+    missing cells y of Z minimise :math:`E(V)`: :math:`H_{yy}\, y = -H_{yk}\, z_k` with
+    :math:`H = (F_u \otimes F_v)^T K (F_u \otimes F_v)`, applied through the 1-D operators.  Conjugate
+    gradients preconditioned by the same energy on the cell lattice
+    (:class:`~fairspline.core.fill.LatticeSolve`, natural boundaries), to which H is spectrally equivalent
+    whatever the holes' size and shape (condition 3 to 6 measured, holes at borders and corners
+    included), converge in a few tens of steps, each linear in the grid.  With every cell known this is
+    the separable interpolation exactly.
     """
     from .fill import LatticeSolve, lattice_energy
     Nu, Nv = known.shape
-    (pu, pv) = degree
+    dim = values.shape[2]
+    (pu, pv), (au, av), (bu, bv) = degree, alpha, beta
     segments = (Nu - 1, Nv - 1)
     terms = grid_energy_terms(energy, segments, degree, alpha, beta, tie_break=True)
-    tu, tv = ghost_parameters(Nu, pu), ghost_parameters(Nv, pv)
-    nu, nv = tu.size, tv.size
-    lo_u, lo_v = (pu - 1) // 2, (pv - 1) // 2
+    bterms = band_terms(terms, degree)
     what = f"fair interpolation of a {Nu}x{Nv} grid with {int((~known).sum())} missing cells"
-    Bu = BandedLU(collocation(tu, segments[0], pu), pu, pu, what)
-    Bv = BandedLU(collocation(tv, segments[1], pv), pv, pv, what)
-    dim = values.shape[2]
-    # known entries of W: the measured cells; unknown: the missing cells and the ghosts
-    Wk = np.zeros((nu, nv, dim))
-    kn = np.zeros((nu, nv), bool)
-    kn[lo_u:lo_u + Nu, lo_v:lo_v + Nv] = known
-    Wk[lo_u:lo_u + Nu, lo_v:lo_v + Nv][known] = values[known]
-    unknown = np.flatnonzero(~kn.ravel())
-
-    def to_V(W):
-        T = Bu.solve(W.reshape(nu, nv * dim)).reshape(nu, nv, dim)
-        return Bv.solve(T.transpose(1, 0, 2).reshape(nv, nu * dim)).reshape(nv, nu, dim).transpose(1, 0, 2)
-
-    def H(W):  # the energy's Hessian in W: B_u^-T K(B_u^-1 W B_v^-T) B_v^-1
-        KV = kron_apply(terms, to_V(W))
-        T = Bu.solve(KV.reshape(nu, nv * dim), trans=True).reshape(nu, nv, dim)
-        return Bv.solve(T.transpose(1, 0, 2).reshape(nv, nu * dim), trans=True).reshape(nv, nu, dim).transpose(1, 0, 2)
+    Fu, Fv = InterpolationOperator(Nu, pu, au, bu), InterpolationOperator(Nv, pv, av, bv)
+    to_V = lambda Z: Fv.right(Fu.left(Z))           # F_u Z_d F_v^T for Z (dim, Nu, Nv)
+    H = lambda Z: Fv.right_t(Fu.left_t(band_energy_apply(bterms, to_V(Z))))
+    unknown = np.flatnonzero(~known.ravel())
+    Z = np.ascontiguousarray(np.moveaxis(np.where(known[..., None], values, 0.0), 2, 0), dtype=float)
+    flat = Z.reshape(dim, -1)
     scale = 1.0 / max(sum(w * Mu.diagonal().mean() * Mv.diagonal().mean() for w, Mu, Mv in terms), 1e-300)
-    b = -H(Wk).reshape(-1, dim)[unknown] * scale
-    # diag(H) from the 1-D diagonals h = diag(B^-T M B^-1) of every term
-    hdiag = scale * sum(w * np.multiply.outer(_inverse_diag(Bu, Mu), _inverse_diag(Bv, Mv)) for w, Mu, Mv in terms)
-    A = lattice_energy((nu, nv), energy, alpha, beta)
-    if ENERGIES[energy].unique_with_gaps:
-        # the lattice energy on the unknown joints, H's own diagonal on the ghosts: the lattice is spectrally
-        # equivalent to H on the joints (condition ~3), but overweights the ghosts (extrapolated values the
-        # energy barely sees; condition 1e4 with them), which their diagonal weighs right (condition ~6)
-        ghost = np.ones((nu, nv), bool)
-        ghost[lo_u:lo_u + Nu, lo_v:lo_v + Nv] = False
-        g_unknown = ghost.ravel()[unknown]
-        pre = LatticeSolve(A, unknown[~g_unknown], what)
-        c = float(hdiag.ravel()[unknown[~g_unknown]].mean()) / max(float(A.diagonal()[unknown[~g_unknown]].mean()), 1e-300)
-        gd = hdiag.ravel()[unknown[g_unknown]][:, None]
-
-        def precond(r):
-            z = np.empty_like(r)
-            z[~g_unknown] = pre.solve(r[~g_unknown]) / c
-            z[g_unknown] = r[g_unknown] / gd
-            return z
-        start = np.zeros((unknown.size, dim))
-        start[~g_unknown] = pre.solve(pre.rhs(Wk.reshape(-1, dim)))  # the lattice fill of the joints
-    else:
-        # the product functional's near-null space (f(u) + g(v), held by the tie-breaker) runs through the
-        # ghosts too, so the lattice keeps them (condition ~300)
-        pre = LatticeSolve(A, unknown, what)
-        c = float(hdiag.ravel()[unknown].mean()) / max(float(A.diagonal()[unknown].mean()), 1e-300)
-        precond = lambda r: pre.solve(r) / c
-        start = pre.solve(pre.rhs(Wk.reshape(-1, dim)))
-    W = Wk.copy()
-    flatW = W.reshape(-1, dim)
-    x = start  # the lattice fill: close to the answer, so few steps remain
+    b = -H(Z).reshape(dim, -1)[:, unknown].T * scale
+    # CG is invariant to the preconditioner's scale, so the lattice needs none
+    pre = LatticeSolve(lattice_energy((Nu, Nv), energy, alpha, beta), unknown, what)
+    x = pre.solve(pre.rhs(flat.T))  # the lattice fill: close to the answer, so few steps remain
 
     def Hu(xu):
-        Z = np.zeros((nu * nv, dim))
-        Z[unknown] = xu
-        return H(Z.reshape(nu, nv, dim)).reshape(-1, dim)[unknown] * scale
+        Y = np.zeros((dim, Nu * Nv))
+        Y[:, unknown] = xu.T
+        return H(Y.reshape(dim, Nu, Nv)).reshape(dim, -1)[:, unknown].T * scale
     r = b - Hu(x)
-    z = precond(r)
+    z = pre.solve(r)
     p = z.copy()
     rz = float(np.einsum("ij,ij->", r, z))
     nb = float(np.linalg.norm(b)) or 1.0
@@ -286,12 +299,12 @@ def solve_masked_grid(values, known, *, degree, alpha, beta, energy, rtol=1e-12,
         a = rz / float(np.einsum("ij,ij->", p, Hp))
         x += a * p
         r -= a * Hp
-        z = precond(r)
+        z = pre.solve(r)
         rz, rz_old = float(np.einsum("ij,ij->", r, z)), rz
         p = z + (rz / rz_old) * p
         it += 1
     if not np.all(np.isfinite(x)):
         raise FairsplineError(f"{what}: the solve produced non-finite values; give alpha > 0")
-    flatW[unknown] = x
+    flat[:, unknown] = x.T
     solve_masked_grid.iterations = it
-    return to_V(W)
+    return np.ascontiguousarray(np.moveaxis(to_V(Z), 0, 2))
