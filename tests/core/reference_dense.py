@@ -486,14 +486,16 @@ def paper_energy_matrix(Lu, Lv, p=3, alpha=(1.0, 1.0), beta=(1.0, 1.0)):
     return np.kron(Ku, Kv)
 
 
-def kkt_masked_interpolation(grid, mask, u, v, Lu, Lv, K, p=3):
-    """min vec(V)^T K vec(V)  s.t.  w(u_i, v_j) = grid[i, j] at mask[i, j] (each coordinate)."""
-    Bu = collocation(u, Lu, p)
-    Bv = collocation(v, Lv, p)
-    ii, jj = np.nonzero(mask)
-    C = np.einsum("ka,kb->kab", Bu[ii], Bv[jj]).reshape(ii.size, -1)
-    n = C.shape[1]
-    M = np.block([[2 * K, C.T], [C, np.zeros((C.shape[0], C.shape[0]))]])
-    rhs = np.vstack([np.zeros((n, 3)), np.asarray(grid)[ii, jj]])
-    sol = np.linalg.solve(M, rhs)
-    return sol[:n].reshape(Lu + p, Lv + p, 3)
+def masked_interpolation_free_ends(grid, mask, K, *, alpha=(1.0, 1.0), beta=(1.0, 1.0), p=3):
+    """The masked interpolation of the paper's separable form: V = A_u^-1 (F_u Z F_v^T) A_v^-T (the dense
+    eq. 9-11 along each grid line, end conditions free), with the missing cells of Z the minimisers of
+    vec(V)^T K vec(V).  Dense: V is linear in Z, so the minimiser is a small least-squares problem."""
+    nu, nv = mask.shape
+    Au, Fu = _interp_curve_operator(np.arange(nu), nu, alpha[0], beta[0], p)
+    Av, Fv = _interp_curve_operator(np.arange(nv), nv, alpha[1], beta[1], p)
+    T = np.kron(np.linalg.inv(Au) @ Fu, np.linalg.inv(Av) @ Fv)   # vec(V) = T vec(Z), row-major
+    known = mask.ravel()
+    Z = np.asarray(grid, float).reshape(-1, 3).copy()
+    Tm, Tk = T[:, ~known], T[:, known]
+    Z[~known] = -np.linalg.solve(Tm.T @ K @ Tm, Tm.T @ K @ Tk @ Z[known])
+    return (T @ Z).reshape(nu + p - 1, nv + p - 1, 3), Tm

@@ -89,7 +89,7 @@ def test_approximate_surface_equals_two_pass_dense(Lu, Lv):
 
 
 # --------------------------------------------------------------------------------------------
-# Masked cells: joint 2-D solve == dense KKT
+# Masked cells: the missing cells minimise the 2-D energy of the separable interpolation
 # --------------------------------------------------------------------------------------------
 def small_masked():
     nu, nv = 6, 5
@@ -102,32 +102,32 @@ def small_masked():
     return g, mask
 
 
-def test_masked_interpolation_equals_dense_kkt_thin_plate():
+@pytest.mark.parametrize("energy", ["thin-plate", "paper"])
+def test_masked_interpolation_equals_dense_minimiser(energy):
     g, mask = small_masked()
     nu, nv = mask.shape
     g_in = g.copy()
     g_in[~mask] = 1e3                               # must not be read
-    sfit = fs.interpolate_surface(g_in, mask=mask, adp=False, energy="thin-plate")
+    sfit = fs.interpolate_surface(g_in, mask=mask, adp=False, energy=energy, alpha=1.0, beta=1.0)
     u, v = (np.asarray(a, float) for a in sfit.parameters)
     np.testing.assert_array_equal(u, np.arange(nu))
     np.testing.assert_array_equal(v, np.arange(nv))
     Lu, Lv = nu - 1, nv - 1
     assert tuple(sfit.segments) == (Lu, Lv)
-    K = R.thin_plate_matrix(Lu, Lv)
-    V = R.kkt_masked_interpolation(g, mask, u, v, Lu, Lv, K)
+    K = R.thin_plate_matrix(Lu, Lv) if energy == "thin-plate" else R.paper_energy_matrix(Lu, Lv)
+    if energy == "paper":  # the engine's tie-breaker: thin plate 1e-6 below (16) by mean diagonal
+        tp = R.thin_plate_matrix(Lu, Lv)
+        K = K + 1e-6 * K.diagonal().mean() / tp.diagonal().mean() * tp
+    V, Tm = R.masked_interpolation_free_ends(g, mask, K)
     np.testing.assert_allclose(sfit.surface.coefficients, V, rtol=0, atol=1e-9)
     W = sfit.surface(u, v)
     np.testing.assert_allclose(W[mask], g[mask], atol=1e-9)
-    # and it is a minimum: any other interpolant of the measured cells has more energy
+    # and it is a minimum: any other choice of the missing cells gives more energy
     rng = np.random.default_rng(0)
     vec = V.reshape(-1, 3)
     e0 = np.einsum("id,ij,jd->", vec, K, vec)
-    Bu, Bv = R.collocation(u, Lu, 3), R.collocation(v, Lv, 3)
-    ii, jj = np.nonzero(mask)
-    C = np.einsum("ka,kb->kab", Bu[ii], Bv[jj]).reshape(ii.size, -1)
-    null = np.linalg.svd(C)[2][C.shape[0]:].T
     for _ in range(5):
-        other = vec + null @ rng.normal(size=(null.shape[1], 3)) * 0.1
+        other = vec + Tm @ rng.normal(size=(Tm.shape[1], 3)) * 0.1
         assert np.einsum("id,ij,jd->", other, K, other) > e0
 
 

@@ -1,37 +1,16 @@
-r"""Banded and sparse linear algebra for the fair systems: band LU and Cholesky of the 1-D saddle-point
-systems, band storage of the 2-D masked systems, and a nested-dissection order of a control net.
-
-The 1-D systems are banded once their unknowns are sorted along the axis (:class:`_BandLU`); the 2-D
-systems of a control net with missing cells are factorised by SuperLU in a nested-dissection order
-(:func:`_dissection`, :func:`_solve_ordered`), so fill stays at :math:`O(n \log n)`.
+r"""Banded linear algebra for the fair systems: band LU and Cholesky of the 1-D saddle-point systems,
+which are banded once their unknowns are sorted along the axis (:class:`_BandLU`), and symmetric band
+matrices applied to stacks of arrays along either axis (:class:`SymBand`).
 """
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from scipy.linalg import cho_solve_banded, cholesky_banded, lapack
 
 from .errors import FairsplineError
 
 __all__ = []
-
-
-def _factorize(M, what):
-    try:
-        lu = spla.splu(M.tocsc())
-    except RuntimeError as e:  # exactly singular
-        raise FairsplineError(f"{what}: the system is singular ({e}); the measured points do not determine "
-                              f"the curve/surface — give more points, fewer segments, or alpha > 0") from None
-    return lu
-
-
-def _solve(lu, rhs, what):
-    x = lu.solve(np.ascontiguousarray(rhs, dtype=float))
-    if not np.all(np.isfinite(x)):
-        raise FairsplineError(f"{what}: the solve produced non-finite values; the data or weights make "
-                              f"the system singular — give more points, fewer segments, or alpha > 0")
-    return x
 
 
 def _gram_bands(seg, vals, n):
@@ -131,83 +110,6 @@ def _cholesky_bands(D, what):
 
 def _cho_solve(c, b):
     return cho_solve_banded((c, False), np.ascontiguousarray(b, dtype=float), check_finite=False)
-
-
-def _band_storage(M, p):
-    """Band storage (n, 2p+1) of a sparse matrix of half-bandwidth p: out[A, k] = M[A, A + k - p]."""
-    M = M.tocoo()
-    out = np.zeros((M.shape[0], 2 * p + 1))
-    np.add.at(out, (M.row, M.col - M.row + p), M.data)
-    return out
-
-
-def _dissection(nu, nv, pu, pv):
-    r"""Nested-dissection order of the unknowns of an nu x nv control net (row-major), as a permutation.
-
-    Control points more than p apart along an axis do not couple (G_K and K have the band of
-    :math:`B^T B`), so p rows (or columns) of the net cut it into two independent halves; ordering the
-    halves first, recursively, and the cuts last bounds the fill of the factor (George 1973).  SuperLU's
-    own orderings see only the graph: on a 319 x 319 bicubic net its factor is 18% larger and slower.
-    """
-    idx = np.arange(nu * nv).reshape(nu, nv)
-    out = []
-
-    def cut(i0, i1, j0, j1):
-        h, w = i1 - i0, j1 - j0
-        if h * w <= 64 or (h <= 2 * pu + 1 and w <= 2 * pv + 1):
-            out.append(idx[i0:i1, j0:j1].ravel())
-        elif (h >= w or w <= 2 * pv + 1) and h > 2 * pu + 1:
-            m = i0 + (h - pu) // 2
-            cut(i0, m, j0, j1), cut(m + pu, i1, j0, j1)
-            out.append(idx[m:m + pu, j0:j1].ravel())
-        else:
-            m = j0 + (w - pv) // 2
-            cut(i0, i1, j0, m), cut(i0, i1, m + pv, j1)
-            out.append(idx[i0:i1, m:m + pv].ravel())
-    cut(0, nu, 0, nv)
-    return np.concatenate(out)
-
-
-def _band_csr(Mb):
-    """CSR of the (nu nv)^2 matrix held in band storage Mb[A, KA, B, KB] = M[A nv + B, (A+KA-pu) nv + B+KB-pv]."""
-    nu, wu, nv, wv = Mb.shape
-    pu, pv = wu // 2, wv // 2
-    cu = np.arange(nu)[:, None] + np.arange(wu) - pu          # column block of (A, KA)
-    cv = np.arange(nv)[:, None] + np.arange(wv) - pv
-    okA, okB = (cu >= 0) & (cu < nu), (cv >= 0) & (cv < nv)
-    ok = okA[:, None, :, None] & okB[None, :, None, :]         # (A, B, KA, KB): the CSR order of a row
-    data = Mb.transpose(0, 2, 1, 3)[ok]
-    idx = np.int32 if nu * nv < 2**31 else np.int64
-    cols = (cu.astype(idx)[:, None, :, None] * nv + cv.astype(idx)[None, :, None, :])[ok]
-    indptr = np.zeros(nu * nv + 1, np.int64 if data.size >= 2**31 else idx)
-    np.cumsum(np.outer(okA.sum(1), okB.sum(1)).ravel(), out=indptr[1:])
-    return sp.csr_matrix((data, cols, indptr), shape=(nu * nv, nu * nv))
-
-
-def _band_matvec(Mb, V):
-    """M V for M in the band storage of :func:`_band_csr` and V (nu, nv, dim)."""
-    nu, wu, nv, wv = Mb.shape
-    pu, pv = wu // 2, wv // 2
-    Vp = np.pad(V, ((pu, pu), (pv, pv), (0, 0)))
-    out = np.zeros_like(V)
-    for ka in range(wu):
-        for kb in range(wv):
-            out += Mb[:, ka, :, kb, None] * Vp[ka:ka + nu, kb:kb + nv]
-    return out
-
-
-def _solve_ordered(A, perm, rhs, pivot, what):
-    """x with M x = rhs, given A = M[perm][:, perm] (CSC) of a structurally symmetric M: SuperLU factorises A
-    in this order, ``pivot`` its diag_pivot_thresh (0 for SPD systems)."""
-    try:
-        lu = spla.splu(A, permc_spec="NATURAL", diag_pivot_thresh=pivot, options=dict(SymmetricMode=True))
-    except RuntimeError as e:
-        raise FairsplineError(f"{what}: the system is singular ({e}); the measured cells do not determine "
-                              f"the surface — give more data, fewer segments, or alpha > 0") from None
-    x = np.empty_like(rhs)
-    x[perm] = _solve(lu, rhs[perm], what)
-    return x
-
 
 
 class SymBand:
