@@ -23,6 +23,10 @@ from .solvers import AxisSolver
 
 __all__ = ["CurveFit", "interpolate_curve", "approximate_curve"]
 
+# a smoothed fit takes the coarsest segments (halving from the points' resolution) whose plain least-squares
+# fit is within this share of the tolerance, leaving the rest to lambda
+_RESOLVE = 0.8
+
 
 @dataclass(frozen=True, eq=False)
 class CurveFit:
@@ -393,7 +397,7 @@ def _smooth_to_tolerance(pts, layout, lo, hi, tol, tolerance, alpha, beta, degre
             continue
         rms = float(np.sqrt(ss / max(m - 1, 1)))
         last = (L, pc, rms)
-        if rms <= 0.8 * tol:
+        if rms <= _RESOLVE * tol:
             break
     if last is None or last[2] > tol:
         raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: even {hi} segments give an RMS "
