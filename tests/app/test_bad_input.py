@@ -472,14 +472,15 @@ def test_max_segments_bounds_the_search():
     X, Y = np.meshgrid(x, x, indexing="ij")
     G, mask = np.dstack([X, Y, z]), z > -9999.0
     rms66 = fs.approximate_surface(G, mask=mask, segments=6, adp=False).rms_error
+    tight = 0.97 * rms66
     for smoothing in ("paper", "auto"):  # the least segments, and the segments resolving the data for lambda
-        free = fs.approximate_surface(G, mask=mask, tolerance=0.0098, adp=False, smoothing=smoothing)
-        assert min(free.segments) > 6
+        free = fs.approximate_surface(G, mask=mask, tolerance=tight, adp=False, smoothing=smoothing)
+        assert not (free.segments[0] <= 6 and free.segments[1] <= 6)
         fit = fs.approximate_surface(G, mask=mask, tolerance=1.01 * rms66, adp=False, max_segments=(6, 6),
                                      smoothing=smoothing)
         assert fit.segments[0] <= 6 and fit.segments[1] <= 6 and fit.rms_error <= 1.01 * rms66
         with pytest.raises(FairsplineError) as e:
-            fs.approximate_surface(G, mask=mask, tolerance=0.0098, adp=False, max_segments=(6, 6), smoothing=smoothing)
+            fs.approximate_surface(G, mask=mask, tolerance=tight, adp=False, max_segments=(6, 6), smoothing=smoothing)
         _clear(e, "6 x 6", "max_segments", "larger tolerance")
     for bad in (0, 2.5, (3,), "many"):
         with pytest.raises(FairsplineError) as e:

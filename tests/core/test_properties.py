@@ -40,7 +40,7 @@ def weights(seed):
 def test_interpolation_passes_through_points_and_equals_reference(seed, p, dim):
     P = random_points(seed, dim)
     alpha, beta = weights(seed)
-    fit = fs.interpolate_curve(P, degree=p, alpha=alpha, beta=beta)
+    fit = fs.interpolate_curve(P, degree=p, alpha=alpha, beta=beta, adp="paper")  # the reference's rule
     scale = np.abs(P).max()
     np.testing.assert_allclose(fit.curve(fit.parameters), P, rtol=0, atol=1e-8 * scale)
     ref = R.fair_interpolate_curve(P, p=p, alpha=alpha, beta=beta)
@@ -54,7 +54,7 @@ def test_interpolation_passes_through_points_and_equals_reference(seed, p, dim):
 def test_fair_interpolant_has_least_energy(seed, p, dim, adp):
     P = random_points(seed, dim)
     alpha, beta = weights(seed)
-    fit = fs.interpolate_curve(P, degree=p, alpha=alpha, beta=beta, adp=adp)
+    fit = fs.interpolate_curve(P, degree=p, alpha=alpha, beta=beta, adp="paper" if adp else False)
     rng = np.random.default_rng(seed + 2)
     n_sub = R.adp_counts(P) if adp else np.ones(len(P) - 1, int)
     known, inserted = R.layout(n_sub)
@@ -97,8 +97,8 @@ def test_affine_equivariance(seed, p, dim, approx):
         if approx:
             N = len(Q) + int(np.sum(R.adp_counts(Q, par) - 1))
             return fs.approximate_curve(Q, segments=max(1, min(4, N - p)), degree=p,
-                                        parameterization=par)
-        return fs.interpolate_curve(Q, degree=p, parameterization=par)
+                                        parameterization=par, adp="paper")
+        return fs.interpolate_curve(Q, degree=p, parameterization=par, adp="paper")
 
     # similarities keep chord ratios, hence the ADP layout; general affine maps with "uniform"
     for par, make in (("chord", _random_similarity), ("centripetal", _random_similarity),
@@ -133,12 +133,12 @@ def test_least_L_meets_tolerance_and_L_minus_1_does_not(seed, p, dim, pick):
     lo, hi = min(rms), max(rms)
     # below Ls[0] the fair approximation degenerates to a constant curve (the unknown points can
     # absorb every non-constant control mode, see the report); keep the tolerance under those
-    degenerate = [fs.approximate_curve(P, segments=L, degree=p).rms_error
+    degenerate = [fs.approximate_curve(P, segments=L, degree=p, adp="paper", alpha=1.0).rms_error
                   for L in range(1, Ls[0])]
     hi = min([hi] + [0.999 * e for e in degenerate])
     assume(hi > lo)
     tol = lo + pick * (hi - lo)
-    fit = fs.approximate_curve(P, tolerance=tol, degree=p, smoothing="paper")  # the paper's least L
+    fit = fs.approximate_curve(P, tolerance=tol, degree=p, smoothing="paper", adp="paper", alpha=1.0)  # the paper's least L
     L = fit.segments
     assert fit.rms_error <= tol
     scale = np.abs(P).max()
@@ -152,7 +152,7 @@ def test_least_L_meets_tolerance_and_L_minus_1_does_not(seed, p, dim, pick):
     else:
         assert fit.rms_error == pytest.approx(rms[Ls.index(L)], rel=1e-6, abs=max(1e-7 * scale, bound))
     if L > 1:
-        prev = fs.approximate_curve(P, segments=L - 1, degree=p)
+        prev = fs.approximate_curve(P, segments=L - 1, degree=p, adp="paper", alpha=1.0)
         assert prev.rms_error > tol
         if L - 1 in Ls:
             # the dense reference is only as accurate as its conditioning allows (seed 198545170, p 5:
@@ -174,7 +174,7 @@ def test_approximation_equals_reference(seed, p, dim, frac):
     # well-conditioned problems only here; near-degenerate ones: test_near_degenerate_accuracy
     assume(R.approx_condition(P, L, p=p, alpha=alpha, beta=beta) < 1e4)
     ref = R.fair_approximate_curve(P, L, p=p, alpha=alpha, beta=beta)
-    fit = fs.approximate_curve(P, segments=L, degree=p, alpha=alpha, beta=beta)
+    fit = fs.approximate_curve(P, segments=L, degree=p, alpha=alpha, beta=beta, adp="paper")
     scale = np.abs(P).max()
     vscale = max(scale, np.abs(ref["V"]).max())       # near-degenerate L can give wild polygons
     np.testing.assert_allclose(fit.curve.coefficients, ref["V"], rtol=0, atol=1e-8 * vscale)
@@ -198,7 +198,7 @@ def test_near_degenerate_accuracy(seed, p, dim, frac):
     assert (L, r, N) == (5, 5, 17)
     assert R.approx_condition(P, L, p=p, alpha=alpha, beta=beta) > 1e6
     ref = R.fair_approximate_curve(P, L, p=p, alpha=alpha, beta=beta)
-    fit = fs.approximate_curve(P, segments=L, degree=p, alpha=alpha, beta=beta)
+    fit = fs.approximate_curve(P, segments=L, degree=p, alpha=alpha, beta=beta, adp="paper")
     # 50 times the backward-stable bound  cond * eps * |V|
     cond = R.approx_condition(P, L, p=p, alpha=alpha, beta=beta)
     atol = 50 * cond * np.finfo(float).eps * np.abs(ref["V"]).max()

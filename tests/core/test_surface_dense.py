@@ -38,7 +38,7 @@ def test_grid_counts_are_max_over_isoparametric_curves():
     nsu, _ = R.grid_adp_counts(g)
     per_column = np.array([R.adp_counts(g[:, j]) for j in range(g.shape[1])])
     assert per_column[:, 3].max() > 1 and per_column[:, 3].min() == 1
-    sfit = fs.interpolate_surface(g)
+    sfit = fs.interpolate_surface(g, adp="paper")  # the reference's rule
     assert len(sfit.inserted[0]) == int(np.sum(nsu - 1))
 
 
@@ -47,7 +47,7 @@ def test_grid_counts_are_max_over_isoparametric_curves():
 def test_interpolate_surface_equals_two_pass_dense(energy, alpha, beta):
     g = gapped_grid()
     ref = R.fair_interpolate_surface(g, alpha=alpha, beta=beta)
-    sfit = fs.interpolate_surface(g, alpha=alpha, beta=beta, energy=energy)
+    sfit = fs.interpolate_surface(g, alpha=alpha, beta=beta, energy=energy, adp="paper")
     assert tuple(sfit.segments) == ref["L"] == (8, 6)
     np.testing.assert_array_equal(sfit.parameters[0], ref["params"][0])
     np.testing.assert_array_equal(sfit.parameters[1], ref["params"][1])
@@ -75,7 +75,7 @@ def test_two_pass_reference_is_order_independent_and_separable():
 def test_approximate_surface_equals_two_pass_dense(Lu, Lv):
     g = gapped_grid()
     ref = R.fair_approximate_surface(g, Lu, Lv)
-    sfit = fs.approximate_surface(g, segments=(Lu, Lv))
+    sfit = fs.approximate_surface(g, segments=(Lu, Lv), adp="paper", alpha=1.0, energy="paper")  # the paper's
     assert tuple(sfit.segments) == (Lu, Lv)
     np.testing.assert_allclose(sfit.parameters[0], ref["params"][0], atol=1e-12)
     np.testing.assert_allclose(sfit.parameters[1], ref["params"][1], atol=1e-12)
@@ -136,6 +136,6 @@ def test_masked_interpolation_with_all_cells_measured_thin_plate_kkt_vs_two_pass
     # (eq. 24) and the joint thin-plate minimiser differ in general; report which one we get.
     g, _ = small_masked()
     mask = np.ones(g.shape[:2], bool)
-    sfit = fs.interpolate_surface(g, mask=mask, adp=False)
+    sfit = fs.interpolate_surface(g, mask=mask, adp=False, alpha=1.0)
     two_pass = R.fair_interpolate_surface(g, adp=False)["V"]
     np.testing.assert_allclose(sfit.surface.coefficients, two_pass, atol=1e-9)

@@ -291,7 +291,7 @@ def interpolate_curve(points, *, alpha=1.0, beta=1.0, parameterization="chord", 
     return _fit(pts, layout, "interpolate", None, alpha, beta, degree, owner, closed)
 
 
-def approximate_curve(points, *, segments=None, tolerance=None, alpha=1.0, beta=1.0, parameterization="chord",
+def approximate_curve(points, *, segments=None, tolerance=None, alpha=0.0, beta=1.0, parameterization="chord",
                       adp=True, degree=3, smoothing="auto", closed=False):
     r"""Fair B-spline approximation with additional data points (paper eq. 12-15), or penalised.
 
@@ -308,7 +308,10 @@ def approximate_curve(points, *, segments=None, tolerance=None, alpha=1.0, beta=
     tolerance : float or "auto", optional
         A bound on ``rms_error``.
     alpha, beta : float
-        Stretching and bending weights of the energy (eq. 1).
+        Stretching and bending weights of the energy (eq. 1).  Stretching is off by default here: in a
+        smoothing fit it shortens the curve and adds inflections (a noisy arc with 3 true inflections:
+        4 to 12 with alpha = 1, 3 with alpha = 0; tests/core/test_smoothing.py); pass alpha=1 for the
+        paper's own fits.
     parameterization, adp, degree, closed
         As for :func:`interpolate_curve`.
     smoothing : {"auto", "paper"} or float

@@ -253,14 +253,19 @@ def _common(grid, mask, alpha, beta, parameterization, energy, degree, approxima
     return g, m, (au, av), (bu, bv), (pu, pv)
 
 
-def interpolate_surface(grid, *, mask=None, alpha=(1.0, 1.0), beta=(1.0, 1.0), parameterization="chord",
-                        adp=True, energy="paper", degree=3):
+def interpolate_surface(grid, *, mask=None, alpha=(0.01, 0.01), beta=(1.0, 1.0), parameterization="chord",
+                        adp=True, energy="thin-plate", degree=3):
     r"""Fair tensor-product interpolation of a grid with additional rows/columns (paper eq. 18-24).
 
     The measured cells sit at the joints (u_i, v_j) of a uniform spline with unit knot spacing; inserted
     rows, columns, missing cells and the end conditions are the unknowns minimising the energy.
     ``alpha``/``beta`` are numbers or (u, v) pairs; ``degree`` a number or a (pu, pv) pair; ``adp`` True
     (the robust rule), ``"paper"`` (the paper's rule) or False.
+
+    The defaults (thin plate, alpha = 0.01) are the best of the fills measured on a noisy sheet and a real
+    DEM with holes (BENCHMARKS.md, tests/core/test_holes.py): the product functional leaves f(u) + g(v)
+    free and fills real terrain 2-5x worse, and stretching (alpha = 1) makes holes in smooth sheets sag.
+    The paper's own setting is ``energy="paper", alpha=1``.
     """
     g, m, a, b, d = _common(grid, mask, alpha, beta, parameterization, energy, degree, False)
     layout = _layout(g, m, parameterization, check_adp(adp))
@@ -274,8 +279,8 @@ def interpolate_surface(grid, *, mask=None, alpha=(1.0, 1.0), beta=(1.0, 1.0), p
     return _result(V, g, m, layout, t_u, t_v, "interpolate", d, a, b, energy)
 
 
-def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha=(1.0, 1.0), beta=(1.0, 1.0),
-                        parameterization="chord", adp=True, energy="paper", degree=3, max_segments=None,
+def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha=(0.01, 0.01), beta=(1.0, 1.0),
+                        parameterization="chord", adp=True, energy="thin-plate", degree=3, max_segments=None,
                         smoothing="auto"):
     r"""Fair least-squares tensor-product approximation with additional data points.
 
