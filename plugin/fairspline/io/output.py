@@ -6,7 +6,9 @@ from __future__ import annotations
 import contextlib
 import os
 import re
+import signal
 import tempfile
+import threading
 
 import numpy as np
 
@@ -14,7 +16,17 @@ from ..core.errors import FairsplineError
 from .base import _colors_u8
 from .registry import MESH_FORMATS, WRITERS
 
-__all__ = ["check_output", "atomic_path", "jsonable", "write_json", "write_mesh"]
+__all__ = ["check_output", "atomic_path", "staged_outputs", "OutputExistsError", "jsonable", "write_json",
+           "write_mesh"]
+
+
+class OutputExistsError(FairsplineError):
+    """An output file exists and replacing it was not asked for.  ``path`` is the file; each door words
+    the remedy in its own spelling (``overwrite=True`` here, ``--overwrite`` on the command line)."""
+
+    def __init__(self, path):
+        self.path = os.fspath(path)
+        super().__init__(f"{self.path}: already exists; pass overwrite=True or choose another name")
 
 
 def check_output(path, *, overwrite=False, input_paths=(), formats=MESH_FORMATS):
@@ -36,7 +48,7 @@ def check_output(path, *, overwrite=False, input_paths=(), formats=MESH_FORMATS)
             raise FairsplineError(f"{path}: is the input scan {p} (or a link to it); refusing to overwrite the "
                                   "input, choose another output name")
     if os.path.lexists(path) and not overwrite:
-        raise FairsplineError(f"{path}: already exists; pass overwrite=True (--overwrite) or choose another name")
+        raise OutputExistsError(path)
     if os.path.isdir(path):
         raise FairsplineError(f"{path}: is a folder; give a file name")
     folder = os.path.dirname(os.path.abspath(path))
@@ -46,33 +58,79 @@ def check_output(path, *, overwrite=False, input_paths=(), formats=MESH_FORMATS)
 
 
 @contextlib.contextmanager
+def staged_outputs(paths):
+    """Yield one temporary path beside each of ``paths``; on success they all replace their targets at
+    once, else they are all removed.
+
+    A set of outputs (a mesh, its extra layers, the spline, the PNG, the report) appears together or
+    not at all: every file is written first, then renamed, and a Ctrl-C that arrives during the renames
+    is held until the last one is done.  A reader never sees a half-written file.
+    """
+    paths = [os.path.abspath(os.fspath(p)) for p in paths]
+    tmps = []
+    try:
+        for path in paths:
+            folder = os.path.dirname(path)
+            try:
+                # hidden, and keeping the extension so writers that go by it (PNG, npz) still work
+                fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".tmp.",
+                                           suffix=os.path.splitext(path)[1], dir=folder)
+            except OSError as e:
+                raise FairsplineError(f"{path}: cannot write in folder {folder} ({e.strerror}); choose a "
+                                      "writable folder") from None
+            os.close(fd)
+            tmps.append(tmp)
+        yield list(tmps)
+        path = None
+        try:
+            for tmp, path in zip(tmps, paths):
+                with open(tmp, "rb+") as fh:
+                    os.fsync(fh.fileno())
+                os.chmod(tmp, 0o644)
+            with _sigint_held():
+                for tmp, path in zip(tmps, paths):
+                    os.replace(tmp, path)
+        except OSError as e:
+            raise FairsplineError(f"{path}: writing failed ({e.strerror or e}); check the disk space and "
+                                  "permissions") from None
+    finally:
+        for tmp in tmps:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+
+
+@contextlib.contextmanager
+def _sigint_held():
+    """Hold a Ctrl-C (SIGINT) until the block ends, then raise it.  Only the main thread can change
+    signal handlers; elsewhere (a Dask worker thread) the block runs as it is."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught = []
+    try:
+        previous = signal.signal(signal.SIGINT, lambda *a: caught.append(a))
+    except ValueError:  # not the main interpreter
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if caught:
+        if callable(previous):
+            previous(*caught[0])
+        elif previous == signal.SIG_DFL:
+            raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
 def atomic_path(path):
     """Yield a temporary path beside ``path``; on success it replaces ``path`` at once, else it is removed.
 
     So a reader never sees a half-written file, and an interrupted run leaves the old file (or none).
     """
-    path = os.path.abspath(os.fspath(path))
-    folder = os.path.dirname(path)
-    try:
-        # hidden, and keeping the extension so writers that go by it (PNG) still work
-        fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".tmp.",
-                                   suffix=os.path.splitext(path)[1], dir=folder)
-    except OSError as e:
-        raise FairsplineError(f"{path}: cannot write in folder {folder} ({e.strerror}); choose a writable "
-                              "folder") from None
-    os.close(fd)
-    try:
+    with staged_outputs([path]) as (tmp,):
         yield tmp
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except OSError as e:
-        raise FairsplineError(f"{path}: writing failed ({e.strerror or e}); check the disk space and "
-                              "permissions") from None
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def jsonable(x):

@@ -51,13 +51,13 @@ def read_scan(path):
     """Read a scan file into numpy arrays (see the module docstring for the dict and the formats)."""
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
+    if os.path.isdir(path):  # before the extension: a folder is not a file of an unknown format
+        raise FairsplineError(f"{path}: is a folder, not a scan file; give a scan file inside it")
     if ext not in SCAN_FORMATS:
         raise FairsplineError(f"{path}: unknown scan format {ext or '(no extension)'!r}; use one of "
                               f"{', '.join(SCAN_FORMATS)}")
     if not os.path.exists(path):
         raise FairsplineError(f"{path}: no such file; check the path")
-    if os.path.isdir(path):
-        raise FairsplineError(f"{path}: is a folder, not a scan file; give the file inside it")
     try:
         size = os.path.getsize(path)
     except OSError as e:

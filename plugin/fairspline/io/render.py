@@ -17,6 +17,16 @@ def _polydata(vertices, faces):
     return pv.PolyData(np.asarray(vertices, float), np.c_[np.full(len(f), 3), f].ravel())
 
 
+def _quiet_vtk():
+    """Keep VTK's own logger to errors: its warnings go to stderr in ANSI colour, e.g. "bad X server
+    connection" on every headless render, just before VTK falls back to an off-screen (EGL) window."""
+    try:
+        from vtkmodules.vtkCommonCore import vtkLogger
+    except ImportError:  # an older VTK without the logger prints no such warnings
+        return
+    vtkLogger.SetStderrVerbosity(vtkLogger.VERBOSITY_ERROR)
+
+
 def render_meshes(path, meshes, *, window=None, view=None):
     """Render meshes side by side into one PNG.
 
@@ -25,6 +35,7 @@ def render_meshes(path, meshes, *, window=None, view=None):
     first mesh, i.e. facing it).
     """
     import pyvista as pv
+    _quiet_vtk()
     pv.OFF_SCREEN = True
     first = _polydata(meshes[0]["vertices"], meshes[0]["faces"])
     if view is None:
