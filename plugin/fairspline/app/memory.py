@@ -2,9 +2,16 @@
 memory limit puts on a tolerance search."""
 from __future__ import annotations
 
+import math
+
 from ..core.errors import FairsplineError
 
-__all__ = ["available_memory", "estimate_memory"]
+__all__ = ["available_memory", "estimate_memory", "estimate_tessellation", "check_tessellation"]
+
+#: Peak bytes per lattice sample of the tessellation: the surface, its normal and five derivatives on the
+#: whole lattice, the curvature fields and directions, the faces, and the layer the job runner writes.
+#: 454 bytes were measured (tracemalloc, face000 at resolution 1, 2 and 3: 454.0, 454.2, 454.4); 1.4x that.
+TESSELLATION_BYTES = 640
 
 
 def available_memory():
@@ -49,18 +56,87 @@ def _memory_limit(limit_mb):
     return float(limit_mb) * 2**20 if limit_mb else available_memory()
 
 
-def _memory_error(need, limit_mb, what):
+def _memory_error(need, limit_mb, what, mode="approximate"):
+    """The refusal, advising only what the run can change (mode=approximate only during interpolation)."""
     limit = _memory_limit(limit_mb)
+    # an interpolation has no segments to lower: its unknowns are the grid's
+    fewer = "mode=approximate rather than interpolate" if mode == "interpolate" else \
+        "fewer segments (segments_u, segments_v)"
     return FairsplineError(f"{what} needs about {_mb(need)} MB, over the limit of {_mb(limit)} MB"
                            f"{' (max_memory)' if limit_mb else ' (the memory available)'}; use a coarser grid "
-                           f"(a larger cell_size), fewer segments (segments_u, segments_v), mode=approximate "
-                           f"rather than interpolate, or raise max_memory")
+                           f"(a larger cell_size), {fewer}, or raise max_memory")
 
 
-def _check_memory(need, limit_mb, what):
+def _check_memory(need, limit_mb, what, mode="approximate"):
     limit = _memory_limit(limit_mb)
     if limit is not None and need > limit:
-        raise _memory_error(need, limit_mb, what)
+        raise _memory_error(need, limit_mb, what, mode)
+
+
+def _lattice_count(n, resolution):
+    # the samples along one direction, as fairspline.core.tessellate.lattice counts them
+    return max(2, int(round((n - 1) * float(resolution))) + 1)
+
+
+def estimate_tessellation(grid_shape, resolution):
+    """Rough peak bytes of tessellating and colouring a fit of a ``grid_shape`` grid at ``resolution``.
+
+    The surface is sampled on the whole lattice (``resolution`` times the grid's density along each
+    direction) before it is trimmed to the footprint, so the lattice, not the footprint, sets the peak.
+
+    Parameters
+    ----------
+    grid_shape : (int, int)
+        Rows and columns of the parameter grid.
+    resolution : float
+        Lattice density relative to the grid (the surface filter's ``resolution``).
+
+    Returns
+    -------
+    int
+        Bytes, :data:`TESSELLATION_BYTES` per lattice sample plus the grid itself.
+    """
+    nu, nv = grid_shape
+    samples = _lattice_count(nu, resolution) * _lattice_count(nv, resolution)
+    return int(nu * nv * 3 * 8 * 4 + TESSELLATION_BYTES * samples)
+
+
+def check_tessellation(grid_shape, resolution, limit_mb):
+    """Refuse a ``resolution`` whose tessellation is estimated to overrun the memory limit, before the
+    fit, naming the largest resolution that fits.
+
+    Parameters
+    ----------
+    grid_shape : (int, int)
+        Rows and columns of the parameter grid.
+    resolution : float
+        The requested lattice density relative to the grid.
+    limit_mb : float
+        max_memory in MB; 0 means the memory available.
+
+    Raises
+    ------
+    FairsplineError
+        When the estimate is over the limit.
+    """
+    limit = _memory_limit(limit_mb)
+    need = estimate_tessellation(grid_shape, resolution)
+    if limit is None or need <= limit:
+        return
+    lo, hi = 0.0, float(resolution)  # the largest resolution that fits, to two digits
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if estimate_tessellation(grid_shape, mid) <= limit else (lo, mid)
+    if lo > 0:  # rounded down to two digits, so that it still fits
+        step = 10.0 ** (math.floor(math.log10(lo)) - 1)
+        lo = math.floor(lo / step) * step
+    fits = float(f"{lo:.2g}")
+    samples = _lattice_count(grid_shape[0], resolution) * _lattice_count(grid_shape[1], resolution)
+    advice = f"give resolution {fits:g} or less" if fits >= 0.05 else "use a coarser grid (a larger cell_size)"
+    raise FairsplineError(f"resolution {resolution:g} samples the {grid_shape[0]} x {grid_shape[1]} grid at "
+                          f"{samples:,} points, which needs about {_mb(need)} MB, over the limit of {_mb(limit)} MB"
+                          f"{' (max_memory)' if limit_mb else ' (the memory available)'}; {advice}, or raise "
+                          f"max_memory")
 
 
 def _search_cap(shape, limit_mb):

@@ -22,7 +22,7 @@ from ..core.tessellate import grid_faces, tessellate
 from ..scan import footprint as _footprint
 from ..scan import grid_from_scan
 from . import catalogue as filters
-from .memory import _check_memory, _memory_error, _search_cap, estimate_memory
+from .memory import _check_memory, _memory_error, _search_cap, check_tessellation, estimate_memory
 
 __all__ = ["run_surface", "run_curve", "run_grid", "curvature_field"]
 
@@ -101,7 +101,8 @@ def run_surface(scan, progress=None, **params):
             raise _memory_error(estimate_memory(grid.shape[:2], (4, 4), True, "approximate"), p["max_memory"], what)
     else:
         _check_memory(estimate_memory(grid.shape[:2], segments or grid.shape[:2], not mask.all(), p["mode"]),
-                      p["max_memory"], what)
+                      p["max_memory"], what, p["mode"])
+    check_tessellation(grid.shape[:2], p["resolution"], p["max_memory"])  # before the fit, not after it
     _progress(progress, 0.1, f"fitting a fair surface to a {grid.shape[0]} x {grid.shape[1]} grid")
     t1 = time.perf_counter()
     if p["mode"] == "interpolate":
