@@ -86,7 +86,7 @@ def test_colour_quality_and_curvature_attributes(fair):
 
 def test_report(fair):
     import json
-    m = json.loads(fair[1].read_text())
+    m = json.loads(fair[1].read_text())["measures"]
     assert m["rms_error"] <= TOL and m["grid_strategy"] == "camera"
     assert m["tolerance"] == TOL and len(m["segments"]) == 2
     lo, hi = m["curvature_range"]

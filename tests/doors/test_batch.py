@@ -2,8 +2,10 @@
 """fairspline batch: local process pool and a real Dask cluster on 127.0.0.1 (no mocks).
 
 Scans come from sample_scans/make_samples.py; one corrupt PLY (valid header, truncated body) is
-among them.  Worker deaths are real: the test-only hook FAIRSPLINE_BATCH_CRASH_ON makes the worker
-process that picks up the named scan call os._exit(1).
+among them.  Worker deaths are real and need nothing in fairspline: the ``worker_killer`` fixture puts a
+``sitecustomize`` on the workers' PYTHONPATH whose audit hook SIGKILLs a worker process (a child of a
+multiprocessing parent: the local pool's forkserver children, Dask's nanny-spawned workers) the moment
+it opens ``crashme.ply``, as the kernel's OOM killer would.
 """
 import csv
 import json
@@ -26,12 +28,38 @@ FAST = ["--tolerance", "0.5"]
 GOOD = ["dem.ply", "rangemap.ply", "sheet_ply.ply", "sheet_ptx.ply", "sub__sheet.ply"]
 
 
-def _env(**extra):
+def _env(*pythonpath, **extra):
     env = dict(os.environ)
-    env["PYTHONPATH"] = PLUGIN + os.pathsep + env.get("PYTHONPATH", "")
-    env.pop(batch.CRASH_ENV, None)
+    env["PYTHONPATH"] = os.pathsep.join([*pythonpath, PLUGIN, env.get("PYTHONPATH", "")])
     env.update(extra)
     return env
+
+
+KILLER = """# written by tests/doors/test_batch.py (the worker_killer fixture); shadows the system's sitecustomize
+import os, sys
+
+
+def _kill_on_crashme(event, args):
+    # a worker (a process with a multiprocessing parent) dies by SIGKILL when it opens crashme.ply
+    if event == "open" and args and isinstance(args[0], str) and os.path.basename(args[0]) == "crashme.ply":
+        mp = sys.modules.get("multiprocessing")
+        if mp is not None and mp.parent_process() is not None:
+            os.kill(os.getpid(), 9)
+
+
+sys.addaudithook(_kill_on_crashme)
+"""
+
+
+@pytest.fixture(scope="module")
+def worker_killer(tmp_path_factory):
+    """A folder to put first on a worker's PYTHONPATH: its sitecustomize kills the worker on crashme.ply."""
+    d = tmp_path_factory.mktemp("worker_killer")
+    (d / "sitecustomize.py").write_text(KILLER)
+    r = subprocess.run([sys.executable, "-c", "import sitecustomize; print(sitecustomize.__file__)"],
+                       env=_env(str(d)), capture_output=True, text=True, timeout=60)
+    assert r.stdout.strip() == str(d / "sitecustomize.py"), r.stderr  # ours is the one Python loads
+    return str(d)
 
 
 def _cli(*args, env=None, timeout=120):
@@ -132,7 +160,8 @@ def test_local_batch_reports_the_corrupt_scan_and_writes_the_rest(local_run):
     assert {row["status"] for row in rows} == {"ok", "failed"}
     assert not [f for f in os.listdir(out) if f.startswith(".")]  # no temporary files left
     assert "failed=1" in r.stderr  # the tqdm bar's live failure count
-    assert "5 ok, 1 failed, 0 skipped" in r.stderr
+    assert "5 ok, 1 failed, 0 skipped" in r.stdout  # the result on stdout, as every sub-command's
+    assert "fairspline: failed: " in r.stderr and "corrupt.ply" in r.stderr  # the error on stderr
 
 
 def test_resume_skips_done_scans_and_redoes_a_deleted_one(scans, tmp_path):
@@ -153,10 +182,10 @@ def test_resume_skips_done_scans_and_redoes_a_deleted_one(scans, tmp_path):
     assert [r["status"] for r in fourth] == ["ok"] * 5
 
 
-def test_local_worker_death_fails_only_that_scan(scans, tmp_path):
+def test_local_worker_death_fails_only_that_scan(scans, tmp_path, worker_killer):
     out = str(tmp_path / "out")
     r = _cli("batch", *_inputs(scans, scans["crashme"]), "-o", out, "--workers", "2", *FAST,
-             env=_env(**{batch.CRASH_ENV: "crashme"}))
+             env=_env(worker_killer))
     assert r.returncode == 1, r.stderr
     data, recs = _report(out)
     assert recs["crashme.ply"]["status"] == "failed"
@@ -201,16 +230,15 @@ def test_benchmark_returns_scans_per_minute():
 # ----------------------------------------------------------------------------- a real Dask cluster
 
 @pytest.fixture(scope="module")
-def dask_cluster():
-    """A scheduler and two worker processes on 127.0.0.1; the workers know the test-only crash hook
-    for crashme.ply; a scan whose worker dies is tried on a second worker, then reported."""
+def dask_cluster(worker_killer):
+    """A scheduler and two worker processes on 127.0.0.1; the workers die when they open crashme.ply
+    (worker_killer); a scan whose worker dies is tried on a second worker, then reported."""
     distributed = pytest.importorskip("distributed")
     import dask
-    saved = {k: os.environ.get(k) for k in ("PYTHONPATH", batch.CRASH_ENV)}
+    saved = {"PYTHONPATH": os.environ.get("PYTHONPATH")}
     # kept for the cluster's whole life: the nannies live in this process and give the environment to
-    # the workers they restart, so a restarted worker crashes on crashme.ply too, as a real one would
-    os.environ["PYTHONPATH"] = PLUGIN + os.pathsep + os.environ.get("PYTHONPATH", "")
-    os.environ[batch.CRASH_ENV] = "crashme"
+    # the workers they restart, so a restarted worker dies on crashme.ply too, as a real one would
+    os.environ["PYTHONPATH"] = os.pathsep.join([worker_killer, PLUGIN, os.environ.get("PYTHONPATH", "")])
     try:
         with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
             cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",

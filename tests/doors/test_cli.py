@@ -33,8 +33,9 @@ def test_surface_writes_mesh_png_report_spline(samples, tmp_path):
     r = cli("-q", "surface", src, "-o", out, "--report", rep, "--png", png, "--spline", spl,
             "--tolerance", "0.05", "--curvature", "gaussian")
     assert r.returncode == 0, r.stderr
-    m = json.loads(rep.read_text())
-    assert m["rms_error"] <= 0.05 and m["curvature"] == "gaussian" and m["params"]["tolerance"] == 0.05
+    report = json.loads(rep.read_text())
+    m = report["measures"]
+    assert m["rms_error"] <= 0.05 and m["curvature"] == "gaussian" and report["params"]["tolerance"] == 0.05
     assert png.stat().st_size > 10000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     from fairspline import io
     surf = io.load_spline(spl)
@@ -54,7 +55,7 @@ def test_curve_png_and_edges(samples, tmp_path):
     r = cli("-q", "curve", src, "-o", tmp_path / "c.ply", "--png", tmp_path / "c.png", "--mode", "approximate",
             "--tolerance", "0.3", "--report", tmp_path / "c.json")
     assert r.returncode == 0, r.stderr
-    m = json.loads((tmp_path / "c.json").read_text())
+    m = json.loads((tmp_path / "c.json").read_text())["measures"]
     assert m["rms_error"] <= 0.3 and m["source"] in ("edges", "vertex_order")
     from fairspline import io
     c = io.read_scan(tmp_path / "c.ply")

@@ -1,79 +1,351 @@
-"""The one job runner: read -> run -> write, with the outputs checked before any work and written
-atomically.  The CLI, the batch runner and the demo use it."""
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""The one job runner: every door runs a catalogue filter through it, so every door gives the same result.
+
+Two units of work:
+
+* :func:`run_scan` runs a filter on a scan dict in memory and returns its layers and measures (the
+  pymeshlab door adds the layers to a MeshSet; the door-equality test compares them);
+* :func:`run_file` does the whole file job, read -> run -> write: the parameters and every output are
+  checked before any work, the layers are written under one naming rule (:func:`layer_paths`), and the
+  mesh, its extra layers, the spline, the PNG and the report (:func:`report`) appear together or not at
+  all (:func:`fairspline.io.staged_outputs`).  The CLI, the batch runner (local and Dask) and the MeshLab
+  bridge call it.
+
+Warnings raised while a job runs never reach stderr as Python prints them (file, line, source line).
+They are collected as one-line ``notices`` (:class:`~fairspline.core.errors.FairsplineWarning`: the input
+was repaired, a result is doubtful) and ``warnings`` (anything else, e.g. numpy's RuntimeWarning) and go
+into the result and the report; each door shows the notices its own way.
+"""
 from __future__ import annotations
 
+import contextlib
 import os
 import time
+import warnings
 
+from ..core.errors import FairsplineError, FairsplineWarning
 from . import catalogue as filters
 
-__all__ = ["run_filter", "demo"]
+__all__ = ["run_scan", "run_file", "layer_paths", "report", "demo"]
 
 
-def _layer_out(layer, path, inputs, overwrite):
-    from ..io import write_mesh
-    write_mesh(path, layer["vertices"], layer.get("faces"), vertex_colors=layer.get("vertex_colors"),
-               vertex_quality=layer.get("vertex_quality"), attributes=layer.get("attributes"),
-               edges=layer.get("edges"), overwrite=overwrite, input_paths=inputs)
+# ----------------------------------------------------------------------------- warnings -> notices
+
+@contextlib.contextmanager
+def _collect_warnings(notices, others):
+    """Record every warning raised inside the block as one line: FairsplineWarnings in ``notices``,
+    the rest (with where they came from) in ``others``; a repeated one once, with its count, and not
+    again if the lists already hold it (a render recomputing what the fit warned about)."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            yield
+        finally:
+            counts = {}
+            for w in caught:
+                text = " ".join(str(w.message).split())
+                if issubclass(w.category, FairsplineWarning):
+                    key = (True, text)
+                else:
+                    where = os.path.join(*os.path.normpath(w.filename).split(os.sep)[-2:]) if w.filename else "?"
+                    key = (False, f"{w.category.__name__}: {text} ({where}:{w.lineno})")
+                counts[key] = counts.get(key, 0) + 1
+            for (ours, text), n in counts.items():
+                target = notices if ours else others
+                if not any(t == text or t.startswith(text + " (") for t in target):  # once per job
+                    target.append(text if n == 1 else f"{text} ({n} times)")
 
 
-def run_filter(filt, input_path, output, *, params, report=None, png=None, spline=None, overwrite=False,
-               progress=None):
-    """Read, run, write: the CLI's and the batch's unit of work.  Returns the measures dict."""
-    from ..io import check_output, jsonable, read_scan, save_spline, write_json
-    checked = filters.check_params(filt, params)
-    inputs = [input_path]
-    outs = [(output, None)] + [(x, f) for x, f in ((report, (".json",)), (png, (".png",)), (spline, (".npz",))) if x]
-    for path, formats in outs:  # refuse bad outputs before any work
-        check_output(path, overwrite=overwrite, input_paths=inputs, **({"formats": formats} if formats else {}))
+def _filter(filt):
+    return filt if isinstance(filt, filters.Filter) else filters.get(filt)
+
+
+# ----------------------------------------------------------------------------- in memory
+
+def run_scan(filt, scan, params=None, *, progress=None):
+    """Run a catalogue filter on a scan dict: the in-memory unit of work of every door.
+
+    Parameters
+    ----------
+    filt : Filter or str
+        A filter of :mod:`fairspline.app.catalogue`, or its name (``generate_fair_bspline_surface``) or
+        short name (``surface``).
+    scan : dict
+        The scan, as :func:`fairspline.io.read_scan` returns it (``vertices``, optional ``faces``,
+        ``edges``, ``camera``, ``shape``, ``heightfield``).
+    params : dict, optional
+        The filter's parameters by catalogue name; missing ones take their defaults.
+    progress : callable, optional
+        ``progress(fraction, text)`` with ``fraction`` in [0, 1].
+
+    Returns
+    -------
+    dict
+        ``filter`` (name), ``params`` (checked, defaults filled), ``layers`` (the pipeline's layer
+        dicts: ``name``, ``vertices``, ``faces``/``edges``, ``vertex_colors``, ``vertex_quality``,
+        ``attributes``...; the first is the main result), ``measures`` (plain JSON-able data),
+        ``notices`` and ``warnings`` (one line each), ``seconds``, and the raw ``fit`` (and ``points``
+        for curves) for renders.
+
+    Raises
+    ------
+    FairsplineError
+        Bad parameters, or a scan the filter cannot use; nothing was changed.
+    """
+    from ..io import jsonable
+    filt = _filter(filt)
+    checked = filters.check_params(filt, dict(params or {}))
+    notices, others = [], []
     t0 = time.perf_counter()
-    scan = read_scan(input_path)
-    result = filt.runner()(scan, progress=progress, **checked)
-    layers = result["layers"]
+    with _collect_warnings(notices, others):
+        result = filt.runner()(scan, progress=progress, **checked)
+    if not isinstance(result, dict) or not isinstance(result.get("layers"), (list, tuple)) or not result["layers"]:
+        raise RuntimeError(f"{filt.run} returned {type(result).__name__}, not a dict with a non-empty 'layers' list")
+    out = dict(result)
+    out.update(filter=filt.name, params=jsonable(checked), layers=list(result["layers"]),
+               measures=jsonable(result.get("measures") or {}), notices=notices, warnings=others,
+               seconds=time.perf_counter() - t0)
+    return out
+
+
+# ----------------------------------------------------------------------------- files
+
+def layer_paths(output, layers):
+    """The file of each layer: the first is ``output``; the next ones go beside it as
+    ``<stem>_<layer name><ext>`` (``.ply`` for layers without faces: points and edges).
+
+    Parameters
+    ----------
+    output : str
+        The main output file.
+    layers : list of dict
+        The layers, each with a ``name``.
+
+    Returns
+    -------
+    list of str
+        One path per layer, all different.
+    """
+    output = os.fspath(output)
     stem, ext = os.path.splitext(output)
-    extra = [f"{stem}_{layer['name']}{ext if layer.get('faces') is not None else '.ply'}" for layer in layers[1:]]
-    for path in extra:  # the extra layers' files too, before the first write
+    paths = [output]
+    for k, layer in enumerate(layers[1:], 1):
+        name = "".join(c if c.isalnum() or c in "-_" else "_" for c in str(layer.get("name") or k))
+        path = f"{stem}_{name}{ext if layer.get('faces') is not None else '.ply'}"
+        while path in paths:
+            path = f"{os.path.splitext(path)[0]}_{k}{os.path.splitext(path)[1]}"
+        paths.append(path)
+    return paths
+
+
+def _layer_counts(layer):
+    import numpy as np
+
+    def rows(a, width):
+        return 0 if a is None else int(np.size(a)) // width
+    return {"vertices": rows(layer.get("vertices"), 3), "faces": rows(layer.get("faces"), 3),
+            "edges": rows(layer.get("edges"), 2)}
+
+
+def _write_layer(path, layer, inputs):
+    from ..io import write_mesh
+    try:
+        write_mesh(path, layer["vertices"], layer.get("faces"), vertex_colors=layer.get("vertex_colors"),
+                   vertex_quality=layer.get("vertex_quality"), attributes=layer.get("attributes"),
+                   edges=layer.get("edges"), overwrite=True, input_paths=inputs)
+    except KeyError:
+        raise FairsplineError(f"layer {layer.get('name')!r} has no vertices") from None
+
+
+def report(result, input_path, output, paths, seconds):
+    """The job's report, as :func:`run_file` writes it (``--report``; the MeshLab bridge's protocol).
+
+    Parameters
+    ----------
+    result : dict
+        What :func:`run_scan` returned.
+    input_path, output : str
+        The scan read and the main output written.
+    paths : list of str
+        The file of each layer (:func:`layer_paths`).
+    seconds : float
+        Wall-clock time of the job.
+
+    Returns
+    -------
+    dict
+        ``filter``, ``input``, ``output``, ``params``, ``layers`` (per layer: ``name``, ``file`` (its
+        name, in the output's folder), ``vertices``, ``faces``, ``edges``), ``measures``, ``notices``,
+        ``warnings`` and ``seconds``; plain JSON data.
+    """
+    layers = [dict(name=str(layer.get("name") or f"layer {k}"), file=os.path.basename(p), **_layer_counts(layer))
+              for k, (layer, p) in enumerate(zip(result["layers"], paths))]
+    return {"filter": result["filter"], "input": os.fspath(input_path), "output": os.fspath(output),
+            "params": result["params"], "layers": layers, "measures": result["measures"],
+            "notices": list(result["notices"]), "warnings": list(result["warnings"]),
+            "seconds": round(float(seconds), 4)}
+
+
+def _render(filt, path, result):
+    from ..io import render
+    if filt is filters.CURVE:
+        render.plot_curve(path, result["points"], result["fit"])
+    else:
+        render.render_meshes(path, [dict(result["layers"][0], title=f"fair B-spline, {filt_title(result)}")])
+
+
+def run_file(filt, input_path, output, *, params=None, report_path=None, png=None, spline=None, overwrite=False,
+             progress=None, renders=()):
+    """Read a scan, run a filter on it and write its layers and report: the whole file job.
+
+    Parameters
+    ----------
+    filt : Filter or str
+        The catalogue filter (or its name).
+    input_path : str
+        The scan (any format of :data:`fairspline.io.SCAN_FORMATS`).
+    output : str
+        The main layer's mesh file (.ply, .obj, .stl); the other layers go beside it
+        (:func:`layer_paths`).
+    params : dict, optional
+        The filter's parameters by catalogue name.
+    report_path, png, spline : str, optional
+        Also write the report (.json, :func:`report`), a rendered PNG, and (surface filter) the spline
+        (.npz).
+    overwrite : bool
+        Replace existing outputs; without it an existing output is an error
+        (:class:`fairspline.io.OutputExistsError`) raised before any work.
+    progress : callable, optional
+        ``progress(fraction, text)``, ``fraction`` in [0, 1], at each stage.
+    renders : sequence of (path, callable), optional
+        More PNGs written with the others: ``callable(tmp_path, result, scan)`` draws into ``tmp_path``.
+
+    Returns
+    -------
+    dict
+        The report (also written to ``report_path`` if given).
+
+    Raises
+    ------
+    FairsplineError
+        Bad parameters, a bad or unreadable scan, or an output that may not be written; checked before
+        the fit where possible.  No output is left half-written or without the others.
+    """
+    from ..io import check_output, read_scan, save_spline, staged_outputs, write_json
+    filt = _filter(filt)
+    t0 = time.perf_counter()
+    say = progress or (lambda fraction, text: None)
+    checked = filters.check_params(filt, dict(params or {}))
+    if spline and filt is not filters.SURFACE:
+        raise FairsplineError(f"{filt.name} makes no spline surface to save; a spline file is for the surface filter")
+    inputs = [input_path]
+    wanted = [(output, {})] + [(p, {"formats": f}) for p, f in ((report_path, (".json",)), (png, (".png",)),
+                                                                 (spline, (".npz",))) if p]
+    wanted += [(p, {"formats": (".png",)}) for p, _ in renders]
+    for path, kw in wanted:  # refuse bad outputs before any work
+        check_output(path, overwrite=overwrite, input_paths=inputs, **kw)
+    if filt is filters.CURVE and os.path.splitext(os.fspath(output))[1].lower() == ".stl":
+        raise FairsplineError(f"{output}: STL cannot hold a curve (edges); write .ply or .obj")
+
+    say(0.0, f"reading {os.path.basename(os.fspath(input_path))}")
+    notices, others = [], []
+    with _collect_warnings(notices, others):
+        scan = read_scan(input_path)
+
+    def inner(fraction, text):  # the filter's own progress, inside this job's; its "done" is not ours yet
+        if fraction < 1.0:
+            say(0.05 + 0.8 * fraction, text)
+    result = run_scan(filt, scan, checked, progress=inner)
+    result["notices"][:0], result["warnings"][:0] = notices, others
+    paths = layer_paths(output, result["layers"])
+    for path in paths[1:]:  # the extra layers' files too, before the first write
         check_output(path, overwrite=overwrite, input_paths=inputs)
-    _layer_out(layers[0], output, inputs, overwrite)
-    for layer, path in zip(layers[1:], extra):
-        _layer_out(layer, path, inputs, overwrite)
+    taken = {os.path.abspath(os.fspath(p)) for p, _ in wanted}
+    for path in paths[1:]:
+        if os.path.abspath(path) in taken:
+            raise FairsplineError(f"{path}: the {filt.name} layer file would replace another output; choose "
+                                  "other output names")
+
+    say(0.85, "writing the result")
+    writes = [(p, lambda tmp, layer=layer: _write_layer(tmp, layer, inputs))
+              for p, layer in zip(paths, result["layers"])]
     if spline:
-        save_spline(spline, result["fit"].surface, overwrite=overwrite, input_paths=inputs)
+        writes.append((spline, lambda tmp: save_spline(tmp, result["fit"].surface, overwrite=True, input_paths=inputs)))
     if png:
-        from ..io import render
-        if filt is filters.CURVE:
-            render.plot_curve(png, result["points"], result["fit"])
-        else:
-            render.render_meshes(png, [dict(layers[0], title=f"fair B-spline, {filt_title(result)}")])
-    measures = jsonable(result["measures"])
-    measures.update(input=os.fspath(input_path), output=os.fspath(output), extra_layers=extra,
-                    seconds=time.perf_counter() - t0, params=checked)
-    if report:
-        write_json(report, measures, overwrite=overwrite, input_paths=inputs)
-    return measures
+        writes.append((png, lambda tmp: _render(filt, tmp, result)))
+    for path, draw in renders:
+        writes.append((path, lambda tmp, draw=draw: draw(tmp, result, scan)))
+    rep = None
+    with staged_outputs([p for p, _ in writes] + ([report_path] if report_path else [])) as tmps:
+        for (path, write), tmp in zip(writes, tmps):
+            with _collect_warnings(result["notices"], result["warnings"]):
+                write(tmp)
+        if report_path:  # last: it says how long the rest took and what they warned
+            rep = report(result, input_path, output, paths, time.perf_counter() - t0)
+            write_json(tmps[-1], rep, overwrite=True, input_paths=inputs)
+    rep = rep or report(result, input_path, output, paths, time.perf_counter() - t0)
+    say(1.0, "done")
+    return rep
 
 
 def filt_title(result):
+    """One line for a render's title: the curvature shown and its colour range, segments and rms."""
     m = result["measures"]
     seg, rng = m.get("segments"), m.get("curvature_range")
     colours = f" (blue {rng[0]:.3g} .. red {rng[1]:.3g})" if rng else ""
-    return f"{m.get('curvature', '')} curvature{colours}\nsegments {seg}, rms {m.get('rms_error', 0):.3g}"
+    rms = m.get("rms_error")
+    return f"{m.get('curvature', '')} curvature{colours}\nsegments {seg}, rms {rms if rms is None else f'{rms:.3g}'}"
 
+
+# ----------------------------------------------------------------------------- the demo
 
 def demo(outdir, tolerance, overwrite, progress=None):
-    """The README's first command: the real face scan to a fair mesh, renders and a report."""
-    from ..io import read_scan, render
+    """The README's first command: the real face scan to a fair mesh, renders and a report.
+
+    Parameters
+    ----------
+    outdir : str
+        The folder for ``fair.ply``, ``render.png`` (raw scan beside the fair surface), ``curvature.png``
+        and ``report.json``; made if missing (and removed again if the demo fails before writing).
+    tolerance : float or str
+        The surface filter's RMS tolerance.
+    overwrite : bool
+        Replace the files of an earlier demo.
+    progress : callable, optional
+        ``progress(fraction, text)``.
+
+    Returns
+    -------
+    dict
+        The job's report (:func:`report`).
+    """
+    from ..io import render
     from ..io.sample_data import face000_path
+    params = {"tolerance": tolerance, "curvature": "mean"}
+    filters.check_params(filters.SURFACE, params)  # before the folder is made
+    outdir = os.fspath(outdir)
+    if os.path.exists(outdir) and not os.path.isdir(outdir):
+        raise FairsplineError(f"{outdir}: exists and is not a folder; give a folder for the demo's outputs")
     src = face000_path()
-    os.makedirs(outdir, exist_ok=True)
-    out = os.path.join(outdir, "fair.ply")
-    m = run_filter(filters.SURFACE, src, out, params={"tolerance": tolerance, "curvature": "mean"},
-                   report=os.path.join(outdir, "report.json"), png=os.path.join(outdir, "curvature.png"),
-                   overwrite=overwrite, progress=progress)
-    raw = read_scan(src)
-    fair = read_scan(out)
-    render.render_meshes(os.path.join(outdir, "render.png"),
-                         [dict(vertices=raw["vertices"], faces=raw["faces"], title=f"raw scan: {os.path.basename(src)}"),
-                          dict(vertices=fair["vertices"], faces=fair["faces"], title=f"fair B-spline surface "
-                               f"({m['segments'][0]} x {m['segments'][1]} segments, rms {m['rms_error']:.3g})")])
-    return m
+    made = not os.path.exists(outdir)
+    try:
+        os.makedirs(outdir, exist_ok=True)
+    except OSError as e:
+        raise FairsplineError(f"{outdir}: cannot make the folder ({e.strerror}); choose another one") from None
+
+    def side_by_side(tmp, result, scan):
+        m, fair = result["measures"], result["layers"][0]
+        render.render_meshes(tmp, [
+            dict(vertices=scan["vertices"], faces=scan["faces"], title=f"raw scan: {os.path.basename(src)}"),
+            dict(vertices=fair["vertices"], faces=fair["faces"], title=f"fair B-spline surface ({m['segments'][0]} x "
+                 f"{m['segments'][1]} segments, rms {m['rms_error']:.3g})")])
+    try:
+        return run_file(filters.SURFACE, src, os.path.join(outdir, "fair.ply"), params=params,
+                        report_path=os.path.join(outdir, "report.json"), png=os.path.join(outdir, "curvature.png"),
+                        overwrite=overwrite, progress=progress,
+                        renders=[(os.path.join(outdir, "render.png"), side_by_side)])
+    except BaseException:
+        if made:
+            with contextlib.suppress(OSError):
+                os.rmdir(outdir)  # only if still empty
+        raise

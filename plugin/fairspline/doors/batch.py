@@ -7,9 +7,10 @@
 >>> records = batch.run(["scans/"], "out/", params={"tolerance": 0.5}, workers=2)
 >>> [r["status"] for r in records]                       # "ok", "failed" or "skipped"
 
-The unit of work is :func:`fairspline.doors.cli.run_filter` (read, fit, write atomically).  This module is a
-door: it finds the scans, names the outputs, hands the scans to workers and writes the report; it
-computes nothing itself.
+The unit of work is :func:`fairspline.app.jobs.run_file` (read, fit, write atomically), the job runner
+every door uses, so a scan gives the same mesh here, locally or on Dask, as through the CLI or MeshLab.
+This module is a door: it finds the scans, names the outputs, hands the scans to workers and writes the
+report; it computes nothing itself.
 
 Outputs, all under OUTDIR
     ``<stem><format>`` per scan (and ``<stem>.npz`` with ``spline=True``); scans with the same stem
@@ -35,13 +36,9 @@ Resume (the default)
     keeps the figures of the previous report.  Changed parameters are not detected: use
     ``resume=False`` (``--no-resume``) after changing them.
 
-Test-only hook
-    ``FAIRSPLINE_BATCH_CRASH_ON=stem1,stem2`` in a worker's environment makes that worker process
-    die (``os._exit(1)``) when it starts on a scan with one of those input stems.  It exists so that
-    the tests can kill a worker honestly in the middle of a batch; do not set it otherwise.
-
 Exit codes of ``fairspline batch``: 0 when every scan is ok or skipped, 1 when some failed, 2 for
-usage errors (no scans found, bad options, no ``[dask]`` extra, unreachable scheduler).
+usage errors (no scans found, bad options, no ``[dask]`` extra, a malformed or unreachable scheduler
+address: checked in a few seconds, before any output is made).
 """
 from __future__ import annotations
 
@@ -52,6 +49,7 @@ import io as _io
 import json
 import os
 import signal
+import socket
 import sys
 import tempfile
 import time
@@ -65,7 +63,6 @@ __all__ = ["run", "collect_inputs", "output_names", "main_from_args", "benchmark
 
 REPORT_FIELDS = ("input", "output", "status", "error", "rms_error", "segments", "inserted", "filled",
                  "seconds", "worker")
-CRASH_ENV = "FAIRSPLINE_BATCH_CRASH_ON"
 CHECKPOINT_SECONDS = 10.0
 _DASK_HINT = "pip install fairspline[dask]"
 
@@ -184,11 +181,8 @@ def _record(task, status, error="", measures=None, seconds=0.0, worker=""):
 
 def _fit_one(task):
     """Fit one scan; never raises for a bad scan.  Runs in the worker (local process or Dask)."""
-    from ..app.jobs import run_filter
+    from ..app.jobs import run_file
     worker = _where()
-    crash = os.environ.get(CRASH_ENV)
-    if crash and os.path.splitext(os.path.basename(task["input"]))[0] in crash.split(","):
-        os._exit(1)  # test-only: see the module docstring
     t0 = time.perf_counter()
     old = None
     if task.get("local"):  # Ctrl-C interrupts a running fit (temp files are cleaned), idle workers ignore it
@@ -197,9 +191,9 @@ def _fit_one(task):
         except ValueError:
             old = None
     try:
-        m = run_filter(filters.get(task["filter"]), task["input"], task["output"], params=task["params"],
+        rep = run_file(task["filter"], task["input"], task["output"], params=task["params"],
                        spline=task.get("spline"), overwrite=True)
-        return _record(task, "ok", measures=m, seconds=time.perf_counter() - t0, worker=worker)
+        return _record(task, "ok", measures=rep["measures"], seconds=time.perf_counter() - t0, worker=worker)
     except KeyboardInterrupt:
         return _record(task, "failed", "interrupted (Ctrl-C) before this scan finished; run again to resume",
                        seconds=time.perf_counter() - t0, worker=worker)
@@ -294,12 +288,32 @@ def _run_local(tasks, workers, done):
             pool.shutdown(wait=True)
 
 
-def _dask_client(scheduler):
+def _check_scheduler(scheduler, timeout=5.0):
+    """Refuse a malformed scheduler address, or one where nothing listens, in seconds and before any
+    Client exists (a Client that fails to start hangs for 40 s in its finaliser and prints a traceback)."""
     try:
-        import distributed
+        from distributed.comm.addressing import get_address_host_port, parse_address
     except ImportError:
         raise FairsplineError(f"--scheduler needs dask.distributed, which is not installed here; "
                               f"{_DASK_HINT} (or pip install 'dask[distributed]')") from None
+    try:
+        scheme, _ = parse_address(str(scheduler))
+        host, port = get_address_host_port(str(scheduler))
+    except (ValueError, TypeError) as e:
+        raise FairsplineError(f"--scheduler {scheduler}: not a Dask scheduler address ({_one_line(e)}); give "
+                              "one like tcp://127.0.0.1:8786") from None
+    if scheme not in ("tcp", "tls", "ws", "wss"):
+        return  # not a socket we can probe; the Client says what is wrong
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except OSError as e:
+        raise FairsplineError(f"cannot reach the Dask scheduler at {scheduler} ({e.strerror or _one_line(e)}); "
+                              "start one with `dask scheduler` and check the address") from None
+
+
+def _dask_client(scheduler):
+    _check_scheduler(scheduler)
+    import distributed
     try:
         client = distributed.Client(scheduler, timeout="20s", set_as_default=False)
     except (OSError, TimeoutError, ValueError) as e:
@@ -437,11 +451,7 @@ def run(inputs, outdir, *, params=None, filter="surface", workers=None, schedule
     if workers is not None and (not isinstance(workers, int) or workers < 1):
         raise FairsplineError(f"workers must be a positive integer, not {workers!r}")
     if scheduler:
-        try:
-            import distributed  # noqa: F401  (fail before any work, naming the extra)
-        except ImportError:
-            raise FairsplineError(f"--scheduler needs dask.distributed, which is not installed here; "
-                                  f"{_DASK_HINT} (or pip install 'dask[distributed]')") from None
+        _check_scheduler(scheduler)  # the extra, the address and a listener, before any work
     outdir = os.fspath(outdir)
     if os.path.exists(outdir) and not os.path.isdir(outdir):
         raise FairsplineError(f"{outdir}: exists and is not a folder; give an output folder")
@@ -525,21 +535,23 @@ def run(inputs, outdir, *, params=None, filter="surface", workers=None, schedule
 
 
 def main_from_args(args, progress_quiet=False):
-    """``fairspline batch``: run() from the parsed arguments; returns the exit code (0, or 1 on failures)."""
+    """``fairspline batch``: run() from the parsed arguments; returns the exit code (0, or 1 on failures).
+
+    As every sub-command: the summary line on stdout (not with ``-q``), each failed scan as one line on
+    stderr (always: it is an error)."""
     from .cli import _params
-    params = _params(args, filters.SURFACE)
+    params = _params(args, filters.get(args.batch_filter))
     records = run(args.inputs, args.output, params=params, filter=args.batch_filter, workers=args.workers,
                   scheduler=args.scheduler, fmt=args.format, spline=args.spline, resume=args.resume,
                   progress=not progress_quiet)
     counts = collections.Counter(r["status"] for r in records)
+    for r in records:
+        if r["status"] == "failed":
+            err = r["error"] if r["error"].startswith(r["input"]) else f"{r['input']}: {r['error']}"
+            print(f"fairspline: failed: {err}", file=sys.stderr)
     if not progress_quiet:
-        for r in records:
-            if r["status"] == "failed":
-                err = r["error"] if r["error"].startswith(r["input"]) else f"{r['input']}: {r['error']}"
-                print(f"fairspline: failed: {err}", file=sys.stderr)
-    print(f"fairspline batch: {counts.get('ok', 0)} ok, {counts.get('failed', 0)} failed, "
-          f"{counts.get('skipped', 0)} skipped; report in {os.path.join(args.output, 'report.json')}",
-          file=sys.stderr)
+        print(f"fairspline batch: {counts.get('ok', 0)} ok, {counts.get('failed', 0)} failed, "
+              f"{counts.get('skipped', 0)} skipped; report in {os.path.join(args.output, 'report.json')}")
     return 1 if counts.get("failed", 0) else 0
 
 

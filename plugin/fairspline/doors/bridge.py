@@ -5,19 +5,22 @@ The C++ plugin writes the current MeshLab layer to a PLY and runs::
     python -m fairspline.doors.bridge <filter> --input in.ply --output out.ply --params params.json \
         [--report report.json]
 
-This module reads the mesh, checks the parameters against the catalogue (:mod:`fairspline.app.catalogue`),
-runs the filter's function on plain arrays and writes
+This module hands the job to the job runner every door uses (:func:`fairspline.app.jobs.run_file`: the
+parameters checked against the catalogue, the mesh read, the filter run, the outputs written together), so
+MeshLab gets the same mesh, byte for byte, as the CLI and the batch runner.  It writes
 
-* each output layer as a binary PLY (vertices, faces, edges, RGBA colour, quality): the first to
-  ``--output``, the next ones beside it as ``<stem>_1.ply``, ``<stem>_2.ply``...;
-* a JSON report (``--report``, default ``<stem>.json``)::
+* each output layer as a binary PLY (vertices, faces, edges, RGBA colour and quality where the filter
+  made them, curvature attributes): the first to ``--output``, the next ones beside it as
+  ``<stem>_<layer name>.ply`` (:func:`fairspline.app.jobs.layer_paths`);
+* a JSON report (``--report``, default ``<stem>.json``; :func:`fairspline.app.jobs.report`)::
 
       {"filter": ..., "params": {...}, "seconds": ...,
        "layers": [{"name": ..., "file": "out.ply", "vertices": n, "faces": m, "edges": k}, ...],
-       "measures": {...}}
+       "measures": {...}, "notices": [...], "warnings": [...], "input": ..., "output": ...}
 
-Protocol with the plugin: ``PROGRESS <percent> <text>`` lines on stdout; on failure one line
-``ERROR <message>`` on stderr and a non-zero exit (2: bad input or parameters, 1: anything else).
+Protocol with the plugin: ``PROGRESS <percent> <text>`` lines on stdout, and one ``notice: <text>`` line
+per notice (the plugin logs them); on failure one line ``ERROR <message>`` on stderr and a non-zero exit
+(2: bad input or parameters, 1: anything else).
 Set ``FAIRSPLINE_DEBUG=1`` to also get the traceback on stderr.
 
 Like every door, it translates and computes nothing: the numbers come from the filter's runner.
@@ -25,7 +28,6 @@ Like every door, it translates and computes nothing: the numbers come from the f
 from __future__ import annotations
 
 import argparse
-import inspect
 import json
 import os
 import sys
@@ -90,38 +92,30 @@ def write_ply(path, layer):
 
 # --- running --------------------------------------------------------------------------------------
 
-def _runner(filt):
-    try:
-        return filt.runner()
-    except (ImportError, AttributeError) as exc:
-        raise RuntimeError(f"the engine of {filt.name} ({filt.run}) is not available: {exc}") from None
-
-
 def run(name, input_path, output_path, params=None, report_path=None):
     """Run filter ``name`` on ``input_path``; write the layers and the report; return the report."""
-    t0 = time.monotonic()
+    from ..app import jobs
     filt = filters.get(name)
-    checked = filters.check_params(filt, params or {})
+    stem = os.path.splitext(output_path)[0]
+    report_path = report_path or stem + ".json"
     selftest = os.environ.get(SELFTEST_ENV, "").strip().lower()
+    if selftest:
+        return _run_selftest(selftest, filt, input_path, output_path, params, report_path)
+    # the plugin's temporary folder holds only what it asked for, so the outputs may replace anything there
+    rep = jobs.run_file(filt, input_path, output_path, params=params or {}, report_path=report_path,
+                        overwrite=True, progress=lambda fraction, text: progress(100 * fraction, text))
+    for text in rep["notices"]:
+        print(f"notice: {text}", flush=True)
+    return rep
+
+
+def _run_selftest(selftest, filt, input_path, output_path, params, report_path):
+    t0 = time.monotonic()
+    checked = filters.check_params(filt, params or {})
     progress(0, f"reading {os.path.basename(input_path)}")
     mesh = read_mesh(input_path)
     progress(5, f"running {filt.name}")
-    if selftest:
-        result = _selftest(selftest, mesh, output_path, report_path)
-    else:
-        func = _runner(filt)
-        kwargs = dict(checked)
-        try:
-            accepts_progress = "progress" in inspect.signature(func).parameters
-        except (TypeError, ValueError):
-            accepts_progress = False
-        if accepts_progress:
-            kwargs["progress"] = lambda p, text="": progress(5 + 85 * float(p), text)  # p in [0, 1]
-        result = func(mesh, **kwargs)
-    if not isinstance(result, dict) or not isinstance(result.get("layers"), (list, tuple)):
-        raise RuntimeError(f"{filt.run} returned {type(result).__name__}, not a dict with a 'layers' list")
-    if not result["layers"]:
-        raise RuntimeError(f"{filt.run} returned no layer")
+    result = _selftest(selftest, mesh, output_path, report_path)
     progress(90, "writing the result")
     stem, ext = os.path.splitext(output_path)
     layers = []
@@ -133,7 +127,6 @@ def run(name, input_path, output_path, params=None, report_path=None):
     report = {"filter": filt.name, "params": checked, "layers": layers,
               "measures": jsonable(result.get("measures") or {}),
               "seconds": round(time.monotonic() - t0, 3)}
-    report_path = report_path or stem + ".json"
     with open(report_path, "w", encoding="utf-8") as fh:
         json.dump(report, fh, indent=1, allow_nan=False)
     progress(100, "done")

@@ -1,24 +1,35 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
 """The ``fairspline`` command: sub-commands and options generated from the filter catalogue.
 
     fairspline surface SCAN -o fair.ply [--tolerance 0.5] [--png render.png] [--report report.json]
     fairspline curve POLYLINE -o curve.ply [--png curve.png]
     fairspline grid SCAN -o grid.ply
     fairspline demo [-o OUTDIR]        the real face scan that pymeshlab ships
-    fairspline batch INPUT... -o OUTDIR [--workers N | --scheduler tcp://HOST:PORT]
+    fairspline batch INPUT... -o OUTDIR [--workers N | --scheduler tcp://HOST:PORT] [--filter curve]
 
-Exit codes: 0 success, 1 internal failure, 2 bad input or usage (one line on stderr, never a
-traceback; ``--debug`` shows it).  Outputs are written atomically, an input is never overwritten,
-and an existing output is replaced only with ``--overwrite``.
+Every sub-command runs the one job runner (:mod:`fairspline.app.jobs`); this module only translates
+options and results.
+
+Streams, as Unix tools do: the result (one ``wrote ...`` line per command) goes to stdout, so it can be
+piped or logged apart; the progress bar (on a terminal only), notices and errors go to stderr.  ``-q``
+(before or after the sub-command) leaves only the errors.
+
+Exit codes: 0 success, 1 internal failure (or, for ``batch``, some scans failed), 2 bad input or usage
+(one line on stderr; ``--debug`` adds the traceback and keeps the exit code), 130 interrupted.  Outputs
+are written atomically and together, an input is never overwritten, and an existing output is replaced
+only with ``--overwrite``.
 """
 from __future__ import annotations
 
 import argparse
 import sys
+import threading
 
 from .. import __version__
 from ..app import catalogue as filters
-from ..app.jobs import demo, run_filter
+from ..app import jobs
 from ..core.errors import FairsplineError
+from ..io import OutputExistsError
 
 __all__ = ["main", "build_parser"]
 
@@ -32,52 +43,118 @@ class _UsageError(Exception):
     pass
 
 
+# ----------------------------------------------------------------------------- options from the catalogue
+
+def _int(text):
+    """An integer option: '3' or '3.0', never a truncated '3.7'."""
+    try:
+        return int(text)
+    except ValueError:
+        pass
+    try:
+        x = float(text)
+    except ValueError:
+        x = None
+    if x is None or not x.is_integer():
+        raise argparse.ArgumentTypeError(f"must be an integer, not {text!r}")
+    return int(x)
+
+
+def _float(text):
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, not {text!r}") from None
+
+
+def _range(p):
+    lo, hi = p.minimum, p.maximum
+    if lo is not None and hi is not None:
+        return f", {lo} to {hi}"
+    if lo is not None:
+        return f", at least {lo}"
+    return f", at most {hi}" if hi is not None else ""
+
+
+def _add_param(group, p, choices=None, more=""):
+    flag = "--" + p.name.replace("_", "-")
+    text = (p.help + more).replace("%", "%%")  # argparse treats '%' in help as a format character
+    unit = f" [{p.unit}]".replace("%", "%%") if p.unit else ""
+    if p.type == "bool":
+        group.add_argument(flag, dest=p.name, action=argparse.BooleanOptionalAction, default=None,
+                           help=f"{text} (default: {'on' if p.default else 'off'})")
+    elif p.type == "enum":
+        choices = choices or p.choices
+        group.add_argument(flag, dest=p.name, choices=choices, default=None, metavar="{" + ",".join(choices) + "}",
+                           help=f"{text} (default: {p.default})")
+    else:
+        group.add_argument(flag, dest=p.name, default=None, metavar=p.type.upper(),
+                           type=_int if p.type == "int" else _float,
+                           help=f"{text}{unit} (default: {p.default}{_range(p)})")
+
+
 def _add_catalogue_options(parser, filt):
     group = parser.add_argument_group(f"{filt.name} parameters")
     for p in filt.params:
-        flag = "--" + p.name.replace("_", "-")
-        p = _escaped(p)
-        unit = f" [{p.unit}]" if p.unit else ""
-        if p.type == "bool":
-            group.add_argument(flag, dest=p.name, action=argparse.BooleanOptionalAction, default=None,
-                               help=f"{p.help} (default: {'on' if p.default else 'off'})")
-        elif p.type == "enum":
-            group.add_argument(flag, dest=p.name, choices=p.choices, default=None, metavar="{" + ",".join(p.choices) + "}",
-                               help=f"{p.help} (default: {p.default})")
-        else:
-            rng = ""
-            if p.minimum is not None or p.maximum is not None:
-                rng = f", range {p.minimum if p.minimum is not None else '-inf'} to " \
-                      f"{p.maximum if p.maximum is not None else 'inf'}"
-            group.add_argument(flag, dest=p.name, default=None, metavar=p.type.upper(),
-                               help=f"{p.help}{unit} (default: {p.default}{rng})")
+        _add_param(group, p)
 
 
-def _escaped(p):
-    """argparse treats '%' in help as a format character."""
-    import dataclasses
-    return dataclasses.replace(p, help=p.help.replace("%", "%%"), unit=p.unit.replace("%", "%%"))
+def _add_batch_options(parser):
+    """The surface filter's options, then the curve filter's own; the options they share apply to
+    whichever --filter runs, with that filter's default."""
+    _add_catalogue_options(parser, filters.SURFACE)
+    shared = [p for p in filters.CURVE.params if p.name in {q.name for q in filters.SURFACE.params}]
+    differ = [f"--{p.name.replace('_', '-')} {p.default if p.type != 'bool' else ('on' if p.default else 'off')}"
+              for p in shared if p.default != filters.SURFACE.param(p.name).default]
+    group = parser.add_argument_group(
+        f"{filters.CURVE.name} parameters (with --filter curve)",
+        "The surface options above that the curve filter shares (" + ", ".join(
+            "--" + p.name.replace("_", "-") for p in shared) + ") apply to it too; its defaults differ for "
+        + ", ".join(differ) + ".")
+    for p in filters.CURVE.params:
+        if p not in shared:
+            _add_param(group, p)
+    # a shared choice list must accept either filter's choices; the catalogue checks the one that runs
+    for action in parser._actions:
+        if action.dest in {p.name for p in shared} and action.choices is not None:
+            extra = [c for c in filters.CURVE.param(action.dest).choices if c not in action.choices]
+            action.choices = list(action.choices) + extra
 
 
 def _params(args, filt):
-    return {p.name: getattr(args, p.name) for p in filt.params if getattr(args, p.name, None) is not None}
+    """The catalogue parameters of ``filt`` given on the command line; another filter's option is an error."""
+    own = {p.name for p in filt.params}
+    given = {p.name for f in filters.FILTERS for p in f.params if getattr(args, p.name, None) is not None}
+    stray = sorted(given - own)
+    if stray:  # only batch offers two filters' options
+        flags = ", ".join("--" + n.replace("_", "-") for n in stray)
+        raise FairsplineError(f"{flags}: not an option of the {filt.name.split('_')[-1]} filter; leave it out, or "
+                              f"choose the filter it belongs to with --filter")
+    return {n: getattr(args, n) for n in sorted(given & own)}
 
 
 def _common_outputs(parser, png=True):
     parser.add_argument("-o", "--output", required=True, help="output mesh (.ply binary with colour and "
                         "quality, .obj or .stl)")
-    parser.add_argument("--report", help="write the measurements as JSON here")
+    parser.add_argument("--report", help="write the report (parameters, layers, measures, notices) as JSON here")
     if png:
         parser.add_argument("--png", help="write a rendered PNG here")
     parser.add_argument("--overwrite", action="store_true", help="replace existing output files")
+
+
+def _global_options(parser, top):
+    # before or after the sub-command; a sub-command's copy must not reset the value given before it
+    default = {} if top else {"default": argparse.SUPPRESS}
+    parser.add_argument("--debug", action="store_true", help="show tracebacks of failures", **default)
+    parser.add_argument("-q", "--quiet", action="store_true", help="print errors only: no progress bar, "
+                        "success line or notices", **default)
 
 
 def build_parser():
     parser = _Parser(prog="fairspline", description="Fair B-spline surfaces and curves from scan grids, by "
                      "insertion of additional data points (Vassilev).")
     parser.add_argument("--version", action="version", version=f"fairspline {__version__}")
-    parser.add_argument("--debug", action="store_true", help="show tracebacks of failures")
-    parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
+    _global_options(parser, top=True)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for filt in filters.FILTERS:
         short = filt.name.split("_")[-1]
@@ -87,6 +164,7 @@ def build_parser():
         if short == "surface":
             p.add_argument("--spline", help="also save the spline itself (.npz: control points, knots, degree; "
                            "fairspline.load_spline reads it)")
+        _global_options(p, top=False)
         _add_catalogue_options(p, filt)
         p.set_defaults(filter=filt)
     d = sub.add_parser("demo", help="fit the real face scan shipped with pymeshlab",
@@ -94,13 +172,14 @@ def build_parser():
                        "fair.ply, render.png (raw scan beside the fair surface), curvature.png and report.json.")
     d.add_argument("-o", "--output", default="demo-out", help="output folder (default: demo-out)")
     d.add_argument("--overwrite", action="store_true", help="replace existing output files")
-    d.add_argument("--tolerance", default="0.5", help="RMS tolerance [mm] (default: 0.5)")
+    d.add_argument("--tolerance", default=0.5, type=_float, help="RMS tolerance [mm] (default: 0.5)")
+    _global_options(d, top=False)
     b = sub.add_parser("batch", help="fit many scans on local processes or a Dask cluster",
                        description="Fits every scan in the inputs (files, folders, globs) and writes one mesh "
                        "per scan plus report.json and report.csv under OUTDIR.")
     b.add_argument("inputs", nargs="+", help="files, folders or glob patterns")
     b.add_argument("-o", "--output", required=True, help="output folder")
-    b.add_argument("--workers", type=int, default=None, help="local worker processes (default: cores)")
+    b.add_argument("--workers", type=_int, default=None, help="local worker processes (default: cores)")
     b.add_argument("--scheduler", help="dask.distributed scheduler address, e.g. tcp://127.0.0.1:8786")
     b.add_argument("--filter", dest="batch_filter", choices=("surface", "curve"), default="surface",
                    help="which filter to run (default: surface)")
@@ -108,65 +187,136 @@ def build_parser():
     b.add_argument("--spline", action="store_true", help="also save each spline as .npz")
     b.add_argument("--no-resume", dest="resume", action="store_false",
                    help="redo scans whose output is newer than the input (default: skip them)")
-    _add_catalogue_options(b, filters.SURFACE)
+    _global_options(b, top=False)
+    _add_batch_options(b)
     return parser
 
 
+# ----------------------------------------------------------------------------- progress
+
 class _Progress:
-    """A tqdm bar on stderr driven by the pipeline's (fraction, text) callback."""
+    """A tqdm bar on stderr (on a terminal only) driven by the job's ``(fraction, text)`` callback.
+
+    A fit is one long step, so a ticker refreshes the bar every second: its clock keeps moving while the
+    solver works."""
 
     def __init__(self, quiet):
         self.bar = None
-        if not quiet:
-            try:
-                from tqdm import tqdm
-                self.bar = tqdm(total=100, unit="%", file=sys.stderr, leave=False,
-                                bar_format="{l_bar}{bar}| {elapsed}", disable=None)
-            except ImportError:
-                pass
+        self._stop = threading.Event()
+        if quiet:
+            return
+        try:
+            from tqdm import tqdm
+        except ImportError:  # the bar is optional
+            return
+        self.bar = tqdm(total=100, unit="%", file=sys.stderr, leave=False, dynamic_ncols=True,
+                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed}", desc="starting", disable=None)
+        if self.bar.disable:
+            self.bar = None
+            return
+        self._lock = threading.Lock()
+        threading.Thread(target=self._tick, daemon=True, name="fairspline-progress").start()
+
+    def _tick(self):
+        while not self._stop.wait(1.0):
+            with self._lock:
+                if self.bar is not None:
+                    self.bar.refresh()
 
     def __call__(self, fraction, text):
         if self.bar is not None:
-            self.bar.set_description_str(text[:60])
-            self.bar.update(max(0, round(100 * fraction) - self.bar.n))
+            with self._lock:
+                self.bar.n = max(self.bar.n, min(100, round(100 * fraction)))
+                self.bar.set_description_str(text[:60], refresh=False)
+                self.bar.refresh()
 
     def close(self):
+        self._stop.set()
         if self.bar is not None:
-            self.bar.close()
+            with self._lock:
+                self.bar.close()
+                self.bar = None
+
+
+# ----------------------------------------------------------------------------- success lines
+
+def _num(x, fmt=".3g"):
+    return "n/a" if x is None else format(x, fmt)
+
+
+def _summary(rep):
+    """One line saying what the job wrote, worded for its filter."""
+    m, layers = rep["measures"], rep["layers"]
+    main, secs = layers[0], rep["seconds"]
+    if rep["filter"] == filters.CURVE.name:
+        what = (f"a curve of {m.get('segments')} segments through {m.get('points')} points ({m.get('source')}, "
+                f"{m.get('inserted')} inserted), {main['vertices']:,} vertices, rms {_num(m.get('rms_error'))}")
+    elif rep["filter"] == filters.GRID.name:
+        shape = m.get("grid_shape") or ["?", "?"]
+        what = (f"the {shape[0]} x {shape[1]} parameter grid ({m.get('grid_strategy')}): "
+                f"{m.get('measured_cells', 0):,} measured and {m.get('filled_samples', 0):,} filled cells, "
+                f"{main['vertices']:,} vertices")
+    else:
+        seg = m.get("segments") or ["?", "?"]
+        what = (f"{main['vertices']:,} vertices, {main['faces']:,} faces, {seg[0]} x {seg[1]} segments, rms "
+                f"{_num(m.get('rms_error'))}")
+    extra = f"; layers also in {', '.join(x['file'] for x in layers[1:])}" if len(layers) > 1 else ""
+    return f"wrote {rep['output']}: {what} in {secs:.2f} s{extra}"
+
+
+def _notices(rep, quiet):
+    if not quiet:
+        for text in rep.get("notices", ()):
+            print(f"fairspline: notice: {text}", file=sys.stderr)
+
+
+# ----------------------------------------------------------------------------- main
+
+def _run(args):
+    if args.command == "batch":
+        from . import batch
+        return batch.main_from_args(args, progress_quiet=args.quiet)
+    progress = _Progress(args.quiet)
+    try:
+        if args.command == "demo":
+            rep = jobs.demo(args.output, args.tolerance, args.overwrite, progress)
+        else:
+            rep = jobs.run_file(args.filter, args.input, args.output, params=_params(args, args.filter),
+                                report_path=args.report, png=getattr(args, "png", None),
+                                spline=getattr(args, "spline", None), overwrite=args.overwrite, progress=progress)
+    finally:
+        progress.close()
+    _notices(rep, args.quiet)
+    if not args.quiet:
+        if args.command == "demo":
+            m = rep["measures"]
+            print(f"wrote {args.output}/fair.ply ({m['vertices']:,} vertices, {m['segments'][0]} x {m['segments'][1]} "
+                  f"segments, rms {_num(m['rms_error'])}), render.png, curvature.png, report.json in "
+                  f"{rep['seconds']:.1f} s")
+        else:
+            print(_summary(rep))
+    return 0
 
 
 def main(argv=None):
     parser = build_parser()
-    debug = "--debug" in (sys.argv[1:] if argv is None else argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    debug = "--debug" in argv
     try:
         args = parser.parse_args(argv)
         if args.command is None:
             parser.print_help(sys.stderr)
             return 2
-        progress = _Progress(args.quiet)
-        try:
-            if args.command == "demo":
-                m = demo(args.output, args.tolerance, args.overwrite, progress)
-                print(f"wrote {args.output}/fair.ply ({m['vertices']} vertices, segments {m['segments']}, rms "
-                      f"{m['rms_error']:.3g}), render.png, curvature.png, report.json in {m['seconds']:.1f} s")
-                return 0
-            if args.command == "batch":
-                from . import batch
-                return batch.main_from_args(args, progress_quiet=args.quiet)
-            m = run_filter(args.filter, args.input, args.output, params=_params(args, args.filter),
-                           report=args.report, png=getattr(args, "png", None), spline=getattr(args, "spline", None),
-                           overwrite=args.overwrite, progress=progress)
-        finally:
-            progress.close()
-        if not args.quiet:
-            seg = m.get("segments")
-            print(f"wrote {m['output']}: {m.get('vertices', '?')} vertices, segments {seg}, rms "
-                  f"{m.get('rms_error', float('nan')):.3g} in {m['seconds']:.2f} s", file=sys.stderr)
-        return 0
+        return _run(args)
     except (FairsplineError, _UsageError) as e:
-        if debug:
-            raise
-        print(f"fairspline: error: {_one_line(e)}", file=sys.stderr)
+        if debug:  # the traceback, and still the exit code of bad input
+            import traceback
+            traceback.print_exc()
+        if isinstance(e, OutputExistsError):  # the command line's spelling of the remedy
+            msg = f"{e.path}: already exists; pass --overwrite or choose another name"
+        else:
+            msg = _one_line(e)
+        print(f"fairspline: error: {msg}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("fairspline: interrupted; finished outputs are intact, no partial files were left", file=sys.stderr)
