@@ -59,8 +59,8 @@ def _grid_cylinder(v, faces, axis, cell_size, min_island):
     if layered > 0.05:
         raise FairsplineError(
             f"grid=cylinder: {100 * layered:.0f}% of shared cells hold points more than 4 cells apart in radius: "
-            "the scan has several layers around the axis (folds, overhangs, or a wrong axis); pass the axis, "
-            "clean the scan, or use grid=plane for a single sheet")
+            "the scan has several layers around the axis (folds, overhangs, or a closed or branching shape); "
+            "clean or crop the scan to one sheet around its axis, or use grid=plane for a single sheet")
     cells = np.stack([i, j], axis=1)
     grid, occ, vc, coll = _bin(v, cells, shape)
     info["collisions"] = coll
