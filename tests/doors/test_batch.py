@@ -14,7 +14,6 @@ import shutil
 import subprocess
 import sys
 
-import numpy as np
 import pytest
 
 from fairspline.doors import batch
@@ -271,8 +270,8 @@ def test_dask_batch_matches_local_and_names_workers(dask_cluster, scans, local_r
     local_out, _ = local_run
     _, local = _report(local_out)
     for name in GOOD:  # the same meshes as the local pool, bit for bit
-        a, b = read_scan(recs[name]["output"]), read_scan(local[name]["output"])
-        assert np.array_equal(a["vertices"], b["vertices"]) and np.array_equal(a["faces"], b["faces"])
+        with open(recs[name]["output"], "rb") as fa, open(local[name]["output"], "rb") as fb:
+            assert fa.read() == fb.read(), name
         assert recs[name]["rms_error"] == local[name]["rms_error"]
         assert recs[name]["segments"] == local[name]["segments"]
 
