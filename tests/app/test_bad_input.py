@@ -461,8 +461,9 @@ def test_memory_limit_bounds_a_tolerance_search_instead_of_refusing(tmp_path):
     assert pipeline.estimate_memory(shape, segs, True, "approximate") <= limit * 2**20
     assert out["measures"]["rms_error"] <= out["measures"]["tolerance"]
     # a limit that bounds the search below what the tolerance needs: a clear error naming the bound
+    # (a coarse tessellation, which the limit bounds too: 14,400 samples at resolution 1 need ~9 MB)
     with pytest.raises(FairsplineError) as e:
-        pipeline.run_surface(scan, max_memory=1.6, tolerance=1e-4)
+        pipeline.run_surface(scan, max_memory=1.6, tolerance=1e-4, resolution=0.1)
     _clear(e, "max_segments", "larger tolerance")
 
 
