@@ -292,6 +292,7 @@ def filt_title(result):
     """One line for a render's title: the curvature shown and its colour range, segments and rms."""
     m = result["measures"]
     seg, rng = m.get("segments"), m.get("curvature_range")
+    seg = " x ".join(map(str, seg)) if isinstance(seg, (list, tuple)) else seg
     colours = f" (blue {rng[0]:.3g} .. red {rng[1]:.3g})" if rng else ""
     rms = m.get("rms_error")
     return f"{m.get('curvature', '')} curvature{colours}\nsegments {seg}, rms {rms if rms is None else f'{rms:.3g}'}"
