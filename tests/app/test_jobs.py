@@ -98,7 +98,8 @@ def test_a_failing_output_leaves_none_of_them(sheet, tmp_path):
         raise RuntimeError("the renderer broke")
     with pytest.raises(RuntimeError, match="renderer broke"):
         jobs.run_file("surface", sheet, tmp_path / "o.ply", params={"inserted_layer": True},
-                      report_path=tmp_path / "o.json", spline=tmp_path / "o.npz", renders=[(tmp_path / "x.png", broken)])
+                      report_path=tmp_path / "o.json", spline=tmp_path / "o.npz",
+                      renders=[(tmp_path / "x.png", broken)])
     assert os.listdir(tmp_path) == []  # no mesh, layer, spline or report, and no temporary files
 
 
