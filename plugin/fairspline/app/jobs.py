@@ -191,7 +191,7 @@ def _render(filt, path, result):
     if filt is filters.CURVE:
         render.plot_curve(path, result["points"], result["fit"])
     else:
-        render.render_meshes(path, [dict(result["layers"][0], title=f"fair B-spline, {filt_title(result)}")])
+        render.render_meshes(path, [dict(result["layers"][0], title=f"fair B-spline, {_title(result)}")])
 
 
 def run_file(filt, input_path, output, *, params=None, report_path=None, png=None, spline=None, overwrite=False,
@@ -288,7 +288,7 @@ def run_file(filt, input_path, output, *, params=None, report_path=None, png=Non
     return rep
 
 
-def filt_title(result):
+def _title(result):
     """One line for a render's title: the curvature shown and its colour range, segments and rms."""
     m = result["measures"]
     seg, rng = m.get("segments"), m.get("curvature_range")
