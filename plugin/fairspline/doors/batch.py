@@ -3,7 +3,7 @@
 
     fairspline batch scans/ more/*.ply -o out/ [--workers N | --scheduler tcp://HOST:PORT]
 
->>> from fairspline import batch
+>>> from fairspline.doors import batch
 >>> records = batch.run(["scans/"], "out/", params={"tolerance": 0.5}, workers=2)
 >>> [r["status"] for r in records]                       # "ok", "failed" or "skipped"
 
