@@ -117,14 +117,19 @@ def _fit_params(tolerance_help, adp_default=True, alpha_default=1.0,
                 adp_help="Insert additional data points where data is lacking (off: the plain fit, for comparison)."):
     return (
         Param("tolerance", "float", 0.0, tolerance_help, label="Tolerance", unit="mesh units", minimum=0.0),
-        Param("alpha", "float", alpha_default, "Stretching weight of the energy (paper eq. 1)." + (
-              "" if alpha_default == 1.0 else " Small by default for surfaces: stretching makes filled holes "
-              "sag (tests/test_holes.py)."), label="Alpha", minimum=0.0),
+        Param("alpha", "float", alpha_default, "Stretching weight of the energy (paper eq. 1; the paper uses 1)." + (
+              " 0 by default for curves: in a smoothing fit stretching shortens the curve and adds inflections."
+              if alpha_default == 0.0 else " Small by default for surfaces: stretching makes filled holes sag "
+              "(tests/core/test_holes.py)." if alpha_default != 1.0 else ""), label="Alpha", minimum=0.0),
         Param("beta", "float", 1.0, "Bending weight of the energy (paper eq. 1).", label="Beta", minimum=0.0),
         Param("parameterization", "enum", "chord", "How gaps are measured to place the additional data "
               "points (paper Fig. 2).", label="Parameterization", choices=("chord", "centripetal", "uniform")),
         Param("adp", "bool", adp_default, adp_help, label="Additional data points"),
         Param("degree", "int", 3, "Degree of the B-spline.", label="Degree", minimum=2, maximum=5),
+        Param("smoothing", "enum", "auto", "How an approximation meets the tolerance: auto fairs the measured "
+              "data too (penalised least squares: enough segments to resolve the data, then the energy's weight "
+              "lambda that brings the RMS to the tolerance); paper is the paper's least number of segments, "
+              "where only the inserted points are faired.", label="Smoothing", choices=("auto", "paper")),
     )
 
 
@@ -142,12 +147,13 @@ SURFACE = Filter(
         Param("mode", "enum", "approximate", "approximate: least segments meeting the tolerance; "
               "interpolate: pass through every measured sample.", label="Mode",
               choices=("approximate", "interpolate")),
-    ) + _fit_params("Bound on the RMS distance from measured samples to the surface (0: 0.1% of the "
-                    "scan's bounding-box diagonal). Ignored when segments are given.", adp_default=False, alpha_default=0.01,
-                    adp_help="Also insert whole rows and columns of data points where chord lengths show sparse "
-                    "sampling (paper section 3; missing cells are always unknowns). Off by default for scans: "
-                    "depth jumps make the max-over-curves rule insert rows across the whole scan and leave "
-                    "seams (face000: 673 rows, see BENCHMARKS.md).") + (
+    ) + _fit_params("Bound on the RMS distance from measured samples to the surface (0: auto, the scan's "
+                    "noise estimated from lattice differences, reported as noise). Ignored when segments are given.",
+                    adp_default=False, alpha_default=0.01,
+                    adp_help="Also insert whole rows and columns of data points where the grid has genuinely sparse "
+                    "rows or columns (the robust rule: not from depth jumps or noise; paper section 3; missing cells "
+                    "are always unknowns). Off by default for camera scans, whose rows are evenly spaced in the "
+                    "image (face000: 17 rows and 42 columns at grazing bands).") + (
         Param("segments_u", "int", 0, "Segments along the grid rows (0: least number meeting the "
               "tolerance).", label="Segments u", minimum=0, maximum=100000),
         Param("segments_v", "int", 0, "Segments along the grid columns (0: least number meeting the "
@@ -187,8 +193,8 @@ CURVE = Filter(
               label="Source", choices=("auto", "edges", "vertex_order", "boundary")),
         Param("mode", "enum", "interpolate", "interpolate: through every point; approximate: least "
               "segments meeting the tolerance.", label="Mode", choices=("interpolate", "approximate")),
-    ) + _fit_params("Bound on the RMS distance from the points to the curve, for mode=approximate (0: "
-                    "0.1% of the bounding-box diagonal).") + (
+    ) + _fit_params("Bound on the RMS distance from the points to the curve, for mode=approximate (0: auto, "
+                    "the points' noise estimated from their differences).", alpha_default=0.0) + (
         Param("segments", "int", 0, "Segments of the approximating curve (0: least meeting the tolerance).",
               label="Segments", minimum=0, maximum=10**7),
         Param("samples", "int", 16, "Output vertices per segment.", label="Samples per segment",

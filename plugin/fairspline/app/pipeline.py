@@ -27,7 +27,6 @@ from .memory import _check_memory, _memory_error, _search_cap, check_tessellatio
 __all__ = ["run_surface", "run_curve", "run_grid", "curvature_field"]
 
 
-AUTO_TOLERANCE = 1e-3  # of the bounding-box diagonal
 
 
 def _progress(cb, fraction, text):
@@ -81,12 +80,10 @@ def run_surface(scan, progress=None, **params):
         raise FairsplineError(f"the scan gives only {int(mask.sum())} measured grid cells; a surface needs "
                               f"at least 16 — check the grid strategy (grid=plane with a smaller cell_size?)")
     times["grid"] = time.perf_counter() - t0
-    pts = grid[mask]
-    diag = float(np.linalg.norm(pts.max(0) - pts.min(0)))
     kw = dict(mask=mask, alpha=p["alpha"], beta=p["beta"], parameterization=p["parameterization"],
               adp=p["adp"], energy=p["energy"], degree=p["degree"])
     segments = None
-    tolerance = p["tolerance"] or AUTO_TOLERANCE * diag
+    tolerance = p["tolerance"] or "auto"  # 0: the scan's noise (core.noise)
     if p["mode"] == "approximate" and (p["segments_u"] or p["segments_v"]):
         nu, nv = grid.shape[:2]
         segments = (p["segments_u"] or max(1, p["segments_v"] * nu // nv),
@@ -108,9 +105,9 @@ def run_surface(scan, progress=None, **params):
     if p["mode"] == "interpolate":
         fit = interpolate_surface(grid, **kw)
     elif segments is not None:
-        fit = approximate_surface(grid, segments=segments, **kw)
+        fit = approximate_surface(grid, segments=segments, smoothing=p["smoothing"], **kw)
     else:
-        fit = approximate_surface(grid, tolerance=tolerance, max_segments=cap, **kw)
+        fit = approximate_surface(grid, tolerance=tolerance, max_segments=cap, smoothing=p["smoothing"], **kw)
     times["fit"] = time.perf_counter() - t1
     _progress(progress, 0.75, "tessellating and colouring")
     t2 = time.perf_counter()
@@ -141,7 +138,7 @@ def run_surface(scan, progress=None, **params):
     times["total"] = time.perf_counter() - t0
     _progress(progress, 1.0, "done")
     measures = {
-        "rms_error": fit.rms_error, "tolerance": None if p["mode"] == "interpolate" or segments else tolerance,
+        "rms_error": fit.rms_error, "tolerance": fit.tolerance, "noise": fit.noise, "smoothing": fit.smoothing,
         "segments": list(fit.segments), "mode": p["mode"], "energy_name": fit.energy_name, "energy": fit.energy,
         "inserted_rows": int(len(fit.inserted[0])), "inserted_cols": int(len(fit.inserted[1])),
         "filled_samples": int((fp & ~mask).sum()), "unknown_cells": fit.filled,
@@ -245,10 +242,9 @@ def run_curve(scan, progress=None, **params):
     if p["mode"] == "interpolate":
         fit = interpolate_curve(pts, **kw)
     elif p["segments"]:
-        fit = approximate_curve(pts, segments=p["segments"], **kw)
-    else:
-        diag = float(np.linalg.norm(pts.max(0) - pts.min(0)))
-        fit = approximate_curve(pts, tolerance=p["tolerance"] or AUTO_TOLERANCE * diag, **kw)
+        fit = approximate_curve(pts, segments=p["segments"], smoothing=p["smoothing"], **kw)
+    else:  # tolerance 0: the points' noise (core.noise)
+        fit = approximate_curve(pts, tolerance=p["tolerance"] or "auto", smoothing=p["smoothing"], **kw)
     t = np.linspace(0.0, fit.segments, fit.segments * p["samples"] + 1)
     xyz = fit.curve(t)
     curv = fit.curve.curvature(t)
@@ -260,6 +256,7 @@ def run_curve(scan, progress=None, **params):
     rgba, rng = colorize(vals, p["percentile"], signed=xyz.shape[1] == 2)
     layer["vertex_colors"], layer["vertex_quality"] = rgba, vals
     measures = {"rms_error": fit.rms_error, "segments": fit.segments, "mode": p["mode"], "energy": fit.energy,
+                "tolerance": fit.tolerance, "noise": fit.noise, "smoothing": fit.smoothing,
                 "points": int(len(pts)), "inserted": int(len(fit.inserted)), "source": source,
                 "curvature": field, "curvature_range": list(rng),
                 "timings": {"total": time.perf_counter() - t0}}

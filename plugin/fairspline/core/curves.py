@@ -355,8 +355,7 @@ def approximate_curve(points, *, segments=None, tolerance=None, alpha=0.0, beta=
     if tolerance is not None:
         if isinstance(tolerance, str) and tolerance.strip().lower() == "auto":
             from .noise import estimate_noise_curve
-            noise = float(estimate_noise_curve(pts))
-            tol = _check_tolerance(noise if noise > 0 else 1e-12 * max(float(np.ptp(pts, axis=0).max()), 1e-300))
+            noise, tol = _auto_tolerance(lambda: estimate_noise_curve(pts), float(np.linalg.norm(np.ptp(pts, axis=0))))
         else:
             tol = _check_tolerance(tolerance)
     extra = dict(tolerance=None if tolerance is None else tol, noise=noise)
@@ -408,6 +407,18 @@ def _smooth_to_tolerance(pts, layout, lo, hi, tol, tolerance, alpha, beta, degre
     L, pc, _ = last
     lam, _, _ = solve_for_tolerance(pc.fit, tol, pc.scale, m)
     return _penalized(pts, layout, L, lam, alpha, beta, degree, owner, closed, **extra)
+
+
+def _auto_tolerance(estimate, extent):
+    """(noise, tolerance) for tolerance="auto": the estimated noise; where the data are too few to estimate
+    it, 0.1 % of the extent (the bounding-box diagonal) with a warning; never 0 (exact data)."""
+    try:
+        noise = float(estimate())
+    except FairsplineError as e:
+        warnings.warn(f"tolerance='auto': {e}; using 0.1% of the bounding-box diagonal ({1e-3 * extent:.3g})",
+                      FairsplineWarning, stacklevel=4)
+        return None, _check_tolerance(1e-3 * extent)
+    return noise, _check_tolerance(max(noise, 1e-12 * max(extent, 1e-300)))
 
 
 def _integral(x):

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .bspline import UniformBSplineSurface, check_degree, stiffness
-from .curves import _check_tolerance, _integral, check_adp, check_smoothing
+from .curves import _auto_tolerance, _check_tolerance, _integral, check_adp, check_smoothing
 from .energies import (
     ENERGIES,
     check_energy,
@@ -322,8 +322,7 @@ def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha
     if tolerance is not None:
         if isinstance(tolerance, str) and tolerance.strip().lower() == "auto":
             from .noise import estimate_noise_grid
-            noise = float(estimate_noise_grid(g, m))
-            tol = _check_tolerance(noise) if noise > 0 else _check_tolerance(1e-12 * _extent(g, m))
+            noise, tol = _auto_tolerance(lambda: estimate_noise_grid(g, m), _extent(g, m))
         else:
             tol = _check_tolerance(tolerance)
     full = hi
