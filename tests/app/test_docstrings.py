@@ -1,7 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The house standard for the scan, io and app layers: every public function and method has a numpydoc
-Parameters section (when it takes any) and a Returns (or Yields) section, and the filters that
-implement the paper cite it in a References section."""
+Parameters section (when it takes any) and a Returns (or Yields) section (when it returns a value or
+yields), and the filters that implement the paper cite it in a References section."""
 import ast
 import os
 
@@ -31,6 +31,16 @@ def _public(layer):
                         yield rel, f, True
 
 
+def _own_nodes(func):
+    """The nodes of ``func``'s body, not of the functions defined inside it."""
+    todo = list(func.body)
+    while todo:
+        node = todo.pop()
+        yield node
+        if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda, ast.ClassDef)):
+            todo.extend(ast.iter_child_nodes(node))
+
+
 FUNCTIONS = [(rel, f, method) for layer in ("scan", "io", "app") for rel, f, method in _public(layer)]
 
 
@@ -42,7 +52,11 @@ def test_numpydoc_sections(rel, func, method):
     args = [a.arg for a in func.args.args + func.args.kwonlyargs][1 if method else 0:]
     if args or func.args.vararg or func.args.kwarg:
         assert "Parameters\n----------" in doc, rel
-    assert "Returns\n-------" in doc or "Yields\n------" in doc, rel
+    nodes = list(_own_nodes(func))
+    if any(isinstance(n, (ast.Yield, ast.YieldFrom)) for n in nodes):
+        assert "Yields\n------" in doc, rel
+    elif any(isinstance(n, ast.Return) and n.value is not None for n in nodes):
+        assert "Returns\n-------" in doc, rel
     if (rel.replace(os.sep, "/"), func.name) in CITES_THE_PAPER:
         assert "References\n----------" in doc and "Vassilev" in doc, rel
 

@@ -35,7 +35,7 @@ def meshes(face000_path, tmp_path_factory):
          str(TOL), "--report", str(tmp / "cli.json"))
     rep = json.loads((tmp / "cli.json").read_text())
     m = read_scan(tmp / "cli.ply")
-    out["cli"] = (m["vertices"], m["faces"], rep["grid_shape"], rep["segments"])
+    out["cli"] = (m["vertices"], m["faces"], rep["measures"]["grid_shape"], rep["measures"]["segments"])
 
     pymeshlab = pytest.importorskip("pymeshlab")
     import fairspline.meshlab  # noqa: F401  (adds the filters to pymeshlab.MeshSet)

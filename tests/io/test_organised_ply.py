@@ -91,7 +91,8 @@ def test_cli_fits_an_organised_ply_with_dropouts_as_it_fits_the_npy(organised, n
     assert ref.returncode == 0, ref.stderr
     r = _surface(str(d / name), "-o", str(d / "out.ply"), "--report", str(d / "out.json"), *extra)
     assert r.returncode == 0, r.stderr
-    got, want = json.loads((d / "out.json").read_text()), json.loads((d / "npy.json").read_text())
+    got = json.loads((d / "out.json").read_text())["measures"]
+    want = json.loads((d / "npy.json").read_text())["measures"]
     assert got["grid_strategy"] == "order"
     assert got["measured_cells"] == want["measured_cells"] == int(organised["measured"].sum())
     assert got["filled_samples"] == want["filled_samples"] > 0  # the hole and the dropouts are filled

@@ -85,6 +85,16 @@ def staged_outputs(paths):
     A set of outputs (a mesh, its extra layers, the spline, the PNG, the report) appears together or
     not at all: every file is written first, then renamed, and a Ctrl-C that arrives during the renames
     is held until the last one is done.  A reader never sees a half-written file.
+
+    Parameters
+    ----------
+    paths : sequence of str or PathLike
+        The outputs, already checked (:func:`check_output`).
+
+    Yields
+    ------
+    list of str
+        One hidden temporary file per output, in the same folder and with the same extension.
     """
     paths = [os.path.abspath(os.fspath(p)) for p in paths]
     tmps = []
