@@ -100,6 +100,12 @@ def test_face000_curve_lies_on_the_boundary(face000_path, tmp_path):
     props = c["vertex_properties"]
     for key in ("quality", "curve_curvature", "curve_torsion"):
         assert np.all(np.isfinite(props[key])), key
+    # a closed curve: a cycle of edges without a seam vertex, its closing edge as long as the others
+    e, w = c["edges"], c["vertices"]
+    assert len(e) == len(w) and np.array_equal(np.sort(e.ravel()), np.repeat(np.arange(len(w)), 2))
+    steps = np.linalg.norm(w[e[:, 1]] - w[e[:, 0]], axis=1)
+    closing = steps[(e[:, 0] == len(w) - 1) & (e[:, 1] == 0)]
+    assert len(closing) == 1 and closing[0] <= 3 * np.median(steps)
 
 
 def test_pinched_quads_give_two_loops():
@@ -122,6 +128,11 @@ def test_an_edge_cycle_is_a_loop():
     e = np.c_[np.arange(30), (np.arange(30) + 1) % 30]
     pts, source, closed = pipeline.polyline({"vertices": v, "edges": e})
     assert source == "edges" and closed and len(pts) == 31 and np.array_equal(pts[0], pts[-1])
+    out = pipeline.run_curve({"vertices": v, "edges": e})
+    assert out["fit"].curve.closed and out["measures"]["closed"] and out["measures"]["points"] == 30
+    # a closed fair interpolant of a circle's points: radius 1 all round, the seam included
+    r = np.linalg.norm(out["layers"][0]["vertices"][:, :2], axis=1)
+    assert np.abs(r - 1).max() < 1e-3
     pts, _, closed = pipeline.polyline({"vertices": v, "edges": e[:-1]})
     assert not closed and len(pts) == 30
 

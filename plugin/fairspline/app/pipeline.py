@@ -388,7 +388,7 @@ def run_curve(scan, progress=None, **params):
     -------
     dict
         ``layers`` (one edge layer: the sampled curve, curvature in quality and colour, curvature and
-        torsion as attributes), ``measures`` (rms_error, segments, points, inserted, source, loop),
+        torsion as attributes), ``measures`` (rms_error, segments, points, inserted, source, closed),
         ``fit`` (the :class:`CurveFit`) and ``points`` (the polyline).
 
     References
@@ -402,9 +402,7 @@ def run_curve(scan, progress=None, **params):
     pts, source, closed = polyline(scan, p["source"])
     kw = dict(alpha=p["alpha"], beta=p["beta"], parameterization=p["parameterization"], adp=p["adp"],
               degree=p["degree"])
-    # A loop comes with its first point repeated at the end, so today it is fitted as an open curve whose
-    # ends meet.  Once the engine's closed=True lands (issue 11; it drops that repeat itself), fitting it
-    # as a closed curve is this one line:  kw["closed"] = closed
+    kw["closed"] = closed  # a loop (given with its first point repeated, which the engine drops) has no seam
     _progress(progress, 0.1, f"fitting a fair curve to {len(pts)} points")
     if p["mode"] == "interpolate":
         fit = interpolate_curve(pts, **kw)
@@ -412,11 +410,13 @@ def run_curve(scan, progress=None, **params):
         fit = approximate_curve(pts, segments=p["segments"], smoothing=p["smoothing"], **kw)
     else:  # tolerance 0: the points' noise (core.noise)
         fit = approximate_curve(pts, tolerance=p["tolerance"] or "auto", smoothing=p["smoothing"], **kw)
-    t = np.linspace(0.0, fit.segments, fit.segments * p["samples"] + 1)
+    n = fit.segments * p["samples"]
+    t = np.linspace(0.0, fit.segments, n, endpoint=False) if closed else np.linspace(0.0, fit.segments, n + 1)
     xyz = fit.curve(t)
     curv = fit.curve.curvature(t)
+    k = np.arange(len(t))
     layer = {"name": "fair_bspline_curve", "vertices": xyz, "faces": None,
-             "edges": np.stack([np.arange(len(t) - 1), np.arange(1, len(t))], 1),
+             "edges": np.stack([k, (k + 1) % len(t)], 1) if closed else np.stack([k[:-1], k[1:]], 1),
              "attributes": {f"curve_{k}": a for k, a in curv.items()}, "parameters": t}
     field = "curvature" if xyz.shape[1] == 2 else "curvature_abs"
     vals = curv["curvature"]
@@ -424,7 +424,8 @@ def run_curve(scan, progress=None, **params):
     layer["vertex_colors"], layer["vertex_quality"] = rgba, vals
     measures = {"rms_error": fit.rms_error, "segments": fit.segments, "mode": p["mode"], "energy": fit.energy,
                 "tolerance": fit.tolerance, "noise": fit.noise, "smoothing": fit.smoothing,
-                "points": int(len(pts)), "inserted": int(len(fit.inserted)), "source": source, "loop": closed,
+                "points": int(len(pts) - closed), "inserted": int(len(fit.inserted)), "source": source,
+                "closed": closed,
                 "curvature": field, "curvature_range": list(rng),
                 "timings": {"total": time.perf_counter() - t0}}
     _progress(progress, 1.0, "done")
