@@ -11,6 +11,7 @@ import pytest
 from fairspline import io, scan
 from fairspline.app import catalogue, pipeline
 from fairspline.app.fields import CURVATURE_FIELDS
+from fairspline.core.curves import SMOOTHING
 from fairspline.core.energies import ENERGIES
 from fairspline.core.parameterize import METHODS
 from fairspline.doors import cli
@@ -20,6 +21,8 @@ SOURCES = [  # (filter, parameter, registry names, extra choices the catalogue a
     (catalogue.GRID, "grid", scan.STRATEGIES, ()),
     (catalogue.SURFACE, "parameterization", METHODS, ()),
     (catalogue.CURVE, "parameterization", METHODS, ()),
+    (catalogue.SURFACE, "smoothing", SMOOTHING, ()),
+    (catalogue.CURVE, "smoothing", SMOOTHING, ()),
     (catalogue.SURFACE, "energy", tuple(ENERGIES), ()),
     (catalogue.SURFACE, "curvature", tuple(CURVATURE_FIELDS), ("none",)),
 ]
@@ -47,7 +50,8 @@ def test_a_registry_entry_is_a_catalogue_choice():
     """Extend each registry in a fresh interpreter, import the catalogue: the new names are choices."""
     code = """
 import fairspline.scan as scan, fairspline.core.energies as en, fairspline.core.parameterize as pa
-import fairspline.app.fields as fi
+import fairspline.app.fields as fi, fairspline.core.curves as cu
+cu.SMOOTHING = cu.SMOOTHING + ("gcv",)
 scan.STRATEGIES = scan.STRATEGIES + ("sphere",)
 en.ENERGIES = tuple(en.ENERGIES) + ("membrane",)
 pa.METHODS = pa.METHODS + ("affine",)
@@ -57,6 +61,7 @@ assert "sphere" in c.SURFACE.param("grid").choices and "sphere" in c.GRID.param(
 assert "membrane" in c.SURFACE.param("energy").choices
 assert "affine" in c.SURFACE.param("parameterization").choices and "affine" in c.CURVE.param("parameterization").choices
 assert "shape_index" in c.SURFACE.param("curvature").choices
+assert "gcv" in c.SURFACE.param("smoothing").choices and "gcv" in c.CURVE.param("smoothing").choices
 print("ok")
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
@@ -85,6 +90,12 @@ def test_every_grid_strategy_runs(samples):
 def test_every_energy_runs(sheet, energy):
     out = pipeline.run_surface(sheet, energy=energy, tolerance=0.05)
     assert out["measures"]["energy_name"] == energy and out["measures"]["rms_error"] <= 0.05
+
+
+@pytest.mark.parametrize("smoothing", SMOOTHING)
+def test_every_smoothing_runs(sheet, smoothing):
+    out = pipeline.run_surface(sheet, smoothing=smoothing, tolerance=0.05)
+    assert out["measures"]["rms_error"] <= 0.05 * (1 + 1e-9)
 
 
 @pytest.mark.parametrize("method", METHODS)

@@ -12,6 +12,7 @@ entry there is a new choice in every door (``tests/app/test_catalogue_sources.py
 
 * ``grid``: :data:`fairspline.scan.STRATEGIES` (``auto`` and the gridders of :data:`fairspline.scan.GRIDDERS`);
 * ``parameterization``: :data:`fairspline.core.parameterize.METHODS`;
+* ``smoothing``: :data:`fairspline.core.curves.SMOOTHING`;
 * ``energy``: :data:`fairspline.core.energies.ENERGIES`;
 * ``curvature``: :data:`fairspline.app.fields.CURVATURE_FIELDS` and ``none``;
 * the scan and mesh file formats (:data:`SCAN_FORMATS`, :data:`MESH_FORMATS`, for the doors' help and
@@ -23,6 +24,7 @@ import importlib
 import json
 from dataclasses import dataclass, field
 
+from ..core.curves import SMOOTHING
 from ..core.energies import ENERGIES
 from ..core.errors import FairsplineError
 from ..core.parameterize import METHODS as PARAMETERIZATIONS
@@ -189,7 +191,8 @@ def _fit_params(tolerance_help, adp_default=True, alpha_default=1.0,
         Param("smoothing", "enum", "auto", "How an approximation meets the tolerance: auto fairs the measured "
               "data too (penalised least squares: enough segments to resolve the data, then the energy's weight "
               "lambda that brings the RMS to the tolerance); paper is the paper's least number of segments, "
-              "where only the inserted points are faired.", label="Smoothing", choices=("auto", "paper")),
+              "where only the inserted points are faired.", label="Smoothing",
+              choices=_default_first(SMOOTHING, "auto")),
     )
 
 
