@@ -11,11 +11,9 @@ import numpy as np
 
 from fairspline import io
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
 
 def bridge(*args):
-    env = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "plugin"))
+    env = dict(os.environ)
     env.pop("FAIRSPLINE_BRIDGE_SELFTEST", None)
     return subprocess.run([sys.executable, "-m", "fairspline.doors.bridge", *map(str, args)], env=env,
                           capture_output=True, text=True, timeout=300)

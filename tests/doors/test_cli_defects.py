@@ -18,11 +18,9 @@ import pytest
 from fairspline import io
 from fairspline.app import catalogue as filters
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-
 
 def cli(*args, cwd=None, timeout=600):
-    env = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "plugin"))
+    env = dict(os.environ)
     return subprocess.run([sys.executable, "-m", "fairspline.doors.cli", *map(str, args)], capture_output=True,
                           text=True, env=env, cwd=cwd, timeout=timeout)
 
@@ -280,7 +278,7 @@ def test_progress_bar_on_a_terminal_only(sheet, tmp_path):
     import select
     import struct
     import termios
-    env = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "plugin"))
+    env = dict(os.environ)
     argv = [sys.executable, "-m", "fairspline.doors.cli", "surface", str(sheet), "-o", str(tmp_path / "t.ply"),
             "--tolerance", "0.05"]
     pid, fd = pty.fork()

@@ -14,12 +14,11 @@ import pytest
 from fairspline.app import catalogue as filters
 from fairspline.doors import batch
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 PARAMS = {"tolerance": 0.3, "inserted_layer": True, "curvature": "gaussian", "alpha": 0.05}
 
 
 def _run(module, *args):
-    env = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "plugin"))
+    env = dict(os.environ)
     r = subprocess.run([sys.executable, "-m", module, *map(str, args)], env=env, capture_output=True, text=True,
                        timeout=300)
     assert r.returncode == 0, r.stderr

@@ -16,7 +16,6 @@ import pytest
 
 from fairspline import io
 
-ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 NAMES = ("fair.ply", "fair.npz", "fair.png", "fair.json")
 
 INTERRUPTER = """# written by tests/doors/test_interrupted_outputs.py
@@ -56,7 +55,8 @@ def scan(make_samples, tmp_path_factory):
 
 def run(folder, scan, *extra, interrupt=None, sitedir=None):
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (sitedir, os.path.join(ROOT, "plugin")) if p)
+    if sitedir:  # its sitecustomize interrupts the CLI (fairspline itself is installed)
+        env["PYTHONPATH"] = sitedir
     if interrupt:
         env["INTERRUPT_AT"] = interrupt
     args = ["surface", scan, "-o", folder / "fair.ply", "--spline", folder / "fair.npz", "--png", folder / "fair.png",
