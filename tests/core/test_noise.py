@@ -13,7 +13,6 @@ import os
 
 import numpy as np
 import pytest
-import reference_dense  # noqa: F401  (puts plugin/ on sys.path for a plain checkout)
 from fairspline.core import noise as N
 from fairspline.core.errors import FairsplineError
 
