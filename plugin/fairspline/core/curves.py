@@ -372,8 +372,9 @@ def approximate_curve(points, *, segments=None, tolerance=None, alpha=0.0, beta=
     cache = meets.fits
     L = least_segments(meets, lo, hi)
     if L is None:
-        raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: even {hi} segments give an RMS "
-                              f"error of {cache[hi].rms_error:.3g}; give a larger tolerance")
+        best = min((f.rms_error for f in cache.values()), default=float("inf"))
+        raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: up to {hi} segments the least RMS "
+                              f"error is {best:.3g}; give a larger tolerance")
     return cache[L]
 
 

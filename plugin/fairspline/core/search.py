@@ -2,16 +2,32 @@
 approximation error": a bisection followed by steps)."""
 from __future__ import annotations
 
+from .errors import FairsplineError
+
 __all__ = ["tolerance_test", "least_segments"]
 
 
+class Unresolved:
+    """A fit the segments could not make (plain least squares is ill-posed as the segments approach the
+    data's count): it meets no tolerance, and says why."""
+
+    rms_error = float("inf")
+
+    def __init__(self, error):
+        self.error = error
+
+
 def tolerance_test(fit, tol):
-    """``meets(L)``: whether ``fit(L).rms_error <= tol``; each fit is made once and kept in ``meets.fits``."""
+    """``meets(L)``: whether ``fit(L).rms_error <= tol``; each fit is made once and kept in ``meets.fits``.
+    A fit that raises :class:`FairsplineError` (a singular system) is kept as :class:`Unresolved`."""
     fits = {}
 
     def meets(L):
         if L not in fits:
-            fits[L] = fit(L)
+            try:
+                fits[L] = fit(L)
+            except FairsplineError as e:
+                fits[L] = Unresolved(e)
         return fits[L].rms_error <= tol
     meets.fits = fits
     return meets

@@ -464,8 +464,10 @@ def _least_segments_search(fit, hi, full, tol, tolerance):
     k = least_segments(lambda k: meets(diag(k)), 1, hi[0])
     if k is None:
         capped = " (max_segments)" if hi != full else ""
-        raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: even {hi[0]} x {hi[1]} segments{capped} "
-                              f"give an RMS error of {cache[diag(hi[0])].rms_error:.3g}; give a larger tolerance")
+        best = min((f.rms_error for f in cache.values()), default=float("inf"))
+        raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: up to {hi[0]} x {hi[1]} segments{capped} the "
+                              f"least RMS error is {best:.3g} (plain least squares grows ill-posed as the segments "
+                              f"approach the grid's resolution); give a larger tolerance, or smoothing='auto'")
     Lu, Lv = diag(k)
     Lu = least_segments(lambda k: meets((k, Lv)), 1, Lu, start=Lu)
     Lv = least_segments(lambda k: meets((Lu, k)), 1, Lv, start=Lv)
