@@ -148,3 +148,31 @@ class SymBand:
             out[..., :-k] += X[..., k:] * c
             out[..., k:] += X[..., :-k] * c
         return out
+
+
+def band_terms(terms, degree):
+    """Energy terms (w, M_u, M_v) as banded operators, grouped for :func:`band_energy_apply`: the distinct
+    v-matrices, and for each distinct u-matrix the (weight, v-index) pairs it multiplies."""
+    vs, vkey, us, ukey = [], {}, [], {}
+    for w, Mu, Mv in terms:
+        if id(Mv) not in vkey:
+            vkey[id(Mv)] = len(vs)
+            vs.append(SymBand.from_sparse(Mv, degree[1]))
+        if id(Mu) not in ukey:
+            ukey[id(Mu)] = len(us)
+            us.append((SymBand.from_sparse(Mu, degree[0]), []))
+        us[ukey[id(Mu)]][1].append((w, vkey[id(Mv)]))
+    return vs, us
+
+
+def band_energy_apply(terms, V):
+    r""":math:`\sum w\, M_u V_d M_v` for every coordinate of V (dim, nu, nv): one product per distinct
+    matrix (thin plate: 3 + 3 instead of 5 + 5)."""
+    vs, us = terms
+    R = [Mv.right(V) for Mv in vs]
+    out = None
+    for Mu, pairs in us:
+        S = sum(w * R[k] for w, k in pairs)
+        T = Mu.left(S)
+        out = T if out is None else out + T
+    return out

@@ -28,7 +28,7 @@ import scipy.linalg as sl
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .banded import _cho_solve, _cholesky_bands, _gram_bands
+from .banded import SymBand, _cho_solve, _cholesky_bands, _gram_bands, band_energy_apply, band_terms
 from .bspline import _local, collocation, stiffness, stiffness_bands
 from .errors import FairsplineError
 
@@ -128,6 +128,8 @@ class PenalizedGrid:
         self.Au = (self.Bu.T @ self.Bu).tocsr()
         self.Av = (self.Bv.T @ self.Bv).tocsr()
         self.terms = terms
+        self.bterms = band_terms(terms, degree)
+        self.bAu, self.bAv = SymBand.from_sparse(self.Au, pu), SymBand.from_sparse(self.Av, pv)
         self.n = (Lu + pu, Lv + pv)
         self.b = self._sandwich(self.Bu.T, self.Zc, self.Bv.T)          # B_u^T P B_v, (dim, nu, nv)
         self.total = float(np.einsum("kij,kij->", self.Zc, self.Zc))
@@ -154,12 +156,10 @@ class PenalizedGrid:
 
     def _apply(self, V, lam):
         """(A_u (x) A_v + lam K) V, and A_u V A_v on its own (for the residual identity)."""
-        AVA = self._sandwich(self.Au, V, self.Av)
-        out = AVA.copy()
-        if lam:
-            for w, Mu, Mv in self.terms:
-                out += (lam * w) * self._sandwich(Mu, V, Mv)
-        return out, AVA
+        AVA = self.bAu.left(self.bAv.right(V))
+        if not lam:
+            return AVA, AVA
+        return AVA + lam * band_energy_apply(self.bterms, V), AVA
 
     def surface_values(self, V):
         """B_u V B_v^T: the surface at every cell, (dim, Nu, Nv)."""
@@ -197,7 +197,7 @@ class PenalizedGrid:
         self.V = x
         if not rss:
             return np.ascontiguousarray(np.moveaxis(x, 0, 2)), None
-        AVA = self._sandwich(self.Au, x, self.Av)
+        AVA = self.bAu.left(self.bAv.right(x))
         ss = self.total - 2.0 * dot(b, x) + dot(x, AVA)
         return np.ascontiguousarray(np.moveaxis(x, 0, 2)), ss
 

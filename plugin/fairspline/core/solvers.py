@@ -28,7 +28,7 @@ from itertools import chain
 
 import numpy as np
 
-from .banded import _band, _BandLU, _cho_solve, _cholesky_bands, _gram_bands, _rows, SymBand
+from .banded import _band, _BandLU, _cho_solve, _cholesky_bands, _gram_bands, _rows, band_energy_apply, band_terms
 from .bspline import _local, collocation, stiffness_bands
 from .energies import grid_energy_terms
 from .errors import FairsplineError, FairsplineWarning
@@ -217,34 +217,6 @@ class InterpolationOperator:
 
     def right_t(self, X):
         return self._stack(X, True, -1)
-
-
-def band_terms(terms, degree):
-    """Energy terms (w, M_u, M_v) as banded operators, grouped for :func:`band_energy_apply`: the distinct
-    v-matrices, and for each distinct u-matrix the (weight, v-index) pairs it multiplies."""
-    vs, vkey, us, ukey = [], {}, [], {}
-    for w, Mu, Mv in terms:
-        if id(Mv) not in vkey:
-            vkey[id(Mv)] = len(vs)
-            vs.append(SymBand.from_sparse(Mv, degree[1]))
-        if id(Mu) not in ukey:
-            ukey[id(Mu)] = len(us)
-            us.append((SymBand.from_sparse(Mu, degree[0]), []))
-        us[ukey[id(Mu)]][1].append((w, vkey[id(Mv)]))
-    return vs, us
-
-
-def band_energy_apply(terms, V):
-    r""":math:`\sum w\, M_u V_d M_v` for every coordinate of V (dim, nu, nv): one product per distinct
-    matrix (thin plate: 3 + 3 instead of 5 + 5)."""
-    vs, us = terms
-    R = [Mv.right(V) for Mv in vs]
-    out = None
-    for Mu, pairs in us:
-        S = sum(w * R[k] for w, k in pairs)
-        T = Mu.left(S)
-        out = T if out is None else out + T
-    return out
 
 
 def solve_masked_grid(values, known, *, degree, alpha, beta, energy, rtol=1e-12, maxiter=500):
