@@ -355,7 +355,9 @@ def approximate_curve(points, *, segments=None, tolerance=None, alpha=0.0, beta=
     if tolerance is not None:
         if isinstance(tolerance, str) and tolerance.strip().lower() == "auto":
             from .noise import estimate_noise_curve
-            noise, tol = _auto_tolerance(lambda: estimate_noise_curve(pts), float(np.linalg.norm(np.ptp(pts, axis=0))))
+            # the estimate is per coordinate: the residual's RMS over the dim coordinates is sqrt(dim) times it
+            noise, tol = _auto_tolerance(lambda: np.sqrt(pts.shape[1]) * estimate_noise_curve(pts),
+                                         float(np.linalg.norm(np.ptp(pts, axis=0))))
         else:
             tol = _check_tolerance(tolerance)
     extra = dict(tolerance=None if tolerance is None else tol, noise=noise)

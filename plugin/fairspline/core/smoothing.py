@@ -221,6 +221,12 @@ class PenalizedGrid:
             lo, hi = (mid, hi) if rise(np.exp(mid)) < need else (lo, mid)
         return float(np.exp(0.5 * (lo + hi)))
 
+    def masked_median(self, V, known):
+        """Median distance from the ``known`` cells to the surface, and the residual sum of squares there."""
+        R = self.surface_values(np.ascontiguousarray(np.moveaxis(V, 2, 0))) - self.Zc
+        d2 = np.einsum("kij,kij->ij", R, R)[known]
+        return float(np.sqrt(np.median(d2))), float(d2.sum())
+
     def masked_rss(self, V, known):
         """Residual sum of squares over the ``known`` cells for control points V (nu, nv, dim)."""
         R = self.surface_values(np.ascontiguousarray(np.moveaxis(V, 2, 0))) - self.Zc
@@ -233,17 +239,18 @@ def _qdiag(Q, M):
     return np.einsum("ij,ij->j", Q, M @ Q)
 
 
-def solve_for_tolerance(fit, tol, scale, count, guess=None):
+def solve_for_tolerance(fit, tol, scale, count, guess=None, measure=None):
     r"""The :math:`\lambda` whose fit has ``rms_error`` at most ``tol`` and as close to it as a safeguarded
     secant search on :math:`\log\lambda` gets (0.1 % of the tolerance), with the fit.
 
-    ``fit(lam)`` returns (result, rss); rms = sqrt(rss / (count - 1)), eq. (15), grows with lam.
+    ``fit(lam)`` returns (result, rss); rms = sqrt(rss / (count - 1)), eq. (15), grows with lam; or, given
+    ``measure``, the value ``measure(second output)`` is what meets ``tol`` (it must grow with lam too).
     ``scale`` is the lambda that weighs the energy like the data (ratio of mean diagonals); the search
     brackets from ``guess`` in steps of 2 when given (a close estimate), else from ``scale`` in steps of 100.  Returns
     (lam, result, rms); lam is the largest tried (relative ``_LAM_MAX_REL``) when even that meets the
     tolerance, and 0 when only the plain least-squares fit does.
     """
-    rms = lambda ss: float(np.sqrt(max(ss, 0.0) / max(count - 1, 1)))
+    rms = measure or (lambda ss: float(np.sqrt(max(ss, 0.0) / max(count - 1, 1))))
     cache = {}
 
     def at(x):

@@ -51,6 +51,14 @@ __all__ = ["SurfaceFit", "interpolate_surface", "approximate_surface", "ENERGIES
 # (a scan's exterior) take the nearest decided value: the fit there is never output, and the knots near
 # the footprint see a smooth continuation
 _FILL_REACH = 8
+# tolerance="auto" on a grid: the fit departs from the median measured cell by this many times the noise's median
+# deviation.  An RMS bound at the noise estimate is not a fair surface on a real scan: scanner noise is
+# correlated (face000: 0.011 from neighbouring cells, 0.026 every 2nd, 0.039 every 3rd), which a lattice
+# estimate underrates, and the residual is heavy-tailed, so that bound leaves the stripes in (face000 at
+# rms 0.011: p99 dihedral 20.7 degrees, more than the raw scan's 20.0).  2.5 times the noise in the median
+# measured best between fidelity and fairness on face000 (BENCHMARKS.md: median distance 1.35x MeshLab's
+# clean-up, p99 dihedral 0.97x)
+AUTO_MEDIAN = 2.5
 # a smoothed fit starts from the coarsest segments (halving from the grid's resolution) whose plain
 # least-squares fit is within this share of the tolerance, leaving the rest to lambda
 _RESOLVE = 0.8
@@ -318,11 +326,13 @@ def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha
             raise FairsplineError(f"segments={segments!r}: a {Nu} x {Nv} grid (inserted rows and columns "
                                   f"included) determines 1 to {hi[0]} segments along u and 1 to {hi[1]} along v")
         segs = tuple(int(s) for s in segs)
-    noise = None
+    noise = median_target = None
     if tolerance is not None:
         if isinstance(tolerance, str) and tolerance.strip().lower() == "auto":
             from .noise import estimate_noise_grid
             noise, tol = _auto_tolerance(lambda: estimate_noise_grid(g, m), _extent(g, m))
+            if noise is not None:
+                median_target = AUTO_MEDIAN * 0.6745 * noise
         else:
             tol = _check_tolerance(tolerance)
     full = hi
@@ -359,21 +369,42 @@ def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha
         return result(pg, V, t_u, t_v, smoothing, ss)
     count = int(m.sum())
     if smoothing == "auto":
-        s = _resolving_segments(filled, known, g, m, layout, hi, tol, a, b, d, tolerance)
-        pg, t_u, t_v = penalized(s)
+        def search(s, tol, median=None):
+            pg, t_u, t_v = penalized(s)
 
-        def fit(lam):
-            V, ss = pg.fit(lam, rtol=1e-8, rss=known.all())  # the rms to 1e-8 and better: enough to place lambda
-            r = rss(pg, V, t_u, t_v, ss)
-            return (V, ss), (ss if r is None else r)
-        try:
-            # filled cells lie close to the surface (they are smooth), so every cell's residual is the measured one's
-            guess = pg.guess_lambda(tol * tol * (count - 1))
-            lam, (V, ss), _ = solve_for_tolerance(fit, tol, pg.scale, count, guess=guess)
-        except FairsplineError as e:
-            capped = " (max_segments)" if hi != full else ""
-            raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: even {s[0]} x {s[1]} segments{capped} "
-                                  f"give an RMS error above it ({e}); give a larger tolerance") from None
+            def fit(lam):
+                V, ss = pg.fit(lam, rtol=1e-8, rss=known.all() and median is None)  # to 1e-8: enough to place lambda
+                if median is not None:
+                    med, r = pg.masked_median(V, known)
+                    return (V, r), med
+                r = rss(pg, V, t_u, t_v, ss)
+                return (V, ss), (ss if r is None else r)
+            try:
+                # filled cells lie close to the surface (they are smooth), so every cell's residual is the measured one's
+                guess = pg.guess_lambda(tol * tol * (count - 1))
+                lam, (V, ss), _ = solve_for_tolerance(fit, median or tol, pg.scale, count, guess=guess,
+                                                      measure=(lambda x: x) if median is not None else None)
+            except FairsplineError as e:
+                capped = " (max_segments)" if hi != full else ""
+                raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: even {s[0]} x {s[1]} segments"
+                                      f"{capped} give an RMS error above it ({e}); give a larger tolerance") from None
+            return pg, V, t_u, t_v, lam, ss
+        if median_target is not None:
+            # tolerance="auto": the fit whose median distance to the measured cells is AUTO_MEDIAN times the
+            # noise's, found on half the resolution first for the RMS that then picks the segments
+            half = (max(1, hi[0] // 2), max(1, hi[1] // 2))
+            try:
+                pg, V, t_u, t_v, lam, ss = search(half, tol, median_target)
+                tol = float(np.sqrt(ss / max(count - 1, 1)))
+                s = _resolving_segments(filled, known, g, m, layout, hi, tol, a, b, d, tolerance)
+            except FairsplineError:  # half the resolution cannot come that close: the full one decides
+                s = half = hi
+            if s != half or s == hi:
+                pg, V, t_u, t_v, lam, ss = search(s, tol, median_target)
+            extra["tolerance"] = float(np.sqrt(ss / max(count - 1, 1)))
+            return result(pg, V, t_u, t_v, lam, ss)
+        s = _resolving_segments(filled, known, g, m, layout, hi, tol, a, b, d, tolerance)
+        pg, V, t_u, t_v, lam, ss = search(s, tol)
         return result(pg, V, t_u, t_v, lam, ss)
     # a fixed lambda: the least segments meeting the tolerance, searched as in the paper's formulation
     def fixed(s):
