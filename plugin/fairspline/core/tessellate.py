@@ -11,7 +11,7 @@ import numpy as np
 
 from .errors import FairsplineError
 
-__all__ = ["lattice", "tessellate", "grid_faces", "boundary_loops"]
+__all__ = ["lattice", "tessellate", "grid_faces", "boundary_loops", "lattice_fill"]
 
 MAX_VERTICES = 50_000_000
 
@@ -135,3 +135,92 @@ def boundary_loops(faces):
     inv = inv.reshape(-1, 2)
     g = coo_matrix((np.ones(len(inv)), (inv[:, 0], inv[:, 1])), shape=(nodes.size, nodes.size))
     return int(connected_components(g, directed=False)[0])
+
+
+def lattice_fill(vertex_of_cell, cells, faces, fill, points=None, attach=None):
+    """Triangles that complete an existing lattice triangulation over the quads of ``fill``.
+
+    A range map's faces are lattice quads split into two triangles.  Every quad whose four corners are
+    ``fill`` cells gets the triangles it lacks: both (split along the shorter diagonal, as
+    :func:`grid_faces` does) where no face covers it, or the complementary half where one face covers
+    half of it.  A quad touched by a face that is no half-quad is left alone.  The new triangles run
+    like :func:`grid_faces`' (counter-clockwise in (u, v)).
+
+    Parameters
+    ----------
+    vertex_of_cell : (nu, nv) int, the vertex at each cell (-1: none).
+    cells : (n, 2) int, the (row, col) cell of each vertex (-1: none).
+    faces : (k, 3) int, the existing triangles (vertex indices).
+    fill : (nu, nv) bool, the cells the new triangles may use (each has a vertex).
+    points : (n', 3) vertex positions, to pick the shorter diagonal (None: always a-c).
+    attach : (nu, nv) bool, cells no face reaches yet (a range map's spurs, one cell wide): a quad with
+        three ``fill`` corners, one of them such a cell, and no face on it gets the triangle of those
+        three, so that the cell's vertex lies on a face too.
+
+    Returns
+    -------
+    (m, 3) int array of new triangles.
+    """
+    nu, nv = fill.shape
+    fc = np.asarray(cells)[np.asarray(faces, np.int64)]  # (k, 3, 2) cells of each face's corners
+    valid = (fc >= 0).all(axis=(1, 2))
+    fc = fc[valid]
+    lo = fc.min(1)
+    span = fc.max(1) - lo
+    # covered[i, j, c]: the half of quad (i, j) without corner c (0: a=(i,j), 1: b=(i+1,j), 2: c=(i+1,j+1),
+    # 3: d=(i,j+1)) is a face; blocked: a face other than a half-quad touches the quad
+    covered = np.zeros((nu, nv, 4), bool)
+    blocked = np.zeros((nu, nv), bool)
+    half = (span == 1).all(axis=1)
+    rel = fc[half] - lo[half, None]  # corners as 0/1 offsets
+    code = rel[..., 0] + 2 * rel[..., 1]  # a=0, b=1, d=2, c=3
+    bits = (1 << code).sum(1)
+    distinct = np.array([bin(b).count("1") for b in bits]) == 3
+    missing = np.full(len(bits), -1)
+    for corner, bit in ((0, 1), (1, 2), (3, 4), (2, 8)):  # offset code -> corner label a, b, d, c
+        missing[(bits == 15 - bit) & distinct] = corner
+    q = lo[half][distinct]
+    qi, qj = q[:, 0], q[:, 1]
+    ok = (qi >= 0) & (qi < nu - 1) & (qj >= 0) & (qj < nv - 1)
+    covered[qi[ok], qj[ok], missing[distinct][ok]] = True
+    other = np.ones(len(fc), bool)
+    other[np.flatnonzero(half)[distinct]] = False
+    for (i0, j0), (si, sj) in zip(lo[other], span[other]):  # every quad the face may overlap
+        blocked[max(i0 - 1, 0):min(i0 + si + 1, nu - 1), max(j0 - 1, 0):min(j0 + sj + 1, nv - 1)] = True
+    f = fill
+    quad = f[:-1, :-1] & f[1:, :-1] & f[1:, 1:] & f[:-1, 1:] & ~blocked[:-1, :-1]
+    cov = covered[:-1, :-1]
+    n_cov = cov.sum(-1)
+    V = vertex_of_cell
+    a, b, c, d = V[:-1, :-1], V[1:, :-1], V[1:, 1:], V[:-1, 1:]
+    out = []
+    empty = quad & (n_cov == 0)
+    if empty.any():
+        A, B, C, D = a[empty], b[empty], c[empty], d[empty]
+        if points is not None:
+            P = np.asarray(points, float)
+            flip = np.linalg.norm(P[A] - P[C], axis=1) > np.linalg.norm(P[B] - P[D], axis=1)
+        else:
+            flip = np.zeros(A.shape, bool)
+        out.append(np.where(flip[:, None], np.stack([A, B, D], 1), np.stack([A, B, C], 1)))
+        out.append(np.where(flip[:, None], np.stack([B, C, D], 1), np.stack([A, C, D], 1)))
+    one = quad & (n_cov == 1)
+    if one.any():
+        m = np.argmax(cov[one], axis=-1)  # the corner the covering face lacks
+        A, B, C, D = a[one], b[one], c[one], d[one]
+        # the complementary half: the missing corner with the covering face's diagonal
+        comp = np.select([(m == k)[:, None] for k in range(4)],
+                         [np.stack([A, B, D], 1), np.stack([A, B, C], 1), np.stack([B, C, D], 1),
+                          np.stack([A, C, D], 1)])
+        out.append(comp)
+    if attach is not None:
+        corners = np.stack([f[:-1, :-1], f[1:, :-1], f[1:, 1:], f[:-1, 1:]], -1)  # a, b, c, d
+        at = np.stack([attach[:-1, :-1], attach[1:, :-1], attach[1:, 1:], attach[:-1, 1:]], -1)
+        three = (corners.sum(-1) == 3) & (at & corners).any(-1) & (n_cov == 0) & ~blocked[:-1, :-1]
+        if three.any():
+            m = np.argmin(corners[three], axis=-1)  # the missing corner
+            A, B, C, D = a[three], b[three], c[three], d[three]
+            out.append(np.select([(m == k)[:, None] for k in range(4)],
+                                 [np.stack([B, C, D], 1), np.stack([A, C, D], 1), np.stack([A, B, D], 1),
+                                  np.stack([A, B, C], 1)]))
+    return np.concatenate(out).astype(np.int64) if out else np.zeros((0, 3), np.int64)
