@@ -9,6 +9,7 @@ path resolved lazily so that importing the catalogue stays cheap and free of the
 """
 from __future__ import annotations
 
+import dataclasses
 import importlib
 import json
 from dataclasses import dataclass, field
@@ -84,6 +85,12 @@ class Filter:
     params: tuple
     run: str  # "module:function" taking (mesh dict, **params) and returning a result dict
     outputs: tuple = field(default=("mesh",))
+    command: str = ""  # the CLI sub-command (default: the name's last word)
+
+    @property
+    def short(self):
+        """The CLI sub-command (``fairspline <short>``) and the short name :func:`get` accepts."""
+        return self.command or self.name.split("_")[-1]
 
     def param(self, name):
         for p in self.params:
@@ -140,8 +147,9 @@ SURFACE = Filter(
           "also stored in vertex quality and per-vertex attributes."),
     params=_grid_params() + (
         Param("mode", "enum", "approximate", "approximate: least segments meeting the tolerance; "
-              "interpolate: pass through every measured sample.", label="Mode",
-              choices=("approximate", "interpolate")),
+              "interpolate: pass through every measured sample; fill: keep every measured vertex and its "
+              "faces and patch only the holes and cracks (the surface interpolates the measured cells).",
+              label="Mode", choices=("approximate", "interpolate", "fill")),
     ) + _fit_params("Bound on the RMS distance from measured samples to the surface (0: 0.1% of the "
                     "scan's bounding-box diagonal). Ignored when segments are given.", adp_default=False, alpha_default=0.01,
                     adp_help="Also insert whole rows and columns of data points where chord lengths show sparse "
@@ -213,13 +221,55 @@ GRID = Filter(
     outputs=("grid",),
 )
 
-FILTERS = (SURFACE, CURVE, GRID)
+FILL = Filter(
+    name="meshing_close_holes_fair_bspline",
+    menu_name="Close Holes with Fair B-spline Patches",
+    meshlab_class=("Remeshing",),
+    info=("Closes the holes of a triangle mesh with fair B-spline patches and keeps every vertex and face of "
+          "the mesh as it is. For each hole, the rim and a few rings of faces around it are resampled as a "
+          "height field over a local plane; the cells inside the hole are unknown data points chosen to "
+          "minimise a stretching-and-bending energy (Vassilev's fair interpolation), so the patch continues "
+          "the surrounding surface smoothly. The patch is tessellated at the rim's edge length and stitched "
+          "to the rim vertices exactly. A hole whose surroundings are not a height field over any plane (a "
+          "tube, a fold, an outer border) or that is larger than the limits is left open, with the reason "
+          "in the results."),
+    params=(
+        Param("max_hole_edges", "int", 0, "Largest hole to close, in boundary edges (0: no limit).",
+              label="Max hole edges", unit="edges", minimum=0),
+        Param("max_hole_size", "float", 25.0, "Largest hole to close: the rim's diameter as a share of the "
+              "mesh's bounding-box diagonal (0: no limit). An open surface's outer border is larger and "
+              "stays open.", label="Max hole size", unit="% of diagonal", minimum=0.0, maximum=1000.0),
+        Param("rings", "int", 2, "Rings of faces around each hole that the patch interpolates; it meets "
+              "them with continuous tangent and curvature.", label="Rings", unit="rings", minimum=1, maximum=50),
+        # as the surface filter's, with the defaults pinned: the patches were measured with these (BENCHMARKS.md)
+        dataclasses.replace(SURFACE.param("energy"), default="thin-plate"),
+        dataclasses.replace(SURFACE.param("alpha"), default=0.01, help="Stretching weight of the energy (paper "
+                            "eq. 1), per cell of the hole's local grid (0.75 x the rings' edge length). Small: "
+                            "stretching flattens the patch (alpha = 0.1 doubles the error on pymeshlab's bunny; "
+                            "0 is the pure thin plate)."),
+        dataclasses.replace(SURFACE.param("beta"), default=1.0),
+        dataclasses.replace(SURFACE.param("degree"), default=3),
+        Param("resolution", "float", 1.0, "Patch vertex spacing relative to the rim's mean edge length "
+              "(1: the rim's own edge length; 2: twice as dense).", label="Resolution", unit="x rim",
+              minimum=0.1, maximum=10.0),
+        Param("select_patch", "bool", True, "Select the patch faces in the new layer (as MeshLab's Close "
+              "Holes does); they also have face quality = hole number.", label="Select patch faces"),
+        dataclasses.replace(SURFACE.param("curvature"), default="none",
+                            help="Colour the patch vertices by this curvature of their B-spline (vertex "
+                            "quality too; the mesh's own vertices stay grey), or none."),
+        SURFACE.param("percentile"),
+    ),
+    run=".fill:run_fill",
+    command="fill",
+)
+
+FILTERS = (SURFACE, CURVE, GRID, FILL)
 
 
 def get(name):
     """The filter called ``name`` (pymeshlab verb or CLI sub-command)."""
     for f in FILTERS:
-        if name in (f.name, f.name.split("_")[-1]):
+        if name in (f.name, f.short):
             return f
     raise FairsplineError(f"unknown filter {name!r}; choose one of {', '.join(f.name for f in FILTERS)}")
 

@@ -14,6 +14,7 @@ import time
 import numpy as np
 
 from ..core.colour import SIGNED_FIELDS, colorize, saturated_fraction
+from ..core.curvature import curvature_field
 from ..core.curves import approximate_curve, interpolate_curve
 from ..core.errors import FairsplineError
 from ..core.parameterize import grid_adp_counts
@@ -22,6 +23,7 @@ from ..core.tessellate import grid_faces, tessellate
 from ..scan import footprint as _footprint
 from ..scan import grid_from_scan
 from . import catalogue as filters
+from .fill import fill_scan
 from .memory import _check_memory, _memory_error, _search_cap, estimate_memory
 
 __all__ = ["run_surface", "run_curve", "run_grid", "curvature_field"]
@@ -49,15 +51,6 @@ def _check_segments(grid, mask, segments, p):
                               f"the tolerance)")
 
 
-def curvature_field(curv, name):
-    """The scalar field ``name`` from a curvature dict (mean, gaussian, k1, k2, rms, abs)."""
-    if name == "rms":
-        return np.sqrt(0.5 * (curv["k1"] ** 2 + curv["k2"] ** 2))
-    if name == "abs":
-        return np.abs(curv["k1"]) + np.abs(curv["k2"])
-    return curv[name]
-
-
 def _colour_layer(layer, field, values, percentile):
     signed = field in SIGNED_FIELDS
     rgba, rng = colorize(values, percentile, signed)
@@ -81,6 +74,8 @@ def run_surface(scan, progress=None, **params):
         raise FairsplineError(f"the scan gives only {int(mask.sum())} measured grid cells; a surface needs "
                               f"at least 16 — check the grid strategy (grid=plane with a smaller cell_size?)")
     times["grid"] = time.perf_counter() - t0
+    if p["mode"] == "fill":  # the scan's own vertices and faces kept, only the footprint's gaps patched
+        return fill_scan(scan, sg, fp, p, times, progress)
     pts = grid[mask]
     diag = float(np.linalg.norm(pts.max(0) - pts.min(0)))
     kw = dict(mask=mask, alpha=p["alpha"], beta=p["beta"], parameterization=p["parameterization"],

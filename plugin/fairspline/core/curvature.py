@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["curve_curvature", "surface_curvature"]
+__all__ = ["curve_curvature", "surface_curvature", "curvature_field"]
 
 _TINY = 1e-300
 
@@ -69,3 +69,12 @@ def surface_curvature(ru, rv, ruu, ruv, rvv):
         return d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), _TINY)
     return {"gaussian": K, "mean": H, "k1": k1, "k2": k2, "dir1": direction(k1), "dir2": direction(k2),
             "normal": n}
+
+
+def curvature_field(curv, name):
+    """The scalar field ``name`` from a curvature dict (mean, gaussian, k1, k2, rms, abs)."""
+    if name == "rms":
+        return np.sqrt(0.5 * (curv["k1"] ** 2 + curv["k2"] ** 2))
+    if name == "abs":
+        return np.abs(curv["k1"]) + np.abs(curv["k2"])
+    return curv[name]

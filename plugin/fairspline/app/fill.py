@@ -1,0 +1,406 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Closing holes with fair B-spline patches while every measured vertex stays where it is.
+
+:func:`run_fill` is the filter ``meshing_close_holes_fair_bspline`` (``fairspline fill``): a triangle
+mesh in, the same mesh plus one patch per hole out.  For each hole (boundary loop):
+
+1. the rim and ``rings`` rings of faces around it (:func:`fairspline.core.meshtopo.vertex_rings`);
+2. a local plane in which they are a height field, resampled on a square grid, the cells inside the
+   rim unknown (:func:`fairspline.scan.hole.hole_grid`; a tube, fold or outer border stays open);
+3. the fair masked interpolation of that grid (:func:`fairspline.core.surfaces.interpolate_surface`):
+   the cells in the hole are the additional data points minimising the energy, so the patch meets the
+   rings with continuous tangent and curvature;
+4. the patch tessellated inside the rim at the rim's edge length — a constrained Delaunay
+   triangulation of the projected rim and a lattice of points inside it
+   (:mod:`fairspline.core.triangulate`), the points lifted onto the spline — and stitched to the rim
+   vertices themselves, each rim edge getting the one face it lacked, turned the other way.
+
+:func:`fill_scan` is the surface filter's ``mode="fill"`` for scans: the scan's own faces and measured
+vertices are kept, and the footprint's unmeasured cells (holes, cracks, stripes) are filled from the
+fair interpolation of the scan grid, one window around each gap.
+
+Like :mod:`fairspline.app.pipeline`, nothing here reads or writes files.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..core.colour import SIGNED_FIELDS, colorize, saturated_fraction
+from ..core.curvature import curvature_field, surface_curvature
+from ..core.errors import FairsplineError
+from ..core.intersect import triangles_cross
+from ..core.meshtopo import _adjacency, boundary_components, faces_within, mesh_topology, vertex_rings
+from ..core.surfaces import interpolate_surface
+from ..core.tessellate import lattice_fill
+from ..core.triangulate import lattice_points, triangulate_polygon
+from ..scan.hole import OpenHole, hole_grid
+from . import catalogue as filters
+
+__all__ = ["run_fill", "fill_scan", "CELL", "SCAN_MARGIN"]
+
+#: the local grid's step relative to the median edge length of the rings (0.5 to 1 give the same fills
+#: within a few per cent on pymeshlab's bunny; coarser cells lose detail, finer ones cost more)
+CELL = 0.75
+
+#: measured cells on each side of a scan gap in the window that fills it
+SCAN_MARGIN = 4
+
+_GREY = np.array([200, 200, 200, 255], np.uint8)
+
+
+def _progress(cb, fraction, text):
+    if cb is not None:
+        cb(float(fraction), text)
+
+
+def _mesh(scan):
+    v = np.asarray(scan["vertices"], float)
+    f = scan.get("faces")
+    if f is None or not len(f):
+        raise FairsplineError(f"the input has {len(v)} vertices and no faces (a point cloud); closing holes needs "
+                              "a triangle mesh — reconstruct a surface first (e.g. MeshLab's Screened Poisson, "
+                              "or `fairspline surface` for a scan)")
+    f = np.asarray(f, np.int64)
+    if not np.all(np.isfinite(v[np.unique(f)])):
+        raise FairsplineError("faces use vertices with NaN or infinite coordinates; remove those vertices first")
+    return v, f
+
+
+def _check_topology(topo, n_faces):
+    if len(topo.nonmanifold_edges):
+        a, b = (int(x) for x in topo.nonmanifold_edges[0])
+        raise FairsplineError(f"the mesh has {len(topo.nonmanifold_edges)} non-manifold edge(s) (shared by more "
+                              f"than two faces, e.g. vertices {a}-{b}), so its holes are not well defined; repair "
+                              "them first (pymeshlab: ms.meshing_repair_non_manifold_edges(); MeshLab: Filters > "
+                              "Cleaning and Repairing > Repair non Manifold Edges)")
+    if len(topo.bad_rim_vertices):
+        k = int(topo.bad_rim_vertices[0])
+        raise FairsplineError(f"the mesh has {len(topo.bad_rim_vertices)} non-manifold rim vertex(es) (e.g. "
+                              f"vertex {k}: more than one hole, or a flipped face, meets there), so the hole "
+                              "rims are ambiguous; repair them first (pymeshlab: "
+                              "ms.meshing_repair_non_manifold_vertices(), ms.meshing_re_orient_faces_coherently())")
+    if len(topo.misoriented_edges):
+        a, b = (int(x) for x in topo.misoriented_edges[0])
+        raise FairsplineError(f"the faces are not consistently oriented ({len(topo.misoriented_edges)} edge(s) "
+                              f"used twice the same way, e.g. {a}-{b}), so a patch cannot be oriented; re-orient "
+                              "them first (pymeshlab: ms.meshing_re_orient_faces_coherently())")
+
+
+def _diameter(points, cap=2000):
+    """Largest distance between two of the points (on at most ``cap`` of them, evenly spaced)."""
+    p = points[np.linspace(0, len(points) - 1, min(len(points), cap)).astype(int)]
+    best = 0.0
+    for k in range(0, len(p), 256):
+        d = np.linalg.norm(p[k:k + 256, None] - p[None], axis=-1)
+        best = max(best, float(d.max()))
+    return best
+
+
+def _graph_curvature(fit, u, v, du, dv):
+    """Exact curvature of the height field (x, y, h) at parameters (u, v); ``du``, ``dv`` = cell
+    step per unit parameter along u and v."""
+    S = fit.surface
+    d = {k: S.ev(u, v, *k)[:, 0] for k in ((1, 0), (0, 1), (2, 0), (1, 1), (0, 2))}
+    z = np.zeros_like(u)
+    ru = np.stack([np.full_like(u, du), z, d[1, 0]], 1)
+    rv = np.stack([z, np.full_like(u, dv), d[0, 1]], 1)
+    return surface_curvature(ru, rv, np.stack([z, z, d[2, 0]], 1), np.stack([z, z, d[1, 1]], 1),
+                             np.stack([z, z, d[0, 2]], 1))
+
+
+def _cell_params(params, n):
+    """(offset, slope): the fit's parameters as an affine map of the cell index (unit knots, no ADP)."""
+    t = np.asarray(params, float)
+    slope = (t[-1] - t[0]) / max(n - 1, 1)
+    if t.size != n or not np.allclose(t, t[0] + slope * np.arange(n), atol=1e-9 * max(1.0, abs(t[-1]))):
+        raise RuntimeError("the engine's parameters of a hole grid are not uniform (adp=False)")
+    return float(t[0]), float(slope)
+
+
+def _patch(V, F, loop, adjacency, p, n_next):
+    """One hole's patch: new vertices, faces (indexing the mesh, new vertices from ``n_next``), info."""
+    t0 = time.perf_counter()
+    dist = vertex_rings(F, len(V), loop, p["rings"], adjacency)
+    ring_index = faces_within(F, dist)
+    ring_faces = F[ring_index]
+    if not len(ring_faces):
+        raise OpenHole("no faces around the hole (it bounds a lone strip of faces)")
+    e = V[ring_faces[:, [1, 2, 0]]] - V[ring_faces]
+    edge = float(np.median(np.linalg.norm(e, axis=2)))
+    hg = hole_grid(V, loop, ring_faces, np.flatnonzero(dist > 0), CELL * edge)
+    t1 = time.perf_counter()
+    fit = interpolate_surface(hg.heights, mask=hg.mask, energy=p["energy"], alpha=p["alpha"], beta=p["beta"],
+                              adp=False, degree=p["degree"])
+    t2 = time.perf_counter()
+    rim = hg.rim
+    spacing = float(np.mean(np.linalg.norm(np.roll(rim, -1, axis=0) - rim, axis=1))) / p["resolution"]
+    pts = lattice_points(rim, spacing)
+    tri = triangulate_polygon(rim, pts)
+    cells = hg.to_cells(pts)
+    (u0, su), (v0, sv) = (_cell_params(fit.parameters[k], hg.mask.shape[k]) for k in (0, 1))
+    u, v = u0 + su * cells[:, 0], v0 + sv * cells[:, 1]
+    h = fit.surface.ev(u, v)[:, 0]
+    new = hg.to_world(np.c_[pts, h])
+    m = len(loop)
+    index = np.r_[np.asarray(loop, np.int64), n_next + np.arange(len(pts))]
+    faces = index[tri]
+    curv = _graph_curvature(fit, u, v, hg.cell / su, hg.cell / sv) if len(pts) else None
+    # the patch runs counter-clockwise seen from n, the faces around it too: every rim edge a -> b of
+    # the loop appears as b -> a in the patch (checked, since a wrong patch would make the mesh non-orientable)
+    he = set(zip(faces[:, 0].tolist(), faces[:, 1].tolist())) | set(zip(faces[:, 1].tolist(), faces[:, 2].tolist())) \
+        | set(zip(faces[:, 2].tolist(), faces[:, 0].tolist()))
+    if not all((int(loop[(k + 1) % m]), int(loop[k])) in he for k in range(m)):
+        raise RuntimeError("a patch does not run its rim the opposite way to the faces around it")
+    local = np.where(faces >= n_next, faces - n_next + len(V), faces)  # into [V, new]
+    _check_clear(V, F, ring_index, np.concatenate([V, new])[local])
+    info = {"rim_edges": m, "grid": list(hg.mask.shape), "sampled_cells": int(hg.mask.sum()),
+            "unknown_cells": int((~hg.mask).sum()), "steepest_face_deg": float(np.degrees(np.arccos(hg.min_cos))),
+            "patch_vertices": int(len(pts)), "patch_faces": int(len(faces)),
+            "seconds": {"grid": t1 - t0, "fit": t2 - t1, "tessellate": time.perf_counter() - t2}}
+    return new, faces, curv, info
+
+
+def _check_clear(V, F, ring_index, tris):
+    """Refuse a patch that cuts through the mesh beyond its rings (a fold of the surface nearby, an
+    ear hanging over the hole): it would make the mesh self-intersect."""
+    lo, hi = tris.reshape(-1, 3).min(0), tris.reshape(-1, 3).max(0)
+    T = V[F]
+    near = np.all((T.min(1) <= hi) & (T.max(1) >= lo), axis=1)
+    near[ring_index] = False
+    if not near.any():
+        return
+    hit = triangles_cross(tris, T[near])
+    if hit.any():
+        raise OpenHole(f"the patch would cut through the surface beyond the rings ({int(hit.sum())} patch faces "
+                       "cross other faces of the mesh); give more rings or close it by hand")
+
+
+def run_fill(scan, progress=None, **params):
+    """The filter ``meshing_close_holes_fair_bspline``: every hole of a mesh closed by a fair patch.
+
+    Parameters
+    ----------
+    scan : dict with ``vertices`` (n, 3) and ``faces`` (k, 3) (as :func:`fairspline.io.read_scan` gives).
+    progress : optional callback (fraction, text).
+    **params : the catalogue's parameters of :data:`fairspline.app.catalogue.FILL`.
+
+    Returns
+    -------
+    dict with ``layers`` (one: the input's vertices unmoved and in order, then the patch vertices; its
+    faces, then the patch faces) and ``measures``: holes_found, holes_closed, holes_left_open,
+    left_open (hole, rim_edges, size, reason for each), holes (per hole), patch_vertices, patch_faces,
+    vertices, faces, timings, and a note when the mesh has no holes.
+    """
+    p = filters.check_params(filters.FILL, params)
+    t0 = time.perf_counter()
+    V, F = _mesh(scan)
+    topo = mesh_topology(F, len(V))
+    _check_topology(topo, len(F))
+    used = np.unique(F)
+    diag = float(np.linalg.norm(V[used].max(0) - V[used].min(0)))
+    times = {"topology": time.perf_counter() - t0, "patches": 0.0}
+    holes, new_v, new_f, new_id, curv = [], [], [], [], []
+    adjacency = _adjacency(F, len(V)) if topo.loops else None
+    n_next = len(V)
+    for k, loop in enumerate(topo.loops):
+        _progress(progress, 0.05 + 0.9 * k / len(topo.loops), f"hole {k + 1} of {len(topo.loops)}")
+        size = _diameter(V[loop])
+        rec = {"hole": k, "rim_edges": int(len(loop)), "size": size,
+               "size_percent": 100.0 * size / diag if diag > 0 else 0.0}
+        reason = None
+        if p["max_hole_edges"] and len(loop) > p["max_hole_edges"]:
+            reason = f"larger than max_hole_edges ({len(loop)} > {p['max_hole_edges']} edges)"
+        elif p["max_hole_size"] and rec["size_percent"] > p["max_hole_size"]:
+            reason = (f"larger than max_hole_size ({rec['size_percent']:.3g}% > {p['max_hole_size']:g}% of the "
+                      f"bounding-box diagonal)")
+        if reason is None:
+            t1 = time.perf_counter()
+            try:
+                nv, nf, c, info = _patch(V, F, loop, adjacency, p, n_next)
+            except OpenHole as e:
+                reason = str(e)
+            else:
+                rec.update(info, status="closed")
+                new_v.append(nv)
+                new_f.append(nf)
+                new_id.append((np.full(len(nv), k + 1), np.full(len(nf), k + 1)))
+                curv.append(c)
+                n_next += len(nv)
+            times["patches"] += time.perf_counter() - t1
+        if reason is not None:
+            rec.update(status="open", reason=reason)
+        holes.append(rec)
+    layer = _fill_layer(V, F, new_v, new_f, new_id, curv, p)
+    closed = [h for h in holes if h["status"] == "closed"]
+    left = [{k: h[k] for k in ("hole", "rim_edges", "size", "reason")} for h in holes if h["status"] == "open"]
+    times["total"] = time.perf_counter() - t0
+    measures = {
+        "holes_found": len(holes), "holes_closed": len(closed), "holes_left_open": len(left), "left_open": left,
+        "holes": holes, "patch_vertices": int(layer["vertices"].shape[0] - len(V)),
+        "filled_samples": int(layer["vertices"].shape[0] - len(V)),
+        "patch_faces": int(layer["faces"].shape[0] - len(F)), "vertices": int(layer["vertices"].shape[0]),
+        "faces": int(layer["faces"].shape[0]), "timings": times, "curvature": p["curvature"],
+        "curvature_range": layer.pop("_range", None),
+    }
+    if not holes:
+        measures["note"] = "the mesh has no holes (no boundary edges); the new layer is a copy of it"
+    measures["summary"] = (f"closed {len(closed)} of {len(holes)} hole(s) with {measures['patch_faces']} patch "
+                           f"faces" + (f", {len(left)} left open" if left else ""))
+    _progress(progress, 1.0, "done")
+    return {"layers": [layer], "measures": measures}
+
+
+def _fill_layer(V, F, new_v, new_f, new_id, curv, p):
+    """The input mesh plus the patches, with the patch marks and (optionally) the curvature colours."""
+    nv = sum(len(x) for x in new_v)
+    verts = np.concatenate([V] + new_v) if nv else V.copy()
+    faces = np.concatenate([F] + new_f) if new_f else F.copy()
+    vid = np.concatenate([np.zeros(len(V))] + [a for a, _ in new_id]) if new_id else np.zeros(len(V))
+    fid = np.concatenate([np.zeros(len(F))] + [b for _, b in new_id]) if new_id else np.zeros(len(F))
+    layer = {"name": "closed_holes_fair_bspline", "vertices": verts, "faces": faces, "face_quality": fid,
+             "attributes": {"fill_patch": vid}}
+    if p["select_patch"]:
+        layer["face_selection"] = fid > 0
+    field = p["curvature"]
+    if field != "none":
+        vals = np.full(len(verts), np.nan)
+        if nv:
+            c = {k: np.concatenate([x[k] for x in curv if x is not None]) for k in ("gaussian", "mean", "k1", "k2")}
+            vals[len(V):] = curvature_field(c, field)
+            for k, a in c.items():
+                layer["attributes"][f"curvature_{k}"] = np.r_[np.zeros(len(V)), a]
+        rgba, rng = colorize(vals, p["percentile"], signed=field in SIGNED_FIELDS)
+        rgba[:len(V)] = _GREY
+        layer["vertex_colors"], layer["vertex_quality"] = rgba, np.nan_to_num(vals)
+        layer["_range"] = list(rng)
+    return layer
+
+
+def fill_scan(scan, sg, footprint, p, times, progress=None):
+    """The surface filter's ``mode="fill"``: the scan kept as it is, its holes and cracks patched.
+
+    Every measured vertex (floating islands aside, which the grid drops) keeps its position and its
+    faces.  Each connected gap of the footprint (``footprint & ~sg.mask``: holes, cracks, scanner
+    stripes) is filled from the fair interpolation of a window of the grid around it, ``SCAN_MARGIN``
+    measured cells wider than the gap: the window's measured cells are interpolated exactly, the gap's
+    cells are the additional data points minimising the energy.  Each gap cell becomes a vertex on that
+    spline, and the lattice quads of the footprint get the triangles they lack
+    (:func:`fairspline.core.tessellate.lattice_fill`).
+
+    Parameters
+    ----------
+    scan : the scan dict.  sg : its :class:`~fairspline.scan.ScanGrid`.  footprint : (nu, nv) bool.
+    p : the surface filter's checked parameters.  times : the timings so far (updated).
+    progress : optional callback (fraction, text).
+
+    Returns
+    -------
+    dict with ``layers`` and ``measures``, like :func:`fairspline.app.pipeline.run_surface`, plus
+    ``footprint`` (the cells covered, grown where a measured vertex on a one-cell spur needed a quad)
+    and ``cells`` (the grid cell of each output vertex).
+    """
+    from scipy import ndimage
+    if p["control_net_layer"]:
+        raise FairsplineError("mode=fill solves one window per gap, so there is no single control net; turn "
+                              "control_net_layer off or use mode=interpolate")
+    collisions = int(sg.info.get("collisions", 0))
+    if collisions:
+        raise FairsplineError(f"mode=fill keeps every measured vertex, so it needs one vertex per grid cell, but "
+                              f"{collisions} vertices share a cell with another (grid={sg.strategy} bins them); "
+                              "give a smaller cell_size, a lattice strategy (camera, order), or mode=interpolate")
+    t0 = time.perf_counter()
+    V = np.asarray(scan["vertices"], float)
+    vc = np.asarray(sg.vertex_cell)
+    mask, grid = sg.mask, sg.grid
+    kept = np.flatnonzero(vc[:, 0] >= 0)
+    gaps = footprint & ~mask
+    lab, n_gaps = ndimage.label(gaps, structure=np.ones((3, 3), bool))
+    values = np.full(mask.shape + (3,), np.nan)
+    curv = {k: np.full(mask.shape, np.nan) for k in ("gaussian", "mean", "k1", "k2")}
+    kw = dict(alpha=p["alpha"], beta=p["beta"], parameterization=p["parameterization"], adp=p["adp"],
+              energy=p["energy"], degree=p["degree"])
+    largest = (0, 0)
+    for k, sl in enumerate(ndimage.find_objects(lab)):
+        _progress(progress, 0.1 + 0.6 * k / max(n_gaps, 1), f"gap {k + 1} of {n_gaps}")
+        win = tuple(slice(max(s.start - SCAN_MARGIN, 0), min(s.stop + SCAN_MARGIN, n))
+                    for s, n in zip(sl, mask.shape))
+        if mask[win].sum() < 4:
+            raise FairsplineError(f"gap {k + 1} of the footprint has fewer than 4 measured cells around it; "
+                                  f"give a larger min_island or use mode=interpolate")
+        fit = interpolate_surface(grid[win], mask=mask[win], **kw)
+        u, v = fit.parameters
+        inside = lab[win] == k + 1
+        values[win][inside] = fit.surface(u, v)[inside]
+        c = fit.surface.curvature(u, v)
+        for name in curv:
+            curv[name][win][inside] = c[name][inside]
+        largest = max(largest, tuple(int(x) for x in mask[win].shape), key=lambda s: s[0] * s[1])
+    times["fit"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    _progress(progress, 0.75, "stitching the patches to the scan")
+    # output: the kept vertices in their order, then one vertex per gap cell
+    new_cells = np.argwhere(gaps)
+    out_index = np.full(len(V), -1, np.int64)
+    out_index[kept] = np.arange(len(kept))
+    verts = np.concatenate([V[kept], values[gaps]])
+    cells = np.concatenate([vc[kept], new_cells])
+    vertex_of_cell = np.full(mask.shape, -1, np.int64)
+    vertex_of_cell[cells[:, 0], cells[:, 1]] = np.arange(len(cells))
+    F = scan.get("faces")
+    if F is not None and len(F):
+        F = np.asarray(F, np.int64)
+        F = out_index[F[(out_index[F] >= 0).all(axis=1)]]
+    else:
+        F = np.zeros((0, 3), np.int64)
+    # measured vertices that no face of the scan uses (spurs one cell wide at its border) get the
+    # half-quads of measured and filled cells that reach them, where there are such
+    bare = np.ones(len(verts), bool)
+    bare[F.ravel()] = False
+    bare[len(kept):] = False
+    attach = np.zeros(mask.shape, bool)
+    attach[cells[bare, 0], cells[bare, 1]] = True
+    extra = lattice_fill(vertex_of_cell, cells, F, footprint & (vertex_of_cell >= 0), verts, attach=attach)
+    faces = np.concatenate([F, extra])
+    bare[faces.ravel()] = False
+    # a boundary piece none of whose cells touches the outside of the footprint is a hole left open
+    outside = ndimage.binary_dilation(~np.pad(footprint, 1), structure=np.ones((3, 3), bool))[1:-1, 1:-1]
+    pieces = boundary_components(faces, len(verts))
+    inner = [c for c in pieces if not outside[cells[c, 0], cells[c, 1]].any()]
+    times["tessellate"] = time.perf_counter() - t1
+    n_new = len(new_cells)
+    is_new = np.r_[np.zeros(len(kept)), np.ones(n_new)]
+    layer = {"name": "fair_bspline_surface", "vertices": verts, "faces": faces,
+             "face_quality": np.r_[np.zeros(len(F)), np.ones(len(extra))],
+             "attributes": {"fill_patch": is_new}}
+    fields = {k: np.r_[np.full(len(kept), np.nan), a[gaps]] for k, a in curv.items()}
+    field = p["curvature"]
+    if field == "none":
+        colour = {"curvature": "none", "curvature_range": None, "curvature_saturated": None}
+    else:
+        vals = curvature_field(fields, field)
+        rgba, rng = colorize(vals, p["percentile"], signed=field in SIGNED_FIELDS)
+        rgba[:len(kept)] = _GREY
+        layer["vertex_colors"], layer["vertex_quality"] = rgba, np.nan_to_num(vals)
+        colour = {"curvature": field, "curvature_range": list(rng),
+                  "curvature_saturated": saturated_fraction(vals[len(kept):], rng) if n_new else 0.0}
+        layer["attributes"].update({f"curvature_{k}": np.nan_to_num(a) for k, a in fields.items()})
+    layers = [layer]
+    if p["inserted_layer"]:
+        layers.append({"name": "inserted_points", "vertices": values[gaps], "faces": None})
+    times["total"] = times.get("grid", 0.0) + time.perf_counter() - t0
+    measures = {
+        "rms_error": 0.0, "tolerance": None, "segments": None, "mode": "fill", "energy_name": p["energy"],
+        "energy": None, "inserted_rows": 0, "inserted_cols": 0, "filled_samples": int(n_new),
+        "unknown_cells": int(n_new), "gaps": int(n_gaps), "largest_window": list(largest),
+        "grid_shape": list(mask.shape), "grid_strategy": sg.strategy, "measured_cells": int(mask.sum()),
+        "footprint_cells": int(footprint.sum()), "islands_dropped": int(sg.info.get("islands_dropped", 0)),
+        "vertices_kept": int(len(kept)), "vertices_dropped": int(len(V) - len(kept)),
+        "vertices_without_faces": int(bare.sum()),
+        "patch_faces": int(len(extra)), "vertices": int(len(verts)), "faces": int(len(faces)),
+        "boundary_loops": len(pieces), "holes_left_open": len(inner), "timings": times, **colour,
+    }
+    _progress(progress, 1.0, "done")
+    return {"layers": layers, "measures": measures, "fit": None, "scan_grid": sg, "footprint": footprint,
+            "cells": cells}
