@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import time
 
+from ..core.errors import FairsplineError
 from . import catalogue as filters
 
 __all__ = ["run_filter", "demo"]
@@ -26,6 +27,9 @@ def run_filter(filt, input_path, output, *, params, report=None, png=None, splin
     outs = [(output, None)] + [(x, f) for x, f in ((report, (".json",)), (png, (".png",)), (spline, (".npz",))) if x]
     for path, formats in outs:  # refuse bad outputs before any work
         check_output(path, overwrite=overwrite, input_paths=inputs, **({"formats": formats} if formats else {}))
+    if spline and (filt is not filters.SURFACE or checked.get("mode") == "fill"):
+        raise FairsplineError("--spline saves the surface filter's one spline; mode=fill and the other filters "
+                              "make none (fill solves one patch per hole)")
     t0 = time.perf_counter()
     scan = read_scan(input_path)
     result = filt.runner()(scan, progress=progress, **checked)
@@ -55,6 +59,8 @@ def run_filter(filt, input_path, output, *, params, report=None, png=None, splin
 
 def filt_title(result):
     m = result["measures"]
+    if m.get("summary"):
+        return m["summary"]
     seg, rng = m.get("segments"), m.get("curvature_range")
     colours = f" (blue {rng[0]:.3g} .. red {rng[1]:.3g})" if rng else ""
     return f"{m.get('curvature', '')} curvature{colours}\nsegments {seg}, rms {m.get('rms_error', 0):.3g}"

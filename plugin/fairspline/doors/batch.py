@@ -423,15 +423,15 @@ def run(inputs, outdir, *, params=None, filter="surface", workers=None, schedule
     the report is written for what finished and KeyboardInterrupt is re-raised.
     """
     filt = filters.get(filter)
-    if filt not in (filters.SURFACE, filters.CURVE):
-        raise FairsplineError(f"batch runs the surface or curve filter, not {filt.name}")
+    if filt not in (filters.SURFACE, filters.CURVE, filters.FILL):
+        raise FairsplineError(f"batch runs the surface, curve or fill filter, not {filt.name}")
     params = dict(params or {})
     checked = filters.check_params(filt, params)  # usage errors before any work
     fmt = fmt if str(fmt).startswith(".") else "." + str(fmt)
     if fmt.lower() not in MESH_FORMATS:
         raise FairsplineError(f"format {fmt!r}: use one of {', '.join(MESH_FORMATS)}")
     if spline and filt is not filters.SURFACE:
-        raise FairsplineError("--spline saves surface splines; it is not available with the curve filter")
+        raise FairsplineError(f"--spline saves surface splines; it is not available with the {filt.short} filter")
     if scheduler and workers is not None:
         raise FairsplineError("give --workers (local processes) or --scheduler (a Dask cluster), not both")
     if workers is not None and (not isinstance(workers, int) or workers < 1):
@@ -527,7 +527,7 @@ def run(inputs, outdir, *, params=None, filter="surface", workers=None, schedule
 def main_from_args(args, progress_quiet=False):
     """``fairspline batch``: run() from the parsed arguments; returns the exit code (0, or 1 on failures)."""
     from .cli import _params
-    params = _params(args, filters.SURFACE)
+    params = {**_params(args, filters.SURFACE), **_params(args, filters.FILL)}
     records = run(args.inputs, args.output, params=params, filter=args.batch_filter, workers=args.workers,
                   scheduler=args.scheduler, fmt=args.format, spline=args.spline, resume=args.resume,
                   progress=not progress_quiet)

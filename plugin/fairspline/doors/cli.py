@@ -3,6 +3,7 @@
     fairspline surface SCAN -o fair.ply [--tolerance 0.5] [--png render.png] [--report report.json]
     fairspline curve POLYLINE -o curve.ply [--png curve.png]
     fairspline grid SCAN -o grid.ply
+    fairspline fill MESH -o closed.ply [--rings 2] [--max-hole-size 25]
     fairspline demo [-o OUTDIR]        the real face scan that pymeshlab ships
     fairspline batch INPUT... -o OUTDIR [--workers N | --scheduler tcp://HOST:PORT]
 
@@ -32,9 +33,11 @@ class _UsageError(Exception):
     pass
 
 
-def _add_catalogue_options(parser, filt):
+def _add_catalogue_options(parser, filt, skip=()):
     group = parser.add_argument_group(f"{filt.name} parameters")
     for p in filt.params:
+        if p.name in skip:  # already an option of an earlier filter on this parser
+            continue
         flag = "--" + p.name.replace("_", "-")
         p = _escaped(p)
         unit = f" [{p.unit}]" if p.unit else ""
@@ -80,7 +83,7 @@ def build_parser():
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for filt in filters.FILTERS:
-        short = filt.name.split("_")[-1]
+        short = filt.short
         p = sub.add_parser(short, help=filt.menu_name, description=filt.info)
         p.add_argument("input", help="scan or mesh file (.ply, .obj, .stl, .off, .ptx, .npy, .npz, .asc)")
         _common_outputs(p, png=short != "grid")
@@ -102,13 +105,14 @@ def build_parser():
     b.add_argument("-o", "--output", required=True, help="output folder")
     b.add_argument("--workers", type=int, default=None, help="local worker processes (default: cores)")
     b.add_argument("--scheduler", help="dask.distributed scheduler address, e.g. tcp://127.0.0.1:8786")
-    b.add_argument("--filter", dest="batch_filter", choices=("surface", "curve"), default="surface",
+    b.add_argument("--filter", dest="batch_filter", choices=("surface", "curve", "fill"), default="surface",
                    help="which filter to run (default: surface)")
     b.add_argument("--format", default=".ply", choices=(".ply", ".obj", ".stl"), help="output mesh format")
     b.add_argument("--spline", action="store_true", help="also save each spline as .npz")
     b.add_argument("--no-resume", dest="resume", action="store_false",
                    help="redo scans whose output is newer than the input (default: skip them)")
     _add_catalogue_options(b, filters.SURFACE)
+    _add_catalogue_options(b, filters.FILL, skip={p.name for p in filters.SURFACE.params})
     return parser
 
 
@@ -159,9 +163,14 @@ def main(argv=None):
         finally:
             progress.close()
         if not args.quiet:
-            seg = m.get("segments")
-            print(f"wrote {m['output']}: {m.get('vertices', '?')} vertices, segments {seg}, rms "
-                  f"{m.get('rms_error', float('nan')):.3g} in {m['seconds']:.2f} s", file=sys.stderr)
+            if m.get("summary"):
+                print(f"wrote {m['output']}: {m['summary']} in {m['seconds']:.2f} s", file=sys.stderr)
+            else:
+                seg = m.get("segments")
+                print(f"wrote {m['output']}: {m.get('vertices', '?')} vertices, segments {seg}, rms "
+                      f"{m.get('rms_error', float('nan')):.3g} in {m['seconds']:.2f} s", file=sys.stderr)
+            if m.get("note"):
+                print(f"fairspline: note: {m['note']}", file=sys.stderr)
         return 0
     except (FairsplineError, _UsageError) as e:
         if debug:

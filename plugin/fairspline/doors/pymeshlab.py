@@ -45,10 +45,23 @@ def layer_to_mesh(layer):
         kw["v_color_matrix"] = np.asarray(layer["vertex_colors"], np.float64) / 255.0
     if layer.get("vertex_quality") is not None:
         kw["v_scalar_array"] = np.asarray(layer["vertex_quality"], np.float64)
+    if layer.get("face_quality") is not None and "face_matrix" in kw:
+        kw["f_scalar_array"] = np.asarray(layer["face_quality"], np.float64)
     m = pymeshlab.Mesh(**kw)
     for name, a in (layer.get("attributes") or {}).items():
         m.add_vertex_custom_scalar_attribute(np.asarray(a, np.float64), name)
     return m
+
+
+def _select_faces(ms, selection):
+    """Select the faces flagged in ``selection`` on the current layer (pymeshlab has no setter: a
+    condition on the face index, one range per run of flagged faces)."""
+    sel = np.asarray(selection, bool)
+    if not sel.any():
+        return
+    edges = np.flatnonzero(np.diff(np.r_[0, sel.astype(np.int8), 0]))
+    ranges = " || ".join(f"(fi >= {a} && fi < {b})" for a, b in zip(edges[::2], edges[1::2]))
+    ms.compute_selection_by_condition_per_face(condselect=ranges)
 
 
 def apply(ms, filter_name, **params):
@@ -60,12 +73,14 @@ def apply(ms, filter_name, **params):
     before = ms.current_mesh_id()
     scan = scan_from_mesh(ms.current_mesh())
     result = filt.runner()(scan, **checked)  # all the work happens before the MeshSet is touched
-    meshes = [(layer_to_mesh(layer), layer["name"]) for layer in result["layers"]]
+    meshes = [(layer_to_mesh(layer), layer["name"], layer.get("face_selection")) for layer in result["layers"]]
     added = []
     try:
-        for m, name in reversed(meshes):  # the main layer last, so it ends current
+        for m, name, selection in reversed(meshes):  # the main layer last, so it ends current
             ms.add_mesh(m, name)
             added.append(ms.current_mesh_id())
+            if selection is not None:
+                _select_faces(ms, selection)
     except BaseException:
         for mid in added:
             ms.set_current_mesh(mid)
