@@ -22,6 +22,12 @@ head      ``head.ply``: a 360 degree head-like scan on a (height, angle) lattice
 dem       ``dem.asc`` and ``dem.npz``: a terrain height field with a NODATA lake; truth = clean z.
 profile   ``profile.ply``: a noisy face-profile curve (vertices + edges) with a gap, and
           ``table2.ply``: the paper's Table 2 data set (a jump between x = 4 and x = 5).
+tube      ``tube.ply``: an open cylinder, whose two ends are tubular holes (no height field).
+
+Holes punched into a real mesh (pymeshlab's ``bunny.obj``, read from the installed package, never
+copied): :func:`punch_holes` cuts discs of faces at smooth, well separated spots and keeps the cut
+faces as the truth; :func:`make_holed_bunny` writes the holed mesh and its truth; :func:`make_ear_band`
+cuts a band around one of the bunny's ears (two tubular holes).
 """
 from __future__ import annotations
 
@@ -38,7 +44,8 @@ except ImportError:  # running from a checkout without installing
     sys.path.insert(0, os.path.join(HERE, os.pardir, "plugin"))
     from fairspline.io import write_mesh
 
-__all__ = ["make_rangemap", "make_sheet", "make_head", "make_dem", "make_profile", "make_all", "write_ply"]
+__all__ = ["make_rangemap", "make_sheet", "make_head", "make_dem", "make_profile", "make_tube", "make_all",
+           "write_ply", "punch_holes", "make_holed_bunny", "make_ear_band"]
 
 
 def write_ply(path, vertices, faces=None, edges=None, camera=None):
@@ -220,10 +227,129 @@ def make_profile(outdir, seed=5, n=119, gap=(60, 72), noise=0.15):
             "edges": edges}
 
 
+def make_tube(outdir, n_around=48, n_along=30, radius=1.0, length=4.0):
+    """An open cylinder along z: both ends are boundary loops around a tube, not height fields."""
+    a = np.linspace(0.0, 2 * np.pi, n_around, endpoint=False)
+    z = np.linspace(0.0, length, n_along)
+    A, Z = np.meshgrid(a, z, indexing="ij")
+    verts = np.stack([radius * np.cos(A), radius * np.sin(A), Z], -1).reshape(-1, 3)
+    idx = np.arange(n_around * n_along).reshape(n_around, n_along)
+    i0, i1 = idx, np.roll(idx, -1, axis=0)
+    a0, b0, a1, b1 = i0[:, :-1], i0[:, 1:], i1[:, :-1], i1[:, 1:]
+    faces = np.concatenate([np.stack([a0, a1, b1], -1).reshape(-1, 3), np.stack([a0, b1, b0], -1).reshape(-1, 3)])
+    path = write_ply(os.path.join(outdir, "tube.ply"), verts, faces)
+    return {"path": path, "vertices": verts.astype(np.float32).astype(float), "faces": faces}
+
+
+def _read_mesh(path):
+    from fairspline.io import read_scan
+    scan = read_scan(path)
+    return np.asarray(scan["vertices"], float), np.asarray(scan["faces"], np.int64)
+
+
+def _cut(vertices, faces, remove):
+    """The mesh without the faces flagged in ``remove`` (grown where the cut would pinch a vertex), and
+    without the vertices no face uses.  Returns (vertices, faces, removed faces, kept vertex indices)."""
+    from fairspline.core.meshtopo import mesh_topology
+    remove = remove.copy()
+    while True:
+        bad = mesh_topology(faces[~remove], len(vertices)).bad_rim_vertices
+        if not len(bad):
+            break
+        remove |= np.isin(faces, bad).any(axis=1)
+    kept_faces = faces[~remove]
+    used = np.unique(kept_faces)
+    new = np.full(len(vertices), -1, np.int64)
+    new[used] = np.arange(len(used))
+    return vertices[used], new[kept_faces], faces[remove], used
+
+
+def punch_holes(vertices, faces, count, radius, seed, max_angle=35.0, separation=4.0, tries=4000):
+    """Cut ``count`` discs of faces of ``radius`` out of a closed mesh at smooth, well separated spots.
+
+    A spot is a random face centre whose ball of 1.6 ``radius`` holds one connected sheet of faces (no
+    ear or fold of the surface nearby), none of them turned more than ``max_angle`` degrees from their
+    mean normal; spots are ``separation`` radii apart.  The faces whose centres lie within ``radius``
+    of a spot are cut.
+
+    Returns
+    -------
+    dict: ``vertices``, ``faces`` (the holed mesh, unused vertices dropped), ``removed`` (the cut faces,
+    indexing the original vertices: the truth), ``centres`` (count, 3), ``kept`` (the original index of
+    each holed-mesh vertex).
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+    V, F = np.asarray(vertices, float), np.asarray(faces, np.int64)
+    rng = np.random.default_rng(seed)
+    h = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+    key = np.sort(h, 1) @ np.array([len(V), 1])
+    order = np.argsort(key, kind="stable")
+    same = key[order][1:] == key[order][:-1]
+    fi = np.tile(np.arange(len(F)), 3)[order]
+    adj = coo_matrix((np.ones(int(same.sum())), (fi[:-1][same], fi[1:][same])), shape=(len(F), len(F))).tocsr()
+    adj = adj + adj.T
+    centre = V[F].mean(1)
+    normal = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    tree = cKDTree(centre)
+    spots, remove = [], np.zeros(len(F), bool)
+    for _ in range(tries):
+        if len(spots) == count:
+            break
+        c = centre[int(rng.integers(len(F)))]
+        if any(np.linalg.norm(c - q) < separation * radius for q in spots):
+            continue
+        ball = np.array(tree.query_ball_point(c, 1.6 * radius))
+        if connected_components(adj[ball][:, ball], directed=False)[0] != 1:
+            continue
+        m = normal[ball].mean(0)
+        m /= np.linalg.norm(m)
+        if np.degrees(np.arccos(np.clip(normal[ball] @ m, -1, 1))).max() > max_angle:
+            continue
+        spots.append(c)
+        remove[ball[np.linalg.norm(centre[ball] - c, axis=1) <= radius]] = True
+    if len(spots) < count:
+        raise RuntimeError(f"found only {len(spots)} smooth, well separated spots of radius {radius:g} (seed {seed})")
+    v, f, removed, kept = _cut(V, F, remove)
+    return {"vertices": v, "faces": f, "removed": removed, "centres": np.array(spots), "kept": kept}
+
+
+def make_holed_bunny(outdir, bunny_path, seed=1, count=4, radius=0.05):
+    """``bunny_holes_<seed>.ply``: pymeshlab's bunny with ``count`` holes of ``radius`` x its bounding-box
+    diagonal (:func:`punch_holes`), and ``bunny_holes_<seed>_truth.npz`` (the original mesh, the cut faces)."""
+    V, F = _read_mesh(bunny_path)
+    diag = float(np.linalg.norm(V.max(0) - V.min(0)))
+    out = punch_holes(V, F, count, radius * diag, seed)
+    path = os.path.join(outdir, f"bunny_holes_{seed}.ply")
+    from fairspline.io import write_mesh
+    write_mesh(path, out["vertices"], out["faces"], overwrite=True)
+    truth = os.path.join(outdir, f"bunny_holes_{seed}_truth.npz")
+    np.savez(truth, vertices=V, faces=F, removed=out["removed"], centres=out["centres"], kept=out["kept"])
+    return dict(out, path=path, truth_path=truth, original_vertices=V, original_faces=F, diagonal=diag)
+
+
+def make_ear_band(outdir, bunny_path, band=(0.45, 0.47)):
+    """``bunny_ear_band.ply``: the bunny with a band of faces cut around its taller ear (heights ``band``
+    along y, within 0.12 of the ear's axis): two holes whose surroundings are tubes."""
+    V, F = _read_mesh(bunny_path)
+    axis = V[V[:, 1].argmax(), [0, 2]]
+    for _ in range(2):  # the ear's axis at the band: the mean of the ear's vertices there
+        at = (V[:, 1] > band[0]) & (V[:, 1] < band[1]) & (np.linalg.norm(V[:, [0, 2]] - axis, axis=1) < 0.12)
+        axis = V[at][:, [0, 2]].mean(0)
+    centre = V[F].mean(1)
+    near = np.linalg.norm(centre[:, [0, 2]] - axis, axis=1) < 0.12
+    v, f, removed, kept = _cut(V, F, (centre[:, 1] > band[0]) & (centre[:, 1] < band[1]) & near)
+    from fairspline.io import write_mesh
+    path = write_mesh(os.path.join(outdir, "bunny_ear_band.ply"), v, f, overwrite=True)
+    return {"path": path, "vertices": v, "faces": f, "removed": removed}
+
+
 def make_all(outdir):
     os.makedirs(outdir, exist_ok=True)
     return {"rangemap": make_rangemap(outdir), "sheet": make_sheet(outdir), "head": make_head(outdir),
-            "dem": make_dem(outdir), "profile": make_profile(outdir)}
+            "dem": make_dem(outdir), "profile": make_profile(outdir), "tube": make_tube(outdir)}
 
 
 def main(argv=None):
