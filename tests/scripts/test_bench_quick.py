@@ -14,10 +14,12 @@ def test_bench_quick(tmp_path):
     assert md.exists()
     text = md.read_text()
     for heading in ("## Targets", "## 1. The paper's Tables 3 and 4", "## 2. A noisy", "## 3. Holes",
-                    "## 4. The real face scan", "## 5. Scaling", "## 6. Batch throughput"):
+                    "## 4. The real face scan", "## 5. Scaling", "## 6. Batch throughput",
+                    "## 7. Closing holes in a mesh"):
         assert heading in text, heading
     assert "FAILED" not in text.split("## 6.")[0], text[:4000]   # batch belongs to a colleague's module
     assert text.count("|---|") >= 8                              # the tables
     assert "scripts/bench --quick" in text
-    for png in ("table3_profile.png", "scaling.png"):
+    assert "FAILED" not in text.split("## 7.")[1]
+    for png in ("table3_profile.png", "scaling.png", "fill_bunny.png", "fill_cut.png"):
         assert (tmp_path / "docs" / "bench" / png).stat().st_size > 1000

@@ -20,9 +20,9 @@ def _polydata(vertices, faces):
 def render_meshes(path, meshes, *, window=None, view=None):
     """Render meshes side by side into one PNG.
 
-    ``meshes``: list of dicts with ``vertices``, ``faces``, optional ``vertex_colors`` (n, 4) uint8 and
-    ``title``.  ``view``: the direction to look along (default: against the mean vertex normal of the
-    first mesh, i.e. facing it).
+    ``meshes``: list of dicts with ``vertices``, ``faces``, optional ``vertex_colors`` (n, 4) uint8 or
+    ``face_colors`` (k, 4) uint8, and ``title``.  ``view``: the direction to look along (default: against
+    the mean vertex normal of the first mesh, i.e. facing it).
     """
     import pyvista as pv
     pv.OFF_SCREEN = True
@@ -37,8 +37,11 @@ def render_meshes(path, meshes, *, window=None, view=None):
         if k:  # the default light kit lights the first viewport only
             plotter.enable_lightkit(only_active=True)
         poly = first if k == 0 else _polydata(m["vertices"], m["faces"])
-        col = m.get("vertex_colors")
-        if col is not None:
+        col, fcol = m.get("vertex_colors"), m.get("face_colors")
+        if fcol is not None:  # per face: what a filter added, say
+            poly.cell_data["face_rgba"] = np.asarray(fcol, np.uint8)
+            plotter.add_mesh(poly, scalars="face_rgba", rgb=True, preference="cell", smooth_shading=True)
+        elif col is not None:
             poly["rgba"] = np.asarray(col, np.uint8)
             plotter.add_mesh(poly, scalars="rgba", rgb=True, smooth_shading=True)
         else:
