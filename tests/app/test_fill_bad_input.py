@@ -86,6 +86,7 @@ def test_flipped_faces_are_refused():
                                        (dict(max_hole_size=-1), ("max_hole_size", "at least 0")),
                                        (dict(resolution=0), ("resolution", "at least")),
                                        (dict(energy="soap"), ("energy", "thin-plate")),
+                                       (dict(alpha=0, beta=0), ("alpha = beta = 0", "no energy")),
                                        (dict(tolerance=1), ("unknown parameter", "tolerance"))])
 def test_bad_parameters(bad, words):
     V, F = sheet()

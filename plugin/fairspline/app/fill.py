@@ -29,6 +29,7 @@ import numpy as np
 
 from ..core.colour import SIGNED_FIELDS, colorize, saturated_fraction
 from ..core.curvature import curvature_field, surface_curvature
+from ..core.energies import check_weights
 from ..core.errors import FairsplineError
 from ..core.intersect import triangles_cross
 from ..core.meshtopo import _adjacency, boundary_components, faces_within, mesh_topology, vertex_rings
@@ -68,7 +69,7 @@ def _mesh(scan):
     return v, f
 
 
-def _check_topology(topo, n_faces):
+def _check_topology(topo):
     if len(topo.nonmanifold_edges):
         a, b = (int(x) for x in topo.nonmanifold_edges[0])
         raise FairsplineError(f"the mesh has {len(topo.nonmanifold_edges)} non-manifold edge(s) (shared by more "
@@ -99,8 +100,8 @@ def _diameter(points, cap=2000):
 
 
 def _graph_curvature(fit, u, v, du, dv):
-    """Exact curvature of the height field (x, y, h) at parameters (u, v); ``du``, ``dv`` = cell
-    step per unit parameter along u and v."""
+    """Exact curvature of the height field (x, y, h) at parameters (u, v); ``du``, ``dv`` = the change
+    of x and y per unit parameter along u and v."""
     S = fit.surface
     d = {k: S.ev(u, v, *k)[:, 0] for k in ((1, 0), (0, 1), (2, 0), (1, 1), (0, 2))}
     z = np.zeros_like(u)
@@ -197,7 +198,8 @@ def run_fill(scan, progress=None, **params):
     t0 = time.perf_counter()
     V, F = _mesh(scan)
     topo = mesh_topology(F, len(V))
-    _check_topology(topo, len(F))
+    _check_topology(topo)
+    check_weights(p["alpha"], p["beta"])  # before the holes: one bad weight would fail every one
     used = np.unique(F)
     diag = float(np.linalg.norm(V[used].max(0) - V[used].min(0)))
     times = {"topology": time.perf_counter() - t0, "patches": 0.0}
@@ -219,7 +221,7 @@ def run_fill(scan, progress=None, **params):
             t1 = time.perf_counter()
             try:
                 nv, nf, c, info = _patch(V, F, loop, adjacency, p, n_next)
-            except OpenHole as e:
+            except FairsplineError as e:  # OpenHole, or what the engine says about this hole's grid
                 reason = str(e)
             else:
                 rec.update(info, status="closed")

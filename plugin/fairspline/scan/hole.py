@@ -208,7 +208,8 @@ def hole_grid(vertices, loop, ring_faces, ring_vertices, cell):
     hi = xy[used].max(0) + cell
     shape = tuple(int(s) for s in np.ceil((hi - lo) / cell).astype(np.int64) + 1)
     if shape[0] * shape[1] > 4_000_000:
-        raise FairsplineError(f"the hole's grid would have {shape[0]} x {shape[1]} cells; give a larger cell")
+        raise OpenHole(f"too large to resample: its grid would have {shape[0]} x {shape[1]} cells (give a smaller "
+                       "max_hole_size, or fewer rings)")
     heights, count = _rasterize(xy, h, F, lo, cell, shape)
     if (count > 1).any():
         raise OpenHole(f"not a height field: the surface around the hole overlaps itself seen from its "
