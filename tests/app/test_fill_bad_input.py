@@ -5,7 +5,7 @@ scans it cannot keep vertex for vertex."""
 import numpy as np
 import pytest
 
-from fairspline import FairsplineError
+from fairspline import FairsplineError, FairsplineWarning
 from fairspline.app.fill import run_fill
 from fairspline.app.pipeline import run_surface
 from fairspline.core.tessellate import grid_faces
@@ -33,7 +33,8 @@ def sheet(n=12):
 
 def test_a_mesh_without_holes_is_copied_with_a_note(bunny):
     V, F = bunny
-    res = run_fill({"vertices": V, "faces": F})
+    with pytest.warns(FairsplineWarning, match="no holes"):
+        res = run_fill({"vertices": V, "faces": F})
     m = res["measures"]
     assert (m["holes_found"], m["holes_closed"], m["holes_left_open"], m["patch_faces"]) == (0, 0, 0, 0)
     assert "no holes" in m["note"]

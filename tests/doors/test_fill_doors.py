@@ -70,9 +70,10 @@ def test_cli_fill_writes_the_mesh_and_a_report(meshes, tmp_path):
     out, rep, png = tmp_path / "closed.ply", tmp_path / "r.json", tmp_path / "closed.png"
     r = run("fill", meshes["holed"], "-o", out, "--report", rep, "--png", png, "--rings", "3", "--curvature", "mean")
     assert r.returncode == 0, r.stderr
-    assert "closed 4 of 4 hole(s)" in r.stderr
-    m = json.loads(rep.read_text())
-    assert m["holes_closed"] == 4 and m["params"]["rings"] == 3 and len(m["holes"]) == 4
+    assert r.stdout.startswith(f"wrote {out}: closed 4 of 4 hole(s)")
+    report = json.loads(rep.read_text())
+    m = report["measures"]
+    assert m["holes_closed"] == 4 and report["params"]["rings"] == 3 and len(m["holes"]) == 4
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     res, src = read_scan(out), read_scan(meshes["holed"])
     np.testing.assert_array_equal(res["vertices"][:len(src["vertices"])], src["vertices"])  # doubles in the PLY
@@ -86,7 +87,7 @@ def test_cli_fill_writes_the_mesh_and_a_report(meshes, tmp_path):
 def test_cli_no_holes_exits_0_with_a_note_and_a_cloud_exits_2(meshes, tmp_path):
     r = run("fill", meshes["whole"], "-o", tmp_path / "same.ply")
     assert r.returncode == 0, r.stderr
-    assert "note: the mesh has no holes" in r.stderr
+    assert "fairspline: notice: the mesh has no holes" in r.stderr and "closed 0 of 0 hole(s)" in r.stdout
     r = run("fill", meshes["cloud"], "-o", tmp_path / "x.ply")
     assert r.returncode == 2 and not (tmp_path / "x.ply").exists()
     assert r.stderr.startswith("fairspline: error:") and "point cloud" in r.stderr
@@ -105,7 +106,7 @@ def test_batch_fill_reports_each_mesh(meshes, tmp_path):
     assert status["bunny_holes_1.ply"]["filled"] > 0
     assert (tmp_path / "out" / "bunny_holes_1.ply").exists() and (tmp_path / "out" / "whole.ply").exists()
     r = run("batch", meshes["holed"], "-o", tmp_path / "out2", "--filter", "fill", "--tolerance", "1")
-    assert r.returncode == 2 and "unknown parameter" in r.stderr
+    assert r.returncode == 2 and "--tolerance: not an option of the fill filter" in r.stderr
 
 
 def test_bridge_runs_the_fill_filter(meshes, tmp_path):
@@ -131,4 +132,4 @@ def test_surface_mode_fill_through_the_cli(samples, tmp_path):
     np.testing.assert_array_equal(res["vertices"][:int((~island).sum())], src["vertices"][~island])
     r = run("surface", samples["rangemap"]["path"], "-o", tmp_path / "f2.ply", "--mode", "fill", "--spline",
             tmp_path / "f2.npz")
-    assert r.returncode == 2 and "--spline" in r.stderr and not (tmp_path / "f2.ply").exists()
+    assert r.returncode == 2 and "spline" in r.stderr and not (tmp_path / "f2.ply").exists()

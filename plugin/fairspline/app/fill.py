@@ -24,13 +24,14 @@ Like :mod:`fairspline.app.pipeline`, nothing here reads or writes files.
 from __future__ import annotations
 
 import time
+import warnings
 
 import numpy as np
 
 from ..core.colour import SIGNED_FIELDS, colorize, saturated_fraction
 from ..core.curvature import curvature_field, surface_curvature
 from ..core.energies import check_weights
-from ..core.errors import FairsplineError
+from ..core.errors import FairsplineError, FairsplineWarning
 from ..core.intersect import triangles_cross
 from ..core.meshtopo import _adjacency, boundary_components, faces_within, mesh_topology, vertex_rings
 from ..core.surfaces import interpolate_surface
@@ -246,8 +247,9 @@ def run_fill(scan, progress=None, **params):
         "faces": int(layer["faces"].shape[0]), "timings": times, "curvature": p["curvature"],
         "curvature_range": layer.pop("_range", None),
     }
-    if not holes:
+    if not holes:  # not an error: a batch of meshes may hold closed ones (the doors show it as a notice)
         measures["note"] = "the mesh has no holes (no boundary edges); the new layer is a copy of it"
+        warnings.warn(measures["note"], FairsplineWarning, stacklevel=2)
     measures["summary"] = (f"closed {len(closed)} of {len(holes)} hole(s) with {measures['patch_faces']} patch "
                            f"faces" + (f", {len(left)} left open" if left else ""))
     _progress(progress, 1.0, "done")
@@ -402,6 +404,8 @@ def fill_scan(scan, sg, footprint, p, times, progress=None):
         "vertices_without_faces": int(bare.sum()),
         "patch_faces": int(len(extra)), "vertices": int(len(verts)), "faces": int(len(faces)),
         "boundary_loops": len(pieces), "holes_left_open": len(inner), "timings": times, **colour,
+        "summary": (f"kept {len(kept):,} measured vertices and filled {n_gaps} gaps ({n_new:,} cells, {len(extra):,} "
+                    f"faces); {len(pieces)} boundary piece(s), {len(inner)} hole(s) left inside the footprint"),
     }
     _progress(progress, 1.0, "done")
     return {"layers": layers, "measures": measures, "fit": None, "scan_grid": sg, "footprint": footprint,
