@@ -22,14 +22,13 @@ from fairspline.core.errors import FairsplineError
 from fairspline.io import read_scan
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-PLUGIN = os.path.join(ROOT, "plugin")
 FAST = ["--tolerance", "0.5"]
 GOOD = ["dem.ply", "rangemap.ply", "sheet_ply.ply", "sheet_ptx.ply", "sub__sheet.ply"]
 
 
 def _env(*pythonpath, **extra):
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([*pythonpath, PLUGIN, env.get("PYTHONPATH", "")])
+    env["PYTHONPATH"] = os.pathsep.join(p for p in [*pythonpath, env.get("PYTHONPATH", "")] if p)
     env.update(extra)
     return env
 
@@ -237,7 +236,7 @@ def dask_cluster(worker_killer):
     saved = {"PYTHONPATH": os.environ.get("PYTHONPATH")}
     # kept for the cluster's whole life: the nannies live in this process and give the environment to
     # the workers they restart, so a restarted worker dies on crashme.ply too, as a real one would
-    os.environ["PYTHONPATH"] = os.pathsep.join([worker_killer, PLUGIN, os.environ.get("PYTHONPATH", "")])
+    os.environ["PYTHONPATH"] = os.pathsep.join(p for p in [worker_killer, os.environ.get("PYTHONPATH", "")] if p)
     try:
         with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
             cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",

@@ -5,7 +5,18 @@ Every door reads this module: the pymeshlab keywords (``fairspline.meshlab``), t
 :func:`catalogue_json` at build time) and the batch runner.  A new parameter is one line here.
 
 Each :class:`Filter` names the function that runs it on plain arrays (``run``, a ``module:function``
-path resolved lazily so that importing the catalogue stays cheap and free of the numeric core).
+path resolved when the filter runs, since the pipeline imports this module).
+
+Choice lists are not written here: they are read from the registries that implement them, so a new
+entry there is a new choice in every door (``tests/app/test_catalogue_sources.py`` ties them):
+
+* ``grid``: :data:`fairspline.scan.STRATEGIES` (``auto`` and the gridders of :data:`fairspline.scan.GRIDDERS`);
+* ``parameterization``: :data:`fairspline.core.parameterize.METHODS`;
+* ``smoothing``: :data:`fairspline.core.curves.SMOOTHING`;
+* ``energy``: :data:`fairspline.core.energies.ENERGIES`;
+* ``curvature``: :data:`fairspline.app.fields.CURVATURE_FIELDS` and ``none``;
+* the scan and mesh file formats (:data:`SCAN_FORMATS`, :data:`MESH_FORMATS`, for the doors' help and
+  options): :data:`fairspline.io.READERS` and :data:`fairspline.io.WRITERS`.
 """
 from __future__ import annotations
 
@@ -14,9 +25,21 @@ import importlib
 import json
 from dataclasses import dataclass, field
 
+from ..core.curves import SMOOTHING
+from ..core.energies import ENERGIES
 from ..core.errors import FairsplineError
+from ..core.parameterize import METHODS as PARAMETERIZATIONS
+from ..io.registry import MESH_FORMATS, SCAN_FORMATS
+from ..scan import STRATEGIES
+from .fields import CURVATURE_FIELDS
 
-__all__ = ["Param", "Filter", "FILTERS", "get", "catalogue_json", "check_params"]
+__all__ = ["Param", "Filter", "FILTERS", "get", "catalogue_json", "check_params", "SCAN_FORMATS", "MESH_FORMATS"]
+
+
+def _default_first(names, default):
+    """The registry's names as enum choices, the default first (MeshLab stores an enum by its index)."""
+    names = tuple(names)
+    return (default,) + tuple(n for n in names if n != default)
 
 
 @dataclass(frozen=True)
@@ -38,7 +61,21 @@ class Param:
     maximum: float | None = None
 
     def check(self, value, filter_name=""):
-        """Return ``value`` converted to this parameter's type, or raise FairsplineError."""
+        """``value`` converted to this parameter's type, or a FairsplineError saying what is allowed.
+
+        Strings are accepted for every type (the CLI and MeshLab's dialog pass text); a bool or a
+        fractional number is not an int, and NaN and infinity are not numbers here.
+
+        Parameters
+        ----------
+        value : object
+        filter_name : str
+            For the message.
+
+        Returns
+        -------
+        bool, int, float or str
+        """
         where = f"{filter_name}: parameter {self.name!r}"
         if self.type == "bool":
             if isinstance(value, str):
@@ -64,13 +101,15 @@ class Param:
                 raise TypeError
             v = kind(float(value)) if kind is int else kind(value)
         except (TypeError, ValueError, OverflowError):
-            raise FairsplineError(f"{where} must be {'an integer' if kind is int else 'a number'}, not {value!r}") from None
+            raise FairsplineError(f"{where} must be {'an integer' if kind is int else 'a number'}, "
+                                  f"not {value!r}") from None
         if kind is float and not (v == v and abs(v) != float("inf")):
             raise FairsplineError(f"{where} must be a finite number, not {value!r}")
+        unit = " " + self.unit if self.unit else ""
         if self.minimum is not None and v < self.minimum:
-            raise FairsplineError(f"{where} is {v}; it must be at least {self.minimum}{' ' + self.unit if self.unit else ''}")
+            raise FairsplineError(f"{where} is {v}; it must be at least {self.minimum}{unit}")
         if self.maximum is not None and v > self.maximum:
-            raise FairsplineError(f"{where} is {v}; it must be at most {self.maximum}{' ' + self.unit if self.unit else ''}")
+            raise FairsplineError(f"{where} is {v}; it must be at most {self.maximum}{unit}")
         return v
 
 
@@ -93,15 +132,38 @@ class Filter:
         return self.command or self.name.split("_")[-1]
 
     def param(self, name):
+        """The parameter called ``name``.
+
+        Parameters
+        ----------
+        name : str
+
+        Returns
+        -------
+        Param
+        """
         for p in self.params:
             if p.name == name:
                 return p
         raise KeyError(name)
 
     def defaults(self):
+        """Every parameter's default.
+
+        Returns
+        -------
+        dict of str to object
+        """
         return {p.name: p.default for p in self.params}
 
     def runner(self):
+        """The function that runs the filter on plain arrays (imported on first use).
+
+        Returns
+        -------
+        callable
+            ``(scan dict, progress=None, **params) -> {"layers": [...], "measures": {...}}``.
+        """
         module, func = self.run.split(":")
         return getattr(importlib.import_module(module, __package__), func)
 
@@ -110,7 +172,7 @@ def _grid_params():
     return (
         Param("grid", "enum", "auto", "How scan vertices become a rectangular parameter grid: auto picks "
               "camera for range maps with a camera lattice, order for PTX/organised clouds, else plane.",
-              label="Grid strategy", choices=("auto", "camera", "order", "plane", "cylinder")),
+              label="Grid strategy", choices=_default_first(STRATEGIES, "auto")),
         Param("width", "int", 0, "Columns of an organised scan for grid=order (0: from the file header "
               "or guessed from the vertex order).", label="Grid width", unit="cells", minimum=0, maximum=10**6),
         Param("cell_size", "float", 0.0, "Bin size for grid=plane/cylinder (0: the median spacing of "
@@ -124,14 +186,20 @@ def _fit_params(tolerance_help, adp_default=True, alpha_default=1.0,
                 adp_help="Insert additional data points where data is lacking (off: the plain fit, for comparison)."):
     return (
         Param("tolerance", "float", 0.0, tolerance_help, label="Tolerance", unit="mesh units", minimum=0.0),
-        Param("alpha", "float", alpha_default, "Stretching weight of the energy (paper eq. 1)." + (
-              "" if alpha_default == 1.0 else " Small by default for surfaces: stretching makes filled holes "
-              "sag (tests/test_holes.py)."), label="Alpha", minimum=0.0),
+        Param("alpha", "float", alpha_default, "Stretching weight of the energy (paper eq. 1; the paper uses 1)." + (
+              " 0 by default for curves: in a smoothing fit stretching shortens the curve and adds inflections."
+              if alpha_default == 0.0 else " Small by default for surfaces: stretching makes filled holes sag "
+              "(tests/core/test_holes.py)." if alpha_default != 1.0 else ""), label="Alpha", minimum=0.0),
         Param("beta", "float", 1.0, "Bending weight of the energy (paper eq. 1).", label="Beta", minimum=0.0),
         Param("parameterization", "enum", "chord", "How gaps are measured to place the additional data "
-              "points (paper Fig. 2).", label="Parameterization", choices=("chord", "centripetal", "uniform")),
+              "points (paper Fig. 2).", label="Parameterization", choices=_default_first(PARAMETERIZATIONS, "chord")),
         Param("adp", "bool", adp_default, adp_help, label="Additional data points"),
         Param("degree", "int", 3, "Degree of the B-spline.", label="Degree", minimum=2, maximum=5),
+        Param("smoothing", "enum", "auto", "How an approximation meets the tolerance: auto fairs the measured "
+              "data too (penalised least squares: enough segments to resolve the data, then the energy's weight "
+              "lambda that brings the RMS to the tolerance); paper is the paper's least number of segments, "
+              "where only the inserted points are faired.", label="Smoothing",
+              choices=_default_first(SMOOTHING, "auto")),
     )
 
 
@@ -150,12 +218,13 @@ SURFACE = Filter(
               "interpolate: pass through every measured sample; fill: keep every measured vertex and its "
               "faces and patch only the holes and cracks (the surface interpolates the measured cells).",
               label="Mode", choices=("approximate", "interpolate", "fill")),
-    ) + _fit_params("Bound on the RMS distance from measured samples to the surface (0: 0.1% of the "
-                    "scan's bounding-box diagonal). Ignored when segments are given.", adp_default=False, alpha_default=0.01,
-                    adp_help="Also insert whole rows and columns of data points where chord lengths show sparse "
-                    "sampling (paper section 3; missing cells are always unknowns). Off by default for scans: "
-                    "depth jumps make the max-over-curves rule insert rows across the whole scan and leave "
-                    "seams (face000: 673 rows, see BENCHMARKS.md).") + (
+    ) + _fit_params("Bound on the RMS distance from measured samples to the surface (0: auto, the scan's "
+                    "noise estimated from lattice differences, reported as noise). Ignored when segments are given.",
+                    adp_default=False, alpha_default=0.01,
+                    adp_help="Also insert whole rows and columns of data points where the grid has genuinely sparse "
+                    "rows or columns (the robust rule: not from depth jumps or noise; paper section 3; missing cells "
+                    "are always unknowns). Off by default for camera scans, whose rows are evenly spaced in the "
+                    "image (face000: 17 rows and 42 columns at grazing bands).") + (
         Param("segments_u", "int", 0, "Segments along the grid rows (0: least number meeting the "
               "tolerance).", label="Segments u", minimum=0, maximum=100000),
         Param("segments_v", "int", 0, "Segments along the grid columns (0: least number meeting the "
@@ -163,11 +232,11 @@ SURFACE = Filter(
         Param("energy", "enum", "thin-plate", "Energy that decides the surface where data is missing: "
               "thin-plate (Celniker-Gossard; fills noisy and real scans best in BENCHMARKS.md) or paper "
               "(the product functional, eq. 16; best on smooth noise-free sheets).", label="Energy",
-              choices=("thin-plate", "paper")),
+              choices=_default_first(ENERGIES, "thin-plate")),
         Param("resolution", "float", 1.0, "Tessellation density relative to the parameter grid "
               "(1: one vertex per grid cell).", label="Resolution", unit="x grid", minimum=0.05, maximum=16.0),
         Param("curvature", "enum", "mean", "Curvature field shown in vertex colour and quality.",
-              label="Curvature", choices=("mean", "gaussian", "k1", "k2", "rms", "abs", "none")),
+              label="Curvature", choices=(*_default_first(CURVATURE_FIELDS, "mean"), "none")),
         Param("percentile", "float", 2.0, "Robust colour range: clip the curvature at this percentile "
               "and its complement.", label="Colour percentile", unit="%", minimum=0.0, maximum=49.0),
         Param("inserted_layer", "bool", False, "Also add a point layer with the inserted data points.",
@@ -191,12 +260,14 @@ CURVE = Filter(
           "the points are sparse and chosen to minimise a stretching-and-bending energy (Vassilev). Adds an "
           "edge layer with the curve, its curvature in vertex quality and colour."),
     params=(
-        Param("source", "enum", "auto", "Which polyline: auto (edges, else boundary, else vertex order).",
+        Param("source", "enum", "auto", "Which polyline: auto (the edges, else the longest boundary loop, else "
+              "the vertex order of points that are in polyline order; a closed mesh or a point cloud is an "
+              "error), or that source alone (vertex_order: the points in file order).",
               label="Source", choices=("auto", "edges", "vertex_order", "boundary")),
         Param("mode", "enum", "interpolate", "interpolate: through every point; approximate: least "
               "segments meeting the tolerance.", label="Mode", choices=("interpolate", "approximate")),
-    ) + _fit_params("Bound on the RMS distance from the points to the curve, for mode=approximate (0: "
-                    "0.1% of the bounding-box diagonal).") + (
+    ) + _fit_params("Bound on the RMS distance from the points to the curve, for mode=approximate (0: auto, "
+                    "the points' noise estimated from their differences).", alpha_default=0.0) + (
         Param("segments", "int", 0, "Segments of the approximating curve (0: least meeting the tolerance).",
               label="Segments", minimum=0, maximum=10**7),
         Param("samples", "int", 16, "Output vertices per segment.", label="Samples per segment",
@@ -267,7 +338,17 @@ FILTERS = (SURFACE, CURVE, GRID, FILL)
 
 
 def get(name):
-    """The filter called ``name`` (pymeshlab verb or CLI sub-command)."""
+    """The filter called ``name``.
+
+    Parameters
+    ----------
+    name : str
+        The pymeshlab verb (``generate_fair_bspline_surface``) or the CLI sub-command (``surface``).
+
+    Returns
+    -------
+    Filter
+    """
     for f in FILTERS:
         if name in (f.name, f.short):
             return f
@@ -275,7 +356,19 @@ def get(name):
 
 
 def check_params(filt, params):
-    """Fill defaults and validate ``params`` (a dict) for ``filt``; unknown names are an error."""
+    """Fill defaults and validate ``params`` for ``filt``, as every door does before any work.
+
+    Parameters
+    ----------
+    filt : Filter
+    params : dict
+        Parameter values by name; unknown names are an error, so a typo is not silently ignored.
+
+    Returns
+    -------
+    dict
+        Every parameter of ``filt``, converted (:meth:`Param.check`) or defaulted.
+    """
     known = {p.name: p for p in filt.params}
     unknown = sorted(set(params) - set(known))
     if unknown:
@@ -288,7 +381,13 @@ def check_params(filt, params):
 
 
 def catalogue_json():
-    """The catalogue as JSON, for the C++ bridge's code generator and for drift tests."""
+    """The catalogue as JSON, for the C++ bridge's code generator and for drift tests.
+
+    Returns
+    -------
+    str
+        A list of filters with their parameters (type, default, help, label, unit, choices, range).
+    """
     return json.dumps([{
         "name": f.name, "menu_name": f.menu_name, "meshlab_class": list(f.meshlab_class), "info": f.info,
         "outputs": list(f.outputs),

@@ -28,8 +28,8 @@ import warnings
 
 import numpy as np
 
-from ..core.colour import SIGNED_FIELDS, colorize, saturated_fraction
-from ..core.curvature import curvature_field, surface_curvature
+from ..core.colour import colorize, saturated_fraction
+from ..core.curvature import surface_curvature
 from ..core.energies import check_weights
 from ..core.errors import FairsplineError, FairsplineWarning
 from ..core.intersect import triangles_cross
@@ -39,6 +39,7 @@ from ..core.tessellate import lattice_fill
 from ..core.triangulate import lattice_points, triangulate_polygon
 from ..scan.hole import OpenHole, hole_grid
 from . import catalogue as filters
+from .fields import CURVATURE_FIELDS, curvature_field
 
 __all__ = ["run_fill", "fill_scan", "CELL", "SCAN_MARGIN"]
 
@@ -194,6 +195,14 @@ def run_fill(scan, progress=None, **params):
     faces, then the patch faces) and ``measures``: holes_found, holes_closed, holes_left_open,
     left_open (hole, rim_edges, size, reason for each), holes (per hole), patch_vertices, patch_faces,
     vertices, faces, timings, and a note when the mesh has no holes.
+
+    References
+    ----------
+    T. I. Vassilev, Fair B-spline interpolation and approximation by insertion of additional data
+    points, section "Fair B-spline surfaces": the spline (17) interpolates the sampled cells (18), and
+    the cells inside a hole are additional data points chosen, as in (19)-(20), to minimise the energy
+    (by default the thin-plate functional, which the engine offers beside the paper's (16)); the patch
+    is that spline, sampled.
     """
     p = filters.check_params(filters.FILL, params)
     t0 = time.perf_counter()
@@ -275,7 +284,7 @@ def _fill_layer(V, F, new_v, new_f, new_id, curv, p):
             vals[len(V):] = curvature_field(c, field)
             for k, a in c.items():
                 layer["attributes"][f"curvature_{k}"] = np.r_[np.zeros(len(V)), a]
-        rgba, rng = colorize(vals, p["percentile"], signed=field in SIGNED_FIELDS)
+        rgba, rng = colorize(vals, p["percentile"], signed=CURVATURE_FIELDS[field].signed)
         rgba[:len(V)] = _GREY
         layer["vertex_colors"], layer["vertex_quality"] = rgba, np.nan_to_num(vals)
         layer["_range"] = list(rng)
@@ -298,6 +307,11 @@ def fill_scan(scan, sg, footprint, p, times, progress=None):
     scan : the scan dict.  sg : its :class:`~fairspline.scan.ScanGrid`.  footprint : (nu, nv) bool.
     p : the surface filter's checked parameters.  times : the timings so far (updated).
     progress : optional callback (fraction, text).
+
+    References
+    ----------
+    T. I. Vassilev, Fair B-spline interpolation and approximation by insertion of additional data
+    points: the gap cells are the additional data points of the interpolation (17)-(20).
 
     Returns
     -------
@@ -384,7 +398,7 @@ def fill_scan(scan, sg, footprint, p, times, progress=None):
         colour = {"curvature": "none", "curvature_range": None, "curvature_saturated": None}
     else:
         vals = curvature_field(fields, field)
-        rgba, rng = colorize(vals, p["percentile"], signed=field in SIGNED_FIELDS)
+        rgba, rng = colorize(vals, p["percentile"], signed=CURVATURE_FIELDS[field].signed)
         rgba[:len(kept)] = _GREY
         layer["vertex_colors"], layer["vertex_quality"] = rgba, np.nan_to_num(vals)
         colour = {"curvature": field, "curvature_range": list(rng),

@@ -247,6 +247,9 @@ def run_file(filt, input_path, output, *, params=None, report_path=None, png=Non
     wanted += [(p, {"formats": (".png",)}) for p, _ in renders]
     for path, kw in wanted:  # refuse bad outputs before any work
         check_output(path, overwrite=overwrite, input_paths=inputs, **kw)
+    if png or renders:  # and a missing render extra
+        from ..io.render import require_backend
+        require_backend(curve=filt is filters.CURVE and not renders)
     if filt is filters.CURVE and os.path.splitext(os.fspath(output))[1].lower() == ".stl":
         raise FairsplineError(f"{output}: STL cannot hold a curve (edges); write .ply or .obj")
 

@@ -13,8 +13,7 @@ import time
 
 import numpy as np
 
-from ..core.colour import SIGNED_FIELDS, colorize, saturated_fraction
-from ..core.curvature import curvature_field
+from ..core.colour import colorize, saturated_fraction
 from ..core.curves import approximate_curve, interpolate_curve
 from ..core.errors import FairsplineError
 from ..core.parameterize import grid_adp_counts
@@ -23,13 +22,13 @@ from ..core.tessellate import grid_faces, tessellate
 from ..scan import footprint as _footprint
 from ..scan import grid_from_scan
 from . import catalogue as filters
+from .fields import CURVATURE_FIELDS, curvature_field
 from .fill import fill_scan
 from .memory import _check_memory, _memory_error, _search_cap, check_tessellation, estimate_memory
 
-__all__ = ["run_surface", "run_curve", "run_grid", "curvature_field"]
+__all__ = ["run_surface", "run_curve", "run_grid", "curvature_field", "polyline", "walk_boundary_loops"]
 
 
-AUTO_TOLERANCE = 1e-3  # of the bounding-box diagonal
 
 
 def _progress(cb, fraction, text):
@@ -52,8 +51,7 @@ def _check_segments(grid, mask, segments, p):
 
 
 def _colour_layer(layer, field, values, percentile):
-    signed = field in SIGNED_FIELDS
-    rgba, rng = colorize(values, percentile, signed)
+    rgba, rng = colorize(values, percentile, CURVATURE_FIELDS[field].signed)
     layer["vertex_colors"] = rgba
     layer["vertex_quality"] = np.asarray(values, float)
     return {"curvature": field, "curvature_range": list(rng),
@@ -61,7 +59,37 @@ def _colour_layer(layer, field, values, percentile):
 
 
 def run_surface(scan, progress=None, **params):
-    """The surface filter: fair B-spline surface over the scan's footprint, coloured by curvature."""
+    """The surface filter: a fair B-spline surface over the scan's footprint, coloured by curvature.
+
+    The scan becomes a grid and a mask (:func:`fairspline.scan.grid_from_scan`); missing cells are
+    unknowns of the fit (:func:`fairspline.approximate_surface` with the least segments meeting the
+    tolerance, or :func:`fairspline.interpolate_surface`); the surface is tessellated over the
+    footprint (holes and cracks filled, floating islands dropped) and coloured by its exact curvature.
+
+    Parameters
+    ----------
+    scan : dict
+        As read by :func:`fairspline.io.read_scan` (``vertices``, ``faces``, ``camera``, ``shape``,
+        ``heightfield``).
+    progress : callable, optional
+        ``progress(fraction, text)``, called as the stages start.
+    **params
+        The surface filter's catalogue parameters (:data:`fairspline.app.catalogue.SURFACE`); the
+        others take their defaults.
+
+    Returns
+    -------
+    dict
+        ``layers`` (the surface, then the inserted points and the control net if asked for),
+        ``measures`` (rms_error, segments, grid and fill counts, curvature range, timings), ``fit``
+        (the :class:`SurfaceFit`) and ``scan_grid`` (the :class:`fairspline.scan.ScanGrid`).
+
+    References
+    ----------
+    T. I. Vassilev, Fair B-spline interpolation and approximation by insertion of additional data
+    points, section "Fair B-spline surfaces": the energy (16), the fit (17)-(20) and (24), the choice
+    of additional data points along u and v, and the tolerance control of the segments L_u, L_v.
+    """
     p = filters.check_params(filters.SURFACE, params)
     times = {}
     t0 = time.perf_counter()
@@ -76,12 +104,10 @@ def run_surface(scan, progress=None, **params):
     times["grid"] = time.perf_counter() - t0
     if p["mode"] == "fill":  # the scan's own vertices and faces kept, only the footprint's gaps patched
         return fill_scan(scan, sg, fp, p, times, progress)
-    pts = grid[mask]
-    diag = float(np.linalg.norm(pts.max(0) - pts.min(0)))
     kw = dict(mask=mask, alpha=p["alpha"], beta=p["beta"], parameterization=p["parameterization"],
               adp=p["adp"], energy=p["energy"], degree=p["degree"])
     segments = None
-    tolerance = p["tolerance"] or AUTO_TOLERANCE * diag
+    tolerance = p["tolerance"] or "auto"  # 0: the scan's noise (core.noise)
     if p["mode"] == "approximate" and (p["segments_u"] or p["segments_v"]):
         nu, nv = grid.shape[:2]
         segments = (p["segments_u"] or max(1, p["segments_v"] * nu // nv),
@@ -103,9 +129,9 @@ def run_surface(scan, progress=None, **params):
     if p["mode"] == "interpolate":
         fit = interpolate_surface(grid, **kw)
     elif segments is not None:
-        fit = approximate_surface(grid, segments=segments, **kw)
+        fit = approximate_surface(grid, segments=segments, smoothing=p["smoothing"], **kw)
     else:
-        fit = approximate_surface(grid, tolerance=tolerance, max_segments=cap, **kw)
+        fit = approximate_surface(grid, tolerance=tolerance, max_segments=cap, smoothing=p["smoothing"], **kw)
     times["fit"] = time.perf_counter() - t1
     _progress(progress, 0.75, "tessellating and colouring")
     t2 = time.perf_counter()
@@ -136,7 +162,7 @@ def run_surface(scan, progress=None, **params):
     times["total"] = time.perf_counter() - t0
     _progress(progress, 1.0, "done")
     measures = {
-        "rms_error": fit.rms_error, "tolerance": None if p["mode"] == "interpolate" or segments else tolerance,
+        "rms_error": fit.rms_error, "tolerance": fit.tolerance, "noise": fit.noise, "smoothing": fit.smoothing,
         "segments": list(fit.segments), "mode": p["mode"], "energy_name": fit.energy_name, "energy": fit.energy,
         "inserted_rows": int(len(fit.inserted[0])), "inserted_cols": int(len(fit.inserted[1])),
         "filled_samples": int((fp & ~mask).sum()), "unknown_cells": fit.filled,
@@ -160,20 +186,80 @@ def _inserted_layer(fit, mask, fp):
 
 
 def polyline(scan, source="auto"):
-    """The ordered points of a polyline in a scan: an edge chain, the longest boundary loop, or vertex order."""
+    """The ordered points of the polyline the curve filter fits, and whether it is a closed loop.
+
+    Parameters
+    ----------
+    scan : dict
+        ``vertices`` (n, 3) and optional ``edges`` (e, 2), ``faces`` (k, 3), as read by
+        :func:`fairspline.io.read_scan`.
+    source : {"auto", "edges", "boundary", "vertex_order"}
+        ``edges``: the longest chain of the edge layer; ``boundary``: the longest boundary loop of the
+        mesh (by length), walked through its faces so that loops touching at a vertex stay apart;
+        ``vertex_order``: the vertices in file order.  ``auto``: edges, else the boundary, else the
+        vertex order of a point layer whose points are in polyline order (:func:`_in_polyline_order`);
+        a closed mesh or a point cloud is a clear error rather than a fit of vertex order.
+
+    Returns
+    -------
+    points : (m, dim) ndarray
+        The polyline; a closed one ends with its first point again.
+    source : str
+        The source used.
+    closed : bool
+        True for a loop (a boundary, or an edge layer that is a cycle).
+    """
     v = np.asarray(scan["vertices"], float)
     edges, faces = scan.get("edges"), scan.get("faces")
-    if source in ("auto", "edges") and edges is not None and len(edges):
-        return v[_chain(np.asarray(edges), len(v))], "edges"
+    has_edges = edges is not None and len(edges) > 0
+    has_faces = faces is not None and len(faces) > 0
+    if source in ("auto", "edges") and has_edges:
+        chain, closed = _chain(np.asarray(edges), len(v))
+        return v[np.r_[chain, chain[:1]] if closed else chain], "edges", closed
     if source == "edges":
-        raise FairsplineError("the mesh has no edges; use source=boundary or source=vertex_order")
-    if source in ("auto", "boundary") and faces is not None and len(faces):
-        loop = _longest_boundary(np.asarray(faces), len(v))
-        if loop is not None:
-            return v[np.r_[loop, loop[:1]]], "boundary"
-        if source == "boundary":
-            raise FairsplineError("the mesh has no boundary loop (it is closed); use source=vertex_order")
-    return v, "vertex_order"
+        raise FairsplineError("the mesh has no edges; use source=boundary (a mesh's boundary loop) or "
+                              "source=vertex_order (points in file order)")
+    if source in ("auto", "boundary") and has_faces:
+        loops = walk_boundary_loops(np.asarray(faces), len(v))
+        if loops:
+            loop = max(loops, key=lambda lp: float(np.linalg.norm(np.diff(v[np.r_[lp, lp[:1]]], axis=0),
+                                                                  axis=1).sum()))
+            return v[np.r_[loop, loop[:1]]], "boundary", True
+        raise FairsplineError("the mesh is closed (it has no boundary loop) and has no edges, so it holds no "
+                              "polyline to fit; give an edge layer (e.g. a planar section) or an open mesh, or "
+                              "source=vertex_order to fit the vertices in file order")
+    if source == "boundary":
+        raise FairsplineError("the layer has no faces, so it has no boundary loop; use source=edges or "
+                              "source=vertex_order")
+    if source == "auto":
+        share = _in_polyline_order(v)
+        if share < _ORDERED_SHARE:
+            raise FairsplineError(
+                f"the {len(v)} points have no edges or faces and are not in polyline order (only "
+                f"{100 * share:.0f}% lie next to their nearest neighbour in the file, as a point cloud's do); give "
+                "an edge layer or a mesh with a boundary, or source=vertex_order to fit them in file order anyway")
+    return v, "vertex_order", False
+
+
+#: share of points whose nearest neighbour is the point before or after them, at least, for ``auto`` to
+#: read a point layer in vertex order: about 1 on a sampled curve, noise and gaps included, and about
+#: 1/2 or less on a scan's point cloud (row order) and far less in any other order
+_ORDERED_SHARE = 0.8
+
+
+def _in_polyline_order(v):
+    """Share of the points whose nearest other point is their neighbour in file order (1 for fewer
+    than 8 points, too few to tell a hand-made polyline from a cloud)."""
+    from scipy.spatial import cKDTree
+    p = v[np.all(np.isfinite(v), axis=1)]
+    if len(p):
+        p = p[np.r_[True, np.any(p[1:] != p[:-1], axis=1)]]  # repeated points: the engine drops them
+    if len(p) < 8:
+        return 1.0
+    d, j = cKDTree(p).query(p, k=3)
+    nn = np.where(d[:, 1] > 0, j[:, 1], j[:, 2])  # an exact duplicate elsewhere (a loop's end) is no neighbour
+    i = np.arange(len(p))
+    return float(np.mean((np.abs(nn - i) == 1) | (np.abs(nn - i) == len(p) - 1)))
 
 
 def _walk(adj, start, prev=-1):
@@ -190,7 +276,8 @@ def _walk(adj, start, prev=-1):
 
 
 def _chain(edges, n):
-    """Vertex order of the longest chain in an edge set (starting from a degree-1 vertex if any)."""
+    """Vertex order of the longest chain in an edge set (from a degree-1 vertex if any), and whether
+    it is a cycle (every vertex of degree 2 and the walk back at its start)."""
     adj = [[] for _ in range(n)]
     for a, b in edges:
         if a != b:
@@ -205,57 +292,143 @@ def _chain(edges, n):
             best = path
     if len(best) < 2:
         raise FairsplineError("the edges do not form a polyline of two or more points")
-    return np.array(best)
+    closed = (not starts.size and len(best) > 2 and bool(np.all(deg[best] == 2)) and best[0] in adj[best[-1]])
+    return np.array(best), closed
 
 
-def _longest_boundary(faces, n):
-    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-    uniq, count = np.unique(e, axis=0, return_counts=True)
-    border = uniq[count == 1]
-    if not len(border):
-        return None
-    adj = {}
-    for a, b in border:
-        adj.setdefault(int(a), []).append(int(b))
-        adj.setdefault(int(b), []).append(int(a))
-    seen, best = set(), None
-    for s in adj:
-        if s in seen:
+def walk_boundary_loops(faces, n=None):
+    """Every boundary loop of a triangle mesh, as ordered vertex indices, walked through the faces.
+
+    A boundary edge belongs to one face.  From a loop's edge ``(a, b)`` the next one is found by turning
+    around ``b`` through the faces of its fan (across edges shared by two faces) until the fan ends in a
+    boundary edge ``(b, c)``.  So at a pinch vertex, where two loops (or a loop and itself) touch, the
+    walk stays in its own fan, which following vertex adjacency cannot tell apart; the faces'
+    orientation need not be consistent.
+
+    Parameters
+    ----------
+    faces : (k, 3) int array
+    n : int, optional
+        Number of vertices (default: ``faces.max() + 1``).
+
+    Returns
+    -------
+    list of (m_i,) int arrays
+        One per loop, without the first vertex repeated; in the faces' orientation where it is consistent.
+    """
+    f = np.asarray(faces, np.int64).reshape(-1, 3)
+    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0])]  # degenerate faces have no fan
+    if not len(f):
+        return []
+    n = int(f.max()) + 1 if n is None else int(n)
+    a = f.ravel()  # slot 3 i + s: the edge of face i from its corner s to corner s + 1
+    b = f[:, [1, 2, 0]].ravel()
+    key = np.minimum(a, b) * np.int64(n) + np.maximum(a, b)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    new = np.r_[True, ks[1:] != ks[:-1]]
+    eid = np.empty(len(ks), np.int64)
+    eid[order] = np.cumsum(new) - 1
+    count = np.bincount(eid)
+    mate = np.full(len(ks), -1, np.int64)  # the other face's slot of an edge shared by exactly two faces
+    pair = np.flatnonzero(~new)
+    pair = pair[count[eid[order[pair]]] == 2]
+    mate[order[pair]], mate[order[pair - 1]] = order[pair - 1], order[pair]
+    border = count[eid] == 1
+    used = np.zeros(len(ks), bool)
+    loops = []
+    for k0 in np.flatnonzero(border):
+        if used[k0]:
             continue
-        loop = _walk(adj, s)
-        seen.update(loop)
-        if best is None or len(loop) > len(best):
-            best = loop
-    return np.array(best)
+        used[k0] = True
+        loop, here, k = [int(a[k0])], int(b[k0]), k0
+        while True:
+            k = _next_border_slot(k, here, a, b, mate, border)
+            if k == k0:
+                break
+            if used[k]:  # a boundary edge reached twice: duplicated faces or a broken fan
+                raise FairsplineError("the mesh's boundary could not be followed (a boundary edge is reached "
+                                      "twice); remove duplicated faces and repair non-manifold edges first")
+            used[k] = True
+            loop.append(here)
+            here = int(b[k]) if a[k] == here else int(a[k])
+        loops.append(np.array(loop, np.int64))
+    return loops
+
+
+def _next_border_slot(k, v, a, b, mate, border):
+    """Turn around vertex ``v`` from slot ``k`` through its fan of faces to the next boundary slot."""
+    for _ in range(len(a)):
+        face = int(k) // 3
+        k = next(j for j in range(3 * face, 3 * face + 3) if j != k and v in (a[j], b[j]))
+        if border[k]:
+            return k
+        if mate[k] < 0:
+            raise FairsplineError("the boundary runs through a non-manifold edge (one shared by more than two "
+                                  "faces), so its loops are ambiguous; repair non-manifold edges first (MeshLab: "
+                                  "Cleaning and Repairing)")
+        k = mate[k]
+    raise FairsplineError("the mesh's boundary could not be followed; clean the mesh and try again")
 
 
 def run_curve(scan, progress=None, **params):
-    """The curve filter: a fair B-spline curve through or near an ordered polyline, as an edge layer."""
+    """The curve filter: a fair B-spline curve through or near an ordered polyline, as an edge layer.
+
+    The polyline is the scan's edge chain, its longest boundary loop or its vertex order
+    (:func:`polyline`); the curve interpolates it with additional data points where it is sparse, or
+    approximates it with the least segments meeting the tolerance.
+
+    Parameters
+    ----------
+    scan : dict
+        ``vertices`` and optional ``edges`` and ``faces``, as read by :func:`fairspline.io.read_scan`.
+    progress : callable, optional
+        ``progress(fraction, text)``.
+    **params
+        The curve filter's catalogue parameters (:data:`fairspline.app.catalogue.CURVE`).
+
+    Returns
+    -------
+    dict
+        ``layers`` (one edge layer: the sampled curve, curvature in quality and colour, curvature and
+        torsion as attributes), ``measures`` (rms_error, segments, points, inserted, source, closed),
+        ``fit`` (the :class:`CurveFit`) and ``points`` (the polyline).
+
+    References
+    ----------
+    T. I. Vassilev, Fair B-spline interpolation and approximation by insertion of additional data
+    points, section "Fair B-spline curves": the energy (1)-(5), interpolation (6)-(11), approximation
+    (13)-(15) with its tolerance search, and the insertion of additional data points (Fig. 2).
+    """
     p = filters.check_params(filters.CURVE, params)
     t0 = time.perf_counter()
-    pts, source = polyline(scan, p["source"])
+    pts, source, closed = polyline(scan, p["source"])
     kw = dict(alpha=p["alpha"], beta=p["beta"], parameterization=p["parameterization"], adp=p["adp"],
               degree=p["degree"])
+    kw["closed"] = closed  # a loop (given with its first point repeated, which the engine drops) has no seam
     _progress(progress, 0.1, f"fitting a fair curve to {len(pts)} points")
     if p["mode"] == "interpolate":
         fit = interpolate_curve(pts, **kw)
     elif p["segments"]:
-        fit = approximate_curve(pts, segments=p["segments"], **kw)
-    else:
-        diag = float(np.linalg.norm(pts.max(0) - pts.min(0)))
-        fit = approximate_curve(pts, tolerance=p["tolerance"] or AUTO_TOLERANCE * diag, **kw)
-    t = np.linspace(0.0, fit.segments, fit.segments * p["samples"] + 1)
+        fit = approximate_curve(pts, segments=p["segments"], smoothing=p["smoothing"], **kw)
+    else:  # tolerance 0: the points' noise (core.noise)
+        fit = approximate_curve(pts, tolerance=p["tolerance"] or "auto", smoothing=p["smoothing"], **kw)
+    n = fit.segments * p["samples"]
+    t = np.linspace(0.0, fit.segments, n, endpoint=False) if closed else np.linspace(0.0, fit.segments, n + 1)
     xyz = fit.curve(t)
     curv = fit.curve.curvature(t)
+    k = np.arange(len(t))
     layer = {"name": "fair_bspline_curve", "vertices": xyz, "faces": None,
-             "edges": np.stack([np.arange(len(t) - 1), np.arange(1, len(t))], 1),
+             "edges": np.stack([k, (k + 1) % len(t)], 1) if closed else np.stack([k[:-1], k[1:]], 1),
              "attributes": {f"curve_{k}": a for k, a in curv.items()}, "parameters": t}
     field = "curvature" if xyz.shape[1] == 2 else "curvature_abs"
     vals = curv["curvature"]
     rgba, rng = colorize(vals, p["percentile"], signed=xyz.shape[1] == 2)
     layer["vertex_colors"], layer["vertex_quality"] = rgba, vals
     measures = {"rms_error": fit.rms_error, "segments": fit.segments, "mode": p["mode"], "energy": fit.energy,
-                "points": int(len(pts)), "inserted": int(len(fit.inserted)), "source": source,
+                "tolerance": fit.tolerance, "noise": fit.noise, "smoothing": fit.smoothing,
+                "points": int(len(pts) - closed), "inserted": int(len(fit.inserted)), "source": source,
+                "closed": closed,
                 "curvature": field, "curvature_range": list(rng),
                 "timings": {"total": time.perf_counter() - t0}}
     _progress(progress, 1.0, "done")
@@ -263,7 +436,26 @@ def run_curve(scan, progress=None, **params):
 
 
 def run_grid(scan, progress=None, **params):
-    """The grid filter: the scan's parameter grid as a mesh, measured cells with quality 1, filled ones 0."""
+    """The grid filter: the scan's parameter grid as a mesh, to see how the surface filter reads a scan.
+
+    One vertex per footprint cell: measured cells at their position with quality 1, the cells the
+    surface filter fills at the nearest measured cell's position with quality 0.
+
+    Parameters
+    ----------
+    scan : dict
+        As read by :func:`fairspline.io.read_scan`.
+    progress : callable, optional
+        Accepted for the doors' sake; the grid is quick.
+    **params
+        The grid filter's catalogue parameters (:data:`fairspline.app.catalogue.GRID`).
+
+    Returns
+    -------
+    dict
+        ``layers`` (the grid mesh), ``measures`` (grid shape, strategy, measured, footprint and filled
+        cells, islands dropped) and ``scan_grid``.
+    """
     from scipy import ndimage
     p = filters.check_params(filters.GRID, params)
     t0 = time.perf_counter()

@@ -127,7 +127,16 @@ def vertex_rings(faces, n_vertices, seeds, rings, adjacency=None):
 
 
 def faces_within(faces, dist):
-    """Indices of the faces whose three vertices all have ``dist >= 0`` (lie within the rings)."""
+    """The faces whose three vertices lie within the rings.
+
+    Parameters
+    ----------
+    faces : (k, 3) int array.  dist : (n,) int, as :func:`vertex_rings` gives (-1: beyond).
+
+    Returns
+    -------
+    int ndarray of face indices
+    """
     f = np.asarray(faces, np.int64).reshape(-1, 3)
     return np.flatnonzero((dist[f] >= 0).all(axis=1))
 
@@ -137,6 +146,10 @@ def boundary_components(faces, n_vertices):
 
     Unlike :class:`MeshTopology`'s loops, pieces that pinch (bow-tie vertices) are one piece each, as
     :func:`fairspline.core.tessellate.boundary_loops` counts them.
+
+    Parameters
+    ----------
+    faces : (k, 3) int array.  n_vertices : int.
 
     Returns
     -------

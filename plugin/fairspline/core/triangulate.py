@@ -22,7 +22,17 @@ _CHUNK = 1 << 18  # pair evaluations per numpy chunk
 
 
 def signed_area(poly):
-    """Shoelace area of a closed polygon (n, 2): positive when its vertices run counter-clockwise."""
+    """Shoelace area of a closed polygon.
+
+    Parameters
+    ----------
+    poly : (n, 2) array_like
+
+    Returns
+    -------
+    float
+        Positive when the vertices run counter-clockwise.
+    """
     p = np.asarray(poly, float)
     q = np.roll(p, -1, axis=0)
     return 0.5 * float(np.sum(p[:, 0] * q[:, 1] - q[:, 0] * p[:, 1]))
@@ -42,9 +52,18 @@ def _orient(a, b, c):
 
 
 def polygon_is_simple(poly, rel_tol=1e-9):
-    """Whether a closed polygon (n, 2) has no repeated vertex and no two non-adjacent edges that meet.
+    """Whether a closed polygon has no repeated vertex, no fold back along a line, and no two
+    non-adjacent edges that meet.
 
-    Touching within ``rel_tol`` of the polygon's size counts as meeting.
+    Parameters
+    ----------
+    poly : (n, 2) array_like
+    rel_tol : float
+        Touching within this share of the polygon's size counts as meeting.
+
+    Returns
+    -------
+    bool
     """
     p, _, size = _normalised(poly)
     n = len(p)
@@ -80,7 +99,17 @@ def polygon_is_simple(poly, rel_tol=1e-9):
 
 
 def points_in_polygon(points, poly):
-    """(m,) bool: which points lie inside the closed polygon (even-odd rule)."""
+    """Which points lie inside a closed polygon (even-odd rule).
+
+    Parameters
+    ----------
+    points : (m, 2) array_like
+    poly : (n, 2) array_like
+
+    Returns
+    -------
+    (m,) bool ndarray
+    """
     pts = np.asarray(points, float).reshape(-1, 2)
     p = np.asarray(poly, float)
     a, b = p, np.roll(p, -1, axis=0)
@@ -96,7 +125,17 @@ def points_in_polygon(points, poly):
 
 
 def distance_to_polygon(points, poly):
-    """(m,) distance from each point to the nearest edge of the closed polygon."""
+    """Distance from each point to the nearest edge of a closed polygon.
+
+    Parameters
+    ----------
+    points : (m, 2) array_like
+    poly : (n, 2) array_like
+
+    Returns
+    -------
+    (m,) ndarray
+    """
     pts = np.asarray(points, float).reshape(-1, 2)
     p = np.asarray(poly, float)
     a, d = p, np.roll(p, -1, axis=0) - p

@@ -13,8 +13,11 @@ Strategies (``grid_from_points(..., strategy=...)``)
     onto the best-fit (PCA) plane, and the lattice is recovered from the mesh itself: range-map faces
     are grid quads split into triangles, so the edge directions cluster on two lattice axes with a
     common step.  With a camera, every vertex is snapped to the lattice by rounding; without one,
-    integer steps are integrated along the mesh edges (so perspective drift cannot accumulate) and
-    separate pieces are placed by a cubic map fitted on the largest piece.
+    integer steps are integrated along the mesh edges (so perspective drift cannot accumulate).  Either
+    way a pinhole projection (the camera's 3 x 4 matrix) is then fitted to the scan's own vertices and
+    every vertex is rounded onto it, so the cells are the same whether or not the camera came with
+    the scan; lattices that are not a projection keep the rounding (camera) or place separate pieces
+    by a cubic map fitted on the largest piece (mesh).
 ``order``
     Organised scans: vertex ``k`` is cell ``(k // width, k % width)`` (row-major), or
     ``vertices.reshape(shape + (3,))``.  NaN vertices (and, with ``zero_is_missing``, exact
@@ -35,7 +38,9 @@ Height fields (DEMs) go through :func:`grid_from_heightfield`.
 
 Conventions
 -----------
-* ``grid[i, j]``: ``i`` runs along ``u`` (first axis), ``j`` along ``v``.  Every strategy orients the
+* ``grid[i, j]``: ``i`` runs along ``u`` (first axis), ``j`` along ``v``.  On a camera lattice ``u`` is
+  the lattice axis nearer to the world x axis, running towards +x, whatever the lattice came from.
+  Every strategy orients the
   grid so that ``dS/du x dS/dv`` points *outwards*: along the mesh's face normals when faces are given,
   towards the camera for range maps without faces, away from the axis for cylinders, and ``+z`` for
   height fields.  Mean-curvature signs downstream depend on this.
@@ -60,31 +65,62 @@ from .order import _grid_order
 from .plane import _grid_plane
 
 __all__ = ["ScanGrid", "grid_from_points", "grid_from_heightfield", "grid_from_scan", "footprint",
-           "STRATEGIES"]
+           "STRATEGIES", "GRIDDERS"]
 
 
-STRATEGIES = ("auto", "camera", "order", "plane", "cylinder")
+#: strategy -> the function that grids a scan with it, from the vertices, faces and the options of
+#: :func:`grid_from_points`.  The filter catalogue offers ``auto`` and these names, in this order.
+GRIDDERS = {
+    "camera": lambda v, f, o: _grid_camera(v, f, o["camera"], o["min_island"]),
+    "order": lambda v, f, o: _grid_order(v, o["width"], o["shape"], o["zero_is_missing"], o["min_island"]),
+    "plane": lambda v, f, o: _grid_plane(v, f, o["camera"], o["cell_size"], o["min_island"]),
+    "cylinder": lambda v, f, o: _grid_cylinder(v, f, o["axis"], o["cell_size"], o["min_island"]),
+}
+STRATEGIES = ("auto", *GRIDDERS)
 
 
 def grid_from_points(vertices, faces=None, *, strategy="auto", width=0, cell_size=0.0, camera=None,
                      shape=None, axis=None, zero_is_missing=False, min_island=200):
-    """Resample scan vertices on a rectangular parameter grid.
+    """Resample scan vertices on a rectangular parameter grid (the grid the surface fit needs).
+
+    The paper's surfaces (section 3) start from data points on a rectangular grid with a common
+    parameterization along each direction; a scan becomes one here, with unmeasured cells in the mask
+    for the fit to treat as unknowns.
 
     Parameters
     ----------
-    vertices : (n, 3) array.  faces : (k, 3) int array or None.
-    strategy : ``auto``, ``camera``, ``order``, ``plane`` or ``cylinder`` (see the module docstring).
-    width : columns per row for ``order``.  shape : (rows, cols) for ``order`` (overrides width).
-    cell_size : bin size for ``plane``/``cylinder`` (0: median nearest-neighbour spacing).
-    camera : dict with ``position`` (3,), ``rotation`` (3, 3) (rows = camera x, y, z axes in world
-        coordinates), ``focal``, ``pixel_size`` (2,), ``center`` (2,), as read by ``fairspline.io``.
-    axis : cylinder axis direction (default: the largest principal direction).
-    zero_is_missing : for ``order``, treat exact (0, 0, 0) vertices as missing (PTX convention).
-    min_island : pieces of measured cells smaller than this are dropped (0 keeps all).
+    vertices : (n, 3) array_like
+        The scan's points; NaN rows are missing samples (``order`` only).
+    faces : (k, 3) int array_like, optional
+        Triangles; ``camera`` reads the pixel lattice from their edges, and every strategy orients the
+        grid along their normals.
+    strategy : {"auto", "camera", "order", "plane", "cylinder"}
+        One of :data:`STRATEGIES` (see the module docstring).
+    width : int
+        Columns per row for ``order``.
+    cell_size : float
+        Bin size for ``plane`` and ``cylinder`` (0: the median nearest-neighbour spacing).
+    camera : dict, optional
+        ``position`` (3,), ``rotation`` (3, 3) (rows = camera x, y, z axes in world coordinates),
+        ``focal``, ``pixel_size`` (2,), ``center`` (2,), as read by :func:`fairspline.io.read_scan`.
+    shape : (int, int), optional
+        ``(rows, cols)`` for ``order`` (overrides ``width``).
+    axis : (3,) array_like, optional
+        Cylinder axis direction (default: the largest principal direction).
+    zero_is_missing : bool
+        For ``order``, exact (0, 0, 0) vertices are missing (the PTX convention).
+    min_island : int
+        Pieces of measured cells smaller than this are dropped (0 keeps all).
 
     Returns
     -------
     ScanGrid
+        The grid, its mask, the cell of every vertex and the footprint to output.
+
+    References
+    ----------
+    T. I. Vassilev, Fair B-spline interpolation and approximation by insertion of additional data
+    points, section "Fair B-spline surfaces" (data on a rectangular grid, eq. 17-19).
     """
     v = _as_vertices(vertices)
     strategy = str(strategy).strip().lower()
@@ -110,21 +146,31 @@ def grid_from_points(vertices, faces=None, *, strategy="auto", width=0, cell_siz
         auto = True
     else:
         auto = False
-    if strategy == "camera":
-        out = _grid_camera(v, f, camera, min_island)
-    elif strategy == "order":
-        out = _grid_order(v, width, shape, zero_is_missing, min_island)
-    elif strategy == "plane":
-        out = _grid_plane(v, f, camera, cell_size, min_island)
-    else:
-        out = _grid_cylinder(v, f, axis, cell_size, min_island)
+    out = GRIDDERS[strategy](v, f, dict(camera=camera, width=width, shape=shape, cell_size=cell_size, axis=axis,
+                                        zero_is_missing=zero_is_missing, min_island=min_island))
     out.info["auto"] = auto
     return out
 
 
 def grid_from_scan(scan, *, strategy="auto", width=0, cell_size=0.0, shape=None, axis=None,
                    min_island=200):
-    """Grid a scan dict from :func:`fairspline.io.read_scan` (height fields, PTX shape and camera included)."""
+    """Grid a scan dict from :func:`fairspline.io.read_scan`, using what the file told about itself.
+
+    A height field (``.npy``, ``.npz``, ``.asc``) is already a grid; an organised scan's ``shape`` (PTX,
+    organised PLY) selects ``order`` under ``auto``; the PLY camera element goes to ``camera``.
+
+    Parameters
+    ----------
+    scan : dict
+        As read by :func:`fairspline.io.read_scan` (``vertices``, ``faces``, ``camera``, ``shape``,
+        ``heightfield``, ``zero_is_missing``).
+    strategy, width, cell_size, shape, axis, min_island
+        As for :func:`grid_from_points`; ``width`` overrides the file's shape.
+
+    Returns
+    -------
+    ScanGrid
+    """
     hf = scan.get("heightfield")
     if hf is not None and strategy in ("auto", "heightfield", "order"):
         return grid_from_heightfield(hf["z"], hf.get("spacing", 1.0), hf.get("origin", (0.0, 0.0)),

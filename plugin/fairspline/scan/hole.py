@@ -54,15 +54,46 @@ class HoleGrid:
     hole_cells: np.ndarray
 
     def to_local(self, points):
-        """(n, 3) world points -> (n, 3) plane coordinates x, y and height."""
+        """World points in the hole's frame.
+
+        Parameters
+        ----------
+        points : (n, 3) array_like
+
+        Returns
+        -------
+        (n, 3) ndarray
+            x, y in the plane and the height above it.
+        """
         return (np.asarray(points, float) - self.origin) @ self.axes.T
 
     def to_world(self, local):
-        """(n, 3) plane coordinates -> world points."""
+        """Points of the hole's frame in world coordinates (the inverse of :meth:`to_local`).
+
+        Parameters
+        ----------
+        local : (n, 3) array_like
+            x, y in the plane and the height above it.
+
+        Returns
+        -------
+        (n, 3) ndarray
+        """
         return self.origin + np.asarray(local, float) @ self.axes
 
     def to_cells(self, xy):
-        """(n, 2) plane coordinates -> fractional cell indices (row along x, column along y)."""
+        """Plane coordinates as fractional cell indices of the grid.
+
+        Parameters
+        ----------
+        xy : (n, 2) array_like
+
+        Returns
+        -------
+        (n, 2) ndarray
+            The row (along x) and column (along y) of each point; cell (i, j) has its centre at
+            ``corner + cell * (i, j)``.
+        """
         return (np.asarray(xy, float) - np.asarray(self.corner)) / self.cell
 
 
