@@ -238,6 +238,9 @@ def run_file(filt, input_path, output, *, params=None, report_path=None, png=Non
     checked = filters.check_params(filt, dict(params or {}))
     if spline and filt is not filters.SURFACE:
         raise FairsplineError(f"{filt.name} makes no spline surface to save; a spline file is for the surface filter")
+    if spline and checked.get("mode") == "fill":
+        raise FairsplineError("mode=fill makes no one spline surface to save (it solves one window per gap); drop "
+                              "the spline file or use mode=interpolate")
     inputs = [input_path]
     wanted = [(output, {})] + [(p, {"formats": f}) for p, f in ((report_path, (".json",)), (png, (".png",)),
                                                                  (spline, (".npz",))) if p]
@@ -294,6 +297,8 @@ def run_file(filt, input_path, output, *, params=None, report_path=None, png=Non
 def _title(result):
     """One line for a render's title: the curvature shown and its colour range, segments and rms."""
     m = result["measures"]
+    if m.get("summary"):  # the fill filter: holes closed, not segments
+        return m["summary"]
     seg, rng = m.get("segments"), m.get("curvature_range")
     seg = " x ".join(map(str, seg)) if isinstance(seg, (list, tuple)) else seg
     colours = f" (blue {rng[0]:.3g} .. red {rng[1]:.3g})" if rng else ""

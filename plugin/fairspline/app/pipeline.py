@@ -23,6 +23,7 @@ from ..scan import footprint as _footprint
 from ..scan import grid_from_scan
 from . import catalogue as filters
 from .fields import CURVATURE_FIELDS, curvature_field
+from .fill import fill_scan
 from .memory import _check_memory, _memory_error, _search_cap, check_tessellation, estimate_memory
 
 __all__ = ["run_surface", "run_curve", "run_grid", "curvature_field", "polyline", "walk_boundary_loops"]
@@ -101,6 +102,8 @@ def run_surface(scan, progress=None, **params):
         raise FairsplineError(f"the scan gives only {int(mask.sum())} measured grid cells; a surface needs "
                               f"at least 16 — check the grid strategy (grid=plane with a smaller cell_size?)")
     times["grid"] = time.perf_counter() - t0
+    if p["mode"] == "fill":  # the scan's own vertices and faces kept, only the footprint's gaps patched
+        return fill_scan(scan, sg, fp, p, times, progress)
     kw = dict(mask=mask, alpha=p["alpha"], beta=p["beta"], parameterization=p["parameterization"],
               adp=p["adp"], energy=p["energy"], degree=p["degree"])
     segments = None

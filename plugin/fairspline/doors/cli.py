@@ -4,8 +4,9 @@
     fairspline surface SCAN -o fair.ply [--tolerance 0.5] [--png render.png] [--report report.json]
     fairspline curve POLYLINE -o curve.ply [--png curve.png]
     fairspline grid SCAN -o grid.ply
+    fairspline fill MESH -o closed.ply [--rings 2] [--max-hole-size 25]
     fairspline demo [-o OUTDIR]        the real face scan that pymeshlab ships
-    fairspline batch INPUT... -o OUTDIR [--workers N | --scheduler tcp://HOST:PORT] [--filter curve]
+    fairspline batch INPUT... -o OUTDIR [--workers N | --scheduler tcp://HOST:PORT] [--filter curve|fill]
 
 Every sub-command runs the one job runner (:mod:`fairspline.app.jobs`); this module only translates
 options and results.
@@ -119,6 +120,16 @@ def _add_batch_options(parser):
         if action.dest in {p.name for p in shared} and action.choices is not None:
             extra = [c for c in filters.CURVE.param(action.dest).choices if c not in action.choices]
             action.choices = list(action.choices) + extra
+    # the fill filter's own options; those it shares with the surface filter apply with its defaults
+    seen = {p.name for p in filters.SURFACE.params} | {p.name for p in filters.CURVE.params}
+    fill_shared = [p for p in filters.FILL.params if p.name in seen]
+    group = parser.add_argument_group(
+        f"{filters.FILL.name} parameters (with --filter fill)",
+        "The options above that the fill filter shares (" + ", ".join(
+            "--" + p.name.replace("_", "-") for p in fill_shared) + ") apply to it too, with its own defaults.")
+    for p in filters.FILL.params:
+        if p.name not in seen:
+            _add_param(group, p)
 
 
 def _params(args, filt):
@@ -128,7 +139,7 @@ def _params(args, filt):
     stray = sorted(given - own)
     if stray:  # only batch offers two filters' options
         flags = ", ".join("--" + n.replace("_", "-") for n in stray)
-        raise FairsplineError(f"{flags}: not an option of the {filt.name.split('_')[-1]} filter; leave it out, or "
+        raise FairsplineError(f"{flags}: not an option of the {filt.short} filter; leave it out, or "
                               f"choose the filter it belongs to with --filter")
     return {n: getattr(args, n) for n in sorted(given & own)}
 
@@ -157,7 +168,7 @@ def build_parser():
     _global_options(parser, top=True)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for filt in filters.FILTERS:
-        short = filt.name.split("_")[-1]
+        short = filt.short
         p = sub.add_parser(short, help=filt.menu_name, description=filt.info)
         p.add_argument("input", help=f"scan or mesh file ({', '.join(filters.SCAN_FORMATS)})")
         _common_outputs(p, png=short != "grid")
@@ -181,7 +192,7 @@ def build_parser():
     b.add_argument("-o", "--output", required=True, help="output folder")
     b.add_argument("--workers", type=_int, default=None, help="local worker processes (default: cores)")
     b.add_argument("--scheduler", help="dask.distributed scheduler address, e.g. tcp://127.0.0.1:8786")
-    b.add_argument("--filter", dest="batch_filter", choices=("surface", "curve"), default="surface",
+    b.add_argument("--filter", dest="batch_filter", choices=("surface", "curve", "fill"), default="surface",
                    help="which filter to run (default: surface)")
     b.add_argument("--format", default=".ply", choices=filters.MESH_FORMATS, help="output mesh format")
     b.add_argument("--spline", action="store_true", help="also save each spline as .npz")
@@ -248,7 +259,9 @@ def _summary(rep):
     """One line saying what the job wrote, worded for its filter."""
     m, layers = rep["measures"], rep["layers"]
     main, secs = layers[0], rep["seconds"]
-    if rep["filter"] == filters.CURVE.name:
+    if m.get("summary"):  # the fill filter and the surface filter's mode=fill: holes closed, not segments
+        what = m["summary"]
+    elif rep["filter"] == filters.CURVE.name:
         what = (f"a curve of {m.get('segments')} segments through {m.get('points')} points ({m.get('source')}, "
                 f"{m.get('inserted')} inserted), {main['vertices']:,} vertices, rms {_num(m.get('rms_error'))}")
     elif rep["filter"] == filters.GRID.name:
