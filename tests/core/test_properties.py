@@ -97,7 +97,7 @@ def test_affine_equivariance(seed, p, dim, approx):
         if approx:
             N = len(Q) + int(np.sum(R.adp_counts(Q, par) - 1))
             return fs.approximate_curve(Q, segments=max(1, min(4, N - p)), degree=p,
-                                        parameterization=par, adp="paper")
+                                        parameterization=par, adp="paper", alpha=1.0)
         return fs.interpolate_curve(Q, degree=p, parameterization=par, adp="paper")
 
     # similarities keep chord ratios, hence the ADP layout; general affine maps with "uniform"

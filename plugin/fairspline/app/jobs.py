@@ -56,6 +56,16 @@ def _collect_warnings(notices, others):
                     target.append(text if n == 1 else f"{text} ({n} times)")
 
 
+def _one_blas_thread():
+    """BLAS on one thread while a filter runs: a matrix product's last bits depend on how many threads
+    shared it, so two doors (processes with different thread pools: a CLI, a Dask worker, a pymeshlab
+    session) gave meshes differing in the last bits; and the fits' products are of a size where a
+    second thread costs more than it gains on a busy machine (face000 at tolerance 0.1: fit 1.4 s on one
+    thread, 4.1 s on two, BENCHMARKS.md)."""
+    from threadpoolctl import threadpool_limits
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def _filter(filt):
     return filt if isinstance(filt, filters.Filter) else filters.get(filt)
 
@@ -97,7 +107,7 @@ def run_scan(filt, scan, params=None, *, progress=None):
     checked = filters.check_params(filt, dict(params or {}))
     notices, others = [], []
     t0 = time.perf_counter()
-    with _collect_warnings(notices, others):
+    with _collect_warnings(notices, others), _one_blas_thread():
         result = filt.runner()(scan, progress=progress, **checked)
     if not isinstance(result, dict) or not isinstance(result.get("layers"), (list, tuple)) or not result["layers"]:
         raise RuntimeError(f"{filt.run} returned {type(result).__name__}, not a dict with a non-empty 'layers' list")

@@ -59,9 +59,9 @@ _FILL_REACH = 8
 # measured best between fidelity and fairness on face000 (BENCHMARKS.md: median distance 1.35x MeshLab's
 # clean-up, p99 dihedral 0.97x)
 AUTO_MEDIAN = 2.5
-# a smoothed fit starts from the coarsest segments (halving from the grid's resolution) whose plain
-# least-squares fit is within this share of the tolerance, leaving the rest to lambda
-_RESOLVE = 0.8
+# a smoothed fit takes this many times the least segments whose plain least-squares fit meets the tolerance:
+# room for lambda to fair the data (no pattern along the knot lines) at little cost (measured in BENCHMARKS.md)
+_RESOLVE = 1.5
 
 
 @dataclass(frozen=True, eq=False)
@@ -439,38 +439,32 @@ def _masked_rss(values, known, surface, t_u, t_v):
 
 
 def _resolving_segments(filled, known, g, m, layout, hi, tol, alpha, beta, degree, tolerance):
-    """The coarsest segments, from the extended grid's resolution ``hi`` down in steps of sqrt(2), whose
-    plain least-squares fit of the completed grid has rms (over the measured cells) within ``_RESOLVE`` of
-    the tolerance; else ``hi`` itself, where plain least squares is ill-posed and lambda decides."""
+    """Segments that resolve the data at this tolerance: ``_RESOLVE`` times the least segments whose plain
+    least-squares fit of the completed grid meets it (the paper's search, over the measured cells), at
+    most ``hi``; ``hi`` itself where plain least squares cannot meet it (lambda decides there).
+
+    Below the noise level a least-squares fit only gets closer by following the noise, so halving the
+    resolution until it gets *within* the tolerance picked near-interpolating segments on noisy fields:
+    30x slower than this and farther from the truth (scripts/bench, section 2)."""
     Nu, Nv = filled.shape[:2]
     trivial = ((np.arange(Nu), Nu), (np.arange(Nv), Nv))
     count = int(m.sum())
-    ls_max = (Nu - degree[0], Nv - degree[1])  # plain least squares needs a data point per control point
-    sizes, k = [], 1
-    while True:  # the resolution over sqrt(2)^k: each step halves the control points
-        f = 2.0 ** (-k / 2)
-        s = (max(1, int(np.ceil(hi[0] * f))), max(1, int(np.ceil(hi[1] * f))))
-        if (sizes and s == sizes[-1]) or max(s) < 2:
-            break
-        if s[0] <= ls_max[0] and s[1] <= ls_max[1]:
-            sizes.append(s)
-        k += 1
+    ls_max = (min(hi[0], Nu - degree[0]), min(hi[1], Nv - degree[1]))  # a data point per control point
     total = float(np.einsum("ijk,ijk->", filled, filled)) if known.all() else None
 
-    def resolves(s):
-        V, t_u, t_v, sums = _separable(filled, trivial, "approximate", s, alpha, beta, degree, total, known.all())
-        if sums is not None and sums[0] > 1e-6 * sums[1]:
-            ss = sums[0]
-        else:
-            ss = _masked_rss(filled, known, UniformBSplineSurface(V, tuple(degree)), t_u, t_v)
-        return np.sqrt(ss / max(count - 1, 1)) <= _RESOLVE * tol
-    # the residual falls as the segments grow: bisect the ladder (coarse to fine) for the first that resolves
-    ladder = sizes[::-1]
-    lo, hi_i = -1, len(ladder)  # ladder[lo] does not resolve (or none), ladder[hi_i] does (or hi)
-    while hi_i - lo > 1:
-        mid = (lo + hi_i) // 2
-        lo, hi_i = (lo, mid) if resolves(ladder[mid]) else (mid, hi_i)
-    return ladder[hi_i] if hi_i < len(ladder) else hi
+    class _Fit:  # the least-squares rms, in the shape the paper's search reads
+        def __init__(self, s):
+            V, t_u, t_v, sums = _separable(filled, trivial, "approximate", s, alpha, beta, degree, total, known.all())
+            if sums is not None and sums[0] > 1e-6 * sums[1]:
+                ss = sums[0]
+            else:
+                ss = _masked_rss(filled, known, UniformBSplineSurface(V, tuple(degree)), t_u, t_v)
+            self.rms_error = float(np.sqrt(ss / max(count - 1, 1)))
+    try:
+        least = _least_segments_search(_Fit, ls_max, ls_max, tol, tolerance).segments_
+    except FairsplineError:  # not even the finest well-posed least squares meets it
+        return hi
+    return (min(hi[0], int(np.ceil(_RESOLVE * least[0]))), min(hi[1], int(np.ceil(_RESOLVE * least[1]))))
 
 
 def _paper_approximation(g, m, layout, segs, tol, hi, full, tolerance, a, b, d, energy, extra):
@@ -508,4 +502,7 @@ def _least_segments_search(fit, hi, full, tol, tolerance):
         elif Lv > 1 and meets((Lu, Lv - 1)):
             Lv -= 1
         else:
-            return cache[(Lu, Lv)]
+            out = cache[(Lu, Lv)]
+            if not hasattr(out, "segments"):
+                out.segments_ = (Lu, Lv)
+            return out

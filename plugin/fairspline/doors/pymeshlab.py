@@ -17,6 +17,7 @@ import numpy as np
 import pymeshlab
 
 from ..app import catalogue as filters
+from ..app import jobs
 from ..core.errors import FairsplineError
 from ..io import jsonable
 
@@ -72,7 +73,7 @@ def apply(ms, filter_name, **params):
         raise FairsplineError(f"{filt.name}: the MeshSet has no mesh; load one first (ms.load_new_mesh)")
     before = ms.current_mesh_id()
     scan = scan_from_mesh(ms.current_mesh())
-    result = filt.runner()(scan, **checked)  # all the work happens before the MeshSet is touched
+    result = jobs.run_scan(filt, scan, checked)  # all the work happens before the MeshSet is touched
     meshes = [(layer_to_mesh(layer), layer["name"], layer.get("face_selection")) for layer in result["layers"]]
     added = []
     try:
