@@ -253,7 +253,7 @@ def solve_masked_grid(values, known, *, degree, alpha, beta, energy, rtol=1e-12,
     scale = 1.0 / max(sum(w * Mu.diagonal().mean() * Mv.diagonal().mean() for w, Mu, Mv in terms), 1e-300)
     b = -H(Z).reshape(dim, -1)[:, unknown].T * scale
     # CG is invariant to the preconditioner's scale, so the lattice needs none
-    pre = LatticeSolve(lattice_energy((Nu, Nv), energy, alpha, beta), unknown, what)
+    pre = LatticeSolve(lattice_energy((Nu, Nv), energy, alpha, beta, rows=unknown), unknown, what)
     x = pre.solve(pre.rhs(flat.T))  # the lattice fill: close to the answer, so few steps remain
 
     def Hu(xu):
