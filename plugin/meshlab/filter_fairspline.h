@@ -3,14 +3,20 @@
 * Copyright (C) fairspline contributors. GPL-3.0-or-later.                   *
 *                                                                            *
 * The filters, their info texts and parameters are generated at build time   *
-* from the Python catalogue (fairspline.app.catalogue) into fairspline_catalogue.h. *
-* applyFilter writes the current layer to a temporary PLY, runs               *
+* from the Python catalogue (fairspline.app.catalogue) into                  *
+* fairspline_catalogue.h. applyFilter writes the current layer to a          *
+* temporary PLY, runs                                                        *
 *   <python> -m fairspline.doors.bridge <filter> --input --output --params --report *
-* and imports the PLY layers it writes as new mesh layers.                    *
+* and imports the PLY layers it writes as new mesh layers. The input layer   *
+* is only read.                                                              *
 *                                                                            *
-* Compile-time switch FAIRSPLINE_MESHLAB_API:                                 *
-*   2020  MeshLab 2020.09 MeshFilterInterface (Debian bookworm)  [default]   *
-*   2022  MeshLab 2022.02+ FilterPlugin (2023.12, 2025.07)                    *
+* One source, three flavours (scripts/install-meshlab-plugin builds each):   *
+*   2020.09  FAIRSPLINE_MESHLAB_API=2020, float: Debian's MeshLab 2020.09    *
+*            (MeshFilterInterface)                                           *
+*   single   FAIRSPLINE_MESHLAB_API=2022, float: the MeshLab 2025.07 GUI     *
+*   double   FAIRSPLINE_MESHLAB_API=2022, double: the pymeshlab 2025.7 wheel *
+*            (FilterPlugin; the filters' output values become pymeshlab's    *
+*            result dict)                                                    *
 ****************************************************************************/
 #ifndef FILTER_FAIRSPLINE_H
 #define FILTER_FAIRSPLINE_H
@@ -27,14 +33,6 @@
 #include <common/plugins/interfaces/filter_plugin.h>
 #else
 #include <common/interfaces.h>
-#endif
-
-namespace fairspline_catalogue { struct Filter; }
-
-#if FAIRSPLINE_MESHLAB_API >= 2022
-#define FS_ID_TYPE ActionIDType
-#else
-#define FS_ID_TYPE FilterIDType
 #endif
 
 #if FAIRSPLINE_MESHLAB_API >= 2022
@@ -87,5 +85,11 @@ public:
 };
 
 #endif
+
+/** The outcome of this process's last run as JSON, for fairspline.doors.pymeshlab (through ctypes):
+ *  {"ok": true, "measures": {...}, "layer_ids": [...]} or {"ok": false, "kind": "bad_input" |
+ *  "internal" | "cancelled", "error": "..."}; "" before the first run. pymeshlab's result dict can hold
+ *  numbers only, so the door takes the strings and nested measures from here. */
+extern "C" __attribute__((visibility("default"))) const char *fairspline_last_report();
 
 #endif
