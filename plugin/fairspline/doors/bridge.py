@@ -39,10 +39,6 @@ from ..io import jsonable
 
 __all__ = ["main", "read_mesh", "write_ply", "run"]
 
-#: Test-only hook, see :func:`_selftest`.  Never set it outside tests of the C++ plumbing.
-SELFTEST_ENV = "FAIRSPLINE_BRIDGE_SELFTEST"
-
-
 def progress(percent, text=""):
     """One progress line for the plugin (relayed to MeshLab's progress bar)."""
     print(f"PROGRESS {max(0.0, min(100.0, float(percent))):.0f} {text}".rstrip(), flush=True)
@@ -102,22 +98,18 @@ def run(name, input_path, output_path, params=None, report_path=None):
     t0 = time.monotonic()
     filt = filters.get(name)
     checked = filters.check_params(filt, params or {})
-    selftest = os.environ.get(SELFTEST_ENV, "").strip().lower()
     progress(0, f"reading {os.path.basename(input_path)}")
     mesh = read_mesh(input_path)
     progress(5, f"running {filt.name}")
-    if selftest:
-        result = _selftest(selftest, mesh, output_path, report_path)
-    else:
-        func = _runner(filt)
-        kwargs = dict(checked)
-        try:
-            accepts_progress = "progress" in inspect.signature(func).parameters
-        except (TypeError, ValueError):
-            accepts_progress = False
-        if accepts_progress:
-            kwargs["progress"] = lambda p, text="": progress(5 + 85 * float(p), text)  # p in [0, 1]
-        result = func(mesh, **kwargs)
+    func = _runner(filt)
+    kwargs = dict(checked)
+    try:
+        accepts_progress = "progress" in inspect.signature(func).parameters
+    except (TypeError, ValueError):
+        accepts_progress = False
+    if accepts_progress:
+        kwargs["progress"] = lambda p, text="": progress(5 + 85 * float(p), text)  # p in [0, 1]
+    result = func(mesh, **kwargs)
     if not isinstance(result, dict) or not isinstance(result.get("layers"), (list, tuple)):
         raise RuntimeError(f"{filt.run} returned {type(result).__name__}, not a dict with a 'layers' list")
     if not result["layers"]:
@@ -138,54 +130,6 @@ def run(name, input_path, output_path, params=None, report_path=None):
         json.dump(report, fh, indent=1, allow_nan=False)
     progress(100, "done")
     return report
-
-
-def _selftest(mode, mesh, output_path, report_path):
-    """TEST-ONLY failure injection for the C++ plumbing (env FAIRSPLINE_BRIDGE_SELFTEST).
-
-    ``echo``: return the input mesh with quality = z and a grey ramp colour;
-    ``crash``: abort the interpreter (SIGABRT); ``hang``: sleep forever (the plugin's timeout must
-    stop it); ``garbage``: write a truncated report and exit 0; ``garbage_ply``: a valid report naming a
-    file that is not a PLY;
-    ``raise``: a plain Python exception.
-    """
-    if mode == "crash":
-        sys.stdout.flush()
-        os.abort()
-    if mode == "hang":
-        progress(10, "selftest: hanging")
-        while True:
-            time.sleep(3600)
-    if mode == "garbage":
-        with open(output_path, "wb") as fh:
-            fh.write(b"ply\nformat binary_little_endian 1.0\nelement vertex 1000\nproperty float x\n"
-                     b"end_header\n" + os.urandom(64))
-        report_path = report_path or os.path.splitext(output_path)[0] + ".json"
-        with open(report_path, "w", encoding="utf-8") as fh:
-            fh.write('{"layers": [{"name": "garbage", "file": "' + os.path.basename(output_path) + '", "vert')
-        print("selftest: garbage written", flush=True)
-        os._exit(0)
-    if mode == "garbage_ply":  # a valid report naming a file that is not a PLY
-        with open(output_path, "wb") as fh:
-            fh.write(b"this is not a PLY file\n" + os.urandom(256))
-        report_path = report_path or os.path.splitext(output_path)[0] + ".json"
-        with open(report_path, "w", encoding="utf-8") as fh:
-            json.dump({"layers": [{"name": "garbage", "file": os.path.basename(output_path),
-                                   "vertices": 1000}], "measures": {}}, fh)
-        os._exit(0)
-    if mode == "raise":
-        raise RuntimeError("selftest: a Python error inside the engine")
-    if mode == "echo":
-        v = np.asarray(mesh["vertices"], dtype=np.float64)
-        z = v[:, 2] if len(v) else np.zeros(0)
-        span = (z.max() - z.min()) if len(z) else 0.0
-        t = (z - z.min()) / span if span > 0 else np.zeros_like(z)
-        grey = np.rint(255 * t).astype(np.uint8)
-        colors = np.column_stack([grey, grey, 255 - grey, np.full(len(v), 255, dtype=np.uint8)])
-        return {"layers": [{"name": "selftest echo", "vertices": v, "faces": mesh.get("faces"),
-                            "edges": mesh.get("edges"), "vertex_colors": colors, "vertex_quality": z}],
-                "measures": {"vertices": len(v), "camera": mesh.get("camera") is not None}}
-    raise FairsplineError(f"{SELFTEST_ENV}={mode!r}; use echo, crash, hang, garbage, garbage_ply or raise")
 
 
 def main(argv=None):
