@@ -25,9 +25,13 @@ TYPES = ("bool", "int", "float", "enum")
 #: absolute value with its percentage of the bounding-box diagonal), which is also what makes pymeshlab
 #: accept ``PercentageValue`` and ``PureValue`` for it, and what keeps text out of the dialog's field.
 LENGTH_UNIT = "mesh units"
-#: MeshLab 2020.09's dialog has no scroll area: a long info text pushes the last rows under the buttons,
-#: so that flavour shows the whole sentences of the info that fit in this many characters.
+#: MeshLab 2020.09's dialog has no scroll area and sizes itself from its content's size hint, in which a
+#: word-wrapped label is guessed at another width than the one it gets: a long info text came out taller
+#: than planned and pushed the last rows under the buttons.  That flavour shows the info's leading whole
+#: sentences, at most this many characters, broken into lines of at most DIALOG_LINE_CHARS by hand
+#: (<br>), so the label is as tall as its hint.
 DIALOG_INFO_CHARS = 200
+DIALOG_LINE_CHARS = 48
 
 
 def kind(p) -> str:
@@ -35,9 +39,11 @@ def kind(p) -> str:
     return "length" if p["type"] == "float" and p.get("unit") == LENGTH_UNIT else p["type"]
 
 
-def dialog_info(info, limit=DIALOG_INFO_CHARS) -> str:
-    """The leading whole sentences of ``info`` within ``limit`` characters (at least the first)."""
+def dialog_info(info, limit=DIALOG_INFO_CHARS, line=DIALOG_LINE_CHARS) -> str:
+    """The leading whole sentences of ``info`` within ``limit`` characters (at least the first), as
+    lines of at most ``line`` characters joined by ``<br>`` (MeshLab shows the info as rich text)."""
     import re
+    import textwrap
 
     sentences = re.split(r"(?<=[.!?])\s+(?=[A-Z])", info.strip())
     out = sentences[0]
@@ -45,7 +51,7 @@ def dialog_info(info, limit=DIALOG_INFO_CHARS) -> str:
         if len(out) + 1 + len(s) > limit:
             break
         out += " " + s
-    return out
+    return "<br>".join(textwrap.wrap(out, line))
 
 
 def c_str(s) -> str:
@@ -257,7 +263,8 @@ def load(args):
     env = dict(os.environ)
     if args.pythonpath:
         env["PYTHONPATH"] = args.pythonpath + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-    r = subprocess.run([args.python, "-m", "fairspline.app.catalogue"], env=env, capture_output=True, text=True)
+    r = subprocess.run([args.python, "-m", "fairspline.app.catalogue"], env=env, capture_output=True, text=True,
+                       check=False)
     if r.returncode == 0:
         return json.loads(r.stdout)
     if args.pythonpath:

@@ -54,18 +54,22 @@ def test_unknown_filter(small_mesh, tmp_path):
     assert p.returncode == 2 and "unknown filter" in error_line(p)
 
 
-def test_echo_writes_layers_report_and_progress(small_mesh, tmp_path):
+def test_run_writes_layers_report_and_progress(small_mesh, tmp_path):
+    """The protocol the plugin reads: PROGRESS lines, the layers' PLYs and a report naming them."""
     out = tmp_path / "o.ply"
-    p = bridge("surface", "--input", small_mesh, "--output", out, FAIRSPLINE_BRIDGE_SELFTEST="echo")
+    p = bridge("grid", "--input", small_mesh, "--output", out, "--report", tmp_path / "r.json")
     assert p.returncode == 0, p.stderr
     prog = [l for l in p.stdout.splitlines() if l.startswith("PROGRESS ")]
-    assert prog[0].startswith("PROGRESS 0 ") and prog[-1] == "PROGRESS 100 done"
-    report = json.loads((tmp_path / "o.json").read_text())
-    assert report["layers"] == [{"name": "selftest echo", "file": "o.ply", "vertices": 144, "faces": 242,
-                                 "edges": 0}]
-    assert report["params"]["grid"] == "auto"
+    assert prog[0].startswith("PROGRESS 0 ") and prog[-1].startswith("PROGRESS 100")
+    pct = [float(l.split()[1]) for l in prog]
+    assert pct == sorted(pct) and 0 <= min(pct) and max(pct) <= 100
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["filter"] == "generate_scan_parameter_grid" and report["params"]["grid"] == "auto"
+    (layer,) = report["layers"]
+    assert layer["file"] == "o.ply"
     n, has_color, has_quality, q = load_ply(out)
-    assert (n, has_color, has_quality) == (144, True, True)
+    assert (n, has_color, has_quality) == (layer["vertices"], True, True)
+    assert report["measures"]["measured_cells"] == 144 and set(np.unique(q)) <= {0.0, 1.0}
 
 
 def test_write_ply_round_trip(tmp_path):

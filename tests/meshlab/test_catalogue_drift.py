@@ -6,10 +6,11 @@ import xml.etree.ElementTree as ET
 
 import pytest
 
-from conftest import EXAMPLE_MLX, catalogue, gen_catalogue, run_meshlabserver
+from conftest import EXAMPLES, catalogue, gen_catalogue, run_meshlabserver
 
-TYPE_NAMES = {"bool": "Bool", "int": "Int", "float": "Float", "enum": "Enum"}
-RICH = {"bool": "RichBool", "int": "RichInt", "float": "RichFloat", "enum": "RichEnum"}
+# lengths (mesh units) are MeshLab's absolute-or-percentage parameters; the other floats are plain
+TYPE_NAMES = {"bool": "Bool", "int": "Int", "float": "Float", "enum": "Enum", "length": "AbsPerc"}
+RICH = {"bool": "RichBool", "int": "RichInt", "float": "RichFloat", "enum": "RichEnum", "length": "RichAbsPerc"}
 
 
 def parse_dump(text):
@@ -36,8 +37,10 @@ def dump(meshlab, tmp_path_factory):
 def test_dump_lists_filter_with_catalogue_parameters(dump, filt):
     assert filt["menu_name"] in dump, f"{filt['menu_name']!r} not in meshlabserver -d (plugin not rebuilt?)"
     info, rows = dump[filt["menu_name"]]
-    assert info == filt["info"]
-    expected = [(TYPE_NAMES[p["type"]], gen_catalogue.description(p), gen_catalogue.tooltip(p))
+    # 2020.09's dialog cannot scroll: it shows the info's leading whole sentences
+    assert info == gen_catalogue.dialog_info(filt["info"]) and filt["info"].startswith(info)
+    assert len(info) <= gen_catalogue.DIALOG_INFO_CHARS or "." not in info[:-1]
+    expected = [(TYPE_NAMES[gen_catalogue.kind(p)], gen_catalogue.description(p), gen_catalogue.tooltip(p))
                 for p in filt["params"]]
     assert rows == expected, "the installed plugin's parameters drifted from fairspline.app.catalogue: rebuild " \
                              "it with scripts/install-meshlab-plugin"
@@ -59,16 +62,20 @@ def test_dump_has_no_stale_fairspline_filter(dump):
     assert not stale, f"filters in the plugin but not in the catalogue: {stale}"
 
 
-def test_example_filterscript_gives_every_parameter():
-    """examples/fair_surface.mlx names the surface filter and every parameter with the right type."""
-    filt = next(f for f in catalogue() if f["name"] == "generate_fair_bspline_surface")
-    root = ET.parse(EXAMPLE_MLX).getroot()
+@pytest.mark.parametrize("mlx", EXAMPLES, ids=lambda p: p.name)
+def test_example_filterscripts_give_every_parameter(mlx):
+    """Each examples/*.mlx names a catalogue filter and gives every parameter with the right type (meshlabserver
+    2020.09 aborts on a missing one)."""
+    by_menu = {f["menu_name"]: f for f in catalogue()}
+    root = ET.parse(mlx).getroot()
     (node,) = root.findall("filter")
-    assert node.get("name") == filt["menu_name"]
+    filt = by_menu[node.get("name")]
     params = node.findall("Param")
     assert [p.get("name") for p in params] == [p["name"] for p in filt["params"]]
     for xml, p in zip(params, filt["params"]):
-        assert xml.get("type") == RICH[p["type"]], p["name"]
+        assert xml.get("type") == RICH[gen_catalogue.kind(p)], p["name"]
+        if gen_catalogue.kind(p) == "length":
+            assert float(xml.get("min")) < float(xml.get("max"))
         value = xml.get("value")
         if p["type"] == "enum":
             assert xml.get("enum_cardinality") == str(len(p["choices"]))

@@ -1,20 +1,48 @@
-"""The real MeshLab GUI under Xvfb: our entries in Filters > Range Map, the dialog, and Apply.
-
-Driven by ``scripts/meshlab-screenshot`` (xdotool); the bridge runs in its test-only echo mode so the
-Apply step needs no numeric pipeline.  The pixel checks are for MeshLab 2020.09's layout at 1280x900.
-"""
+"""The real MeshLab GUIs under Xvfb (Debian's 2020.09 and 2025.07 built from source), driven by
+``scripts/meshlab-screenshot`` (xdotool): our entries in Filters > Range Map, the whole dialog, Apply
+with the real engine, and, with a fake engine that never finishes, a GUI that stays alive and a Cancel
+that stops the engine and leaves the scan as it was.  The pixel positions are those of each version's
+layout at the script's screen size (1280x900 for 2020.09, 1440x1200 for 2025.07)."""
 from __future__ import annotations
 
 import shutil
 import subprocess
 
+import numpy as np
 import pytest
 
-from conftest import REPO, bridge_env
+from conftest import REPO, bridge_env, catalogue, missing, process_gone
+
+Image = pytest.importorskip("PIL.Image")
+
+# per version: the 3D view's region left free by the filter dialog (y0, y1, x0, x1), the layer dialog's
+# second row (the first added layer, highlighted when current)
+LAYOUT = {
+    "2020.09": dict(view=(80, 770, 500, 855), new_layer=(930, 145)),
+    "2025.07": dict(view=(80, 1070, 10, 550), new_layer=(1244, 145)),
+}
 
 
-def _rgb(img, xy):
-    return img.convert("RGB").getpixel(xy)
+@pytest.fixture(params=["2020.09", "2025.07"])
+def gui(request):
+    """(version, extra arguments of scripts/meshlab-screenshot)."""
+    for tool in ("Xvfb", "xdotool", "import"):
+        if not shutil.which(tool):
+            missing(f"{tool} is not installed (run scripts/install-meshlab-plugin)")
+    if request.param == "2020.09":
+        request.getfixturevalue("meshlab")  # Debian's MeshLab with the plugin
+        return "2020.09", []
+    distrib = request.getfixturevalue("meshlab2025")
+    return "2025.07", ["--meshlab", str(distrib.parent.parent)]
+
+
+def screenshots(gui, out, mesh, timeout=300, **env):
+    version, args = gui
+    p = subprocess.run([str(REPO / "scripts" / "meshlab-screenshot"), *args, str(out), str(mesh)],
+                       env=bridge_env(**env), capture_output=True, text=True, timeout=timeout)
+    log = (out / "meshlab-screenshot.log").read_text(errors="replace") if (out / "meshlab-screenshot.log").exists() else ""
+    assert p.returncode == 0, p.stderr + log[-3000:]
+    return {f.stem: np.asarray(Image.open(f).convert("RGB")).astype(int) for f in out.glob("*.png")}, log
 
 
 def _is_highlight(rgb):  # Qt Fusion's selection blue (48, 140, 198)
@@ -22,23 +50,85 @@ def _is_highlight(rgb):  # Qt Fusion's selection blue (48, 140, 198)
     return b > 150 and r < 120 and b - r > 80
 
 
-def test_filters_menu_screenshot(meshlab, face000, tmp_path):
-    for tool in ("meshlab", "Xvfb", "xdotool", "import"):
-        if not shutil.which(tool):
-            pytest.skip(f"{tool} is not installed (run scripts/install-meshlab-plugin)")
-    Image = pytest.importorskip("PIL.Image")
-    p = subprocess.run([str(REPO / "scripts" / "meshlab-screenshot"), str(tmp_path), str(face000)],
-                       env=bridge_env(FAIRSPLINE_SCREENSHOT_APPLY=1, FAIRSPLINE_BRIDGE_SELFTEST="echo"),
-                       capture_output=True, text=True, timeout=180)
-    assert p.returncode == 0, p.stderr + (tmp_path / "meshlab-screenshot.log").read_text(errors="replace")
-    menu = Image.open(tmp_path / "filters-menu.png")
-    assert menu.size == (1280, 900)
-    # "Range Map" highlighted in Filters, and its submenu open with our first entry highlighted
-    assert _is_highlight(_rgb(menu, (300, 361))), _rgb(menu, (300, 361))
-    assert _is_highlight(_rgb(menu, (795, 361))), _rgb(menu, (795, 361))
-    assert not _is_highlight(_rgb(menu, (795, 386)))           # "Scan Parameter Grid", not highlighted
-    dialog = Image.open(tmp_path / "filter-dialog.png")
-    assert dialog.convert("L").getextrema()[1] > 200
-    after = Image.open(tmp_path / "after-apply.png")
-    # the echo layer was added as layer 1 and selected in the layer dialog
-    assert _is_highlight(_rgb(after, (1240, 145))), _rgb(after, (1240, 145))
+def _red_pixels(img):
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return int(((r > 150) & (r - b > 60) & (r - g > 60)).sum())
+
+
+def _crop(img, box):
+    y0, y1, x0, x1 = box
+    return img[y0:y1, x0:x1]
+
+
+def _line_edit_boxes(img, x0=150, x1=480):
+    """(top, height) of the white boxes (line edits) in the dialog's value column, top to bottom."""
+    white = (img[:, x0:x1] >= 248).all(axis=2)
+    longest = np.zeros(white.shape[0], int)
+    run = np.zeros(white.shape[0], int)
+    for x in range(white.shape[1]):
+        run = np.where(white[:, x], run + 1, 0)
+        longest = np.maximum(longest, run)
+    rows = np.r_[longest >= 60, False]
+    out, start = [], None
+    for y, v in enumerate(rows):
+        if v and start is None:
+            start = y
+        elif not v and start is not None:
+            out.append((start, y - start))
+            start = None
+    return out
+
+
+def test_menu_dialog_and_apply(gui, face000, tmp_path):
+    version, _ = gui
+    shots, log = screenshots(gui, tmp_path, face000, FAIRSPLINE_SCREENSHOT_APPLY=1)
+    menu = shots["filters-menu"]
+    # "Range Map" highlighted in Filters, its submenu open with our first entry highlighted, the next not
+    assert _is_highlight(menu[361, 300]) and _is_highlight(menu[361, 795]), (menu[361, 300], menu[361, 795])
+    assert not _is_highlight(menu[386, 795])
+    dialog = shots["filter-dialog"]
+    if version == "2020.09":
+        # no scroll area in 2020.09: every line edit (ints and plain floats) is whole, above the buttons
+        boxes = _line_edit_boxes(dialog)
+        filt = next(f for f in catalogue() if f["name"] == "generate_fair_bspline_surface")
+        edits = [p for p in filt["params"] if p["type"] in ("int", "float") and p["unit"] != "mesh units"]
+        whole = [b for b in boxes if 20 <= b[1] <= 24]
+        cut = [b for b in boxes if 12 <= b[1] < 20]
+        assert len(whole) == len(edits) and not cut, boxes
+    after = shots["after-apply"]
+    assert "fairspline: added layer 'fair_bspline_surface'" in log
+    assert _is_highlight(after[LAYOUT[version]["new_layer"][1], LAYOUT[version]["new_layer"][0]])
+    # the coloured fair surface is in the view: curvature red where the raw scan had none
+    view = LAYOUT[version]["view"]
+    assert _red_pixels(_crop(dialog, view)) < 50 < 300 < _red_pixels(_crop(after, view))
+
+
+def test_gui_stays_alive_and_cancel_stops_the_engine(gui, face000, tmp_path, fake_python):
+    """A fake engine that never finishes: MeshLab keeps painting (the progress dialog's clock moves),
+    Cancel stops the engine's process, MeshLab says so, and the scan is rendered exactly as before (no
+    colour appeared on it; Debian's 2020.09 used to turn it white after any failed run)."""
+    version, _ = gui
+    python, pidfile = fake_python("hang")
+    shots, log = screenshots(gui, tmp_path, face000, FAIRSPLINE_PYTHON=python, FAIRSPLINE_SCREENSHOT_CANCEL=1,
+                             FAIRSPLINE_TIMEOUT=600)
+    assert process_gone(pidfile)
+    assert "cancelled; the Python engine was stopped and the document is unchanged" in log
+    one, two = shots["progress-1"], shots["progress-2"]
+    changed = np.argwhere(np.abs(one - two).sum(axis=2) > 60)
+    assert len(changed) > 10, "nothing was repainted while the engine ran"
+    assert "failure" in shots  # MeshLab's message box
+    view = LAYOUT[version]["view"]
+    np.testing.assert_array_equal(_crop(shots["after-apply"], view), _crop(shots["filter-dialog"], view))
+    after = shots["after-apply"]
+    assert not _is_highlight(after[LAYOUT[version]["new_layer"][1], LAYOUT[version]["new_layer"][0]])
+
+
+def test_a_failed_run_leaves_the_scan_as_it_was(gui, face000, tmp_path, fake_python):
+    version, _ = gui
+    python, _ = fake_python("raise")
+    shots, log = screenshots(gui, tmp_path, face000, FAIRSPLINE_PYTHON=python, FAIRSPLINE_SCREENSHOT_APPLY=1,
+                             FAIRSPLINE_SCREENSHOT_WAIT=30)
+    assert "RuntimeError: a Python error inside the engine" in log
+    assert "failure" in shots
+    view = LAYOUT[version]["view"]
+    np.testing.assert_array_equal(_crop(shots["after-apply"], view), _crop(shots["filter-dialog"], view))
