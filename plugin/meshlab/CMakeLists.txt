@@ -71,7 +71,7 @@ file(GLOB_RECURSE CATALOGUE_DEPS "${FAIRSPLINE_PYTHONPATH}/fairspline/app/*.py")
 add_custom_command(
   OUTPUT "${CATALOGUE_H}"
   COMMAND "${FAIRSPLINE_GENERATOR_PYTHON}" "${CMAKE_CURRENT_SOURCE_DIR}/gen_catalogue.py"
-          --python "${FAIRSPLINE_GENERATOR_PYTHON}" --pythonpath "${FAIRSPLINE_PYTHONPATH}" --output "${CATALOGUE_H}"
+          --python "${FAIRSPLINE_GENERATOR_PYTHON}" "--pythonpath=${FAIRSPLINE_PYTHONPATH}" --output "${CATALOGUE_H}"
   DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/gen_catalogue.py" ${CATALOGUE_DEPS}
   COMMENT "Generating fairspline_catalogue.h from fairspline.app.catalogue")
 

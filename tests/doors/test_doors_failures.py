@@ -224,7 +224,17 @@ def test_pymeshlab_empty_meshset():
     assert ms.mesh_number() == 0
 
 
-def test_pymeshlab_failure_while_adding_layers_rolls_back(meshset, monkeypatch):
+@pytest.fixture()
+def python_door():
+    """The Python door: it adds layers with MeshSet.add_mesh (the native plugin adds them in C++, all or
+    nothing), which the next test makes fail."""
+    import fairspline.meshlab as fm
+    fm.install("python")
+    yield
+    fm.install()
+
+
+def test_pymeshlab_failure_while_adding_layers_rolls_back(meshset, monkeypatch, python_door):
     import pymeshlab
     before = _state(meshset)
     real = pymeshlab.MeshSet.add_mesh

@@ -154,3 +154,26 @@ def test_status_command(door):
     p = subprocess.run([sys.executable, "-m", "fairspline.meshlab", "--status"], capture_output=True, text=True,
                        timeout=120, env=bridge_env())
     assert p.returncode == 0 and p.stdout.startswith("door: native ("), p.stdout + p.stderr
+
+
+def test_failed_filters_do_not_corrupt_later_loads(door, face000):
+    """pymeshlab 2025.7.post1 leaves a dangling progress logger behind a filter that throws (its own
+    filters too): the next load into a new MeshSet wrote into freed memory and crashed or raised
+    std::bad_alloc.  Through fairspline.meshlab a failed call is followed by a clean one; run in a child
+    process so that a crash fails this test instead of killing the session."""
+    code = ("import sys, pymeshlab, fairspline.meshlab as fm\n"
+            "fm.install('native')\n"
+            "for i in range(12):\n"
+            "    ms = pymeshlab.MeshSet()\n"
+            "    ms.load_new_mesh(sys.argv[1])\n"
+            "    for call in (lambda: ms.generate_fair_bspline_surface(tolerance=-1),\n"
+            "                 lambda: ms.compute_selection_by_condition_per_vertex(condselect='x >')):\n"
+            "        try:\n"
+            "            call()\n"
+            "        except pymeshlab.PyMeshLabException:\n"
+            "            pass\n"
+            "    del ms\n"
+            "print('survived')\n")
+    p = subprocess.run([sys.executable, "-c", code, str(face000)], capture_output=True, text=True, timeout=600,
+                       env=bridge_env())
+    assert p.returncode == 0 and p.stdout.strip() == "survived", (p.returncode, p.stderr[-2000:])

@@ -66,6 +66,7 @@ _LENGTH_UNIT = "mesh units"  # plugin/meshlab/gen_catalogue.py makes these RichA
 #: pymeshlab's own ``MeshSet.apply_filter``, before :func:`install` wraps it: for our filters it takes
 #: pymeshlab's types only (lengths as PureValue/PercentageValue) and returns the numeric output values.
 raw_apply_filter = _raw_apply_filter = pymeshlab.MeshSet.apply_filter
+_raw_apply_filter_script = pymeshlab.MeshSet.apply_filter_script
 
 
 class FairsplineMeshLabError(FairsplineError, pymeshlab.PyMeshLabException):
@@ -224,6 +225,16 @@ def _diagonal(ms):
 
 # --- the two doors ---------------------------------------------------------------------------------
 
+def _after_failed_filter():
+    """pymeshlab 2025.7.post1: a filter that throws leaves its static progress logger pointing at that
+    MeshSet's log; once the MeshSet is gone, the next mesh load writes through it into freed memory
+    (std::bad_alloc or a crash, with pymeshlab's own filters too).  A filter run that succeeds resets it."""
+    try:
+        pymeshlab.MeshSet().create_cube()
+    except Exception:  # noqa: BLE001 - best effort; the original error is what the caller sees
+        pass
+
+
 def _last_report():
     raw = _state["lib"].fairspline_last_report()
     return raw.decode("utf-8") if raw else ""
@@ -241,6 +252,7 @@ def _apply_native(ms, filt, kwargs):
     try:
         _raw_apply_filter(ms, filt.name, **kw)
     except pymeshlab.PyMeshLabException as exc:
+        _after_failed_filter()
         text = _last_report()
         report = json.loads(text) if text and text != before else None
         if report is None or report.get("ok"):
@@ -362,11 +374,25 @@ def apply(ms, filter_name, **params):
 def _apply_filter(self, filter_name, **kwargs):
     if filter_name in _OURS:
         return apply(self, filter_name, **kwargs)
-    return _raw_apply_filter(self, filter_name, **kwargs)
+    try:
+        return _raw_apply_filter(self, filter_name, **kwargs)
+    except pymeshlab.PyMeshLabException:
+        _after_failed_filter()
+        raise
+
+
+def _apply_filter_script(self):
+    try:
+        return _raw_apply_filter_script(self)
+    except pymeshlab.PyMeshLabException:
+        _after_failed_filter()
+        raise
 
 
 _apply_filter.__name__ = "apply_filter"
 _apply_filter.__doc__ = _raw_apply_filter.__doc__
+_apply_filter_script.__name__ = "apply_filter_script"
+_apply_filter_script.__doc__ = _raw_apply_filter_script.__doc__
 
 
 def _doc(filt):
@@ -408,6 +434,7 @@ def install(door_name=None):
         _state["warned"] = True
         warnings.warn(f"fairspline: using the Python door for pymeshlab: {reason}", FairsplineWarning, stacklevel=3)
     pymeshlab.MeshSet.apply_filter = _apply_filter
+    pymeshlab.MeshSet.apply_filter_script = _apply_filter_script
     for filt in filters.FILTERS:
         method = pymeshlab.bind_function(filt.name)  # (self, **kwargs) -> self.apply_filter(name, ...)
         method.__doc__ = _doc(filt)
