@@ -132,3 +132,13 @@ def test_a_failed_run_leaves_the_scan_as_it_was(gui, face000, tmp_path, fake_pyt
     assert "failure" in shots
     view = LAYOUT[version]["view"]
     np.testing.assert_array_equal(_crop(shots["after-apply"], view), _crop(shots["filter-dialog"], view))
+
+
+def test_letters_typed_into_the_tolerance_are_refused(gui, face000, tmp_path):
+    """Tolerance is a length, shown as MeshLab shows lengths (spin boxes, absolute and %): typed letters
+    never reach it, so "abc" cannot silently become 0 (the automatic tolerance), as it did in the plain
+    text field; the number typed after them is what runs."""
+    shots, log = screenshots(gui, tmp_path, face000, FAIRSPLINE_SCREENSHOT_TOLERANCE="abc0.75",
+                             FAIRSPLINE_SCREENSHOT_APPLY=1)
+    assert "fairspline: tolerance = 0.75" in log, log[-3000:]
+    assert "typed" in shots
