@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 pymeshlab = pytest.importorskip("pymeshlab")
-import fairspline.meshlab as fm  # noqa: E402  (adds the filters to pymeshlab.MeshSet)
-from fairspline import FairsplineError  # noqa: E402
-from fairspline.app import catalogue as filters  # noqa: E402
+import fairspline.meshlab as fm
+from fairspline import FairsplineError
+from fairspline.app import catalogue as filters
 
 
 @pytest.fixture(params=["native", "python"], scope="module")

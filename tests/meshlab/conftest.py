@@ -95,7 +95,7 @@ def bridge_env(**extra):
 def run_meshlabserver(args, timeout=300, **env):
     """``xvfb-run -a meshlabserver ARGS``; returns the CompletedProcess (stdout+stderr in .stdout)."""
     cmd = ["xvfb-run", "-a", "-s", "-screen 0 1280x1024x24", "meshlabserver", *map(str, args)]
-    p = subprocess.run(cmd, env=bridge_env(**env), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+    p = subprocess.run(cmd, check=False, env=bridge_env(**env), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                        timeout=timeout, cwd=str(REPO))
     p.stdout = p.stdout.decode("utf-8", "replace")
     return p
@@ -181,7 +181,7 @@ def cli_face000(face000, tmp_path_factory):
     """The CLI's fair surface of face000 at tolerance 0.5 (the reference every door must give)."""
     out = tmp_path_factory.mktemp("cli") / "fair.ply"
     p = subprocess.run([sys.executable, "-m", "fairspline.doors.cli", "surface", str(face000), "-o", str(out),
-                        "--tolerance", "0.5"], env=bridge_env(), capture_output=True, text=True, timeout=900)
+                        "--tolerance", "0.5"], check=False, env=bridge_env(), capture_output=True, text=True, timeout=900)
     assert p.returncode == 0, p.stderr
     return out
 
@@ -272,7 +272,7 @@ def meshlab2025():
 def run_host(distrib, args, timeout=900, **env):
     """``fairspline-meshlab-run --plugins <distrib>/plugins ARGS`` -> (returncode, summary dict, stderr)."""
     cmd = [str(distrib / "fairspline-meshlab-run"), "--plugins", str(distrib / "plugins"), *map(str, args)]
-    p = subprocess.run(cmd, env=bridge_env(**env), capture_output=True, text=True, timeout=timeout)
+    p = subprocess.run(cmd, check=False, env=bridge_env(**env), capture_output=True, text=True, timeout=timeout)
     try:
         summary = json.loads(p.stdout)
     except ValueError:

@@ -7,12 +7,11 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import bridge_env, load_ply
 
 
 def bridge(*args, **env):
-    return subprocess.run([sys.executable, "-m", "fairspline.doors.bridge", *map(str, args)],
+    return subprocess.run([sys.executable, "-m", "fairspline.doors.bridge", *map(str, args)], check=False,
                           env=bridge_env(**env), capture_output=True, text=True, timeout=120)
 
 
@@ -92,8 +91,8 @@ def test_write_ply_round_trip(tmp_path):
 
 
 def test_write_ply_rejects_bad_layers(tmp_path):
-    from fairspline.doors.bridge import write_ply
     from fairspline.core.errors import FairsplineError
+    from fairspline.doors.bridge import write_ply
 
     with pytest.raises(FairsplineError, match="indices into the 3 vertices"):
         write_ply(tmp_path / "a.ply", {"vertices": np.zeros((3, 3)), "faces": [[0, 1, 5]]})

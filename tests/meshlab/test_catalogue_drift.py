@@ -5,7 +5,6 @@ import re
 import xml.etree.ElementTree as ET
 
 import pytest
-
 from conftest import EXAMPLES, catalogue, gen_catalogue, run_meshlabserver
 
 # lengths (mesh units) are MeshLab's absolute-or-percentage parameters; the other floats are plain
@@ -20,7 +19,7 @@ def parse_dump(text):
         name, _, rest = block.partition("\n")
         info, _, params = rest.strip("\n").partition("<H2> Parameters </h2>")
         rows = re.findall(r"<TR><TD> \\c (\w+)  </TD> <TD> (.*?) </TD> <TD><i> (.*?) -- </i></TD> </TR>",
-                          params, flags=re.S)
+                          params, flags=re.DOTALL)
         out[name.strip()] = (info.strip(), rows)
     return out
 
@@ -37,9 +36,11 @@ def dump(meshlab, tmp_path_factory):
 def test_dump_lists_filter_with_catalogue_parameters(dump, filt):
     assert filt["menu_name"] in dump, f"{filt['menu_name']!r} not in meshlabserver -d (plugin not rebuilt?)"
     info, rows = dump[filt["menu_name"]]
-    # 2020.09's dialog cannot scroll: it shows the info's leading whole sentences
-    assert info == gen_catalogue.dialog_info(filt["info"]) and filt["info"].startswith(info)
-    assert len(info) <= gen_catalogue.DIALOG_INFO_CHARS or "." not in info[:-1]
+    # 2020.09's dialog cannot scroll: it shows the info's leading whole sentences, in short lines
+    assert info == gen_catalogue.dialog_info(filt["info"])
+    lines = info.split("<br>")
+    assert filt["info"].startswith(" ".join(lines)) and " ".join(lines).endswith(".")
+    assert all(len(line) <= gen_catalogue.DIALOG_LINE_CHARS for line in lines)
     expected = [(TYPE_NAMES[gen_catalogue.kind(p)], gen_catalogue.description(p), gen_catalogue.tooltip(p))
                 for p in filt["params"]]
     assert rows == expected, "the installed plugin's parameters drifted from fairspline.app.catalogue: rebuild " \
@@ -92,7 +93,7 @@ def test_example_filterscripts_give_every_parameter(mlx):
 def test_generated_header_is_reproducible(tmp_path):
     """The generator runs from the catalogue alone and is deterministic."""
     a, b = tmp_path / "a.h", tmp_path / "b.h"
-    import json, sys
+    import json
 
     js = tmp_path / "cat.json"
     js.write_text(json.dumps(catalogue()))

@@ -10,7 +10,6 @@ import subprocess
 
 import numpy as np
 import pytest
-
 from conftest import REPO, bridge_env, catalogue, missing, process_gone
 
 Image = pytest.importorskip("PIL.Image")
@@ -37,8 +36,8 @@ def gui(request):
 
 
 def screenshots(gui, out, mesh, timeout=300, **env):
-    version, args = gui
-    p = subprocess.run([str(REPO / "scripts" / "meshlab-screenshot"), *args, str(out), str(mesh)],
+    _, args = gui
+    p = subprocess.run([str(REPO / "scripts" / "meshlab-screenshot"), *args, str(out), str(mesh)], check=False,
                        env=bridge_env(**env), capture_output=True, text=True, timeout=timeout)
     log = (out / "meshlab-screenshot.log").read_text(errors="replace") if (out / "meshlab-screenshot.log").exists() else ""
     assert p.returncode == 0, p.stderr + log[-3000:]
@@ -46,7 +45,7 @@ def screenshots(gui, out, mesh, timeout=300, **env):
 
 
 def _is_highlight(rgb):  # Qt Fusion's selection blue (48, 140, 198)
-    r, g, b = rgb
+    r, _, b = rgb
     return b > 150 and r < 120 and b - r > 80
 
 
@@ -100,7 +99,8 @@ def test_menu_dialog_and_apply(gui, face000, tmp_path):
     assert _is_highlight(after[LAYOUT[version]["new_layer"][1], LAYOUT[version]["new_layer"][0]])
     # the coloured fair surface is in the view: curvature red where the raw scan had none
     view = LAYOUT[version]["view"]
-    assert _red_pixels(_crop(dialog, view)) < 50 < 300 < _red_pixels(_crop(after, view))
+    assert _red_pixels(_crop(dialog, view)) < 50
+    assert _red_pixels(_crop(after, view)) > 300
 
 
 def test_gui_stays_alive_and_cancel_stops_the_engine(gui, face000, tmp_path, fake_python):

@@ -7,7 +7,6 @@ import time
 
 import numpy as np
 import pytest
-
 from conftest import EXAMPLES, catalogue, mesh_arrays, process_gone, read_mesh, run_host
 
 
@@ -65,7 +64,7 @@ def test_lengths_take_a_percentage(meshlab2025, face000):
 
 
 def test_a_bad_parameter_fails_and_changes_nothing(meshlab2025, face000):
-    rc, summary, err = run_host(meshlab2025, ["-i", face000, "-f", "generate_fair_bspline_surface", "tolerance=-1"])
+    rc, summary, _ = run_host(meshlab2025, ["-i", face000, "-f", "generate_fair_bspline_surface", "tolerance=-1"])
     assert rc == 1
     assert "fairspline: generate_fair_bspline_surface: parameter 'tolerance' is -1.0" in summary["error"]
     assert [layer["id"] for layer in summary["layers"]] == [0] and summary["layers"][0]["vertex_color"] is False

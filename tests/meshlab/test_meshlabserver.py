@@ -7,9 +7,15 @@ import re
 import time
 
 import numpy as np
-
-from conftest import (EXAMPLE_MLX, assert_clean_failure, load_ply, mesh_arrays, process_gone,
-                      run_meshlabserver, write_mlx)
+from conftest import (
+    EXAMPLE_MLX,
+    assert_clean_failure,
+    load_ply,
+    mesh_arrays,
+    process_gone,
+    run_meshlabserver,
+    write_mlx,
+)
 
 
 def _fairspline_temp_files(tmpdir):
@@ -31,7 +37,7 @@ def test_example_on_face000_gives_the_cli_mesh(meshlab, face000, cli_face000, tm
                           TMPDIR=str(tmpdir), timeout=1200, FAIRSPLINE_TIMEOUT=900)
     assert p.returncode == 0, p.stdout[-4000:]
     assert "fairspline: added layer 'fair_bspline_surface'" in p.stdout
-    n, has_color, has_quality, q = load_ply(out)
+    _, has_color, has_quality, q = load_ply(out)
     assert has_color and has_quality and np.isfinite(q).all() and np.ptp(q) > 0
     v, f = mesh_arrays(out)
     v_cli, f_cli = mesh_arrays(cli_face000)

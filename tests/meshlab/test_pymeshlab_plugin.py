@@ -7,8 +7,7 @@ import sys
 
 import numpy as np
 import pytest
-
-from conftest import EXAMPLES, bridge_env, catalogue, missing, mesh_arrays, write_mlx
+from conftest import EXAMPLES, bridge_env, catalogue, mesh_arrays, missing, write_mlx
 
 pymeshlab = pytest.importorskip("pymeshlab")
 SURFACE = "generate_fair_bspline_surface"
@@ -142,7 +141,7 @@ def test_filterscript_gives_the_same_mesh_as_the_call(face, face000, tmp_path):
 def test_the_fallback_is_announced_once_where_the_plugin_cannot_load(tmp_path):
     code = ("import warnings, pymeshlab\nwarnings.simplefilter('default')\nimport fairspline.meshlab as fm\n"
             "import fairspline.meshlab\nfm.install(); fm.install('auto')\nprint(fm.door()[0])\n")
-    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+    p = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=120,
                        env=bridge_env(FAIRSPLINE_PYMESHLAB_PLUGIN=str(tmp_path / "nope.so")))
     assert p.returncode == 0, p.stderr
     assert p.stdout.split() == ["python"]
@@ -151,7 +150,7 @@ def test_the_fallback_is_announced_once_where_the_plugin_cannot_load(tmp_path):
 
 
 def test_status_command(door):
-    p = subprocess.run([sys.executable, "-m", "fairspline.meshlab", "--status"], capture_output=True, text=True,
+    p = subprocess.run([sys.executable, "-m", "fairspline.meshlab", "--status"], check=False, capture_output=True, text=True,
                        timeout=120, env=bridge_env())
     assert p.returncode == 0 and p.stdout.startswith("door: native ("), p.stdout + p.stderr
 
@@ -174,6 +173,6 @@ def test_failed_filters_do_not_corrupt_later_loads(door, face000):
             "            pass\n"
             "    del ms\n"
             "print('survived')\n")
-    p = subprocess.run([sys.executable, "-c", code, str(face000)], capture_output=True, text=True, timeout=600,
+    p = subprocess.run([sys.executable, "-c", code, str(face000)], check=False, capture_output=True, text=True, timeout=600,
                        env=bridge_env())
     assert p.returncode == 0 and p.stdout.strip() == "survived", (p.returncode, p.stderr[-2000:])

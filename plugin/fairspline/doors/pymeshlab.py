@@ -231,7 +231,7 @@ def _after_failed_filter():
     (std::bad_alloc or a crash, with pymeshlab's own filters too).  A filter run that succeeds resets it."""
     try:
         pymeshlab.MeshSet().create_cube()
-    except Exception:  # noqa: BLE001 - best effort; the original error is what the caller sees
+    except Exception:  # noqa: BLE001, S110 - best effort; the original error is what the caller sees
         pass
 
 
