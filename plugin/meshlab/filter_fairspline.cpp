@@ -26,6 +26,9 @@
 #include <QThread>
 
 #include <charconv>
+#include <cstdio>
+#include <ext/stdio_sync_filebuf.h>
+#include <iostream>
 #include <memory>
 #include <mutex>
 #include <set>
@@ -705,6 +708,17 @@ extern "C" const char *fairspline_last_report()
 	std::lock_guard<std::mutex> lock(lastReportMutex);
 	return lastReport.c_str();
 }
+
+#if FAIRSPLINE_MESHLAB_API >= 2022
+extern "C" void fairspline_restore_std_streams()
+{
+	static __gnu_cxx::stdio_sync_filebuf<char> out(stdout), err(stderr);  // what std::cout/cerr start with
+	std::cout.flush();
+	std::cout.rdbuf(&out);
+	std::cerr.rdbuf(&err);
+	qInstallMessageHandler(nullptr);
+}
+#endif
 
 FilterFairsplinePlugin::FilterFairsplinePlugin()
 {

@@ -92,4 +92,12 @@ public:
  *  numbers only, so the door takes the strings and nested measures from here. */
 extern "C" __attribute__((visibility("default"))) const char *fairspline_last_report();
 
+#if FAIRSPLINE_MESHLAB_API >= 2022
+/** Points std::cout and std::cerr back at the process's stdout and stderr and restores Qt's default
+ *  message handler. pymeshlab 2025.7.post1 redirects them into a buffer while a filter runs and does
+ *  not undo it when the filter throws, which silenced print_filter_parameter_list & co. for the rest
+ *  of the process; fairspline.doors.pymeshlab calls this after a failed filter. */
+extern "C" __attribute__((visibility("default"))) void fairspline_restore_std_streams();
+#endif
+
 #endif

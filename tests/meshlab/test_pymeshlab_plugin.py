@@ -176,3 +176,15 @@ def test_failed_filters_do_not_corrupt_later_loads(door, face000):
     p = subprocess.run([sys.executable, "-c", code, str(face000)], check=False, capture_output=True, text=True, timeout=600,
                        env=bridge_env())
     assert p.returncode == 0 and p.stdout.strip() == "survived", (p.returncode, p.stderr[-2000:])
+
+
+def test_pymeshlab_still_prints_after_a_failed_call(face, capfd):
+    """pymeshlab 2025.7.post1 leaves std::cout redirected into a buffer after a filter throws; the door
+    points it back, so the parameter list a user asks for after a refused call is still printed."""
+    with pytest.raises(pymeshlab.PyMeshLabException):
+        face.generate_fair_bspline_surface(tolerance=-1)
+    with pytest.raises(pymeshlab.PyMeshLabException):
+        face.compute_selection_by_condition_per_vertex(condselect="x >")  # one of pymeshlab's own
+    capfd.readouterr()
+    pymeshlab.print_filter_parameter_list(SURFACE)
+    assert "\ttolerance : PercentageValue" in capfd.readouterr().out

@@ -143,8 +143,9 @@ def _load_native():
     try:
         if not all(name in pymeshlab.filter_list() for name in _OURS):
             pymeshlab.load_plugin(path)
-        lib = ctypes.CDLL(path)  # the same loaded library: its fairspline_last_report()
+        lib = ctypes.CDLL(path)  # the same loaded library: its fairspline_last_report() & co.
         lib.fairspline_last_report.restype = ctypes.c_char_p
+        lib.fairspline_restore_std_streams.restype = None
     except (pymeshlab.PyMeshLabException, OSError, AttributeError) as exc:
         return f"{path} cannot be loaded ({str(exc).strip().splitlines()[-1] if str(exc).strip() else exc})"
     missing = [name for name in _OURS if name not in pymeshlab.filter_list()]
@@ -226,9 +227,17 @@ def _diagonal(ms):
 # --- the two doors ---------------------------------------------------------------------------------
 
 def _after_failed_filter():
-    """pymeshlab 2025.7.post1: a filter that throws leaves its static progress logger pointing at that
-    MeshSet's log; once the MeshSet is gone, the next mesh load writes through it into freed memory
-    (std::bad_alloc or a crash, with pymeshlab's own filters too).  A filter run that succeeds resets it."""
+    """Undo what pymeshlab 2025.7.post1 leaves behind a filter that throws (its own filters too):
+
+    * its static progress logger still points at that MeshSet's log; once the MeshSet is gone the
+      next mesh load writes through it into freed memory (std::bad_alloc or a crash).  A filter run
+      that succeeds resets it.
+    * std::cout/std::cerr stay redirected into a buffer, so ``print_filter_parameter_list`` and the
+      like print nothing for the rest of the process; the plugin points them back (native door only).
+    """
+    lib = _state["lib"]
+    if lib is not None:
+        lib.fairspline_restore_std_streams()
     try:
         pymeshlab.MeshSet().create_cube()
     except Exception:  # noqa: BLE001, S110 - best effort; the original error is what the caller sees
