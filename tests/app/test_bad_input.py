@@ -369,9 +369,11 @@ SETTINGS = settings(max_examples=30, deadline=None, suppress_health_check=list(H
        alpha=st.sampled_from([0.0, 0.01, 1.0, -1.0]), beta=st.sampled_from([0.0, 1.0]),
        energy=st.sampled_from(["paper", "thin-plate", "bogus"]), degree=st.sampled_from([2, 3, 5]),
        adp=st.booleans())
-def test_random_grids_fit_or_fail_cleanly(seed, nu, nv, missing, degenerate, mode, tol, alpha, beta, energy, degree, adp):
+def test_random_grids_fit_or_fail_cleanly(seed, nu, nv, missing, degenerate, mode, tol, alpha, beta, energy, degree,
+                                          adp):
     rng = np.random.default_rng(seed)
-    grid = rng.normal(size=(nu, nv, 3)) + np.arange(nu)[:, None, None] * [1, 0, 0] + np.arange(nv)[None, :, None] * [0, 1, 0]
+    grid = (rng.normal(size=(nu, nv, 3)) + np.arange(nu)[:, None, None] * [1, 0, 0]
+            + np.arange(nv)[None, :, None] * [0, 1, 0])
     if degenerate == "line":
         t = rng.random((nu, nv, 1))
         grid = t * [1.0, -2.0, 0.5]
@@ -461,8 +463,9 @@ def test_memory_limit_bounds_a_tolerance_search_instead_of_refusing(tmp_path):
     assert pipeline.estimate_memory(shape, segs, True, "approximate") <= limit * 2**20
     assert out["measures"]["rms_error"] <= out["measures"]["tolerance"]
     # a limit that bounds the search below what the tolerance needs: a clear error naming the bound
+    # (a coarse tessellation, which the limit bounds too: 14,400 samples at resolution 1 need ~9 MB)
     with pytest.raises(FairsplineError) as e:
-        pipeline.run_surface(scan, max_memory=1.6, tolerance=1e-4)
+        pipeline.run_surface(scan, max_memory=1.6, tolerance=1e-4, resolution=0.1)
     _clear(e, "max_segments", "larger tolerance")
 
 
@@ -471,13 +474,17 @@ def test_max_segments_bounds_the_search():
     x = np.arange(40) * h
     X, Y = np.meshgrid(x, x, indexing="ij")
     G, mask = np.dstack([X, Y, z]), z > -9999.0
-    free = fs.approximate_surface(G, mask=mask, tolerance=0.0098, adp=False)
-    assert min(free.segments) > 6
-    fit = fs.approximate_surface(G, mask=mask, tolerance=0.0102, adp=False, max_segments=(6, 6))
-    assert fit.segments[0] <= 6 and fit.segments[1] <= 6 and fit.rms_error <= 0.0102
-    with pytest.raises(FairsplineError) as e:
-        fs.approximate_surface(G, mask=mask, tolerance=0.0098, adp=False, max_segments=(6, 6))
-    _clear(e, "6 x 6", "max_segments", "larger tolerance")
+    rms66 = fs.approximate_surface(G, mask=mask, segments=6, adp=False).rms_error
+    tight = 0.97 * rms66
+    for smoothing in ("paper", "auto"):  # the least segments, and the segments resolving the data for lambda
+        free = fs.approximate_surface(G, mask=mask, tolerance=tight, adp=False, smoothing=smoothing)
+        assert not (free.segments[0] <= 6 and free.segments[1] <= 6)
+        fit = fs.approximate_surface(G, mask=mask, tolerance=1.01 * rms66, adp=False, max_segments=(6, 6),
+                                     smoothing=smoothing)
+        assert fit.segments[0] <= 6 and fit.segments[1] <= 6 and fit.rms_error <= 1.01 * rms66
+        with pytest.raises(FairsplineError) as e:
+            fs.approximate_surface(G, mask=mask, tolerance=tight, adp=False, max_segments=(6, 6), smoothing=smoothing)
+        _clear(e, "6 x 6", "max_segments", "larger tolerance")
     for bad in (0, 2.5, (3,), "many"):
         with pytest.raises(FairsplineError) as e:
             fs.approximate_surface(G, mask=mask, tolerance=0.05, max_segments=bad)

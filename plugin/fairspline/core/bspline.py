@@ -25,6 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from .errors import FairsplineError
+from .extras import require
 
 __all__ = ["basis_polynomials", "local_stiffness", "stiffness", "stiffness_bands", "collocation", "UniformBSpline",
            "UniformBSplineSurface", "check_degree"]
@@ -146,11 +147,13 @@ def _knots(segments, degree):
 class UniformBSpline:
     r"""A curve :math:`w(t) = \sum_i V_i B_i(t)` on unit knots, :math:`t \in [0, L]`.
 
-    ``coefficients`` is (L + degree, dim).  Call it with parameters to get (len(t), dim) points.
+    ``coefficients`` is (L + degree, dim); a closed curve holds its L periodic control points wrapped.
+    Call it with parameters to get (len(t), dim) points.
     """
 
     coefficients: np.ndarray
     degree: int = 3
+    closed: bool = False  #: periodic: coefficients[L + j] == coefficients[j], and t is taken modulo L
 
     @property
     def segments(self):
@@ -169,6 +172,8 @@ class UniformBSpline:
 
     def derivative(self, t, order=1):
         """The ``order``-th derivative with respect to t at ``t``, (len(t), dim)."""
+        if self.closed:
+            t = np.mod(np.asarray(t, dtype=float), self.segments)
         seg, vals = _local(t, self.segments, self.degree, order)
         C = self.coefficients
         out = vals[:, :1] * C[seg]
@@ -185,7 +190,7 @@ class UniformBSpline:
     def to_scipy(self):
         """The same curve as a :class:`scipy.interpolate.BSpline`."""
         from scipy.interpolate import BSpline
-        return BSpline(self.knots, self.coefficients, self.degree, extrapolate=True)
+        return BSpline(self.knots, self.coefficients, self.degree, extrapolate="periodic" if self.closed else True)
 
 
 @dataclass(frozen=True, eq=False)
@@ -250,13 +255,13 @@ class UniformBSplineSurface:
 
     def to_trimesh(self, samples=(50, 50)):
         """The surface sampled on a lattice as a ``trimesh.Trimesh`` (needs trimesh)."""
-        import trimesh
+        trimesh = require("trimesh", "trimesh", "to_trimesh()")
         v, f = self.tessellate(samples)
         return trimesh.Trimesh(v, f, process=False)
 
     def to_pyvista(self, samples=(50, 50)):
         """The surface sampled on a lattice as a ``pyvista.PolyData`` (needs pyvista)."""
-        import pyvista
+        pyvista = require("pyvista", "render", "to_pyvista()")
         v, f = self.tessellate(samples)
         return pyvista.PolyData(v, np.c_[np.full(len(f), 3), f].ravel())
 

@@ -1,15 +1,19 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The registry of readers and writers, one module per format family.  Reading scans and writing meshes: numpy arrays in and out, every user error a FairsplineError.
+"""The registry of readers and writers, one module per format family.  Reading scans and writing meshes:
+numpy arrays in and out, every user error a FairsplineError.
 
 :func:`read_scan` returns a dict::
 
-    vertices  (n, 3) float64   NaN rows for missing samples of organised inputs (PTX, height fields)
+    vertices  (n, 3) float64   NaN rows for missing samples of organised inputs (PTX, height fields,
+                               organised PLY point clouds)
     faces     (k, 3) int64 or None      edges (e, 2) int64 or None
     camera    dict or None     PLY ``camera`` element (VCG/MeshLab range maps): position (3,),
                                rotation (3, 3) rows = camera x, y, z axes, focal, pixel_size (2,),
                                center (2,), viewport (2,), distortion (4,)
     shape     (a, b) or None   organised scans: ``vertices.reshape(a, b, 3)`` is the grid
-                               (PTX: a = columns, b = rows of the header, as PTX stores columns)
+                               (PTX: a = columns, b = rows of the header, as PTX stores columns;
+                               PLY: rows and columns from ``obj_info num_rows/num_cols`` or PCL's
+                               focal-less camera viewport, when they account for every vertex)
     heightfield dict or None   height fields: z (ny, nx), spacing (sx, sy), origin (x0, y0), nodata
     valid     (n,) bool        measured vertices
     path, format
@@ -48,16 +52,31 @@ MESH_FORMATS = tuple(WRITERS)
 
 
 def read_scan(path):
-    """Read a scan file into numpy arrays (see the module docstring for the dict and the formats)."""
+    """Read a scan file into numpy arrays, with the reader :data:`READERS` has for its extension.
+
+    Every problem with the file (missing, empty, truncated, corrupt, the wrong format) is a
+    FairsplineError that names the file and says what to do; nothing is written.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        A file with one of :data:`SCAN_FORMATS`.
+
+    Returns
+    -------
+    dict
+        ``vertices``, ``faces``, ``edges``, ``camera``, ``shape``, ``heightfield``, ``valid``, ``path``,
+        ``format`` and per-format extras (see the module docstring).
+    """
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
+    if os.path.isdir(path):  # before the extension: a folder is not a file of an unknown format
+        raise FairsplineError(f"{path}: is a folder, not a scan file; give a scan file inside it")
     if ext not in SCAN_FORMATS:
         raise FairsplineError(f"{path}: unknown scan format {ext or '(no extension)'!r}; use one of "
                               f"{', '.join(SCAN_FORMATS)}")
     if not os.path.exists(path):
         raise FairsplineError(f"{path}: no such file; check the path")
-    if os.path.isdir(path):
-        raise FairsplineError(f"{path}: is a folder, not a scan file; give the file inside it")
     try:
         size = os.path.getsize(path)
     except OSError as e:
