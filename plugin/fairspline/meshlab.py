@@ -51,7 +51,7 @@ def plugin_sources():
                   Path(sys.prefix) / "share" / "fairspline" / "src",
                   here.parents[4] / "share" / "fairspline" / "src"]  # <prefix>/lib/pythonX.Y/site-packages/...
     for c in candidates:
-        if (c / "scripts" / "install-meshlab-plugin").is_file() and (c / "plugin" / "meshlab" / "CMakeLists.txt").is_file():
+        if (c / "scripts" / "install-meshlab-plugin").is_file() and (c / "plugin/meshlab/CMakeLists.txt").is_file():
             return c
     return None
 
@@ -68,7 +68,8 @@ def main(argv=None):
     int
         The exit code.
     """
-    ap = argparse.ArgumentParser(prog="python -m fairspline.meshlab", description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m fairspline.meshlab",
+                                 description=__doc__.split("\n\n")[0])
     g = ap.add_mutually_exclusive_group()
     g.add_argument("--install", action="store_true",
                    help="build the native plugin for this environment's pymeshlab and install it (needs a C++ "

@@ -201,6 +201,32 @@ def mesh_arrays(path):
     return m.vertex_matrix().copy(), m.face_matrix().copy()
 
 
+def script_filter(mlx):
+    """The MeshLab name of the (first) filter a FilterScript applies."""
+    import xml.etree.ElementTree as ET
+    return ET.parse(mlx).getroot().find("filter").get("name")
+
+
+HOLE_FILLER = "Close Holes with Fair B-spline Patches"
+
+
+@pytest.fixture(scope="session")
+def holed_bunny(make_samples, bunny_path, tmp_path_factory):
+    """pymeshlab's bunny with four holes cut out (sample_scans/make_samples.py): input for the hole filler."""
+    return make_samples.make_holed_bunny(str(tmp_path_factory.mktemp("holes")), bunny_path, seed=1)
+
+
+@pytest.fixture
+def example_input(face000, holed_bunny):
+    """``example_input(mlx)`` -> (the mesh an example FilterScript is meant for, what its layer must show):
+    the hole filler closes holes in a mesh, the scan filters take face000."""
+    def pick(mlx):
+        if script_filter(mlx) == HOLE_FILLER:
+            return Path(holed_bunny["path"]), "closed"
+        return face000, "coloured"
+    return pick
+
+
 @pytest.fixture
 def small_mesh(tmp_path):
     """A small grid mesh (ASCII PLY) that any reader takes."""

@@ -47,12 +47,16 @@ def test_surface_on_face000_gives_the_cli_mesh_and_leaves_the_scan(meshlab2025, 
 
 
 @pytest.mark.parametrize("mlx", EXAMPLES, ids=lambda p: p.name)
-def test_example_filterscripts_run(meshlab2025, face000, mlx, tmp_path):
-    rc, summary, err = run_host(meshlab2025, ["-i", face000, "-s", mlx, "--save-all", tmp_path])
+def test_example_filterscripts_run(meshlab2025, mlx, example_input, tmp_path):
+    mesh, expect = example_input(mlx)
+    rc, summary, err = run_host(meshlab2025, ["-i", mesh, "-s", mlx, "--save-all", tmp_path])
     assert rc == 0, err
     layers = _layers(summary)
-    assert len(layers) == 2 and layers[1]["vertices"] > 80000 and layers[1]["vertex_color"]
-    assert layers[0]["vertex_color"] is False
+    assert len(layers) == 2 and layers[0]["vertex_color"] is False
+    if expect == "closed":
+        assert layers[1]["vertices"] > layers[0]["vertices"] and layers[1]["faces"] > layers[0]["faces"]
+    else:
+        assert layers[1]["vertices"] > 80000 and layers[1]["vertex_color"]
 
 
 def test_lengths_take_a_percentage(meshlab2025, face000):

@@ -118,15 +118,23 @@ def test_output_values_are_pymeshlabs_dict(face):
 
 
 @pytest.mark.parametrize("mlx", EXAMPLES, ids=lambda p: p.name)
-def test_example_filterscripts_run(face, mlx):
-    before = face.mesh_number()
-    face.load_filter_script(str(mlx))
-    face.apply_filter_script()
-    assert face.mesh_number() == before + 1
-    m = face.current_mesh()
-    assert m.vertex_number() > 80000 and m.has_vertex_color() and m.has_vertex_scalar()
-    face.set_current_mesh(0)
-    assert not face.current_mesh().has_vertex_color()  # the scan itself is untouched
+def test_example_filterscripts_run(door, mlx, example_input):
+    mesh, expect = example_input(mlx)
+    ms = pymeshlab.MeshSet()
+    ms.load_new_mesh(str(mesh))
+    scan = ms.current_mesh()
+    n_vertices, n_faces = scan.vertex_number(), scan.face_number()
+    ms.load_filter_script(str(mlx))
+    ms.apply_filter_script()
+    assert ms.mesh_number() == 2
+    m = ms.current_mesh()
+    if expect == "closed":  # every vertex and face kept, patches added
+        assert m.vertex_number() > n_vertices and m.face_number() > n_faces
+    else:
+        assert m.vertex_number() > 80000 and m.has_vertex_color() and m.has_vertex_scalar()
+    ms.set_current_mesh(0)
+    assert not ms.current_mesh().has_vertex_color()  # the input itself is untouched
+    assert ms.current_mesh().face_number() == n_faces
 
 
 def test_filterscript_gives_the_same_mesh_as_the_call(face, face000, tmp_path):
