@@ -164,3 +164,35 @@ def test_empty_meshset_is_a_clear_error(door):
     with pytest.raises(FairsplineError, match="load one first"):
         ms.generate_fair_bspline_surface()
     assert ms.mesh_number() == 0
+
+
+def test_both_doors_close_holes_alike(make_samples, bunny_path, tmp_path):
+    """The hole filler through each door: the same layer, the patch faces selected and holding their
+    hole's number in face quality (the native door sets these from the report: its PLY cannot carry them)."""
+    holed = make_samples.make_holed_bunny(str(tmp_path), bunny_path, seed=1)["path"]
+    got = {}
+    try:
+        for name in ("python", "native"):
+            try:
+                fm.install(name)
+            except FairsplineError as exc:
+                if os.environ.get("FAIRSPLINE_REQUIRE_MESHLAB") == "1":
+                    pytest.fail(str(exc))
+                pytest.skip(str(exc))
+            ms = pymeshlab.MeshSet()
+            ms.load_new_mesh(holed)
+            n_faces = ms.current_mesh().face_number()
+            out = ms.meshing_close_holes_fair_bspline()
+            m = ms.current_mesh()
+            got[name] = (out, n_faces, m.vertex_matrix().copy(), m.face_matrix().copy(),
+                         m.face_selection_array().copy(), m.face_scalar_array().copy())
+    finally:
+        fm.install()
+    (po, pn, pv, pf, psel, pq), (no, nn, nv, nf, nsel, nq) = got["python"], got["native"]
+    assert po["holes_closed"] == no["holes_closed"] > 0 and pn == nn
+    np.testing.assert_array_equal(pv, nv)
+    np.testing.assert_array_equal(pf, nf)
+    np.testing.assert_array_equal(psel, nsel)
+    np.testing.assert_array_equal(psel, np.arange(len(pf)) >= pn)
+    np.testing.assert_array_equal(pq, nq)
+    assert set(np.unique(nq[nn:])) == {h["hole"] + 1 for h in no["holes"] if h["status"] == "closed"}

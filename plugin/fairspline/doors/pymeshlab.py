@@ -258,6 +258,7 @@ def _apply_native(ms, filt, kwargs):
         else:
             kw[k] = v
     before = _last_report()
+    before_id, n_faces = ms.current_mesh_id(), ms.current_mesh().face_number()
     try:
         _raw_apply_filter(ms, filt.name, **kw)
     except pymeshlab.PyMeshLabException as exc:
@@ -272,7 +273,37 @@ def _apply_native(ms, filt, kwargs):
     report = json.loads(_last_report())
     out = dict(report["measures"])
     out["layer_ids"] = [int(i) for i in report["layer_ids"]]
+    if filt is filters.FILL and out["layer_ids"]:
+        try:
+            _fill_marks(ms, out, n_faces, typed.get("select_patch", filt.param("select_patch").default))
+        except BaseException:
+            for mid in out["layer_ids"]:
+                ms.set_current_mesh(mid)
+                ms.delete_current_mesh()
+            ms.set_current_mesh(before_id)
+            raise
     return out
+
+
+def _fill_marks(ms, out, n_faces, select):
+    """The hole filler's patch marks on its new (current) layer, which the plugin's PLY does not carry:
+    face quality = hole number + 1 on each closed hole's patch faces (appended after the input's
+    ``n_faces``, hole by hole, as ``out["holes"]`` lists them), and, with ``select_patch``, those faces
+    selected -- as the Python door sets them from the filter's layer."""
+    start, ranges = n_faces, []
+    for h in out.get("holes") or []:
+        if h.get("status") == "closed" and h.get("patch_faces"):
+            ranges.append((start, start + int(h["patch_faces"]), int(h["hole"]) + 1))
+            start += int(h["patch_faces"])
+    for i in range(0, len(ranges), 50):  # muparser expressions of a bounded depth
+        expr = "0" if i == 0 else "fq"
+        for a, b, k in reversed(ranges[i:i + 50]):
+            expr = f"((fi >= {a} && fi < {b}) ? {k} : {expr})"
+        ms.compute_scalar_by_function_per_face(q=expr)
+    if select and ranges:
+        sel = np.zeros(ms.current_mesh().face_number(), bool)
+        sel[n_faces:start] = True
+        _select_faces(ms, sel)
 
 
 def scan_from_mesh(mesh):
