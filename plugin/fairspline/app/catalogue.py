@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import os
 from dataclasses import dataclass, field
 
 from ..core.errors import FairsplineError
@@ -22,8 +23,11 @@ __all__ = ["Param", "Filter", "FILTERS", "get", "catalogue_json", "check_params"
 class Param:
     """One filter parameter.
 
-    ``type`` is one of ``bool``, ``int``, ``float``, ``enum``.  ``minimum``/``maximum`` bound numeric
-    values (inclusive); ``choices`` lists enum values, the first being the default unless given.
+    ``type`` is one of ``bool``, ``int``, ``float``, ``enum``, ``path``.  ``minimum``/``maximum`` bound
+    numeric values (inclusive); ``choices`` lists enum values, the first being the default unless given.
+    A ``path`` is an output file the filter writes besides its layers (default ``""``: none);
+    ``formats`` lists the extensions it takes, and with ``multiple`` it takes several (a repeatable
+    option; checked to a tuple, ``()`` for none).
     """
 
     name: str
@@ -35,10 +39,14 @@ class Param:
     choices: tuple = ()
     minimum: float | None = None
     maximum: float | None = None
+    formats: tuple = ()
+    multiple: bool = False
 
     def check(self, value, filter_name=""):
         """Return ``value`` converted to this parameter's type, or raise FairsplineError."""
         where = f"{filter_name}: parameter {self.name!r}"
+        if self.type == "path":
+            return self._check_path(value, where)
         if self.type == "bool":
             if isinstance(value, str):
                 low = value.strip().lower()
@@ -71,6 +79,27 @@ class Param:
         if self.maximum is not None and v > self.maximum:
             raise FairsplineError(f"{where} is {v}; it must be at most {self.maximum}{' ' + self.unit if self.unit else ''}")
         return v
+
+
+    def _check_path(self, value, where):
+        items = list(value) if isinstance(value, (list, tuple)) else [value]
+        out = []
+        for v in items:
+            if v is None or v == "":
+                continue
+            if not isinstance(v, (str, os.PathLike)):
+                raise FairsplineError(f"{where} must be a file name, not {v!r}")
+            v = os.fspath(v)
+            ext = os.path.splitext(v)[1].lower()
+            if self.formats and ext not in self.formats:
+                raise FairsplineError(f"{where}: {v}: cannot write {ext or '(no extension)'!r} files; give a name "
+                                      f"ending in one of {', '.join(self.formats)}")
+            out.append(v)
+        if self.multiple:
+            return tuple(out)
+        if len(out) > 1:
+            raise FairsplineError(f"{where} takes one file name, not {len(out)}")
+        return out[0] if out else ""
 
 
 @dataclass(frozen=True)
@@ -110,6 +139,22 @@ def _grid_params():
               "neighbouring vertices).", label="Cell size", unit="mesh units", minimum=0.0),
         Param("min_island", "int", 200, "Connected pieces of measured cells smaller than this are "
               "floating islands: dropped and counted.", label="Minimum island", unit="cells", minimum=0),
+    )
+
+
+#: the extensions of fairspline.io.cad.CAD_FORMATS (kept here so the catalogue imports no numeric code;
+#: tests/io/test_cad_errors.py checks they agree)
+CAD_EXTENSIONS = (".step", ".stp", ".iges", ".igs", ".3dm")
+CAD_UNITS = ("mm", "cm", "m", "um", "in", "ft")
+
+
+def _cad_params(what):
+    return (
+        Param("cad", "path", "", f"Also write {what} for CAD, by the extension: STEP (.step, .stp), IGES (.iges, "
+              ".igs) or Rhino (.3dm); repeatable on the command line. Needs pip install fairspline[cad].",
+              label="CAD file", formats=CAD_EXTENSIONS, multiple=True),
+        Param("cad_units", "enum", "mm", "Length unit of the scan, written into the CAD file (coordinates are "
+              "written as they are, not scaled).", label="CAD units", choices=CAD_UNITS),
     )
 
 
@@ -169,8 +214,8 @@ SURFACE = Filter(
         Param("max_memory", "float", 0.0, "Refuse solves estimated to need more memory than this; a "
               "tolerance search stays within it (0: the memory available).", label="Memory limit", unit="MB",
               minimum=0.0),
-    ),
-    run=".pipeline:run_surface",
+    ) + _cad_params("the fair surface as a B-spline face trimmed to the scan's footprint"),
+    run=".jobs:run_surface",
     outputs=("mesh", "inserted", "control_net"),
 )
 
@@ -195,8 +240,8 @@ CURVE = Filter(
               minimum=1, maximum=1000),
         Param("percentile", "float", 2.0, "Robust colour range percentile.", label="Colour percentile",
               unit="%", minimum=0.0, maximum=49.0),
-    ),
-    run=".pipeline:run_curve",
+    ) + _cad_params("the fair curve as a B-spline curve"),
+    run=".jobs:run_curve",
     outputs=("curve",),
 )
 
@@ -244,7 +289,8 @@ def catalogue_json():
         "outputs": list(f.outputs),
         "params": [{"name": p.name, "type": p.type, "default": p.default, "help": p.help,
                     "label": p.label or p.name, "unit": p.unit, "choices": list(p.choices),
-                    "minimum": p.minimum, "maximum": p.maximum} for p in f.params],
+                    "minimum": p.minimum, "maximum": p.maximum, "formats": list(p.formats),
+                    "multiple": p.multiple} for p in f.params],
     } for f in FILTERS], indent=1)
 
 

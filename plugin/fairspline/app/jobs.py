@@ -1,5 +1,10 @@
 """The one job runner: read -> run -> write, with the outputs checked before any work and written
-atomically.  The CLI, the batch runner and the demo use it."""
+atomically.  The CLI, the batch runner and the demo use it.
+
+:func:`run_surface` and :func:`run_curve` are the catalogue's runners of the surface and curve
+filters: the pipeline's (plain arrays in and out) followed by the files the filter's own parameters
+name (``cad``), so that every door, the pymeshlab one and the MeshLab bridge included, writes them
+under the same output policy."""
 from __future__ import annotations
 
 import os
@@ -7,7 +12,49 @@ import time
 
 from . import catalogue as filters
 
-__all__ = ["run_filter", "demo"]
+__all__ = ["run_filter", "demo", "run_surface", "run_curve"]
+
+
+def _check_cad(checked, input_paths, overwrite):
+    from ..io.cad import check_cad_output
+    for path in checked.get("cad") or ():
+        check_cad_output(path, overwrite=overwrite, input_paths=input_paths)
+
+
+def _with_cad(filt, scan, progress, overwrite, params):
+    """Run ``filt``'s pipeline function, then write its ``cad`` files (checked before the run)."""
+    from . import pipeline
+    checked = filters.check_params(filt, params)
+    paths = checked["cad"]
+    inputs = [scan["path"]] if scan.get("path") else []
+    _check_cad(checked, inputs, overwrite)
+    run = pipeline.run_surface if filt is filters.SURFACE else pipeline.run_curve
+    result = run(scan, progress=progress, **params)
+    if paths:
+        from ..io import cad
+        m = result["measures"]
+        kw = dict(units=checked["cad_units"], tolerance=m.get("tolerance"), rms_error=m.get("rms_error"),
+                  overwrite=overwrite, input_paths=inputs)
+        fit = result["fit"]
+        if filt is filters.SURFACE:
+            cad.write_surface_cad(paths, fit.surface, footprint=result["footprint"], parameters=fit.parameters, **kw)
+        else:
+            cad.write_curve_cad(paths, fit.curve, **kw)
+        m["cad"] = list(paths)
+    return result
+
+
+def run_surface(scan, progress=None, *, overwrite=False, **params):
+    """The surface filter (:func:`fairspline.app.pipeline.run_surface`), and its ``cad`` files written.
+
+    ``overwrite`` replaces existing CAD files; an input scan is never overwritten.
+    """
+    return _with_cad(filters.SURFACE, scan, progress, overwrite, params)
+
+
+def run_curve(scan, progress=None, *, overwrite=False, **params):
+    """The curve filter (:func:`fairspline.app.pipeline.run_curve`), and its ``cad`` files written."""
+    return _with_cad(filters.CURVE, scan, progress, overwrite, params)
 
 
 def _layer_out(layer, path, inputs, overwrite):
@@ -26,9 +73,12 @@ def run_filter(filt, input_path, output, *, params, report=None, png=None, splin
     outs = [(output, None)] + [(x, f) for x, f in ((report, (".json",)), (png, (".png",)), (spline, (".npz",))) if x]
     for path, formats in outs:  # refuse bad outputs before any work
         check_output(path, overwrite=overwrite, input_paths=inputs, **({"formats": formats} if formats else {}))
+    _check_cad(checked, inputs, overwrite)
     t0 = time.perf_counter()
     scan = read_scan(input_path)
-    result = filt.runner()(scan, progress=progress, **checked)
+    runner = filt.runner()
+    extra_kw = {"overwrite": overwrite} if runner in (run_surface, run_curve) else {}
+    result = runner(scan, progress=progress, **checked, **extra_kw)
     layers = result["layers"]
     stem, ext = os.path.splitext(output)
     extra = [f"{stem}_{layer['name']}{ext if layer.get('faces') is not None else '.ply'}" for layer in layers[1:]]

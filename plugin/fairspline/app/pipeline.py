@@ -149,7 +149,7 @@ def run_surface(scan, progress=None, **params):
         "vertices": int(tess["vertices"].shape[0]), "faces": int(tess["faces"].shape[0]),
         "timings": times, **colour,
     }
-    return {"layers": layers, "measures": measures, "fit": fit, "scan_grid": sg}
+    return {"layers": layers, "measures": measures, "fit": fit, "scan_grid": sg, "footprint": fp}
 
 
 def _inserted_layer(fit, mask, fp):
@@ -241,13 +241,15 @@ def run_curve(scan, progress=None, **params):
     kw = dict(alpha=p["alpha"], beta=p["beta"], parameterization=p["parameterization"], adp=p["adp"],
               degree=p["degree"])
     _progress(progress, 0.1, f"fitting a fair curve to {len(pts)} points")
+    tolerance = None
     if p["mode"] == "interpolate":
         fit = interpolate_curve(pts, **kw)
     elif p["segments"]:
         fit = approximate_curve(pts, segments=p["segments"], **kw)
     else:
         diag = float(np.linalg.norm(pts.max(0) - pts.min(0)))
-        fit = approximate_curve(pts, tolerance=p["tolerance"] or AUTO_TOLERANCE * diag, **kw)
+        tolerance = p["tolerance"] or AUTO_TOLERANCE * diag
+        fit = approximate_curve(pts, tolerance=tolerance, **kw)
     t = np.linspace(0.0, fit.segments, fit.segments * p["samples"] + 1)
     xyz = fit.curve(t)
     curv = fit.curve.curvature(t)
@@ -258,7 +260,8 @@ def run_curve(scan, progress=None, **params):
     vals = curv["curvature"]
     rgba, rng = colorize(vals, p["percentile"], signed=xyz.shape[1] == 2)
     layer["vertex_colors"], layer["vertex_quality"] = rgba, vals
-    measures = {"rms_error": fit.rms_error, "segments": fit.segments, "mode": p["mode"], "energy": fit.energy,
+    measures = {"rms_error": fit.rms_error, "tolerance": tolerance, "segments": fit.segments, "mode": p["mode"],
+                "energy": fit.energy,
                 "points": int(len(pts)), "inserted": int(len(fit.inserted)), "source": source,
                 "curvature": field, "curvature_range": list(rng),
                 "timings": {"total": time.perf_counter() - t0}}

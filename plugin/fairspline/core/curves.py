@@ -37,6 +37,19 @@ class CurveFit:
     def to_scipy(self):
         return self.curve.to_scipy()
 
+    def to_cad(self, path, *, units="mm", tolerance=None, overwrite=False):
+        """Write the curve for CAD as a B-spline curve: a STEP or IGES edge, or a 3dm NurbsCurve, by the
+        extension (``[cad]`` extra); ``units`` and ``tolerance`` as :meth:`SurfaceFit.to_cad`.
+
+        Returns
+        -------
+        list of str
+            The paths written (see :func:`fairspline.io.cad.write_curve_cad`).
+        """
+        from ..io.cad import write_curve_cad  # file I/O stays out of the numeric core's import
+        return write_curve_cad(path, self.curve, units=units, tolerance=tolerance, rms_error=self.rms_error,
+                               overwrite=overwrite)
+
 
 def _check_points(points, minimum):
     try:

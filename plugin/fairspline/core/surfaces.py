@@ -57,6 +57,30 @@ class SurfaceFit:
     def to_pyvista(self, samples=(50, 50)):
         return self.surface.to_pyvista(samples)
 
+    def to_cad(self, path, *, footprint=None, units="mm", tolerance=None, overwrite=False):
+        """Write the surface for CAD as a B-spline face: STEP, IGES or 3dm by the extension (``[cad]`` extra).
+
+        Parameters
+        ----------
+        path : path or list of paths
+            ``.step``/``.stp``, ``.iges``/``.igs``, ``.3dm``.
+        footprint : (nu, nv) bool, optional
+            The grid cells to keep (e.g. ``ScanGrid.footprint``): the face is trimmed to them by fair
+            closed B-spline curves in (u, v).  None: the whole domain, untrimmed.
+        units : str
+            The grid's length unit (mm, cm, m, um, in, ft), written into the file; nothing is scaled.
+        tolerance : float, optional
+            The tolerance the fit was asked for, written into the file's metadata with ``rms_error``.
+
+        Returns
+        -------
+        list of str
+            The paths written (see :func:`fairspline.io.cad.write_surface_cad`).
+        """
+        from ..io.cad import write_surface_cad  # file I/O stays out of the numeric core's import
+        return write_surface_cad(path, self.surface, footprint=footprint, parameters=self.parameters, units=units,
+                                 tolerance=tolerance, rms_error=self.rms_error, overwrite=overwrite)
+
 
 def _pair(x, name):
     try:

@@ -427,6 +427,9 @@ def run(inputs, outdir, *, params=None, filter="surface", workers=None, schedule
         raise FairsplineError(f"batch runs the surface or curve filter, not {filt.name}")
     params = dict(params or {})
     checked = filters.check_params(filt, params)  # usage errors before any work
+    if checked.get("cad"):
+        raise FairsplineError("cad= names one file, and batch fits many scans; write CAD files per scan with "
+                              "fairspline surface SCAN --cad NAME.step, or sfit.to_cad(path) in Python")
     fmt = fmt if str(fmt).startswith(".") else "." + str(fmt)
     if fmt.lower() not in MESH_FORMATS:
         raise FairsplineError(f"format {fmt!r}: use one of {', '.join(MESH_FORMATS)}")

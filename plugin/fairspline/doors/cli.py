@@ -32,13 +32,17 @@ class _UsageError(Exception):
     pass
 
 
-def _add_catalogue_options(parser, filt):
+def _add_catalogue_options(parser, filt, paths=True):
     group = parser.add_argument_group(f"{filt.name} parameters")
     for p in filt.params:
         flag = "--" + p.name.replace("_", "-")
         p = _escaped(p)
         unit = f" [{p.unit}]" if p.unit else ""
-        if p.type == "bool":
+        if p.type == "path":
+            if paths:  # an output file of the filter; a repeatable option when it takes several
+                group.add_argument(flag, dest=p.name, action="append" if p.multiple else "store", default=None,
+                                   metavar="PATH", help=p.help)
+        elif p.type == "bool":
             group.add_argument(flag, dest=p.name, action=argparse.BooleanOptionalAction, default=None,
                                help=f"{p.help} (default: {'on' if p.default else 'off'})")
         elif p.type == "enum":
@@ -108,7 +112,7 @@ def build_parser():
     b.add_argument("--spline", action="store_true", help="also save each spline as .npz")
     b.add_argument("--no-resume", dest="resume", action="store_false",
                    help="redo scans whose output is newer than the input (default: skip them)")
-    _add_catalogue_options(b, filters.SURFACE)
+    _add_catalogue_options(b, filters.SURFACE, paths=False)  # one output file for many scans makes no sense
     return parser
 
 

@@ -35,13 +35,32 @@ import os
 
 import numpy as np
 
-from ..core.bspline import UniformBSpline, UniformBSplineSurface, local_stiffness, collocation
+from ..core.bspline import (
+    UniformBSpline,
+    UniformBSplineSurface,
+    collocation,
+    local_stiffness,
+)
 from ..core.errors import FairsplineError
 from .output import atomic_path, check_output
 
-__all__ = ["CAD_FORMATS", "CAD_UNITS", "check_cad_output", "write_surface_cad", "write_curve_cad", "trim_loops",
-           "fair_closed_curve", "read_cad", "sub_shapes", "surface_to_occ", "curve_to_occ", "surface_to_rhino", "curve_to_rhino",
-           "trimmed_faces"]
+__all__ = [
+    "CAD_FORMATS",
+    "CAD_UNITS",
+    "check_cad_output",
+    "curve_to_occ",
+    "curve_to_rhino",
+    "fair_closed_curve",
+    "occ_triangulation",
+    "read_cad",
+    "sub_shapes",
+    "surface_to_occ",
+    "surface_to_rhino",
+    "trim_loops",
+    "trimmed_faces",
+    "write_curve_cad",
+    "write_surface_cad",
+]
 
 #: extension -> (format, library that writes it)
 CAD_FORMATS = {".step": ("STEP", "OCP"), ".stp": ("STEP", "OCP"), ".iges": ("IGES", "OCP"), ".igs": ("IGES", "OCP"),
@@ -58,8 +77,8 @@ def _library(name, why):
     """Import OCP or rhino3dm, or say which extra to install."""
     try:
         if name == "OCP":
-            import OCP.BRepCheck  # noqa: F401  (the package itself imports even when broken)
             import OCP as mod
+            import OCP.BRepCheck  # noqa: F401  (the package itself imports even when broken)
         else:
             import rhino3dm as mod
     except ImportError as e:
@@ -295,7 +314,11 @@ def trimmed_faces(surface, loops=None):
     Returns a ``TopoDS_Face`` for one face, else a ``TopoDS_Compound`` of faces; it passes ``BRepCheck_Analyzer``.
     """
     from OCP.BRep import BRep_Builder
-    from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeEdge, BRepBuilderAPI_MakeFace, BRepBuilderAPI_MakeWire
+    from OCP.BRepBuilderAPI import (
+        BRepBuilderAPI_MakeEdge,
+        BRepBuilderAPI_MakeFace,
+        BRepBuilderAPI_MakeWire,
+    )
     from OCP.BRepLib import BRepLib
     from OCP.TopoDS import TopoDS_Compound
     geom = surface_to_occ(surface)
@@ -339,8 +362,8 @@ def trimmed_faces(surface, loops=None):
 def _occ_bspline_curve_data(edge):
     """(poles (n, 3), flat knots, degree, rational) of an edge's 3-D curve, as a B-spline."""
     from OCP.BRep import BRep_Tool
-    from OCP.GeomConvert import GeomConvert
     from OCP.Geom import Geom_TrimmedCurve
+    from OCP.GeomConvert import GeomConvert
     curve = BRep_Tool.Curve_s(edge, 0.0, 0.0)
     curve = curve[0] if isinstance(curve, tuple) else curve
     first, last = BRep_Tool.Range_s(edge)
@@ -629,6 +652,32 @@ def _write_one(path, ext, shape, meta, write_3dm):
 
 
 # --- readers (for tests and checks) ----------------------------------------------------------------------
+
+def occ_triangulation(shape, deflection):
+    """OpenCASCADE's own tessellation of a shape's faces (``BRepMesh_IncrementalMesh``, chordal ``deflection``
+    in the shape's units): vertices (n, 3) and triangles (k, 3), for pictures and area checks."""
+    from OCP.BRep import BRep_Tool
+    from OCP.BRepMesh import BRepMesh_IncrementalMesh
+    from OCP.TopLoc import TopLoc_Location
+    BRepMesh_IncrementalMesh(shape, float(deflection), False, 0.5, True)
+    verts, tris, base = [], [], 0
+    for face in sub_shapes(shape, "face"):
+        loc = TopLoc_Location()
+        tri = BRep_Tool.Triangulation_s(face, loc)
+        if tri is None:
+            continue
+        trsf = loc.Transformation()
+        v = np.array([[q.X(), q.Y(), q.Z()] for q in (tri.Node(i).Transformed(trsf) for i in range(1, tri.NbNodes() + 1))])
+        t = np.array([tri.Triangle(i).Get() for i in range(1, tri.NbTriangles() + 1)], np.int64) - 1
+        if face.Orientation().name.endswith("REVERSED"):
+            t = t[:, ::-1]
+        verts.append(v)
+        tris.append(t + base)
+        base += len(v)
+    if not verts:
+        raise FairsplineError("OpenCASCADE made no triangles of the shape")
+    return np.concatenate(verts), np.concatenate(tris)
+
 
 def read_cad(path, *, units="mm"):
     """Read a CAD file written here: an OpenCASCADE ``TopoDS_Shape`` (STEP, IGES; coordinates in ``units``,
