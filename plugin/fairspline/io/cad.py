@@ -621,9 +621,9 @@ def write_curve_cad(paths, curve, *, units="mm", tolerance=None, rms_error=None,
     list of str
         The paths written.
     """
-    from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeEdge
     units = _units(units)
     checked = [check_cad_output(p, overwrite=overwrite, input_paths=input_paths) for p in _paths(paths)]
+    from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeEdge
     if not isinstance(curve, UniformBSpline):
         raise FairsplineError(f"write_curve_cad takes a UniformBSpline, not {type(curve).__name__}")
     _curve_points(curve, 3)
