@@ -136,6 +136,11 @@ void addParameters(const cat::Filter &f, RichParameterList &par, const MeshModel
 #else
 		case cat::P_LENGTH: par.addParam(RichAbsPerc(name, p.defaultNumber, 0, span, desc, tip)); break;
 #endif
+#if FAIRSPLINE_MESHLAB_API >= 2022
+		case cat::P_PATH: par.addParam(RichFileSave(name, QString(), QString::fromUtf8(p.choices[0]), desc, tip)); break;
+#else
+		case cat::P_PATH: par.addParam(RichSaveFile(name, QString(), QString::fromUtf8(p.choices[0]), desc, tip)); break;
+#endif
 		}
 	}
 }
@@ -168,6 +173,7 @@ bool parametersToJson(const cat::Filter &f, const RichParameterList &par, QJsonO
 		case cat::P_INT: out[name] = par.getInt(name); break;
 		case cat::P_FLOAT:
 		case cat::P_LENGTH: out[name] = userFloat(par.getFloat(name)); break;  // RichFloat or RichAbsPerc
+		case cat::P_PATH: out[name] = par.getSaveFileName(name); break;  // empty: no file
 		case cat::P_ENUM: {
 			int k = par.getEnum(name);
 			if (k < 0 || k >= p.nChoices) {

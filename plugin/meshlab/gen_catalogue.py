@@ -20,7 +20,7 @@ import sys
 CLASSES = {"Generic", "Selection", "Cleaning", "Remeshing", "FaceColoring", "VertexColoring",
            "MeshColoring", "MeshCreation", "Smoothing", "Quality", "Layer", "RasterLayer", "Normal",
            "Sampling", "Texture", "RangeMap", "PointSet", "Measure", "Polygonal", "Camera"}
-TYPES = ("bool", "int", "float", "enum")
+TYPES = ("bool", "int", "float", "enum", "path")
 #: A float in this unit is a length: MeshLab shows and takes lengths as RichAbsPerc/RichPercentage (an
 #: absolute value with its percentage of the bounding-box diagonal), which is also what makes pymeshlab
 #: accept ``PercentageValue`` and ``PureValue`` for it, and what keeps text out of the dialog's field.
@@ -28,10 +28,11 @@ LENGTH_UNIT = "mesh units"
 #: MeshLab 2020.09's dialog has no scroll area and sizes itself from its content's size hint, in which a
 #: word-wrapped label is guessed at another width than the one it gets: a long info text came out taller
 #: than planned and pushed the last rows under the buttons.  That flavour shows the info's leading whole
-#: sentences, at most this many characters, broken into lines of at most DIALOG_LINE_CHARS by hand
-#: (<br>), so the label is as tall as its hint.
+#: sentences without their asides in parentheses (the Help button shows the whole info), at most this
+#: many characters, broken into lines of at most DIALOG_LINE_CHARS by hand (<br>), so the label is as
+#: tall as its hint.  The surface filter's 23 rows then fit a 900-pixel screen with the buttons.
 DIALOG_INFO_CHARS = 200
-DIALOG_LINE_CHARS = 48
+DIALOG_LINE_CHARS = 60
 
 
 def kind(p) -> str:
@@ -40,12 +41,14 @@ def kind(p) -> str:
 
 
 def dialog_info(info, limit=DIALOG_INFO_CHARS, line=DIALOG_LINE_CHARS) -> str:
-    """The leading whole sentences of ``info`` within ``limit`` characters (at least the first), as
-    lines of at most ``line`` characters joined by ``<br>`` (MeshLab shows the info as rich text)."""
+    """The leading whole sentences of ``info`` without their asides in parentheses, within ``limit``
+    characters (at least the first), as lines of at most ``line`` characters joined by ``<br>`` (MeshLab
+    shows the info as rich text)."""
     import re
     import textwrap
 
-    sentences = re.split(r"(?<=[.!?])\s+(?=[A-Z])", info.strip())
+    info = re.sub(r"\s*\([^()]*\)", "", info.strip())
+    sentences = re.split(r"(?<=[.!?])\s+(?=[A-Z])", info)
     out = sentences[0]
     for s in sentences[1:]:
         if len(out) + 1 + len(s) > limit:
@@ -99,13 +102,23 @@ def tooltip(p) -> str:
         parts.append("Absolute, or a percentage of the bounding-box diagonal.")
     if p["type"] == "enum":
         parts.append(f"Choices: {', '.join(p['choices'])}.")
+    if p["type"] == "path":
+        parts.append(f"Extensions: {', '.join(p['formats'])}.")
     default = p["default"]
     if p["type"] == "bool":
         default = "true" if default else "false"
     elif p["type"] in ("int", "float"):
         default = fmt_num(default)
+    elif p["type"] == "path":
+        default = "none (empty)" if not default else default
     parts.append(f"Default: {default}.")
     return " ".join(parts)
+
+
+def file_filter(p) -> str:
+    """A path parameter's file-dialog filter (Qt's ``Label (*.a *.b)``)."""
+    label = p.get("label") or p["name"]
+    return f"{label} (" + " ".join("*" + e for e in p["formats"]) + ")" if p.get("formats") else f"{label} (*)"
 
 
 def description(p) -> str:
@@ -138,14 +151,15 @@ def generate(catalogue) -> str:
          "#ifndef FAIRSPLINE_CATALOGUE_H", "#define FAIRSPLINE_CATALOGUE_H", "",
          "namespace fairspline_catalogue {", "",
          "// P_LENGTH: a float in mesh units, shown and taken as MeshLab takes lengths (RichAbsPerc)",
-         "enum ParamType { P_BOOL, P_INT, P_FLOAT, P_ENUM, P_LENGTH };", "",
+         "// P_PATH: an output file the filter writes besides its layers (RichSaveFile; empty: none)",
+         "enum ParamType { P_BOOL, P_INT, P_FLOAT, P_ENUM, P_LENGTH, P_PATH };", "",
          "struct Param {",
          "  const char *name;        // the catalogue's (and the Python side's) parameter name",
          "  ParamType type;",
          "  const char *description; // dialog label",
          "  const char *tooltip;     // help + range + default",
          "  double defaultNumber;    // bool/int/float default; enum: index of the default choice",
-         "  const char *const *choices;",
+         "  const char *const *choices; // enum: the choices; path: one, the file dialog's filter",
          "  int nChoices;",
          "};", "",
          "struct Filter {",
@@ -163,13 +177,18 @@ def generate(catalogue) -> str:
             if p["type"] == "enum":
                 L.append(f"static const char *const choices_{i}_{j}[] = {{"
                          + ", ".join(c_str(c) for c in p["choices"]) + "};")
+            elif p["type"] == "path":
+                L.append(f"static const char *const choices_{i}_{j}[] = {{{c_str(file_filter(p))}}};")
         L.append(f"static const char *const classes_{i}[] = {{"
                  + ", ".join(c_str(c) for c in f["meshlab_class"]) + "};")
         L.append(f"static const Param params_{i}[] = {{")
         for j, p in enumerate(f["params"]):
-            t = {"bool": "P_BOOL", "int": "P_INT", "float": "P_FLOAT", "enum": "P_ENUM", "length": "P_LENGTH"}[kind(p)]
+            t = {"bool": "P_BOOL", "int": "P_INT", "float": "P_FLOAT", "enum": "P_ENUM", "length": "P_LENGTH",
+                 "path": "P_PATH"}[kind(p)]
             if p["type"] == "enum":
                 d, ch, n = str(p["choices"].index(p["default"])), f"choices_{i}_{j}", len(p["choices"])
+            elif p["type"] == "path":
+                d, ch, n = "0", f"choices_{i}_{j}", 1
             else:
                 d, ch, n = fmt_num(p["default"]), "nullptr", 0
             L.append(f"  {{{c_str(p['name'])}, {t}, {c_str(description(p))},\n"
@@ -186,7 +205,8 @@ def generate(catalogue) -> str:
     return "\n".join(L)
 
 
-RICH_TYPES = {"bool": "RichBool", "int": "RichInt", "float": "RichFloat", "enum": "RichEnum", "length": "RichAbsPerc"}
+RICH_TYPES = {"bool": "RichBool", "int": "RichInt", "float": "RichFloat", "enum": "RichEnum", "length": "RichAbsPerc",
+              "path": "RichSaveFile"}
 #: The percentage range written with a length into a FilterScript.  MeshLab records the current mesh's
 #: bounding-box diagonal there; the value itself is absolute and is all that a run reads.
 SCRIPT_LENGTH_RANGE = (0.0, 100.0)
@@ -203,6 +223,11 @@ def param_value(p, value):
         return "true" if value else "false"
     if p["type"] == "enum":
         return str(p["choices"].index(value))
+    if p["type"] == "path":  # MeshLab's save-file parameter holds one file
+        value = [value] if isinstance(value, str) else list(value)
+        if len(value) > 1:
+            raise SystemExit(f"gen_catalogue: {p['name']}: a FilterScript holds one file, not {len(value)}")
+        return value[0] if value else ""
     return fmt_num(value) if p["type"] == "int" else repr(float(value))
 
 
@@ -225,8 +250,10 @@ def filterscript(catalogue, names, overrides=None) -> str:
             if p["type"] == "enum":
                 extra = f' enum_cardinality="{len(p["choices"])}"' + "".join(
                     f' enum_val{i}="{xml_attr(c)}"' for i, c in enumerate(p["choices"]))
+            if p["type"] == "path":
+                extra = f' ext="{xml_attr(file_filter(p))}"'
             out.append(f'  <Param name="{xml_attr(p["name"])}" type="{RICH_TYPES[kind(p)]}" '
-                       f'value="{param_value(p, value)}"{extra} description="{xml_attr(description(p))}" '
+                       f'value="{xml_attr(param_value(p, value))}"{extra} description="{xml_attr(description(p))}" '
                        f'tooltip="{xml_attr(tooltip(p))}"/>')
         out.append(" </filter>")
     out.append("</FilterScript>")
@@ -293,7 +320,7 @@ def main(argv=None):
             key, _, value = item.partition("=")
             p = next(p for p in next(f for f in catalogue if f["name"] == args.mlx[-1])["params"] if p["name"] == key)
             over[key] = {"bool": lambda v: v.lower() in ("1", "true", "yes"), "int": int, "float": float,
-                         "enum": str}[p["type"]](value)
+                         "enum": str, "path": str}[p["type"]](value)
         text = filterscript(catalogue, args.mlx, {args.mlx[-1]: over})
     else:
         text = generate(catalogue)

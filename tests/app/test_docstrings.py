@@ -10,8 +10,8 @@ import pytest
 import fairspline
 
 PACKAGE = os.path.dirname(os.path.abspath(fairspline.__file__))
-#: the job runner is being rewritten by its owner on issue 12 (the doors on one job runner)
-NOT_YET = {os.path.join("app", "jobs.py")}
+#: files not yet held to the standard (none)
+NOT_YET = set()
 CITES_THE_PAPER = {("app/pipeline.py", "run_surface"), ("app/pipeline.py", "run_curve"),
                    ("io/render.py", "plot_curve"), ("scan/__init__.py", "grid_from_points"),
                    ("app/fill.py", "run_fill"), ("app/fill.py", "fill_scan")}

@@ -25,10 +25,7 @@ ALLOWED = {
     "meshlab": {"doors"},
 }
 #: cycles that exist and are someone's open work; each entry must still be a cycle (else remove it)
-KNOWN_CYCLES = {
-    frozenset({"fairspline.doors.batch", "fairspline.doors.cli"}):
-        "cli.main imports batch, batch.main_from_args imports cli._params (issue 12: the doors on one job runner)",
-}
+KNOWN_CYCLES = {}
 
 
 def _modules():

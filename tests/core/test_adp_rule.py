@@ -11,6 +11,7 @@ import warnings
 import numpy as np
 import pytest
 import reference_dense as R
+
 from fairspline.core import parameterize as P
 from fairspline.core.errors import FairsplineError
 

@@ -5,10 +5,10 @@ the truncated-power formula and integrated exactly; eq. (4) of the paper is chec
 """
 import numpy as np
 import pytest
+import reference_dense as R
 import scipy.sparse
 from scipy.interpolate import BSpline
 
-import reference_dense as R
 import fairspline as fs
 
 DEGREES = [2, 3, 4, 5]

@@ -7,9 +7,9 @@ own derivatives (exactness of curvature.py), then against the truth (accuracy of
 """
 import numpy as np
 import pytest
+import reference_dense as R
 import sympy as sp
 
-import reference_dense as R
 import fairspline as fs
 
 us, vs = sp.symbols("u v", real=True)

@@ -7,16 +7,21 @@ from collections import Counter
 
 import numpy as np
 import pytest
+import reference_dense  # noqa: F401  (puts plugin/ on sys.path for a plain checkout)
 from matplotlib.path import Path
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import shortest_path
 
-import reference_dense  # noqa: F401  (puts plugin/ on sys.path for a plain checkout)
 from fairspline.core.intersect import triangles_cross
 from fairspline.core.meshtopo import boundary_components, faces_within, mesh_topology, vertex_rings
 from fairspline.core.tessellate import boundary_loops, grid_faces, lattice_fill
-from fairspline.core.triangulate import (distance_to_polygon, lattice_points, points_in_polygon, polygon_is_simple,
-                                         triangulate_polygon)
+from fairspline.core.triangulate import (
+    distance_to_polygon,
+    lattice_points,
+    points_in_polygon,
+    polygon_is_simple,
+    triangulate_polygon,
+)
 
 
 def star(n, seed, wobble=0.6):

@@ -127,8 +127,9 @@ def _noisy_sheet_and_dem():
     T = truth(X, Y)
     noisy = T + 0.01 * np.random.default_rng(3).standard_normal(T.shape)
     out = [("noisy sheet", np.dstack([X, Y, noisy]), T, (30, 30))]
-    import matplotlib
     import os
+
+    import matplotlib
     path = os.path.join(os.path.dirname(matplotlib.__file__), "mpl-data", "sample_data", "jacksboro_fault_dem.npz")
     if os.path.exists(path):
         Z = np.load(path)["elevation"].astype(float)[::2, ::2].T

@@ -13,6 +13,7 @@ import os
 
 import numpy as np
 import pytest
+
 from fairspline.core import noise as N
 from fairspline.core.errors import FairsplineError
 

@@ -5,9 +5,9 @@ Every expected value is computed here or in tests/reference_dense.py from the pa
 """
 import numpy as np
 import pytest
+import reference_dense as R
 from scipy.interpolate import make_interp_spline
 
-import reference_dense as R
 import fairspline as fs
 
 TABLES = {"table1": R.TABLE1, "table2": R.TABLE2}

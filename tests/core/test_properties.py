@@ -7,9 +7,10 @@ not; curves equal the dense reference for all degrees.
 """
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings, strategies as st
-
 import reference_dense as R
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
 import fairspline as fs
 
 SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])

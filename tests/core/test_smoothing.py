@@ -14,7 +14,6 @@ from fairspline.core.bspline import collocation, stiffness
 from fairspline.core.energies import grid_energy_terms
 from fairspline.core.smoothing import PenalizedCurve, PenalizedGrid, periodic_wrap, solve_for_tolerance
 
-
 # ----------------------------------------------------------------------------- the systems, densely
 
 @pytest.mark.parametrize("closed", [False, True])

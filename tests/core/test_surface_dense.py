@@ -9,8 +9,8 @@ built from exact Gram and stiffness matrices (Kronecker products).
 """
 import numpy as np
 import pytest
-
 import reference_dense as R
+
 import fairspline as fs
 
 

@@ -16,9 +16,8 @@ import sys
 
 import pytest
 
-from fairspline.doors import batch
-from fairspline.doors import cli
 from fairspline.core.errors import FairsplineError
+from fairspline.doors import batch, cli
 from fairspline.io import read_scan
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))

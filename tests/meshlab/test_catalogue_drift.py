@@ -8,8 +8,9 @@ import pytest
 from conftest import EXAMPLES, catalogue, gen_catalogue, run_meshlabserver
 
 # lengths (mesh units) are MeshLab's absolute-or-percentage parameters; the other floats are plain
-TYPE_NAMES = {"bool": "Bool", "int": "Int", "float": "Float", "enum": "Enum", "length": "AbsPerc"}
-RICH = {"bool": "RichBool", "int": "RichInt", "float": "RichFloat", "enum": "RichEnum", "length": "RichAbsPerc"}
+TYPE_NAMES = {"bool": "Bool", "int": "Int", "float": "Float", "enum": "Enum", "length": "AbsPerc", "path": "FileName"}
+RICH = {"bool": "RichBool", "int": "RichInt", "float": "RichFloat", "enum": "RichEnum", "length": "RichAbsPerc",
+        "path": "RichSaveFile"}
 
 
 def parse_dump(text):
@@ -39,7 +40,7 @@ def test_dump_lists_filter_with_catalogue_parameters(dump, filt):
     # 2020.09's dialog cannot scroll: it shows the info's leading whole sentences, in short lines
     assert info == gen_catalogue.dialog_info(filt["info"])
     lines = info.split("<br>")
-    assert filt["info"].startswith(" ".join(lines)) and " ".join(lines).endswith(".")
+    assert re.sub(r"\s*\([^()]*\)", "", filt["info"]).startswith(" ".join(lines)) and " ".join(lines).endswith(".")
     assert all(len(line) <= gen_catalogue.DIALOG_LINE_CHARS for line in lines)
     expected = [(TYPE_NAMES[gen_catalogue.kind(p)], gen_catalogue.description(p), gen_catalogue.tooltip(p))
                 for p in filt["params"]]
@@ -84,6 +85,8 @@ def test_example_filterscripts_give_every_parameter(mlx):
             assert 0 <= int(value) < len(p["choices"])
         elif p["type"] == "bool":
             assert value in ("true", "false")
+        elif p["type"] == "path":  # no file by default; the save dialog offers the catalogue's extensions
+            assert value == "" and all("*" + e in xml.get("ext") for e in p["formats"])
         else:
             v = float(value)
             assert p["minimum"] is None or v >= p["minimum"]

@@ -5,6 +5,7 @@ that stops the engine and leaves the scan as it was.  The pixel positions are th
 layout at the script's screen size (1280x900 for 2020.09, 1440x1200 for 2025.07)."""
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 
@@ -87,13 +88,17 @@ def test_menu_dialog_and_apply(gui, face000, tmp_path):
     assert not _is_highlight(menu[386, 795])
     dialog = shots["filter-dialog"]
     if version == "2020.09":
-        # no scroll area in 2020.09: every line edit (ints and plain floats) is whole, above the buttons
+        # no scroll area in 2020.09: every line edit (ints, plain floats, file names) is whole, above the buttons
         boxes = _line_edit_boxes(dialog)
         filt = next(f for f in catalogue() if f["name"] == "generate_fair_bspline_surface")
-        edits = [p for p in filt["params"] if p["type"] in ("int", "float") and p["unit"] != "mesh units"]
+        edits = [p for p in filt["params"] if p["type"] in ("int", "float", "path") and p["unit"] != "mesh units"]
         whole = [b for b in boxes if 20 <= b[1] <= 24]
         cut = [b for b in boxes if 12 <= b[1] < 20]
         assert len(whole) == len(edits) and not cut, boxes
+    # the whole dialog, its buttons included, is on the screen (2020.09: 1280x900)
+    x, y, w, h, sw, sh = map(int, re.search(
+        r"filter dialog: x (\d+) y (\d+) width (\d+) height (\d+) on screen (\d+)x(\d+)", log).groups())
+    assert x + w <= sw and y + h <= sh, (x, y, w, h, sw, sh)
     after = shots["after-apply"]
     assert "fairspline: added layer 'fair_bspline_surface'" in log
     assert _is_highlight(after[LAYOUT[version]["new_layer"][1], LAYOUT[version]["new_layer"][0]])

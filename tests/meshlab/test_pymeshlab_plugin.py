@@ -73,7 +73,10 @@ def test_parameter_defaults_are_the_catalogues(face):
     filt = next(f for f in catalogue() if f["name"] == SURFACE)
     for p in filt["params"]:
         want = p["choices"].index(p["default"]) if p["type"] == "enum" else p["default"]
-        assert got[p["name"]] == pytest.approx(want, rel=1e-6), p["name"]
+        if p["type"] == "path":  # no file by default
+            assert got[p["name"]] == want == "", p["name"]
+        else:
+            assert got[p["name"]] == pytest.approx(want, rel=1e-6), p["name"]
 
 
 def test_apply_filter_on_face000_gives_the_cli_mesh(face, cli_face000):

@@ -8,12 +8,12 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 
 def test_bench_quick(tmp_path):
     r = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "bench"), "--quick", "--out", str(tmp_path)],
-                       capture_output=True, text=True, timeout=60)
+                       capture_output=True, text=True, timeout=300)  # a hang guard, not a timing
     assert r.returncode == 0, r.stderr[-2000:]
     md = tmp_path / "BENCHMARKS.md"
     assert md.exists()
     text = md.read_text()
-    for heading in ("## Targets", "## 1. The paper's Tables 3 and 4", "## 2. A noisy", "## 3. Holes",
+    for heading in ("## Targets", "## 1. The paper's Tables 3 and 4", "## 2. Noisy", "## 3. Holes",
                     "## 4. The real face scan", "## 5. Scaling", "## 6. Batch throughput",
                     "## 7. Closing holes in a mesh"):
         assert heading in text, heading

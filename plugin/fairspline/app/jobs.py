@@ -11,6 +11,10 @@ Two units of work:
   all (:func:`fairspline.io.staged_outputs`).  The CLI, the batch runner (local and Dask) and the MeshLab
   bridge call it.
 
+The surface and curve filters' ``cad`` parameter names files the job writes besides the layers (STEP,
+IGES, 3dm: :mod:`fairspline.io.cad`); both units of work check them before the fit and write them after
+it, :func:`run_file` together with its other outputs.
+
 Warnings raised while a job runs never reach stderr as Python prints them (file, line, source line).
 They are collected as one-line ``notices`` (:class:`~fairspline.core.errors.FairsplineWarning`: the input
 was repaired, a result is doubtful) and ``warnings`` (anything else, e.g. numpy's RuntimeWarning) and go
@@ -70,9 +74,37 @@ def _filter(filt):
     return filt if isinstance(filt, filters.Filter) else filters.get(filt)
 
 
+def _cad_paths(filt, checked, inputs, overwrite):
+    """The ``cad`` files asked for, refused before any work (extension, existing file, input, missing
+    library)."""
+    paths = list(checked.get("cad") or ())
+    if paths and checked.get("mode") == "fill":
+        raise FairsplineError("mode=fill makes no one spline surface to write for CAD (it solves one window per "
+                              "gap); drop cad or use mode=interpolate or approximate")
+    if paths:
+        from ..io.cad import check_cad_output
+        for path in paths:
+            check_cad_output(path, overwrite=overwrite, input_paths=inputs)
+    return paths
+
+
+def _write_cad(filt, result, paths, inputs, overwrite, into=None):
+    """Write the fit of ``result`` to the ``cad`` files ``paths`` (into the staged files ``into`` if
+    given); the measures record them."""
+    from ..io import cad
+    m, fit = result["measures"], result["fit"]
+    kw = dict(units=result["params"]["cad_units"], tolerance=m.get("tolerance"), rms_error=m.get("rms_error"),
+              overwrite=overwrite, input_paths=inputs, into=into)
+    if filt is filters.SURFACE:
+        cad.write_surface_cad(paths, fit.surface, footprint=result.get("footprint"), parameters=fit.parameters, **kw)
+    else:
+        cad.write_curve_cad(paths, fit.curve, **kw)
+    m["cad"] = [os.fspath(p) for p in paths]
+
+
 # ----------------------------------------------------------------------------- in memory
 
-def run_scan(filt, scan, params=None, *, progress=None):
+def run_scan(filt, scan, params=None, *, progress=None, overwrite=False, input_paths=(), write_cad=True):
     """Run a catalogue filter on a scan dict: the in-memory unit of work of every door.
 
     Parameters
@@ -87,6 +119,11 @@ def run_scan(filt, scan, params=None, *, progress=None):
         The filter's parameters by catalogue name; missing ones take their defaults.
     progress : callable, optional
         ``progress(fraction, text)`` with ``fraction`` in [0, 1].
+    overwrite, input_paths
+        The output policy (:func:`fairspline.io.check_output`) of the ``cad`` files the parameters name.
+    write_cad : bool
+        Write the ``cad`` files (after checking them before the fit); :func:`run_file` writes them itself,
+        with its other outputs.
 
     Returns
     -------
@@ -105,6 +142,7 @@ def run_scan(filt, scan, params=None, *, progress=None):
     from ..io import jsonable
     filt = _filter(filt)
     checked = filters.check_params(filt, dict(params or {}))
+    cad_paths = _cad_paths(filt, checked, list(input_paths), overwrite)
     notices, others = [], []
     t0 = time.perf_counter()
     with _collect_warnings(notices, others), _one_blas_thread():
@@ -113,8 +151,11 @@ def run_scan(filt, scan, params=None, *, progress=None):
         raise RuntimeError(f"{filt.run} returned {type(result).__name__}, not a dict with a non-empty 'layers' list")
     out = dict(result)
     out.update(filter=filt.name, params=jsonable(checked), layers=list(result["layers"]),
-               measures=jsonable(result.get("measures") or {}), notices=notices, warnings=others,
-               seconds=time.perf_counter() - t0)
+               measures=jsonable(result.get("measures") or {}), notices=notices, warnings=others)
+    if cad_paths and write_cad:
+        with _collect_warnings(notices, others):
+            _write_cad(filt, out, cad_paths, list(input_paths), overwrite)
+    out["seconds"] = time.perf_counter() - t0
     return out
 
 
@@ -205,7 +246,7 @@ def _render(filt, path, result):
 
 
 def run_file(filt, input_path, output, *, params=None, report_path=None, png=None, spline=None, overwrite=False,
-             progress=None, renders=()):
+             cad_overwrite=None, progress=None, renders=()):
     """Read a scan, run a filter on it and write its layers and report: the whole file job.
 
     Parameters
@@ -225,6 +266,9 @@ def run_file(filt, input_path, output, *, params=None, report_path=None, png=Non
     overwrite : bool
         Replace existing outputs; without it an existing output is an error
         (:class:`fairspline.io.OutputExistsError`) raised before any work.
+    cad_overwrite : bool, optional
+        The same for the ``cad`` files the parameters name (default: ``overwrite``); the MeshLab bridge,
+        whose other outputs are its own temporary files, keeps the user's existing CAD files.
     progress : callable, optional
         ``progress(fraction, text)``, ``fraction`` in [0, 1], at each stage.
     renders : sequence of (path, callable), optional
@@ -257,6 +301,9 @@ def run_file(filt, input_path, output, *, params=None, report_path=None, png=Non
     wanted += [(p, {"formats": (".png",)}) for p, _ in renders]
     for path, kw in wanted:  # refuse bad outputs before any work
         check_output(path, overwrite=overwrite, input_paths=inputs, **kw)
+    cad_overwrite = overwrite if cad_overwrite is None else cad_overwrite
+    cad_paths = _cad_paths(filt, checked, inputs, cad_overwrite)
+    wanted += [(p, {}) for p in cad_paths]
     if png or renders:  # and a missing render extra
         from ..io.render import require_backend
         require_backend(curve=filt is filters.CURVE and not renders)
@@ -271,7 +318,7 @@ def run_file(filt, input_path, output, *, params=None, report_path=None, png=Non
     def inner(fraction, text):  # the filter's own progress, inside this job's; its "done" is not ours yet
         if fraction < 1.0:
             say(0.05 + 0.8 * fraction, text)
-    result = run_scan(filt, scan, checked, progress=inner)
+    result = run_scan(filt, scan, checked, progress=inner, write_cad=False)
     result["notices"][:0], result["warnings"][:0] = notices, others
     paths = layer_paths(output, result["layers"])
     for path in paths[1:]:  # the extra layers' files too, before the first write
@@ -292,10 +339,13 @@ def run_file(filt, input_path, output, *, params=None, report_path=None, png=Non
     for path, draw in renders:
         writes.append((path, lambda tmp, draw=draw: draw(tmp, result, scan)))
     rep = None
-    with staged_outputs([p for p, _ in writes] + ([report_path] if report_path else [])) as tmps:
+    with staged_outputs([p for p, _ in writes] + cad_paths + ([report_path] if report_path else [])) as tmps:
         for (path, write), tmp in zip(writes, tmps):
             with _collect_warnings(result["notices"], result["warnings"]):
                 write(tmp)
+        if cad_paths:  # all CAD files from one trimmed face
+            with _collect_warnings(result["notices"], result["warnings"]):
+                _write_cad(filt, result, cad_paths, inputs, True, into=tmps[len(writes):len(writes) + len(cad_paths)])
         if report_path:  # last: it says how long the rest took and what they warned
             rep = report(result, input_path, output, paths, time.perf_counter() - t0)
             write_json(tmps[-1], rep, overwrite=True, input_paths=inputs)

@@ -171,7 +171,7 @@ def run_surface(scan, progress=None, **params):
         "vertices": int(tess["vertices"].shape[0]), "faces": int(tess["faces"].shape[0]),
         "timings": times, **colour,
     }
-    return {"layers": layers, "measures": measures, "fit": fit, "scan_grid": sg}
+    return {"layers": layers, "measures": measures, "fit": fit, "scan_grid": sg, "footprint": fp}
 
 
 def _inserted_layer(fit, mask, fp):

@@ -6,3 +6,5 @@ passes of eq. 24 and the joint 2-D solve with missing cells), :mod:`.search` (th
 meeting a tolerance), :mod:`.parameterize` (parameters and additional data points), then the public
 fits :mod:`.curves` and :mod:`.surfaces`, and :mod:`.curvature`, :mod:`.tessellate`, :mod:`.colour`.
 """
+
+__version__ = "0.1.0"  # the package's; here so that every layer can name it (setup.cfg reads it)

@@ -441,6 +441,9 @@ def run(inputs, outdir, *, params=None, filter="surface", workers=None, schedule
         raise FairsplineError(f"batch runs the surface, curve or fill filter, not {filt.name}")
     params = dict(params or {})
     checked = filters.check_params(filt, params)  # usage errors before any work
+    if checked.get("cad"):
+        raise FairsplineError("cad= names one file, and batch fits many scans; write CAD files per scan with "
+                              "fairspline surface SCAN --cad NAME.step, or fs.write_cad(path, sfit) in Python")
     fmt = fmt if str(fmt).startswith(".") else "." + str(fmt)
     if fmt.lower() not in MESH_FORMATS:
         raise FairsplineError(f"format {fmt!r}: use one of {', '.join(MESH_FORMATS)}")
@@ -534,13 +537,26 @@ def run(inputs, outdir, *, params=None, filter="surface", workers=None, schedule
     return records
 
 
-def main_from_args(args, progress_quiet=False):
+def main_from_args(args, params, progress_quiet=False):
     """``fairspline batch``: run() from the parsed arguments; returns the exit code (0, or 1 on failures).
 
     As every sub-command: the summary line on stdout (not with ``-q``), each failed scan as one line on
-    stderr (always: it is an error)."""
-    from .cli import _params
-    params = _params(args, filters.get(args.batch_filter))
+    stderr (always: it is an error).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The batch sub-command's arguments (inputs, output, workers, scheduler, format, spline, resume).
+    params : dict
+        The filter's parameters given on the command line (the CLI reads them from ``args``).
+    progress_quiet : bool
+        No progress bar and no summary line.
+
+    Returns
+    -------
+    int
+        The exit code.
+    """
     records = run(args.inputs, args.output, params=params, filter=args.batch_filter, workers=args.workers,
                   scheduler=args.scheduler, fmt=args.format, spline=args.spline, resume=args.resume,
                   progress=not progress_quiet)
@@ -560,6 +576,7 @@ def main_from_args(args, progress_quiet=False):
 def _bench_scan(path, seed, nu=160, nv=120):
     """A bumpy tilted sheet point cloud with a hole and dropouts (grid=plane), like sample_scans' sheet."""
     import numpy as np
+
     from ..io import write_mesh
     rng = np.random.default_rng(seed)
     i, j = np.meshgrid(np.arange(nu, dtype=float), np.arange(nv, dtype=float), indexing="ij")

@@ -93,9 +93,11 @@ def run(name, input_path, output_path, params=None, report_path=None):
     filt = filters.get(name)
     stem = os.path.splitext(output_path)[0]
     report_path = report_path or stem + ".json"
-    # the plugin's temporary folder holds only what it asked for, so the outputs may replace anything there
+    # the plugin's temporary folder holds only what it asked for, so the outputs may replace anything
+    # there; a CAD file the user named is the user's, and an existing one is refused as everywhere else
     rep = jobs.run_file(filt, input_path, output_path, params=params or {}, report_path=report_path,
-                        overwrite=True, progress=lambda fraction, text: progress(100 * fraction, text))
+                        overwrite=True, cad_overwrite=False,
+                        progress=lambda fraction, text: progress(100 * fraction, text))
     for text in rep["notices"]:
         print(f"notice: {text}", flush=True)
     return rep

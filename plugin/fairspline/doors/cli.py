@@ -81,7 +81,10 @@ def _add_param(group, p, choices=None, more=""):
     flag = "--" + p.name.replace("_", "-")
     text = (p.help + more).replace("%", "%%")  # argparse treats '%' in help as a format character
     unit = f" [{p.unit}]".replace("%", "%%") if p.unit else ""
-    if p.type == "bool":
+    if p.type == "path":  # an output file of the filter; a repeatable option when it takes several
+        group.add_argument(flag, dest=p.name, action="append" if p.multiple else "store", default=None,
+                           metavar="PATH", help=text + (" (repeatable)" if p.multiple else ""))
+    elif p.type == "bool":
         group.add_argument(flag, dest=p.name, action=argparse.BooleanOptionalAction, default=None,
                            help=f"{text} (default: {'on' if p.default else 'off'})")
     elif p.type == "enum":
@@ -94,16 +97,17 @@ def _add_param(group, p, choices=None, more=""):
                            help=f"{text}{unit} (default: {p.default}{_range(p)})")
 
 
-def _add_catalogue_options(parser, filt):
+def _add_catalogue_options(parser, filt, paths=True):
     group = parser.add_argument_group(f"{filt.name} parameters")
     for p in filt.params:
-        _add_param(group, p)
+        if paths or p.type != "path":
+            _add_param(group, p)
 
 
 def _add_batch_options(parser):
     """The surface filter's options, then the curve filter's own; the options they share apply to
     whichever --filter runs, with that filter's default."""
-    _add_catalogue_options(parser, filters.SURFACE)
+    _add_catalogue_options(parser, filters.SURFACE, paths=False)  # one output file for many scans makes no sense
     shared = [p for p in filters.CURVE.params if p.name in {q.name for q in filters.SURFACE.params}]
     differ = [f"--{p.name.replace('_', '-')} {p.default if p.type != 'bool' else ('on' if p.default else 'off')}"
               for p in shared if p.default != filters.SURFACE.param(p.name).default]
@@ -113,7 +117,7 @@ def _add_batch_options(parser):
             "--" + p.name.replace("_", "-") for p in shared) + ") apply to it too; its defaults differ for "
         + ", ".join(differ) + ".")
     for p in filters.CURVE.params:
-        if p not in shared:
+        if p not in shared and p.type != "path":
             _add_param(group, p)
     # a shared choice list must accept either filter's choices; the catalogue checks the one that runs
     for action in parser._actions:
@@ -128,7 +132,7 @@ def _add_batch_options(parser):
         "The options above that the fill filter shares (" + ", ".join(
             "--" + p.name.replace("_", "-") for p in fill_shared) + ") apply to it too, with its own defaults.")
     for p in filters.FILL.params:
-        if p.name not in seen:
+        if p.name not in seen and p.type != "path":
             _add_param(group, p)
 
 
@@ -288,7 +292,7 @@ def _notices(rep, quiet):
 def _run(args):
     if args.command == "batch":
         from . import batch
-        return batch.main_from_args(args, progress_quiet=args.quiet)
+        return batch.main_from_args(args, _params(args, filters.get(args.batch_filter)), progress_quiet=args.quiet)
     progress = _Progress(args.quiet)
     try:
         if args.command == "demo":

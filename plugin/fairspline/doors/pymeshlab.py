@@ -200,6 +200,10 @@ def _typed(filt, p, value):
         if isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_)) and 0 <= value < len(p.choices):
             return p.choices[int(value)]
         _fail(f"{where} is {value!r}; choose one of {', '.join(repr(c) for c in p.choices)} (as written)")
+    if p.type == "path":  # one file, as pymeshlab's save-file parameters take it; "" for none
+        if isinstance(value, (str, os.PathLike)):
+            return os.fspath(value)
+        _fail(f"{where} must be a file name (str), not {value!r}")
     if p.unit == _LENGTH_UNIT:
         got = _length(value)
         if got is None:
@@ -455,7 +459,7 @@ def _doc(filt):
     def kind(p):
         if p.unit == _LENGTH_UNIT:
             return "float, PureValue or PercentageValue"
-        return {"bool": "bool", "int": "int", "float": "float", "enum": "str"}[p.type]
+        return {"bool": "bool", "int": "int", "float": "float", "enum": "str", "path": "str, a file name"}[p.type]
     return (filt.info + "\n\nParameters (keyword-only):\n" +
             "\n".join(f"    {p.name} ({kind(p)}, default {p.default!r}{', ' + p.unit if p.unit else ''}"
                       f"{'; one of ' + ', '.join(p.choices) if p.choices else ''}): {p.help}" for p in filt.params) +
