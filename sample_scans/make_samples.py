@@ -29,6 +29,7 @@ copied): :func:`punch_holes` cuts discs of faces at smooth, well separated spots
 faces as the truth; :func:`make_holed_bunny` writes the holed mesh and its truth; :func:`make_ear_band`
 cuts a band around one of the bunny's ears (two tubular holes).
 """
+
 from __future__ import annotations
 
 import os
@@ -41,8 +42,19 @@ from fairspline.io import write_mesh
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 
-__all__ = ["make_rangemap", "make_sheet", "make_head", "make_dem", "make_profile", "make_tube", "make_all",
-           "write_ply", "punch_holes", "make_holed_bunny", "make_ear_band"]
+__all__ = [
+    "make_rangemap",
+    "make_sheet",
+    "make_head",
+    "make_dem",
+    "make_profile",
+    "make_tube",
+    "make_all",
+    "write_ply",
+    "punch_holes",
+    "make_holed_bunny",
+    "make_ear_band",
+]
 
 
 def write_ply(path, vertices, faces=None, edges=None, camera=None):
@@ -51,14 +63,36 @@ def write_ply(path, vertices, faces=None, edges=None, camera=None):
     head = ["ply", "format binary_little_endian 1.0", "comment fairspline sample"]
     body = []
     if camera is not None:
-        names = ["view_px", "view_py", "view_pz", "x_axisx", "x_axisy", "x_axisz", "y_axisx", "y_axisy",
-                 "y_axisz", "z_axisx", "z_axisy", "z_axisz", "focal", "scalex", "scaley", "centerx", "centery"]
+        names = [
+            "view_px",
+            "view_py",
+            "view_pz",
+            "x_axisx",
+            "x_axisy",
+            "x_axisz",
+            "y_axisx",
+            "y_axisy",
+            "y_axisz",
+            "z_axisx",
+            "z_axisy",
+            "z_axisz",
+            "focal",
+            "scalex",
+            "scaley",
+            "centerx",
+            "centery",
+        ]
         head.append("element camera 1")
         head += [f"property float {n}" for n in names]
         head += ["property int viewportx", "property int viewporty"]
         head += [f"property float k{i}" for i in range(1, 5)]
-        vals = np.r_[camera["position"], np.asarray(camera["rotation"]).ravel(), camera["focal"],
-                     camera["pixel_size"], camera["center"]].astype("<f4")
+        vals = np.r_[
+            camera["position"],
+            np.asarray(camera["rotation"]).ravel(),
+            camera["focal"],
+            camera["pixel_size"],
+            camera["center"],
+        ].astype("<f4")
         body.append(vals.tobytes() + struct.pack("<ii", *map(int, camera["viewport"])) + bytes(16))
     head += [f"element vertex {len(v)}", "property float x", "property float y", "property float z"]
     body.append(v.astype("<f4").tobytes())
@@ -95,8 +129,14 @@ def _rotation(seed):
 def make_rangemap(outdir, seed=1):
     """Perspective range map: 60 x 44 pixels of a 96 x 72 camera, bumpy blob at depth ~100."""
     rng = np.random.default_rng(seed)
-    cam = {"position": np.array([1.0, -2.0, 30.0]), "rotation": np.diag([1.0, 1.0, -1.0]), "focal": 12.0,
-           "pixel_size": np.array([0.04, 0.04]), "center": np.array([48.0, 36.0]), "viewport": (96, 72)}
+    cam = {
+        "position": np.array([1.0, -2.0, 30.0]),
+        "rotation": np.diag([1.0, 1.0, -1.0]),
+        "focal": 12.0,
+        "pixel_size": np.array([0.04, 0.04]),
+        "center": np.array([48.0, 36.0]),
+        "viewport": (96, 72),
+    }
     cols, rows = np.meshgrid(np.arange(18, 78), np.arange(14, 58))  # pixel (x = col, y = row)
     x = (cols - cam["center"][0]) * cam["pixel_size"][0] / cam["focal"]
     y = (rows - cam["center"][1]) * cam["pixel_size"][1] / cam["focal"]
@@ -119,8 +159,16 @@ def make_rangemap(outdir, seed=1):
     path = write_ply(os.path.join(outdir, "rangemap.ply"), verts, faces, camera=cam)
     truth = os.path.join(outdir, "rangemap_truth.npz")
     np.savez(truth, pixel=pix, vertices=verts, faces=faces, mask=meas, island=island)
-    return {"path": path, "truth_path": truth, "pixel": pix, "vertices": verts.astype(np.float32).astype(float),
-            "faces": faces, "camera": cam, "mask": meas, "island": island}
+    return {
+        "path": path,
+        "truth_path": truth,
+        "pixel": pix,
+        "vertices": verts.astype(np.float32).astype(float),
+        "faces": faces,
+        "camera": cam,
+        "mask": meas,
+        "island": island,
+    }
 
 
 def make_sheet(outdir, seed=2, nu=48, nv=32, spacing=1.0, noise=0.02):
@@ -147,8 +195,18 @@ def make_sheet(outdir, seed=2, nu=48, nv=32, spacing=1.0, noise=0.02):
         fh.write("".join("%.9g %.9g %.9g 0.5\n" % tuple(p) for p in org))
     truth = os.path.join(outdir, "sheet_truth.npz")
     np.savez(truth, grid=clean_w, noisy=noisy, mask=mask, spacing=spacing, noise=noise, rotation=R)
-    return {"ply": ply, "ptx": ptx, "truth_path": truth, "grid": clean_w, "noisy": noisy, "mask": mask,
-            "points": pts, "spacing": spacing, "noise": noise, "normal": normal}
+    return {
+        "ply": ply,
+        "ptx": ptx,
+        "truth_path": truth,
+        "grid": clean_w,
+        "noisy": noisy,
+        "mask": mask,
+        "points": pts,
+        "spacing": spacing,
+        "noise": noise,
+        "normal": normal,
+    }
 
 
 def make_head(outdir, seed=3, nh=64, nang=96, step=1.0):
@@ -169,8 +227,16 @@ def make_head(outdir, seed=3, nh=64, nang=96, step=1.0):
     ply = write_mesh(os.path.join(outdir, "head.ply"), pts, None, overwrite=True)
     truth = os.path.join(outdir, "head_truth.npz")
     np.savez(truth, grid=world, mask=mask, axis=Rm[:, 2], radius=r, step=step)
-    return {"ply": ply, "truth_path": truth, "grid": world, "mask": mask, "points": pts, "axis": Rm[:, 2],
-            "step": step, "radius": r}
+    return {
+        "ply": ply,
+        "truth_path": truth,
+        "grid": world,
+        "mask": mask,
+        "points": pts,
+        "axis": Rm[:, 2],
+        "step": step,
+        "radius": r,
+    }
 
 
 def make_dem(outdir, seed=4, ny=30, nx=40, cellsize=2.5, origin=(1000.0, 2000.0), nodata=-9999.0):
@@ -185,20 +251,31 @@ def make_dem(outdir, seed=4, ny=30, nx=40, cellsize=2.5, origin=(1000.0, 2000.0)
     zfile = np.where(valid, z, nodata)
     asc = os.path.join(outdir, "dem.asc")
     with open(asc, "w") as fh:
-        fh.write(f"ncols {nx}\nnrows {ny}\nxllcorner {origin[0] - cellsize / 2}\nyllcorner {origin[1] - cellsize / 2}\n"
-                 f"cellsize {cellsize}\nNODATA_value {nodata}\n")
+        fh.write(
+            f"ncols {nx}\nnrows {ny}\nxllcorner {origin[0] - cellsize / 2}\nyllcorner {origin[1] - cellsize / 2}\n"
+            f"cellsize {cellsize}\nNODATA_value {nodata}\n"
+        )
         for row in zfile[::-1]:  # ESRI grids list the northern row first
             fh.write(" ".join("%.6f" % val for val in row) + "\n")
     npz = os.path.join(outdir, "dem.npz")
     np.savez(npz, z=zfile, spacing=cellsize, origin=np.array(origin), nodata=nodata)
     truth = os.path.join(outdir, "dem_truth.npz")
     np.savez(truth, z=z, valid=valid, spacing=cellsize, origin=np.array(origin))
-    return {"asc": asc, "npz": npz, "truth_path": truth, "z": z, "valid": valid, "spacing": cellsize,
-            "origin": origin, "nodata": nodata}
+    return {
+        "asc": asc,
+        "npz": npz,
+        "truth_path": truth,
+        "z": z,
+        "valid": valid,
+        "spacing": cellsize,
+        "origin": origin,
+        "nodata": nodata,
+    }
 
 
-TABLE2 = np.array([[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0],
-                   [0.0, 0.1, 0.2, 0.4, 1.0, 6.6, 7.2, 7.4, 7.5, 7.6]]).T
+TABLE2 = np.array(
+    [[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0], [0.0, 0.1, 0.2, 0.4, 1.0, 6.6, 7.2, 7.4, 7.5, 7.6]]
+).T
 
 
 def make_profile(outdir, seed=5, n=119, gap=(60, 72), noise=0.15):
@@ -207,21 +284,23 @@ def make_profile(outdir, seed=5, n=119, gap=(60, 72), noise=0.15):
     rng = np.random.default_rng(seed)
     s = np.linspace(0, 1, n)
     yv = 100 * s
-    xv = 8 * np.exp(-((s - 0.55) / 0.05) ** 2) + 3 * np.sin(6 * s) + 2 * np.exp(-((s - 0.3) / 0.04) ** 2)
+    xv = 8 * np.exp(-(((s - 0.55) / 0.05) ** 2)) + 3 * np.sin(6 * s) + 2 * np.exp(-(((s - 0.3) / 0.04) ** 2))
     clean = np.stack([xv, yv, np.zeros(n)], 1)
     noisy = clean + np.c_[rng.normal(0, noise, (n, 2)), np.zeros(n)]
     keep = np.ones(n, bool)
-    keep[gap[0]:gap[1]] = False
+    keep[gap[0] : gap[1]] = False
     idx = np.flatnonzero(keep)
     pts = noisy[idx]
     edges = np.array([(k, k + 1) for k in range(len(idx) - 1) if idx[k + 1] == idx[k] + 1])
     ply = write_ply(os.path.join(outdir, "profile.ply"), pts, edges=edges)
-    t2 = write_ply(os.path.join(outdir, "table2.ply"), np.c_[TABLE2, np.zeros(len(TABLE2))],
-                   edges=np.stack([np.arange(9), np.arange(1, 10)], 1))
+    t2 = write_ply(
+        os.path.join(outdir, "table2.ply"),
+        np.c_[TABLE2, np.zeros(len(TABLE2))],
+        edges=np.stack([np.arange(9), np.arange(1, 10)], 1),
+    )
     truth = os.path.join(outdir, "profile_truth.npz")
     np.savez(truth, clean=clean, kept=keep, points=pts, edges=edges, table2=TABLE2)
-    return {"ply": ply, "table2": t2, "truth_path": truth, "clean": clean, "kept": keep, "points": pts,
-            "edges": edges}
+    return {"ply": ply, "table2": t2, "truth_path": truth, "clean": clean, "kept": keep, "points": pts, "edges": edges}
 
 
 def make_tube(outdir, n_around=48, n_along=30, radius=1.0, length=4.0):
@@ -240,6 +319,7 @@ def make_tube(outdir, n_around=48, n_along=30, radius=1.0, length=4.0):
 
 def _read_mesh(path):
     from fairspline.io import read_scan
+
     scan = read_scan(path)
     return np.asarray(scan["vertices"], float), np.asarray(scan["faces"], np.int64)
 
@@ -248,6 +328,7 @@ def _cut(vertices, faces, remove):
     """The mesh without the faces flagged in ``remove`` (grown where the cut would pinch a vertex), and
     without the vertices no face uses.  Returns (vertices, faces, removed faces, kept vertex indices)."""
     from fairspline.core.meshtopo import mesh_topology
+
     remove = remove.copy()
     while True:
         bad = mesh_topology(faces[~remove], len(vertices)).bad_rim_vertices
@@ -278,6 +359,7 @@ def punch_holes(vertices, faces, count, radius, seed, max_angle=35.0, separation
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
+
     V, F = np.asarray(vertices, float), np.asarray(faces, np.int64)
     rng = np.random.default_rng(seed)
     h = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
@@ -321,6 +403,7 @@ def make_holed_bunny(outdir, bunny_path, seed=1, count=4, radius=0.05):
     out = punch_holes(V, F, count, radius * diag, seed)
     path = os.path.join(outdir, f"bunny_holes_{seed}.ply")
     from fairspline.io import write_mesh
+
     write_mesh(path, out["vertices"], out["faces"], overwrite=True)
     truth = os.path.join(outdir, f"bunny_holes_{seed}_truth.npz")
     np.savez(truth, vertices=V, faces=F, removed=out["removed"], centres=out["centres"], kept=out["kept"])
@@ -339,14 +422,21 @@ def make_ear_band(outdir, bunny_path, band=(0.45, 0.47)):
     near = np.linalg.norm(centre[:, [0, 2]] - axis, axis=1) < 0.12
     v, f, removed, kept = _cut(V, F, (centre[:, 1] > band[0]) & (centre[:, 1] < band[1]) & near)
     from fairspline.io import write_mesh
+
     path = write_mesh(os.path.join(outdir, "bunny_ear_band.ply"), v, f, overwrite=True)
     return {"path": path, "vertices": v, "faces": f, "removed": removed}
 
 
 def make_all(outdir):
     os.makedirs(outdir, exist_ok=True)
-    return {"rangemap": make_rangemap(outdir), "sheet": make_sheet(outdir), "head": make_head(outdir),
-            "dem": make_dem(outdir), "profile": make_profile(outdir), "tube": make_tube(outdir)}
+    return {
+        "rangemap": make_rangemap(outdir),
+        "sheet": make_sheet(outdir),
+        "head": make_head(outdir),
+        "dem": make_dem(outdir),
+        "profile": make_profile(outdir),
+        "tube": make_tube(outdir),
+    }
 
 
 def main(argv=None):

@@ -10,6 +10,7 @@ fairspline.meshlab`` adds ``generate_fair_bspline_surface`` (and the other catal
 measurements.  For many scans on several cores or a cluster, ``fairspline batch`` does the same
 with a process pool or Dask, resume and a report.
 """
+
 import argparse
 import os
 import sys
@@ -45,8 +46,10 @@ def main(argv=None):
             failed += 1
             print(f"{name}: failed: {' '.join(str(e).split())}", file=sys.stderr)
             continue
-        print(f"{name}: segments {out['segments']}, rms {out['rms_error']:.3g}, "
-              f"{out['filled_samples']} missing samples filled")
+        print(
+            f"{name}: segments {out['segments']}, rms {out['rms_error']:.3g}, "
+            f"{out['filled_samples']} missing samples filled"
+        )
     return 1 if failed else 0
 
 

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Shared fixtures: the real range scan shipped with pymeshlab, pymeshlab's sample meshes, and the
 generated sample scans (sample_scans/make_samples.py, written into a temporary folder)."""
+
 import importlib.util
 import os
 import sys
@@ -9,6 +10,7 @@ import pytest
 
 try:  # CI runs the same hypothesis examples every time, so a red run can be reproduced
     from hypothesis import settings as _hsettings
+
     _hsettings.register_profile("ci", derandomize=True, deadline=None, print_blob=True)
     if os.environ.get("CI"):
         _hsettings.load_profile("ci")

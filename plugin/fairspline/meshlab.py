@@ -5,6 +5,7 @@ else through the Python door, with one warning saying why.
 ``python -m fairspline.meshlab --install`` builds the native plugin for this environment's pymeshlab
 wheel and installs it where this import finds it; ``--status`` says which door is in use.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -47,9 +48,11 @@ def plugin_sources():
     pathlib.Path or None
     """
     here = Path(__file__).resolve()
-    candidates = [here.parents[2],  # a checkout: <repo>/plugin/fairspline/meshlab.py
-                  Path(sys.prefix) / "share" / "fairspline" / "src",
-                  here.parents[4] / "share" / "fairspline" / "src"]  # <prefix>/lib/pythonX.Y/site-packages/...
+    candidates = [
+        here.parents[2],  # a checkout: <repo>/plugin/fairspline/meshlab.py
+        Path(sys.prefix) / "share" / "fairspline" / "src",
+        here.parents[4] / "share" / "fairspline" / "src",
+    ]  # <prefix>/lib/pythonX.Y/site-packages/...
     for c in candidates:
         if (c / "scripts" / "install-meshlab-plugin").is_file() and (c / "plugin/meshlab/CMakeLists.txt").is_file():
             return c
@@ -68,12 +71,14 @@ def main(argv=None):
     int
         The exit code.
     """
-    ap = argparse.ArgumentParser(prog="python -m fairspline.meshlab",
-                                 description=__doc__.split("\n\n")[0])
+    ap = argparse.ArgumentParser(prog="python -m fairspline.meshlab", description=__doc__.split("\n\n")[0])
     g = ap.add_mutually_exclusive_group()
-    g.add_argument("--install", action="store_true",
-                   help="build the native plugin for this environment's pymeshlab and install it (needs a C++ "
-                        "compiler, CMake, Qt 5 and Eigen headers; MESHLAB_SRC or a network for MeshLab's sources)")
+    g.add_argument(
+        "--install",
+        action="store_true",
+        help="build the native plugin for this environment's pymeshlab and install it (needs a C++ "
+        "compiler, CMake, Qt 5 and Eigen headers; MESHLAB_SRC or a network for MeshLab's sources)",
+    )
     g.add_argument("--status", action="store_true", help="say which door `import fairspline.meshlab` uses")
     args = ap.parse_args(argv)
     if args.install:

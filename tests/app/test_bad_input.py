@@ -7,6 +7,7 @@ finite result; degenerate inputs (zero-area sheets, masks with empty rows) give 
 result or a clear error.  Property tests at the end: random grids, masks and parameters give a
 finite fit that honours the contract, or a FairsplineError — nothing else.
 """
+
 import warnings
 
 import numpy as np
@@ -60,8 +61,11 @@ CURVE_ERRORS = [
     ("tolerance negative", lambda: fs.approximate_curve(P, tolerance=-1), ["tolerance", "> 0"]),
     ("tolerance nan", lambda: fs.approximate_curve(P, tolerance=float("nan")), ["tolerance"]),
     ("tolerance text", lambda: fs.approximate_curve(P, tolerance="small"), ["tolerance"]),
-    ("tolerance unreachable", lambda: fs.approximate_curve(P + np.random.default_rng(1).random(P.shape),
-                                                           tolerance=1e-30), ["cannot be reached", "larger tolerance"]),
+    (
+        "tolerance unreachable",
+        lambda: fs.approximate_curve(P + np.random.default_rng(1).random(P.shape), tolerance=1e-30),
+        ["cannot be reached", "larger tolerance"],
+    ),
     ("alpha=beta=0", lambda: fs.interpolate_curve(P, alpha=0, beta=0), ["alpha", "beta", "give alpha > 0"]),
     ("negative alpha", lambda: fs.interpolate_curve(P, alpha=-1), ["alpha", ">= 0"]),
     ("negative beta", lambda: fs.approximate_curve(P, beta=-0.5, segments=1), ["beta", ">= 0"]),
@@ -121,8 +125,11 @@ SURFACE_ERRORS = [
     ("all-missing mask", lambda: fs.interpolate_surface(G, mask=np.zeros((6, 7), bool)), ["no cell"]),
     ("tolerance 0", lambda: fs.approximate_surface(G, tolerance=0), ["tolerance", "> 0"]),
     ("tolerance negative", lambda: fs.approximate_surface(G, tolerance=-1), ["tolerance"]),
-    ("tolerance unreachable", lambda: fs.approximate_surface(
-        G + 0.01 * np.random.default_rng(0).random(G.shape), tolerance=1e-30), ["cannot be reached"]),
+    (
+        "tolerance unreachable",
+        lambda: fs.approximate_surface(G + 0.01 * np.random.default_rng(0).random(G.shape), tolerance=1e-30),
+        ["cannot be reached"],
+    ),
     ("alpha=beta=0", lambda: fs.interpolate_surface(G, alpha=0, beta=0), ["alpha = beta = 0"]),
     ("alpha=beta=0 along v", lambda: fs.interpolate_surface(G, alpha=(1, 0), beta=(1, 0)), ["along v"]),
     ("negative weight", lambda: fs.approximate_surface(G, alpha=-1, segments=1), [">= 0"]),
@@ -140,8 +147,9 @@ SURFACE_ERRORS = [
 ]
 
 
-ENGINE_ERRORS = [("curve: " + c[0],) + c[1:] for c in CURVE_ERRORS] + \
-    [("surface: " + c[0],) + c[1:] for c in SURFACE_ERRORS]
+ENGINE_ERRORS = [("curve: " + c[0],) + c[1:] for c in CURVE_ERRORS] + [
+    ("surface: " + c[0],) + c[1:] for c in SURFACE_ERRORS
+]
 
 
 @pytest.mark.parametrize("case", ENGINE_ERRORS, ids=[c[0] for c in ENGINE_ERRORS])
@@ -221,6 +229,7 @@ def test_tessellation_resolution_zero_or_huge(resolution):
 
 # ----------------------------------------------------------------------------- the filters (pipeline)
 
+
 def _sheet_scan(n=2500, seed=0):
     xy = np.random.default_rng(seed).random((n, 2)) * 10
     return {"vertices": np.c_[xy, np.sin(xy[:, 0] / 3)], "faces": None}
@@ -271,10 +280,14 @@ def test_more_segments_than_the_grid_determines():
 
 
 def test_memory_estimate_and_refusal():
-    assert pipeline.estimate_memory((100, 100), (50, 50), True, "approximate") > \
-        pipeline.estimate_memory((10, 10), (5, 5), True, "approximate") > 0
-    assert pipeline.estimate_memory((300, 400), (300, 400), True, "interpolate") > \
-        pipeline.estimate_memory((300, 400), (30, 40), True, "approximate")
+    assert (
+        pipeline.estimate_memory((100, 100), (50, 50), True, "approximate")
+        > pipeline.estimate_memory((10, 10), (5, 5), True, "approximate")
+        > 0
+    )
+    assert pipeline.estimate_memory((300, 400), (300, 400), True, "interpolate") > pipeline.estimate_memory(
+        (300, 400), (30, 40), True, "approximate"
+    )
     with pytest.raises(FairsplineError) as e:
         pipeline.run_surface(SHEET, grid="plane", max_memory=1e-4)
     msg = _clear(e, "MB", "max_memory", "cell_size", "fewer segments")
@@ -287,6 +300,7 @@ def test_memory_estimate_and_refusal():
 def _closed_bunny():
     from fairspline import io
     from fairspline.io.sample_data import pymeshlab_sample
+
     try:
         return io.read_scan(pymeshlab_sample("bunny.obj"))
     except FairsplineError as e:
@@ -329,7 +343,7 @@ SCAN_ERRORS = [
     ("vertices on a line", {"vertices": np.outer(np.linspace(0, 1, 300), [1, 2, 3]), "faces": None}, ["at least"]),
     ("no vertices", {"vertices": np.zeros((0, 3)), "faces": None}, ["no vertices"]),
     ("vertices (n, 2)", {"vertices": np.zeros((10, 2)), "faces": None}, ["(n, 3)"]),
-    ("faces out of range", {"vertices": SHEET["vertices"], "faces": np.array([[0, 1, 10 ** 6]])}, ["outside"]),
+    ("faces out of range", {"vertices": SHEET["vertices"], "faces": np.array([[0, 1, 10**6]])}, ["outside"]),
 ]
 
 
@@ -338,8 +352,9 @@ CURVE_FILTER = [
     ("nan point", {"vertices": np.array([[0, 0, 0], [np.nan, 0, 0], [1, 0, 0.0]]), "faces": None}, ["point 1"]),
     ("all equal", {"vertices": np.ones((6, 3)), "faces": None}, ["coincide"]),
 ]
-BAD_SCANS = ([("surface", pipeline.run_surface) + c for c in SCAN_ERRORS]
-             + [("curve", pipeline.run_curve) + c for c in CURVE_FILTER])
+BAD_SCANS = [("surface", pipeline.run_surface) + c for c in SCAN_ERRORS] + [
+    ("curve", pipeline.run_curve) + c for c in CURVE_FILTER
+]
 
 
 @pytest.mark.parametrize("case", BAD_SCANS, ids=[f"{c[0]}: {c[2]}" for c in BAD_SCANS])
@@ -363,17 +378,29 @@ SETTINGS = settings(max_examples=30, deadline=None, suppress_health_check=list(H
 
 
 @SETTINGS
-@given(seed=st.integers(0, 10 ** 6), nu=st.integers(1, 8), nv=st.integers(1, 8),
-       missing=st.sampled_from([0.0, 0.2, 0.6, 1.0]), degenerate=st.sampled_from(["none", "line", "point", "dup"]),
-       mode=st.sampled_from(["interpolate", "approximate"]), tol=st.sampled_from([-1.0, 0.0, 1e-12, 0.01, 0.3]),
-       alpha=st.sampled_from([0.0, 0.01, 1.0, -1.0]), beta=st.sampled_from([0.0, 1.0]),
-       energy=st.sampled_from(["paper", "thin-plate", "bogus"]), degree=st.sampled_from([2, 3, 5]),
-       adp=st.booleans())
-def test_random_grids_fit_or_fail_cleanly(seed, nu, nv, missing, degenerate, mode, tol, alpha, beta, energy, degree,
-                                          adp):
+@given(
+    seed=st.integers(0, 10**6),
+    nu=st.integers(1, 8),
+    nv=st.integers(1, 8),
+    missing=st.sampled_from([0.0, 0.2, 0.6, 1.0]),
+    degenerate=st.sampled_from(["none", "line", "point", "dup"]),
+    mode=st.sampled_from(["interpolate", "approximate"]),
+    tol=st.sampled_from([-1.0, 0.0, 1e-12, 0.01, 0.3]),
+    alpha=st.sampled_from([0.0, 0.01, 1.0, -1.0]),
+    beta=st.sampled_from([0.0, 1.0]),
+    energy=st.sampled_from(["paper", "thin-plate", "bogus"]),
+    degree=st.sampled_from([2, 3, 5]),
+    adp=st.booleans(),
+)
+def test_random_grids_fit_or_fail_cleanly(
+    seed, nu, nv, missing, degenerate, mode, tol, alpha, beta, energy, degree, adp
+):
     rng = np.random.default_rng(seed)
-    grid = (rng.normal(size=(nu, nv, 3)) + np.arange(nu)[:, None, None] * [1, 0, 0]
-            + np.arange(nv)[None, :, None] * [0, 1, 0])
+    grid = (
+        rng.normal(size=(nu, nv, 3))
+        + np.arange(nu)[:, None, None] * [1, 0, 0]
+        + np.arange(nv)[None, :, None] * [0, 1, 0]
+    )
     if degenerate == "line":
         t = rng.random((nu, nv, 1))
         grid = t * [1.0, -2.0, 0.5]
@@ -387,11 +414,13 @@ def test_random_grids_fit_or_fail_cleanly(seed, nu, nv, missing, degenerate, mod
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", FairsplineWarning)
             if mode == "interpolate":
-                fit = fs.interpolate_surface(grid, mask=mask, alpha=alpha, beta=beta, energy=energy, degree=degree,
-                                             adp=adp)
+                fit = fs.interpolate_surface(
+                    grid, mask=mask, alpha=alpha, beta=beta, energy=energy, degree=degree, adp=adp
+                )
             else:
-                fit = fs.approximate_surface(grid, mask=mask, tolerance=tol, alpha=alpha, beta=beta, energy=energy,
-                                             degree=degree, adp=adp)
+                fit = fs.approximate_surface(
+                    grid, mask=mask, tolerance=tol, alpha=alpha, beta=beta, energy=energy, degree=degree, adp=adp
+                )
     except FairsplineError as e:
         assert str(e)
         return
@@ -404,12 +433,20 @@ def test_random_grids_fit_or_fail_cleanly(seed, nu, nv, missing, degenerate, mod
 
 
 @SETTINGS
-@given(seed=st.integers(0, 10 ** 6), m=st.integers(0, 12), dim=st.integers(1, 3),
-       dups=st.integers(0, 3), mode=st.sampled_from(["interpolate", "approximate"]),
-       tol=st.sampled_from([-1.0, 0.0, 1e-12, 0.05, 1.0]), segments=st.sampled_from([None, 0, 1, 3, 50]),
-       alpha=st.sampled_from([0.0, 1.0, -1.0]), beta=st.sampled_from([0.0, 1.0]),
-       param=st.sampled_from(["chord", "centripetal", "uniform", "arc"]), degree=st.sampled_from([2, 3, 5]),
-       bad=st.sampled_from([None, np.nan, np.inf]))
+@given(
+    seed=st.integers(0, 10**6),
+    m=st.integers(0, 12),
+    dim=st.integers(1, 3),
+    dups=st.integers(0, 3),
+    mode=st.sampled_from(["interpolate", "approximate"]),
+    tol=st.sampled_from([-1.0, 0.0, 1e-12, 0.05, 1.0]),
+    segments=st.sampled_from([None, 0, 1, 3, 50]),
+    alpha=st.sampled_from([0.0, 1.0, -1.0]),
+    beta=st.sampled_from([0.0, 1.0]),
+    param=st.sampled_from(["chord", "centripetal", "uniform", "arc"]),
+    degree=st.sampled_from([2, 3, 5]),
+    bad=st.sampled_from([None, np.nan, np.inf]),
+)
 def test_random_polylines_fit_or_fail_cleanly(seed, m, dim, dups, mode, tol, segments, alpha, beta, param, degree, bad):
     rng = np.random.default_rng(seed)
     pts = rng.normal(size=(m, dim)).cumsum(axis=0)
@@ -451,6 +488,7 @@ def test_memory_limit_bounds_a_tolerance_search_instead_of_refusing(tmp_path):
     # a masked tolerance search was refused when its full-resolution worst case overran the limit (a
     # 1000 x 1000 DEM: "about 58,871 MB"), though it stops at a few segments; the limit now caps it
     from fairspline import io
+
     z, h = _dem_scan()
     path = tmp_path / "dem.npz"
     np.savez(path, z=z, spacing=(h, h), nodata=-9999.0)
@@ -479,8 +517,9 @@ def test_max_segments_bounds_the_search():
     for smoothing in ("paper", "auto"):  # the least segments, and the segments resolving the data for lambda
         free = fs.approximate_surface(G, mask=mask, tolerance=tight, adp=False, smoothing=smoothing)
         assert not (free.segments[0] <= 6 and free.segments[1] <= 6)
-        fit = fs.approximate_surface(G, mask=mask, tolerance=1.01 * rms66, adp=False, max_segments=(6, 6),
-                                     smoothing=smoothing)
+        fit = fs.approximate_surface(
+            G, mask=mask, tolerance=1.01 * rms66, adp=False, max_segments=(6, 6), smoothing=smoothing
+        )
         assert fit.segments[0] <= 6 and fit.segments[1] <= 6 and fit.rms_error <= 1.01 * rms66
         with pytest.raises(FairsplineError) as e:
             fs.approximate_surface(G, mask=mask, tolerance=tight, adp=False, max_segments=(6, 6), smoothing=smoothing)

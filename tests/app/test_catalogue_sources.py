@@ -2,6 +2,7 @@
 """Every choice list of the filter catalogue comes from the registry that implements it: grid
 strategies (scan), parameterizations and energies (core), curvature fields (app/fields.py), file
 formats (io).  The lists match, every choice runs, and a registry entry added is a catalogue choice."""
+
 import subprocess
 import sys
 
@@ -78,8 +79,12 @@ def sheet():
 
 
 def test_every_grid_strategy_runs(samples):
-    scans = {"camera": io.read_scan(samples["rangemap"]["path"]), "order": io.read_scan(samples["sheet"]["ptx"]),
-             "plane": io.read_scan(samples["sheet"]["ply"]), "cylinder": io.read_scan(samples["head"]["ply"])}
+    scans = {
+        "camera": io.read_scan(samples["rangemap"]["path"]),
+        "order": io.read_scan(samples["sheet"]["ptx"]),
+        "plane": io.read_scan(samples["sheet"]["ply"]),
+        "cylinder": io.read_scan(samples["head"]["ply"]),
+    }
     assert set(scans) == set(scan.GRIDDERS)
     for name, s in scans.items():
         g = scan.grid_from_scan(s, strategy=name, min_island=0)

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The curve filter on real meshes: face000's boundary loop at its pinch vertices, closed meshes and
 point clouds refused with a clear error, and finite curvature and torsion in the written PLY."""
+
 import os
 import subprocess
 import sys
@@ -13,8 +14,9 @@ from fairspline.app import pipeline
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "fairspline.doors.cli", *map(str, args)], capture_output=True,
-                          text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "fairspline.doors.cli", *map(str, args)], capture_output=True, text=True, timeout=300
+    )
 
 
 def _border_edges(faces):
@@ -27,6 +29,7 @@ def _distance_to_segments(q, a, b, step=0.02):
     """Distance of each point of q to the segments a[i]-b[i], from below by at most step / 2: the
     segments sampled every ``step`` (an upper bound of the distance, so a bound checked on it holds)."""
     from scipy.spatial import cKDTree
+
     n = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / step)).astype(int)
     seg = np.repeat(np.arange(len(a)), n + 1)
     t = np.concatenate([np.linspace(0, 1, k + 1) for k in n])
@@ -44,6 +47,7 @@ def _same_fan(faces, v, e1, e2):
         while parent[x] != x:
             x = parent[x]
         return x
+
     by_edge = {}
     for f in around:
         for w in faces[f]:
@@ -94,8 +98,10 @@ def test_face000_curve_lies_on_the_boundary(face000_path, tmp_path):
     raw = io.read_scan(face000_path)
     border = _border_edges(raw["faces"])
     d = _distance_to_segments(c["vertices"], raw["vertices"][border[:, 0]], raw["vertices"][border[:, 1]])
-    print(f"curve to the scan's boundary edges: median {np.median(d):.3f}, p95 {np.percentile(d, 95):.3f}, "
-          f"max {d.max():.3f} mm")
+    print(
+        f"curve to the scan's boundary edges: median {np.median(d):.3f}, p95 {np.percentile(d, 95):.3f}, "
+        f"max {d.max():.3f} mm"
+    )
     assert d.max() < 2.0  # a fair interpolant of the loop; the chord across the face was 39 mm off
     props = c["vertex_properties"]
     for key in ("quality", "curve_curvature", "curve_torsion"):
@@ -139,10 +145,15 @@ def test_an_edge_cycle_is_a_loop():
 
 def _closed_and_clouds(bunny_path):
     from fairspline.io.sample_data import pymeshlab_sample
+
     bunny = io.read_scan(bunny_path)
     cube = io.read_scan(pymeshlab_sample("cube.obj"))
-    return {"bunny": bunny, "cube": cube, "bunny points": dict(bunny, faces=None),
-            "cube points": dict(cube, faces=None)}
+    return {
+        "bunny": bunny,
+        "cube": cube,
+        "bunny points": dict(bunny, faces=None),
+        "cube points": dict(cube, faces=None),
+    }
 
 
 @pytest.mark.parametrize("name", ["bunny", "cube", "bunny points", "cube points"])
@@ -151,7 +162,7 @@ def test_no_boundary_and_no_edges_is_a_clear_error(bunny_path, name):
     with pytest.raises(FairsplineError) as e:
         pipeline.run_curve(scan)
     msg = str(e.value)
-    assert ("closed" in msg if "points" not in name else "not in polyline order" in msg), msg
+    assert "closed" in msg if "points" not in name else "not in polyline order" in msg, msg
     assert "source=vertex_order" in msg and "edge layer" in msg
 
 

@@ -2,6 +2,7 @@
 """The house standard for the scan, io and app layers: every public function and method has a numpydoc
 Parameters section (when it takes any) and a Returns (or Yields) section (when it returns a value or
 yields), and the filters that implement the paper cite it in a References section."""
+
 import ast
 import os
 
@@ -12,9 +13,14 @@ import fairspline
 PACKAGE = os.path.dirname(os.path.abspath(fairspline.__file__))
 #: files not yet held to the standard (none)
 NOT_YET = set()
-CITES_THE_PAPER = {("app/pipeline.py", "run_surface"), ("app/pipeline.py", "run_curve"),
-                   ("io/render.py", "plot_curve"), ("scan/__init__.py", "grid_from_points"),
-                   ("app/fill.py", "run_fill"), ("app/fill.py", "fill_scan")}
+CITES_THE_PAPER = {
+    ("app/pipeline.py", "run_surface"),
+    ("app/pipeline.py", "run_curve"),
+    ("io/render.py", "plot_curve"),
+    ("scan/__init__.py", "grid_from_points"),
+    ("app/fill.py", "run_fill"),
+    ("app/fill.py", "fill_scan"),
+}
 
 
 def _public(layer):
@@ -50,7 +56,7 @@ def test_numpydoc_sections(rel, func, method):
     if any(isinstance(d, ast.Name) and d.id == "property" for d in func.decorator_list):
         return  # a property documents its value in one line
     doc = ast.get_docstring(func) or ""
-    args = [a.arg for a in func.args.args + func.args.kwonlyargs][1 if method else 0:]
+    args = [a.arg for a in func.args.args + func.args.kwonlyargs][1 if method else 0 :]
     if args or func.args.vararg or func.args.kwarg:
         assert "Parameters\n----------" in doc, rel
     nodes = list(_own_nodes(func))

@@ -3,6 +3,7 @@
 package runs without them, and a door that needs a missing one says which extra to install before it
 does any work.  A missing module is simulated the way Python itself sees one: ``sys.modules[name] =
 None`` in a fresh interpreter makes ``import name`` raise ImportError."""
+
 import configparser
 import os
 import subprocess
@@ -19,8 +20,12 @@ HEAVY = ("pyvista", "matplotlib", "trimesh", "tqdm")
 
 def _requirement_names(block):
     import re
-    return {re.split(r"[<>=!\[ ;]", line.strip(), maxsplit=1)[0].lower() for line in block.strip().splitlines()
-            if line.strip() and not line.strip().startswith("#")}
+
+    return {
+        re.split(r"[<>=!\[ ;]", line.strip(), maxsplit=1)[0].lower()
+        for line in block.strip().splitlines()
+        if line.strip() and not line.strip().startswith("#")
+    }
 
 
 def test_setup_cfg_extras_are_the_ones_the_code_names():
@@ -38,8 +43,10 @@ def test_setup_cfg_extras_are_the_ones_the_code_names():
 
 
 def _cli(args, block=(), cwd=None):
-    code = (f"import sys\nfor m in {list(block)!r}:\n    sys.modules[m] = None\n"
-            f"from fairspline.doors.cli import main\nsys.exit(main({[str(a) for a in args]!r}))")
+    code = (
+        f"import sys\nfor m in {list(block)!r}:\n    sys.modules[m] = None\n"
+        f"from fairspline.doors.cli import main\nsys.exit(main({[str(a) for a in args]!r}))"
+    )
     return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=cwd, timeout=300)
 
 
@@ -62,8 +69,10 @@ def test_the_doors_run_without_any_extra(sheet, tmp_path):
 @pytest.mark.parametrize("filt, module", [("surface", "pyvista"), ("curve", "matplotlib")])
 def test_png_without_the_render_extra_is_one_line_before_any_work(sheet, tmp_path, filt, module):
     src = sheet["sheet" if filt == "surface" else "profile"]
-    r = _cli([filt, src, "-o", tmp_path / "out.ply", "--png", tmp_path / "out.png", "--report",
-              tmp_path / "out.json"], block=[module])
+    r = _cli(
+        [filt, src, "-o", tmp_path / "out.ply", "--png", tmp_path / "out.png", "--report", tmp_path / "out.json"],
+        block=[module],
+    )
     assert r.returncode == 2, r.stderr
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "pip install fairspline[render]" in lines[0] and module in lines[0], r.stderr
@@ -72,6 +81,7 @@ def test_png_without_the_render_extra_is_one_line_before_any_work(sheet, tmp_pat
 
 def test_to_trimesh_and_to_pyvista_name_their_extras(monkeypatch):
     import fairspline as fs
+
     g = np.stack([*np.meshgrid(np.arange(6.0), np.arange(5.0), indexing="ij"), np.zeros((6, 5))], -1)
     surface = fs.interpolate_surface(g).surface
     for module, extra, call in (("trimesh", "trimesh", surface.to_trimesh), ("pyvista", "render", surface.to_pyvista)):

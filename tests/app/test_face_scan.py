@@ -4,6 +4,7 @@
 Distances from the scan to the output are measured by pymeshlab (point-to-surface, independent of
 our code); boundary loops by our counter, cross-checked against pymeshlab's own count.
 """
+
 import subprocess
 import sys
 
@@ -14,8 +15,9 @@ TOL = 0.5
 
 
 def run_cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "fairspline.doors.cli", *args], capture_output=True, text=True,
-                          cwd=cwd, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "fairspline.doors.cli", *args], capture_output=True, text=True, cwd=cwd, timeout=600
+    )
 
 
 @pytest.fixture(scope="module")
@@ -30,12 +32,14 @@ def fair(face000_path, tmp_path_factory):
 def test_boundary_loops_few(fair, face000_path):
     from fairspline import io
     from fairspline.core import tessellate
+
     raw = io.read_scan(face000_path)
     mesh = io.read_scan(fair[0])
     assert tessellate.boundary_loops(raw["faces"]) == 39  # the scan's own holes and cracks
     loops = tessellate.boundary_loops(mesh["faces"])
     assert loops <= 6
     import pymeshlab
+
     ms = pymeshlab.MeshSet()
     ms.load_new_mesh(str(fair[0]))
     topo = ms.get_topological_measures()
@@ -44,20 +48,24 @@ def test_boundary_loops_few(fair, face000_path):
 
 def test_scan_lies_on_the_surface(fair, face000_path):
     import pymeshlab
+
     ms = pymeshlab.MeshSet()
-    ms.load_new_mesh(face000_path)   # id 0: the scan
-    ms.load_new_mesh(str(fair[0]))   # id 1: the fair surface
+    ms.load_new_mesh(face000_path)  # id 0: the scan
+    ms.load_new_mesh(str(fair[0]))  # id 1: the fair surface
     ms.compute_scalar_by_distance_from_another_mesh_per_vertex(measuremesh=0, refmesh=1, signeddist=False)
     d = np.abs(ms.mesh(0).vertex_scalar_array())
     covered = d <= 3 * TOL
-    print(f"\n  within 3 tol: {covered.mean():.4f}; rms over those {np.sqrt(np.mean(d[covered] ** 2)):.3f}; "
-          f"max {d.max():.2f}")
+    print(
+        f"\n  within 3 tol: {covered.mean():.4f}; rms over those {np.sqrt(np.mean(d[covered] ** 2)):.3f}; "
+        f"max {d.max():.2f}"
+    )
     assert covered.mean() >= 0.95
     assert np.sqrt(np.mean(d[covered] ** 2)) <= 1.5 * TOL
 
 
 def test_no_vertex_outside_the_grown_box(fair, face000_path):
     from fairspline import io
+
     v = io.read_scan(face000_path)["vertices"]
     w = io.read_scan(fair[0])["vertices"]
     lo, hi = v.min(0), v.max(0)
@@ -67,22 +75,33 @@ def test_no_vertex_outside_the_grown_box(fair, face000_path):
 
 def test_colour_quality_and_curvature_attributes(fair):
     from fairspline import io
+
     s = io.read_scan(fair[0])
     props = s["vertex_properties"]
-    for k in ("red", "green", "blue", "quality", "curvature_mean", "curvature_gaussian", "curvature_k1",
-              "curvature_k2"):
+    for k in (
+        "red",
+        "green",
+        "blue",
+        "quality",
+        "curvature_mean",
+        "curvature_gaussian",
+        "curvature_k1",
+        "curvature_k2",
+    ):
         assert k in props and np.all(np.isfinite(props[k]))
     # quality is the chosen field (mean, the default); k1 >= k2 and H = (k1 + k2) / 2
     np.testing.assert_allclose(props["quality"], props["curvature_mean"], rtol=1e-6, atol=1e-7)
     assert np.all(props["curvature_k1"] >= props["curvature_k2"] - 1e-6)
-    np.testing.assert_allclose(props["curvature_mean"], 0.5 * (props["curvature_k1"] + props["curvature_k2"]),
-                               atol=1e-5)
+    np.testing.assert_allclose(
+        props["curvature_mean"], 0.5 * (props["curvature_k1"] + props["curvature_k2"]), atol=1e-5
+    )
     colours = np.c_[props["red"], props["green"], props["blue"]]
     assert len(np.unique(colours, axis=0)) > 50  # a colour map, not a flat colour
 
 
 def test_report(fair):
     import json
+
     m = json.loads(fair[1].read_text())["measures"]
     assert m["rms_error"] <= TOL and m["grid_strategy"] == "camera"
     assert m["tolerance"] == TOL and len(m["segments"]) == 2

@@ -2,6 +2,7 @@
 """Bad input to the hole filler gets a clear error, or a clear note (issue 14): a mesh without holes,
 a point cloud, non-manifold rims, flipped faces, bad parameters, and the surface filter's mode=fill on
 scans it cannot keep vertex for vertex."""
+
 import numpy as np
 import pytest
 
@@ -21,6 +22,7 @@ def _clear(excinfo, *words):
 @pytest.fixture(scope="module")
 def bunny(bunny_path):
     from fairspline.io import read_scan
+
     s = read_scan(bunny_path)
     return s["vertices"], s["faces"]
 
@@ -66,8 +68,9 @@ def test_a_pinched_rim_is_refused():
     idx = np.arange(n * n).reshape(n, n)
     # the quads' triangles around (4..5, 4..5) and (6..7, 6..7) go: the two holes share vertex (6, 6)
     cells = V[F][:, :, :2].mean(1)
-    gone = ((cells[:, 0] > 4) & (cells[:, 0] < 6) & (cells[:, 1] > 4) & (cells[:, 1] < 6)) | \
-           ((cells[:, 0] > 6) & (cells[:, 0] < 8) & (cells[:, 1] > 6) & (cells[:, 1] < 8))
+    gone = ((cells[:, 0] > 4) & (cells[:, 0] < 6) & (cells[:, 1] > 4) & (cells[:, 1] < 6)) | (
+        (cells[:, 0] > 6) & (cells[:, 0] < 8) & (cells[:, 1] > 6) & (cells[:, 1] < 8)
+    )
     with pytest.raises(FairsplineError) as e:
         run_fill({"vertices": V, "faces": F[~gone]})
     _clear(e, "non-manifold rim", f"vertex {idx[6, 6]}", "repair")
@@ -83,12 +86,17 @@ def test_flipped_faces_are_refused():
     _clear(e, "not consistently oriented", "re-orient")
 
 
-@pytest.mark.parametrize("bad,words", [(dict(rings=0), ("rings", "at least 1")),
-                                       (dict(max_hole_size=-1), ("max_hole_size", "at least 0")),
-                                       (dict(resolution=0), ("resolution", "at least")),
-                                       (dict(energy="soap"), ("energy", "thin-plate")),
-                                       (dict(alpha=0, beta=0), ("alpha = beta = 0", "no energy")),
-                                       (dict(tolerance=1), ("unknown parameter", "tolerance"))])
+@pytest.mark.parametrize(
+    "bad,words",
+    [
+        (dict(rings=0), ("rings", "at least 1")),
+        (dict(max_hole_size=-1), ("max_hole_size", "at least 0")),
+        (dict(resolution=0), ("resolution", "at least")),
+        (dict(energy="soap"), ("energy", "thin-plate")),
+        (dict(alpha=0, beta=0), ("alpha = beta = 0", "no energy")),
+        (dict(tolerance=1), ("unknown parameter", "tolerance")),
+    ],
+)
 def test_bad_parameters(bad, words):
     V, F = sheet()
     with pytest.raises(FairsplineError) as e:
@@ -129,6 +137,7 @@ def test_a_patch_through_other_surface_stays_open():
 def test_mode_fill_needs_one_vertex_per_cell(samples):
     """A point cloud binned by grid=plane puts several vertices into a cell: mode=fill cannot keep each."""
     from fairspline import io
+
     scan = io.read_scan(samples["sheet"]["ply"])
     with pytest.raises(FairsplineError) as e:
         run_surface(scan, mode="fill", grid="plane", cell_size=3.0)

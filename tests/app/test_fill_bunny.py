@@ -7,6 +7,7 @@ Distances are pymeshlab's (``get_hausdorff_distance``: 20,000 samples on the tru
 patches), so they do not depend on our code; MeshLab's own ``meshing_close_holes`` and screened Poisson
 run on the same holed meshes, through real pymeshlab.
 """
+
 import numpy as np
 import pytest
 
@@ -19,17 +20,26 @@ SEEDS = (1, 3)
 def truth_to(truth_v, truth_f, v, f, samples=20000):
     """(RMS, max) distance from samples on the truth surface to the mesh (v, f) (pymeshlab)."""
     import pymeshlab
+
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(np.asarray(v, float), np.asarray(f, np.int32)))
     ms.add_mesh(pymeshlab.Mesh(np.asarray(truth_v, float), np.asarray(truth_f, np.int32)))
-    d = ms.get_hausdorff_distance(sampledmesh=1, targetmesh=0, samplevert=False, sampleedge=False,
-                                  samplefauxedge=False, sampleface=True, samplenum=samples,
-                                  maxdist=pymeshlab.PercentageValue(50))
+    d = ms.get_hausdorff_distance(
+        sampledmesh=1,
+        targetmesh=0,
+        samplevert=False,
+        sampleedge=False,
+        samplefauxedge=False,
+        sampleface=True,
+        samplenum=samples,
+        maxdist=pymeshlab.PercentageValue(50),
+    )
     return d["RMS"], d["max"]
 
 
 def meshlab_close_holes(v, f):
     import pymeshlab
+
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(v, f.astype(np.int32)))
     ms.meshing_close_holes(maxholesize=100000, newfaceselected=True)
@@ -54,6 +64,7 @@ def test_every_hole_closed_manifold_and_oriented(case):
     assert not topo.loops and not len(topo.bad_rim_vertices)
     assert not len(topo.nonmanifold_edges) and not len(topo.misoriented_edges)
     import pymeshlab  # and pymeshlab's own count
+
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(layer["vertices"], layer["faces"].astype(np.int32)))
     t = ms.get_topological_measures()
@@ -71,7 +82,9 @@ def test_every_vertex_and_face_of_the_holed_mesh_kept(case):
     assert np.array_equal(layer["faces"][:k], h["faces"])
     assert np.all(layer["faces"][k:] >= 0) and res["measures"]["patch_faces"] == len(layer["faces"]) - k
     np.testing.assert_array_equal(layer["face_quality"][k:] > 0, True)
-    np.testing.assert_array_equal(layer["face_selection"], np.r_[np.zeros(k, bool), np.ones(len(layer["faces"]) - k, bool)])
+    np.testing.assert_array_equal(
+        layer["face_selection"], np.r_[np.zeros(k, bool), np.ones(len(layer["faces"]) - k, bool)]
+    )
 
 
 def test_patches_follow_the_removed_surface(case):
@@ -83,8 +96,10 @@ def test_patches_follow_the_removed_surface(case):
     v, f, sel = meshlab_close_holes(h["vertices"], h["faces"])
     assert mesh_topology(f, len(v)).loops == []
     theirs = truth_to(h["original_vertices"], h["removed"], v, f[sel])
-    print(f"\n  truth -> patches, RMS (max): ours {ours[0]:.5f} ({ours[1]:.5f}), MeshLab close holes "
-          f"{theirs[0]:.5f} ({theirs[1]:.5f}); ratio {ours[0] / theirs[0]:.3f} (diagonal {h['diagonal']:.3f})")
+    print(
+        f"\n  truth -> patches, RMS (max): ours {ours[0]:.5f} ({ours[1]:.5f}), MeshLab close holes "
+        f"{theirs[0]:.5f} ({theirs[1]:.5f}); ratio {ours[0] / theirs[0]:.3f} (diagonal {h['diagonal']:.3f})"
+    )
     assert ours[0] <= 0.5 * theirs[0]
     assert ours[1] < theirs[1]
 
@@ -105,6 +120,7 @@ def test_a_hole_in_a_sphere_is_capped_by_the_sphere():
     """Known surface, known curvature: a cap of 20 degrees cut out of a unit sphere comes back within
     0.5 % of the radius (a flat patch is 5 % off), with mean curvature -1 (outward normals)."""
     import pymeshlab
+
     ms = pymeshlab.MeshSet()
     ms.create_sphere(radius=1.0, subdiv=5)
     V, F = ms.current_mesh().vertex_matrix(), ms.current_mesh().face_matrix().astype(np.int64)
@@ -114,12 +130,12 @@ def test_a_hole_in_a_sphere_is_capped_by_the_sphere():
     F = F[np.arccos(np.clip(cen @ c, -1, 1)) > 0.35]
     res = run_fill({"vertices": V, "faces": F}, curvature="mean")
     layer = res["layers"][0]
-    new = layer["vertices"][len(V):]
+    new = layer["vertices"][len(V) :]
     assert res["measures"]["holes_closed"] == 1 and len(new) > 100
     assert np.abs(np.linalg.norm(new, axis=1) - 1).max() < 0.005
-    H = layer["attributes"]["curvature_mean"][len(V):]
+    H = layer["attributes"]["curvature_mean"][len(V) :]
     assert abs(np.median(H) + 1) < 0.05 and np.all(np.abs(H + 1) < 0.15)
-    assert np.array_equal(layer["vertex_colors"][:len(V)], np.tile([200, 200, 200, 255], (len(V), 1)))
+    assert np.array_equal(layer["vertex_colors"][: len(V)], np.tile([200, 200, 200, 255], (len(V), 1)))
     v, f, sel = meshlab_close_holes(V, F)
     flat = np.abs(np.linalg.norm(v[f[sel]].mean(1), axis=1) - 1).max()
     assert flat > 0.03

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The surface filter's mode="fill" on the real face scan: every measured vertex and face kept, the
 holes and cracks patched, only the scan's outer border left (issue 14)."""
+
 import numpy as np
 import pytest
 
@@ -11,6 +12,7 @@ from fairspline.core.meshtopo import boundary_components, mesh_topology
 @pytest.fixture(scope="module")
 def filled(face000_path):
     from fairspline import io
+
     scan = io.read_scan(face000_path)
     return scan, run_surface(scan, mode="fill")
 
@@ -23,12 +25,12 @@ def test_measured_vertices_and_faces_are_kept_exactly(filled):
     m = res["measures"]
     assert len(kept) == m["vertices_kept"] == m["measured_cells"] and m["rms_error"] == 0.0
     assert m["vertices_dropped"] == len(scan["vertices"]) - len(kept) == sg.info["island_cells_dropped"]
-    assert np.array_equal(layer["vertices"][:len(kept)], scan["vertices"][kept])
+    assert np.array_equal(layer["vertices"][: len(kept)], scan["vertices"][kept])
     # the scan's faces among the kept vertices come first, unchanged
     index = np.full(len(scan["vertices"]), -1)
     index[kept] = np.arange(len(kept))
     F = scan["faces"][(index[scan["faces"]] >= 0).all(1)]
-    assert np.array_equal(layer["faces"][:len(F)], index[F])
+    assert np.array_equal(layer["faces"][: len(F)], index[F])
     assert m["patch_faces"] == len(layer["faces"]) - len(F) > 0
 
 
@@ -37,6 +39,7 @@ def test_distance_zero_on_measured_vertices(filled, face000_path):
     scan itself leaves without faces (lone pixels and one-pixel lines at its border) where no half-quad
     of the lattice reaches them either."""
     import pymeshlab
+
     scan, res = filled
     kept = np.flatnonzero(res["scan_grid"].vertex_cell[:, 0] >= 0)
     layer = res["layers"][0]
@@ -51,8 +54,10 @@ def test_distance_zero_on_measured_vertices(filled, face000_path):
     assert len(bare) == res["measures"]["vertices_without_faces"] <= 10 and not on_scan_faces[kept[bare]].any()
     on = np.setdiff1d(np.arange(len(kept)), bare)
     assert d[on].max() == 0.0
-    print(f"\n  measured vertices: {len(kept)}, distance 0 for {len(on)}; the {len(bare)} without faces are "
-          f"{d[bare].max() if len(bare) else 0:.3f} mm off at most; RMS over all {np.sqrt(np.mean(d ** 2)):.2g} mm")
+    print(
+        f"\n  measured vertices: {len(kept)}, distance 0 for {len(on)}; the {len(bare)} without faces are "
+        f"{d[bare].max() if len(bare) else 0:.3f} mm off at most; RMS over all {np.sqrt(np.mean(d**2)):.2g} mm"
+    )
 
 
 def test_crack_free_sheet_with_the_outer_border_only(filled):
@@ -65,7 +70,7 @@ def test_crack_free_sheet_with_the_outer_border_only(filled):
     # every boundary vertex lies on the footprint's outer border: a cell beside it is outside the footprint
     cells = res["cells"]
     sg = res["scan_grid"]
-    assert np.array_equal(cells[:res["measures"]["vertices_kept"]], sg.vertex_cell[sg.vertex_cell[:, 0] >= 0])
+    assert np.array_equal(cells[: res["measures"]["vertices_kept"]], sg.vertex_cell[sg.vertex_cell[:, 0] >= 0])
     assert (res["footprint"] >= sg.footprint).all()
     fp = np.pad(res["footprint"], 1)
     for piece in pieces:

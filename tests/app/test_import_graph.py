@@ -3,6 +3,7 @@
 dependencies point inward only (doors -> app -> scan, io -> core; scan and io do not import each
 other), the core imports only numpy, scipy and the standard library, and no modules import each
 other in a cycle."""
+
 import ast
 import os
 import sys
@@ -49,7 +50,7 @@ def _imports(name, path, is_pkg, modules):
         elif isinstance(node, ast.ImportFrom):
             if node.level:
                 base = name.split(".") if is_pkg else name.split(".")[:-1]
-                base = base[:len(base) - node.level + 1]
+                base = base[: len(base) - node.level + 1]
                 mod = ".".join(base + ([node.module] if node.module else []))
             else:
                 mod = node.module
@@ -84,8 +85,12 @@ def test_every_module_has_a_layer(graph):
 
 def test_dependencies_point_inward(graph):
     _, edges = graph
-    bad = sorted(f"{m} ({_layer(m)}) imports {t} ({_layer(t)})" for m, (ours, _) in edges.items() for t in ours
-                 if _layer(t) not in ALLOWED[_layer(m)])
+    bad = sorted(
+        f"{m} ({_layer(m)}) imports {t} ({_layer(t)})"
+        for m, (ours, _) in edges.items()
+        for t in ours
+        if _layer(t) not in ALLOWED[_layer(m)]
+    )
     assert bad == []
 
 
@@ -93,8 +98,11 @@ def test_the_core_needs_only_numpy_and_scipy(graph):
     if not hasattr(sys, "stdlib_module_names"):
         pytest.skip("needs Python 3.10's sys.stdlib_module_names")
     _, edges = graph
-    bad = {m: sorted(o - set(sys.stdlib_module_names) - {"numpy", "scipy", "__future__"})
-           for m, (_, o) in edges.items() if _layer(m) == "core"}
+    bad = {
+        m: sorted(o - set(sys.stdlib_module_names) - {"numpy", "scipy", "__future__"})
+        for m, (_, o) in edges.items()
+        if _layer(m) == "core"
+    }
     assert {m: b for m, b in bad.items() if b} == {}
 
 

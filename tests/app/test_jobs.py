@@ -4,6 +4,7 @@
 Checked against the pieces it is made of (the pipeline's own result, io.write_mesh of the same
 layers), not against figures copied from a run.
 """
+
 import json
 import os
 import warnings
@@ -55,8 +56,12 @@ def test_warnings_become_one_line_notices_and_warnings():
 
 
 def test_layer_paths_name_every_layer_once():
-    layers = [{"name": "fair_bspline_surface", "faces": np.zeros((1, 3))}, {"name": "inserted_points", "faces": None},
-              {"name": "control_net", "faces": np.zeros((1, 3))}, {"name": "control net", "faces": np.zeros((1, 3))}]
+    layers = [
+        {"name": "fair_bspline_surface", "faces": np.zeros((1, 3))},
+        {"name": "inserted_points", "faces": None},
+        {"name": "control_net", "faces": np.zeros((1, 3))},
+        {"name": "control net", "faces": np.zeros((1, 3))},
+    ]
     paths = jobs.layer_paths("out/fair.obj", layers)
     assert paths[:3] == ["out/fair.obj", "out/fair_inserted_points.ply", "out/fair_control_net.obj"]
     assert len(set(paths)) == 4 and paths[3].startswith("out/fair_control_net")
@@ -64,14 +69,21 @@ def test_layer_paths_name_every_layer_once():
 
 def test_run_file_writes_what_run_scan_makes_and_reports_it(sheet, tmp_path):
     out = tmp_path / "fair.ply"
-    rep = jobs.run_file("surface", sheet, out, params={"tolerance": 0.05, "control_net_layer": True},
-                        report_path=tmp_path / "fair.json")
+    rep = jobs.run_file(
+        "surface", sheet, out, params={"tolerance": 0.05, "control_net_layer": True}, report_path=tmp_path / "fair.json"
+    )
     res = jobs.run_scan("surface", io.read_scan(sheet), {"tolerance": 0.05, "control_net_layer": True})
     for layer, entry in zip(res["layers"], rep["layers"]):  # byte for byte what write_mesh makes of the layer
         ref = tmp_path / ("ref_" + entry["file"])
-        io.write_mesh(ref, layer["vertices"], layer.get("faces"), vertex_colors=layer.get("vertex_colors"),
-                      vertex_quality=layer.get("vertex_quality"), attributes=layer.get("attributes"),
-                      edges=layer.get("edges"))
+        io.write_mesh(
+            ref,
+            layer["vertices"],
+            layer.get("faces"),
+            vertex_colors=layer.get("vertex_colors"),
+            vertex_quality=layer.get("vertex_quality"),
+            attributes=layer.get("attributes"),
+            edges=layer.get("edges"),
+        )
         assert (tmp_path / entry["file"]).read_bytes() == ref.read_bytes()
         assert entry["vertices"] == len(layer["vertices"]) and entry["faces"] == len(layer["faces"])
     assert [e["file"] for e in rep["layers"]] == ["fair.ply", "fair_control_net.ply"]
@@ -96,10 +108,17 @@ def test_run_file_checks_everything_before_the_work(sheet, tmp_path):
 def test_a_failing_output_leaves_none_of_them(sheet, tmp_path):
     def broken(tmp, result, scan):
         raise RuntimeError("the renderer broke")
+
     with pytest.raises(RuntimeError, match="renderer broke"):
-        jobs.run_file("surface", sheet, tmp_path / "o.ply", params={"inserted_layer": True},
-                      report_path=tmp_path / "o.json", spline=tmp_path / "o.npz",
-                      renders=[(tmp_path / "x.png", broken)])
+        jobs.run_file(
+            "surface",
+            sheet,
+            tmp_path / "o.ply",
+            params={"inserted_layer": True},
+            report_path=tmp_path / "o.json",
+            spline=tmp_path / "o.npz",
+            renders=[(tmp_path / "x.png", broken)],
+        )
     assert os.listdir(tmp_path) == []  # no mesh, layer, spline or report, and no temporary files
 
 

@@ -5,6 +5,7 @@ before the memory is taken.
 The tessellation estimate is held against the peak tracemalloc measures (numpy reports its buffers to
 it) while the real pipeline tessellates and colours face000.
 """
+
 import tracemalloc
 
 import numpy as np
@@ -27,6 +28,7 @@ def test_tessellation_estimate_bounds_the_measured_peak(face, monkeypatch, resol
         tracemalloc.reset_peak()
         seen["before"] = tracemalloc.get_traced_memory()[0]
         return real(*args, **kwargs)
+
     monkeypatch.setattr(pipeline, "tessellate", spy)
     tracemalloc.start()
     try:
@@ -73,7 +75,8 @@ def test_max_memory_bounds_every_mode(case):
     scan = _sheet()
     sg_cells = pipeline.run_grid(scan, grid="plane")["measures"]["grid_shape"]
     limit = {"tessellation": 2 * memory.estimate_memory(sg_cells, (4, 4), True, "approximate") / 2**20}.get(
-        case[0], 1e-4)
+        case[0], 1e-4
+    )
     with pytest.raises(FairsplineError) as e:
         pipeline.run_surface(scan, grid="plane", max_memory=limit, **params)
     msg = str(e.value)

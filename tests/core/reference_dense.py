@@ -9,6 +9,7 @@ truncated-power formula of the cardinal B-spline, matrices are dense numpy, the 
 eq. (6)-(11) (interpolation), eq. (13)-(15) (approximation), eq. (18)-(24) (surfaces) taken
 literally, and the masked-surface reference is a dense KKT solve.  Slow but obvious.
 """
+
 from __future__ import annotations
 
 import math
@@ -25,10 +26,10 @@ _PLUGIN = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.a
 if _PLUGIN not in sys.path:
     sys.path.insert(0, _PLUGIN)
 
-TABLE1 = np.array([[0.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0],
-                   [0.0, 0.5, 6.5, 7.6, 6.5, 1.2, 0.62, 0.6, 0.6]]).T
-TABLE2 = np.array([[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0],
-                   [0.0, 0.1, 0.2, 0.4, 1.0, 6.6, 7.2, 7.4, 7.5, 7.6]]).T
+TABLE1 = np.array([[0.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0], [0.0, 0.5, 6.5, 7.6, 6.5, 1.2, 0.62, 0.6, 0.6]]).T
+TABLE2 = np.array(
+    [[0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0], [0.0, 0.1, 0.2, 0.4, 1.0, 6.6, 7.2, 7.4, 7.5, 7.6]]
+).T
 
 # eq. (4), literally
 K1S_PAPER = np.array([[6, 7, -12, -1], [7, 34, -29, -12], [-12, -29, 34, 7], [-1, -12, 7, 6]]) / 120.0
@@ -72,7 +73,7 @@ def local_stiffness_exact(p: int, d: int):
     u = X_SYM
     b = [sp.Poly(sp.diff(f, u, d), u, domain="QQ") for f in segment_basis(p)]
 
-    def integral01(i, j):                       # exact: antiderivative of the product at 1 and 0
+    def integral01(i, j):  # exact: antiderivative of the product at 1 and 0
         prim = (b[i] * b[j]).integrate()
         return prim.eval(1) - prim.eval(0)
 
@@ -88,7 +89,7 @@ def assemble(L: int, p: int, d: int) -> np.ndarray:
     ks = local_stiffness(p, d)
     K = np.zeros((L + p, L + p))
     for s in range(L):
-        K[s:s + p + 1, s:s + p + 1] += ks
+        K[s : s + p + 1, s : s + p + 1] += ks
     return K
 
 
@@ -116,7 +117,7 @@ def cardinal(x, p: int, d: int = 0) -> np.ndarray:
     x = np.asarray(x, dtype=float)
     out = np.zeros_like(x)
     coeffs = _piece_coeffs(p, d)
-    q = np.floor(x).astype(int)          # right-continuous; x >= p+1 is outside the support
+    q = np.floor(x).astype(int)  # right-continuous; x >= p+1 is outside the support
     for k in range(p + 1):
         sel = q == k
         if np.any(sel):
@@ -167,7 +168,7 @@ def chord_lengths(points, parameterization="chord") -> np.ndarray:
 def adp_counts(points, parameterization="chord") -> np.ndarray:
     """n_i = max(1, floor(du_i/du + 1/2)) sub-intervals per interval (n_i - 1 inserted points)."""
     du_i = chord_lengths(points, parameterization)
-    du = du_i.sum() / du_i.size            # u_n / (n - 1): total over number of intervals
+    du = du_i.sum() / du_i.size  # u_n / (n - 1): total over number of intervals
     return np.maximum(1, np.floor(du_i / du + 0.5)).astype(int)
 
 
@@ -224,8 +225,7 @@ def interp_system(N: int, p: int, kind="paper", rng=None):
     return A, point_rows, end_idx
 
 
-def fair_interpolate_known(Pk, known, N, *, alpha=1.0, beta=1.0, p=3, kind="paper", rng=None,
-                           X_override=None):
+def fair_interpolate_known(Pk, known, N, *, alpha=1.0, beta=1.0, p=3, kind="paper", rng=None, X_override=None):
     """Dense eq. (9)-(11): data Pk at integer indices `known` among 0..N-1, the rest unknown.
 
     Returns (V, X, A, P).  X_override: use these unknown values instead of the optimum (to build
@@ -246,16 +246,15 @@ def fair_interpolate_known(Pk, known, N, *, alpha=1.0, beta=1.0, p=3, kind="pape
     K = energy_matrix(L, p, alpha, beta)
     KA = Ainv.T @ K @ Ainv
     if X_override is None:
-        X = np.linalg.solve(D.T @ KA @ D, -D.T @ KA @ D0)          # eq. (11)
+        X = np.linalg.solve(D.T @ KA @ D, -D.T @ KA @ D0)  # eq. (11)
     else:
         X = np.asarray(X_override, dtype=float)
-    P = D @ X + D0                                                  # eq. (8)
-    V = Ainv @ P                                                    # eq. (9)
+    P = D @ X + D0  # eq. (8)
+    V = Ainv @ P  # eq. (9)
     return V, X, A, P
 
 
-def fair_interpolate_curve(points, *, alpha=1.0, beta=1.0, parameterization="chord", adp=True,
-                           p=3, kind="paper"):
+def fair_interpolate_curve(points, *, alpha=1.0, beta=1.0, parameterization="chord", adp=True, p=3, kind="paper"):
     """Whole pipeline: ADP layout then eq. (9)-(11). Returns dict with V, params, inserted, energy."""
     P = np.asarray(points, dtype=float)
     m = P.shape[0]
@@ -264,8 +263,14 @@ def fair_interpolate_curve(points, *, alpha=1.0, beta=1.0, parameterization="cho
     N = m + inserted.size
     V, X, A, _ = fair_interpolate_known(P, known, N, alpha=alpha, beta=beta, p=p, kind=kind)
     K = energy_matrix(N - 1, p, alpha, beta)
-    return dict(V=V, params=known.astype(float), inserted=inserted.astype(float), L=N - 1,
-                n_sub=n_sub, energy=float(np.einsum("id,ij,jd->", V, K, V)))
+    return dict(
+        V=V,
+        params=known.astype(float),
+        inserted=inserted.astype(float),
+        L=N - 1,
+        n_sub=n_sub,
+        energy=float(np.einsum("id,ij,jd->", V, K, V)),
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -278,8 +283,8 @@ def fair_approximate_known(Pk, known, N, L, *, alpha=1.0, beta=1.0, p=3, X_overr
     unknown = np.setdiff1d(np.arange(N), known)
     t = np.arange(N) * (L / (N - 1))
     B = collocation(t, L, p)
-    A = B.T @ B                                          # eq. (13): <B_i, B_j>, unit weights
-    D = B.T[:, unknown]                                  # eq. (14)
+    A = B.T @ B  # eq. (13): <B_i, B_j>, unit weights
+    D = B.T[:, unknown]  # eq. (14)
     D0 = B.T[:, known] @ Pk
     Ainv = np.linalg.inv(A)
     K = energy_matrix(L, p, alpha, beta)
@@ -311,8 +316,7 @@ def approx_condition(points, L, *, alpha=1.0, beta=1.0, parameterization="chord"
     return max(cA, float(np.linalg.cond(D.T @ KA @ D)))
 
 
-def fair_approximate_curve(points, L, *, alpha=1.0, beta=1.0, parameterization="chord", adp=True,
-                           p=3):
+def fair_approximate_curve(points, L, *, alpha=1.0, beta=1.0, parameterization="chord", adp=True, p=3):
     P = np.asarray(points, dtype=float)
     m = P.shape[0]
     n_sub = adp_counts(P, parameterization) if adp else np.ones(m - 1, dtype=int)
@@ -320,18 +324,25 @@ def fair_approximate_curve(points, L, *, alpha=1.0, beta=1.0, parameterization="
     N = m + inserted.size
     V, X, t = fair_approximate_known(P, known, N, L, alpha=alpha, beta=beta, p=p)
     W = evaluate(V, t[known], p)
-    EA = np.sum((P - W) ** 2) / (m - 1)                  # eq. (15)
+    EA = np.sum((P - W) ** 2) / (m - 1)  # eq. (15)
     K = energy_matrix(L, p, alpha, beta)
-    return dict(V=V, params=t[known], inserted=t[inserted], L=L, rms=math.sqrt(EA), EA=EA,
-                n_sub=n_sub, energy=float(np.einsum("id,ij,jd->", V, K, V)))
+    return dict(
+        V=V,
+        params=t[known],
+        inserted=t[inserted],
+        L=L,
+        rms=math.sqrt(EA),
+        EA=EA,
+        n_sub=n_sub,
+        energy=float(np.einsum("id,ij,jd->", V, K, V)),
+    )
 
 
 def least_L(points, tolerance, **kw):
     """Smallest L (from 1 up, Schoenberg-Whitney permitting) whose rms_error <= tolerance."""
     P = np.asarray(points)
     m = P.shape[0]
-    n_sub = adp_counts(P, kw.get("parameterization", "chord")) if kw.get("adp", True) \
-        else np.ones(m - 1, dtype=int)
+    n_sub = adp_counts(P, kw.get("parameterization", "chord")) if kw.get("adp", True) else np.ones(m - 1, dtype=int)
     N = m + int(np.sum(n_sub - 1))
     for L in range(1, N - kw.get("p", 3) + 1):
         if fair_approximate_curve(P, L, **kw)["rms"] <= tolerance:
@@ -346,9 +357,9 @@ def curve_curvature(d1, d2, d3=None):
     d1, d2 = np.atleast_2d(d1), np.atleast_2d(d2)
     sp_ = np.linalg.norm(d1, axis=1)
     if d1.shape[1] == 2:
-        return dict(curvature=(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / sp_ ** 3)
+        return dict(curvature=(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / sp_**3)
     c = np.cross(d1, d2)
-    out = dict(curvature=np.linalg.norm(c, axis=1) / sp_ ** 3)
+    out = dict(curvature=np.linalg.norm(c, axis=1) / sp_**3)
     if d3 is not None:
         out["torsion"] = np.einsum("ij,ij->i", c, np.atleast_2d(d3)) / np.einsum("ij,ij->i", c, c)
     return out
@@ -380,7 +391,7 @@ def _interp_curve_operator(known, N, alpha, beta, p, kind="paper"):
     unknown_rows = np.setdiff1d(np.arange(n), known_rows)
     D = np.zeros((n, unknown_rows.size))
     D[unknown_rows, np.arange(unknown_rows.size)] = 1.0
-    E0 = np.zeros((n, known_rows.size))                 # D0 = E0 @ P_known
+    E0 = np.zeros((n, known_rows.size))  # D0 = E0 @ P_known
     E0[known_rows, np.arange(known_rows.size)] = 1.0
     Ainv = np.linalg.inv(A)
     KA = Ainv.T @ energy_matrix(N - 1, p, alpha, beta) @ Ainv
@@ -401,21 +412,24 @@ def _grid_layout(grid, parameterization, adp):
     return G, mu, mv, (nsu, nsv), (ku, iu), (kv, iv), mu + iu.size, mv + iv.size
 
 
-def fair_interpolate_surface(grid, *, alpha=(1.0, 1.0), beta=(1.0, 1.0), parameterization="chord",
-                             adp=True, p=3):
+def fair_interpolate_surface(grid, *, alpha=(1.0, 1.0), beta=(1.0, 1.0), parameterization="chord", adp=True, p=3):
     """Two passes of eq. (24) on the data array D (end-condition rows/cols included), then (18)."""
     G, mu, mv, (nsu, nsv), (ku, iu), (kv, iv), Nu, Nv = _grid_layout(grid, parameterization, adp)
     Au, Fu = _interp_curve_operator(ku, Nu, alpha[0], beta[0], p)
     Av, Fv = _interp_curve_operator(kv, Nv, alpha[1], beta[1], p)
     # pass 1: every measured column along u, the shared u-system
-    D1 = np.stack([Fu @ G[:, j, :] for j in range(mv)], axis=1)           # (Nu+p-1, mv, 3)
+    D1 = np.stack([Fu @ G[:, j, :] for j in range(mv)], axis=1)  # (Nu+p-1, mv, 3)
     # pass 2: every row of the u-filled array (measured, inserted, end-condition rows) along v
-    D = np.stack([Fv @ D1[i] for i in range(D1.shape[0])], axis=0)       # (Nu+p-1, Nv+p-1, 3)
+    D = np.stack([Fv @ D1[i] for i in range(D1.shape[0])], axis=0)  # (Nu+p-1, Nv+p-1, 3)
     Aui, Avi = np.linalg.inv(Au), np.linalg.inv(Av)
-    V = np.einsum("ab,bcd,ec->aed", Aui, D, Avi)                          # V = Au^-1 D Av^-T
-    return dict(V=V, params=(ku.astype(float), kv.astype(float)),
-                inserted=(iu.astype(float), iv.astype(float)), L=(Nu - 1, Nv - 1),
-                counts=(nsu, nsv))
+    V = np.einsum("ab,bcd,ec->aed", Aui, D, Avi)  # V = Au^-1 D Av^-T
+    return dict(
+        V=V,
+        params=(ku.astype(float), kv.astype(float)),
+        inserted=(iu.astype(float), iv.astype(float)),
+        L=(Nu - 1, Nv - 1),
+        counts=(nsu, nsv),
+    )
 
 
 def _approx_curve_operator(known, N, L, alpha, beta, p):
@@ -436,17 +450,17 @@ def _approx_curve_operator(known, N, L, alpha, beta, p):
     return F, Ainv @ B.T, t
 
 
-def fair_approximate_surface(grid, Lu, Lv, *, alpha=(1.0, 1.0), beta=(1.0, 1.0),
-                             parameterization="chord", adp=True, p=3):
+def fair_approximate_surface(
+    grid, Lu, Lv, *, alpha=(1.0, 1.0), beta=(1.0, 1.0), parameterization="chord", adp=True, p=3
+):
     G, mu, mv, (nsu, nsv), (ku, iu), (kv, iv), Nu, Nv = _grid_layout(grid, parameterization, adp)
     Fu, Mu, tu = _approx_curve_operator(ku, Nu, Lu, alpha[0], beta[0], p)
     Fv, Mv, tv = _approx_curve_operator(kv, Nv, Lv, alpha[1], beta[1], p)
-    P1 = np.stack([Fu @ G[:, j, :] for j in range(mv)], axis=1)           # pass 1 (Nu, mv, 3)
-    P = np.stack([Fv @ P1[i] for i in range(Nu)], axis=0)                # pass 2 (Nu, Nv, 3)
-    V = np.einsum("ab,bcd,ec->aed", Mu, P, Mv)                            # tensor least squares
+    P1 = np.stack([Fu @ G[:, j, :] for j in range(mv)], axis=1)  # pass 1 (Nu, mv, 3)
+    P = np.stack([Fv @ P1[i] for i in range(Nu)], axis=0)  # pass 2 (Nu, Nv, 3)
+    V = np.einsum("ab,bcd,ec->aed", Mu, P, Mv)  # tensor least squares
     W = np.einsum("ia,abd,jb->ijd", collocation(tu[ku], Lu, p), V, collocation(tv[kv], Lv, p))
-    return dict(V=V, params=(tu[ku], tv[kv]), inserted=(tu[iu], tv[iv]), P=P,
-                rms_grid=W - G)
+    return dict(V=V, params=(tu[ku], tv[kv]), inserted=(tu[iu], tv[iv]), P=P, rms_grid=W - G)
 
 
 def surface_eval(V, u, v, p=3, du=0, dv=0):
@@ -459,12 +473,16 @@ def surface_curvature(ru, rv, ruu, ruv, rvv):
     """K, H, k1 >= k2 with n = ru x rv / |.|, H = (EN - 2FM + GL) / (2(EG - F^2))."""
     n = np.cross(ru, rv)
     n = n / np.linalg.norm(n, axis=-1, keepdims=True)
-    E = np.sum(ru * ru, -1); F = np.sum(ru * rv, -1); G = np.sum(rv * rv, -1)
-    L_ = np.sum(ruu * n, -1); M = np.sum(ruv * n, -1); N_ = np.sum(rvv * n, -1)
-    den = E * G - F ** 2
-    K = (L_ * N_ - M ** 2) / den
+    E = np.sum(ru * ru, -1)
+    F = np.sum(ru * rv, -1)
+    G = np.sum(rv * rv, -1)
+    L_ = np.sum(ruu * n, -1)
+    M = np.sum(ruv * n, -1)
+    N_ = np.sum(rvv * n, -1)
+    den = E * G - F**2
+    K = (L_ * N_ - M**2) / den
     H = (E * N_ - 2 * F * M + G * L_) / (2 * den)
-    disc = np.sqrt(np.maximum(H ** 2 - K, 0.0))
+    disc = np.sqrt(np.maximum(H**2 - K, 0.0))
     return dict(gaussian=K, mean=H, k1=H + disc, k2=H - disc)
 
 
@@ -475,8 +493,9 @@ def thin_plate_matrix(Lu, Lv, p=3, alpha=1.0, beta=1.0):
     """Row-major vec(V): alpha(|w_u|^2+|w_v|^2) + beta(|w_uu|^2 + 2|w_uv|^2 + |w_vv|^2)."""
     G0u, G1u, G2u = (assemble(Lu, p, d) for d in (0, 1, 2))
     G0v, G1v, G2v = (assemble(Lv, p, d) for d in (0, 1, 2))
-    return (alpha * (np.kron(G1u, G0v) + np.kron(G0u, G1v))
-            + beta * (np.kron(G2u, G0v) + 2 * np.kron(G1u, G1v) + np.kron(G0u, G2v)))
+    return alpha * (np.kron(G1u, G0v) + np.kron(G0u, G1v)) + beta * (
+        np.kron(G2u, G0v) + 2 * np.kron(G1u, G1v) + np.kron(G0u, G2v)
+    )
 
 
 def paper_energy_matrix(Lu, Lv, p=3, alpha=(1.0, 1.0), beta=(1.0, 1.0)):
@@ -493,7 +512,7 @@ def masked_interpolation_free_ends(grid, mask, K, *, alpha=(1.0, 1.0), beta=(1.0
     nu, nv = mask.shape
     Au, Fu = _interp_curve_operator(np.arange(nu), nu, alpha[0], beta[0], p)
     Av, Fv = _interp_curve_operator(np.arange(nv), nv, alpha[1], beta[1], p)
-    T = np.kron(np.linalg.inv(Au) @ Fu, np.linalg.inv(Av) @ Fv)   # vec(V) = T vec(Z), row-major
+    T = np.kron(np.linalg.inv(Au) @ Fu, np.linalg.inv(Av) @ Fv)  # vec(V) = T vec(Z), row-major
     known = mask.ravel()
     Z = np.asarray(grid, float).reshape(-1, 3).copy()
     Tm, Tk = T[:, ~known], T[:, known]

@@ -6,6 +6,7 @@ Expected counts come from the paper's rule written out independently (tests/core
 and loops below), from where the test put its gaps, sparse rows and steps, and from simulations whose
 false-alarm bounds are derived from the rule's design rate ``ALPHA``; never from a run of the library.
 """
+
 import warnings
 
 import numpy as np
@@ -21,7 +22,7 @@ def arc(n, sigma, gap_at=None, gap=1, dim=2, seed=0):
     long, plus isotropic Gaussian noise of ``sigma`` spacings per coordinate."""
     s = np.arange(n, dtype=float)
     if gap_at is not None:
-        s[gap_at + 1:] += gap - 1
+        s[gap_at + 1 :] += gap - 1
     radius = (n - 1) / np.pi
     pts = np.c_[radius * np.cos(s / radius), radius * np.sin(s / radius)]
     if dim == 3:
@@ -43,7 +44,7 @@ def by_hand_grid(grid, mask, method, axis):
     for j in range(c):
         d = {i: float(np.linalg.norm(g[i + 1, j] - g[i, j])) for i in range(n - 1) if m[i, j] and m[i + 1, j]}
         if method == "centripetal":
-            d = {i: v ** 0.5 for i, v in d.items()}
+            d = {i: v**0.5 for i, v in d.items()}
         if not d:
             continue
         avg = sum(d.values()) / len(d)
@@ -101,13 +102,13 @@ def test_grid_paper_rule_is_the_max_over_isoparametric_curves(seed, masked):
     G = np.cumsum(rng.exponential(size=(nu, nv, 3)), axis=0) + np.cumsum(rng.exponential(size=(nu, nv, 3)), axis=1)
     mask = rng.random((nu, nv)) > 0.25 if masked else None
     if masked:
-        G[~mask] = np.nan                                     # masked cells are never read
+        G[~mask] = np.nan  # masked cells are never read
     for method in ("chord", "centripetal"):
         for axis in (0, 1):
             top, _ = by_hand_grid(G, mask, method, axis)
             np.testing.assert_array_equal(P.grid_adp_counts(G, mask, method, axis, rule="paper"), top)
     if not masked:
-        nsu, nsv = R.grid_adp_counts(G)                       # the dense reference's own max rule
+        nsu, nsv = R.grid_adp_counts(G)  # the dense reference's own max rule
         np.testing.assert_array_equal(P.grid_adp_counts(G, None, "chord", 0, rule="paper"), nsu)
         np.testing.assert_array_equal(P.grid_adp_counts(G, None, "chord", 1, rule="paper"), nsv)
 
@@ -118,11 +119,12 @@ def test_robust_never_inserts_more_than_the_paper(seed):
     pts = np.cumsum(rng.exponential(size=(200, 2)) ** 2, axis=0)
     assert np.all(P.adp_counts(pts) <= P.adp_counts(pts, rule="paper"))
     G = sheet(40, 50, sigma=0.4, seed=seed)
-    G[rng.integers(0, 40, 30), rng.integers(0, 50, 30), 2] += 20.0      # spikes
+    G[rng.integers(0, 40, 30), rng.integers(0, 50, 30), 2] += 20.0  # spikes
     mask = rng.random((40, 50)) > 0.1
     for axis in (0, 1):
-        assert np.all(P.grid_adp_counts(G, mask, "chord", axis) <= P.grid_adp_counts(G, mask, "chord", axis,
-                                                                                     rule="paper"))
+        assert np.all(
+            P.grid_adp_counts(G, mask, "chord", axis) <= P.grid_adp_counts(G, mask, "chord", axis, rule="paper")
+        )
 
 
 def test_uniform_inserts_nothing_under_both_rules():
@@ -177,7 +179,7 @@ def test_arc_with_one_gap_inserts_only_inside_the_gap(sigma, gap, dim):
         hits += at in where
         beside += bool(where & {at - 1, at + 1})
         elsewhere += bool(where - {at - 1, at, at + 1})
-        if at in where:   # the gap's count is the paper's, round(chord / mean chord)
+        if at in where:  # the gap's count is the paper's, round(chord / mean chord)
             chord = np.linalg.norm(np.diff(pts, axis=0), axis=1)
             assert counts[at] == max(1, int(np.floor(chord[at] / chord.mean() + 0.5)))
     assert hits >= 38
@@ -231,13 +233,16 @@ def test_scaling_the_points_changes_nothing(factor):
         for pts in (arc(161, 0.5, 80, 6, 2, seed), arc(160, 1.0, seed=seed), R.TABLE1, R.TABLE2):
             for rule in P.RULES:
                 for method in ("chord", "centripetal"):
-                    np.testing.assert_array_equal(P.adp_counts(pts * factor, method, rule=rule),
-                                                  P.adp_counts(pts, method, rule=rule))
+                    np.testing.assert_array_equal(
+                        P.adp_counts(pts * factor, method, rule=rule), P.adp_counts(pts, method, rule=rule)
+                    )
     G = sheet(60, 50, xs=spaced(60, {20: 3.0}), sigma=0.3)
     for rule in P.RULES:
         for axis in (0, 1):
-            np.testing.assert_array_equal(P.grid_adp_counts(G * factor, None, "chord", axis, rule=rule),
-                                          P.grid_adp_counts(G, None, "chord", axis, rule=rule))
+            np.testing.assert_array_equal(
+                P.grid_adp_counts(G * factor, None, "chord", axis, rule=rule),
+                P.grid_adp_counts(G, None, "chord", axis, rule=rule),
+            )
 
 
 def test_outlier_threshold_calibration():
@@ -247,6 +252,7 @@ def test_outlier_threshold_calibration():
     checked against scipy.stats.chi."""
     from scipy import stats
     from scipy.optimize import brentq
+
     for df in (1, 2, 3):
         med, s = P._chi_standardisation(df)
         d = stats.chi(df)
@@ -266,7 +272,7 @@ def test_outlier_threshold_calibration():
 # Grids: rows only where the grid really has sparse rows
 # --------------------------------------------------------------------------------------------
 def test_paper_gapped_grid_same_under_both_rules():
-    x = np.array([0.0, 1.0, 2.0, 3.0, 7.0, 8.0, 9.0])          # test_surface_dense.gapped_grid
+    x = np.array([0.0, 1.0, 2.0, 3.0, 7.0, 8.0, 9.0])  # test_surface_dense.gapped_grid
     y = np.array([0.0, 1.0, 2.0, 5.0, 6.0, 7.0])
     X, Y = np.meshgrid(x, y, indexing="ij")
     G = np.dstack([X, Y, 0.4 * np.sin(0.7 * X) * np.cos(0.5 * Y) + 0.05 * X * Y])
@@ -286,11 +292,11 @@ def test_sparse_rows_get_rows_there_and_only_there(sigma):
         for axis, r in ((0, ru), (1, rv)):
             top, low_median = by_hand_grid(G, None, "chord", axis)
             sparse = sorted(inserted_at(r))
-            np.testing.assert_array_equal(r[sparse], low_median[sparse])   # the curves' typical count
+            np.testing.assert_array_equal(r[sparse], low_median[sparse])  # the curves' typical count
             if sigma == 0:
-                np.testing.assert_array_equal(r, top)                      # = the paper's on clean data
+                np.testing.assert_array_equal(r, top)  # = the paper's on clean data
             elif sigma >= 0.3:
-                assert len(inserted_at(top)) > 20                          # the paper reads noise as gaps
+                assert len(inserted_at(top)) > 20  # the paper reads noise as gaps
 
 
 @pytest.mark.parametrize("sigma", [0.3, 1.0])
@@ -318,8 +324,8 @@ def test_depth_step_across_the_whole_grid_gets_no_rows(height, sigma):
 
 def test_depth_jumps_and_silhouettes_on_some_curves_get_no_rows_but_sparse_rows_still_do():
     G = sheet(xs=spaced(60, {12: 4.0}), sigma=0.1)
-    G[30:, :32, 2] += 15.0                  # a step under 40% of the columns
-    G[40:44, 50:60, 2] -= 25.0              # a pit: two depth jumps on ten columns
+    G[30:, :32, 2] += 15.0  # a step under 40% of the columns
+    G[40:44, 50:60, 2] -= 25.0  # a pit: two depth jumps on ten columns
     ru = P.grid_adp_counts(G, None, "chord", 0)
     assert inserted_at(ru) == {12}
     assert {29, 39, 43} <= inserted_at(P.grid_adp_counts(G, None, "chord", 0, rule="paper"))
@@ -334,8 +340,9 @@ def test_masked_cells_are_never_read_and_holes_do_not_hide_sparse_rows():
         warnings.simplefilter("error")
         ru, rv = (P.grid_adp_counts(G, mask, "chord", axis) for axis in (0, 1))
         for axis, r in ((0, ru), (1, rv)):
-            np.testing.assert_array_equal(P.grid_adp_counts(G, mask, "chord", axis, rule="paper"),
-                                          by_hand_grid(G, mask, "chord", axis)[0])
+            np.testing.assert_array_equal(
+                P.grid_adp_counts(G, mask, "chord", axis, rule="paper"), by_hand_grid(G, mask, "chord", axis)[0]
+            )
     assert inserted_at(ru) == {20, 45} and inserted_at(rv) == {30}
 
 
@@ -347,6 +354,7 @@ def test_face000_rows_and_columns(face000_path, capsys):
     outermost lines and the bands where the head turns away from the scanner)."""
     from fairspline.io import read_scan
     from fairspline.scan import grid_from_scan
+
     sg = grid_from_scan(read_scan(face000_path))
     g, m = sg.grid, sg.mask
     figures = {}
@@ -360,10 +368,13 @@ def test_face000_rows_and_columns(face000_path, capsys):
         for i in inserted_at(robust):
             ratios = []
             for j in np.flatnonzero(mm[i] & mm[i + 1]):
-                col = [np.linalg.norm(gg[k + 1, j] - gg[k, j]) for k in range(gg.shape[0] - 1)
-                       if mm[k, j] and mm[k + 1, j]]
+                col = [
+                    np.linalg.norm(gg[k + 1, j] - gg[k, j]) for k in range(gg.shape[0] - 1) if mm[k, j] and mm[k + 1, j]
+                ]
                 ratios.append(np.linalg.norm(gg[i + 1, j] - gg[i, j]) / np.median(col))
             assert np.median(ratios) >= P.EXCESS, (axis, i)
     with capsys.disabled():
-        print(f"\n  face000 {g.shape[0]} x {g.shape[1]}: rows inserted paper {figures[0][0]}, robust "
-              f"{figures[0][1]}; columns paper {figures[1][0]}, robust {figures[1][1]}")
+        print(
+            f"\n  face000 {g.shape[0]} x {g.shape[1]}: rows inserted paper {figures[0][0]}, robust "
+            f"{figures[0][1]}; columns paper {figures[1][0]}, robust {figures[1][1]}"
+        )

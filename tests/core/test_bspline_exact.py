@@ -3,6 +3,7 @@
 Expected values come from tests/reference_dense.py: the cardinal B-spline is built symbolically by
 the truncated-power formula and integrated exactly; eq. (4) of the paper is checked literally.
 """
+
 import numpy as np
 import pytest
 import reference_dense as R
@@ -21,10 +22,13 @@ def _dense(M):
 def test_reference_matches_eq4_literally():
     # sanity of the reference itself: sympy integrals are exactly the paper's matrices
     import sympy as sp
+
     assert R.local_stiffness_exact(3, 1) == sp.Matrix(R.K1S_PAPER * 120).applyfunc(
-        lambda v: sp.Rational(int(round(v)), 120))
+        lambda v: sp.Rational(int(round(v)), 120)
+    )
     assert R.local_stiffness_exact(3, 2) == sp.Matrix(R.K2S_PAPER * 6).applyfunc(
-        lambda v: sp.Rational(int(round(v)), 6))
+        lambda v: sp.Rational(int(round(v)), 6)
+    )
     # partition of unity and Gram rows summing to the integral of each basis piece
     assert sum(R.segment_basis(3)) == 1
 
@@ -77,7 +81,7 @@ def test_collocation_cubic_joints_are_eq7_rows():
     B = _dense(fs.bspline.collocation(np.arange(L + 1.0), L, degree=3))
     for k in range(L + 1):
         row = np.zeros(L + 3)
-        row[k:k + 3] = [1 / 6, 4 / 6, 1 / 6]
+        row[k : k + 3] = [1 / 6, 4 / 6, 1 / 6]
         np.testing.assert_allclose(B[k], row, atol=1e-14)
 
 
@@ -90,8 +94,7 @@ def test_gram_and_stiffness_are_integrals_of_products(p):
     ww = np.tile(w / 2, L)
     for d in (0, 1, 2):
         B = R.collocation(t, L, p, d)
-        np.testing.assert_allclose(_dense(fs.bspline.stiffness(L, p, d)), B.T @ (ww[:, None] * B),
-                                   atol=1e-11)
+        np.testing.assert_allclose(_dense(fs.bspline.stiffness(L, p, d)), B.T @ (ww[:, None] * B), atol=1e-11)
 
 
 @pytest.mark.parametrize("p", DEGREES)
@@ -135,8 +138,7 @@ def test_surface_derivative_against_finite_differences():
     V = np.asarray(S.coefficients)
     np.testing.assert_allclose(S(uu, vv), R.surface_eval(V, uu, vv), atol=1e-10)
     for du, dv in [(1, 0), (0, 1), (1, 1), (2, 0), (0, 2)]:
-        np.testing.assert_allclose(S.derivative(uu, vv, du, dv), R.surface_eval(V, uu, vv, 3, du, dv),
-                                   atol=1e-9)
+        np.testing.assert_allclose(S.derivative(uu, vv, du, dv), R.surface_eval(V, uu, vv, 3, du, dv), atol=1e-9)
     h = 1e-5
     fd = (S(uu + h, vv) - S(uu - h, vv)) / (2 * h)
     np.testing.assert_allclose(S.derivative(uu, vv, 1, 0), fd, atol=1e-6)

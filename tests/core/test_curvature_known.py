@@ -5,6 +5,7 @@ Expected values: sympy derivatives of the exact parametrisations, put through th
 torsion in 3-D).  The library's curvature is also checked against the same formulas applied to its
 own derivatives (exactness of curvature.py), then against the truth (accuracy of the fit).
 """
+
 import numpy as np
 import pytest
 import reference_dense as R
@@ -36,13 +37,15 @@ def sample(expr, u, v):
 SHAPES = {
     # name: (parametrisation, u samples, v samples, truth on the sample grid)
     "plane": ([us, vs, 0.3 * us + 0.2 * vs + 1], np.linspace(-1, 1, 21), np.linspace(-1, 1, 19)),
-    "sphere": ([2 * sp.sin(us) * sp.cos(vs), 2 * sp.sin(us) * sp.sin(vs), 2 * sp.cos(us)],
-               np.linspace(0.6, 1.6, 41), np.linspace(0.0, 1.2, 41)),
-    "cylinder": ([1.5 * sp.cos(us), 1.5 * sp.sin(us), vs],
-                 np.linspace(0.0, 1.5, 41), np.linspace(0.0, 1.0, 31)),
-    "saddle": ([us, vs, us ** 2 - vs ** 2], np.linspace(-0.5, 0.5, 41), np.linspace(-0.5, 0.5, 41)),
+    "sphere": (
+        [2 * sp.sin(us) * sp.cos(vs), 2 * sp.sin(us) * sp.sin(vs), 2 * sp.cos(us)],
+        np.linspace(0.6, 1.6, 41),
+        np.linspace(0.0, 1.2, 41),
+    ),
+    "cylinder": ([1.5 * sp.cos(us), 1.5 * sp.sin(us), vs], np.linspace(0.0, 1.5, 41), np.linspace(0.0, 1.0, 31)),
+    "saddle": ([us, vs, us**2 - vs**2], np.linspace(-0.5, 0.5, 41), np.linspace(-0.5, 0.5, 41)),
 }
-EXPECTED = {   # closed forms, outward normals (r_u x r_v) as parametrised above
+EXPECTED = {  # closed forms, outward normals (r_u x r_v) as parametrised above
     "sphere": dict(gaussian=0.25, mean=-0.5, k1=-0.5, k2=-0.5),
     "cylinder": dict(gaussian=0.0, mean=-1 / 3, k1=0.0, k2=-2 / 3),
 }
@@ -69,9 +72,13 @@ def test_analytic_reference_closed_forms():
 
 def _check_library_formula(S, u, v):
     c = S.curvature(u, v)
-    ref = R.surface_curvature(S.derivative(u, v, 1, 0), S.derivative(u, v, 0, 1),
-                              S.derivative(u, v, 2, 0), S.derivative(u, v, 1, 1),
-                              S.derivative(u, v, 0, 2))
+    ref = R.surface_curvature(
+        S.derivative(u, v, 1, 0),
+        S.derivative(u, v, 0, 1),
+        S.derivative(u, v, 2, 0),
+        S.derivative(u, v, 1, 1),
+        S.derivative(u, v, 0, 2),
+    )
     for key in ("gaussian", "mean", "k1", "k2"):
         np.testing.assert_allclose(c[key], ref[key], rtol=1e-9, atol=1e-10)
     assert np.all(c["k1"] >= c["k2"] - 1e-12)
@@ -95,7 +102,7 @@ def test_surface_curvature_vs_analytic(name, method):
     truth = analytic_surface_curvature(expr, U[iu, iv], V[iu, iv])
     scale = np.max(np.abs(truth["k2"])) + np.max(np.abs(truth["k1"])) + 1e-300
     for key in ("gaussian", "mean", "k1", "k2"):
-        s = scale ** 2 if key == "gaussian" else scale
+        s = scale**2 if key == "gaussian" else scale
         err = np.max(np.abs(c[key] - truth[key]))
         if name == "plane":
             assert err < 1e-8, (key, err)
@@ -108,9 +115,9 @@ def test_saddle_at_origin():
     grid, U, V = sample(expr, u, v)
     sfit = fs.interpolate_surface(grid)
     pu, pv = (np.asarray(a, float) for a in sfit.parameters)
-    c = sfit.surface.curvature(pu[20:21], pv[20:21])          # the origin is sample (20, 20)
+    c = sfit.surface.curvature(pu[20:21], pv[20:21])  # the origin is sample (20, 20)
     assert c["gaussian"][0, 0] == pytest.approx(-4, rel=1e-3)
-    assert c["mean"][0, 0] == pytest.approx(0, abs=1e-6)     # symmetric data: zero up to rounding
+    assert c["mean"][0, 0] == pytest.approx(0, abs=1e-6)  # symmetric data: zero up to rounding
     assert c["k1"][0, 0] == pytest.approx(2, rel=1e-3)
     assert c["k2"][0, 0] == pytest.approx(-2, rel=1e-3)
 
@@ -127,7 +134,7 @@ def _curve_interior(fit, frac=0.25):
 def test_circle_curvature(method):
     Rr = 3.0
     th = np.linspace(0, 1.5 * np.pi, 61)
-    P = np.c_[Rr * np.cos(th), Rr * np.sin(th)]                # counter-clockwise: kappa > 0
+    P = np.c_[Rr * np.cos(th), Rr * np.sin(th)]  # counter-clockwise: kappa > 0
     fit = fs.interpolate_curve(P) if method == "interpolate" else fs.approximate_curve(P, segments=45)
     t = _curve_interior(fit)
     k = fit.curve.curvature(t)["curvature"]
@@ -136,8 +143,7 @@ def test_circle_curvature(method):
     np.testing.assert_allclose(k, 1 / Rr, rtol=1e-3)
     # clockwise: sign flips
     fit2 = fs.interpolate_curve(P[::-1])
-    np.testing.assert_allclose(fit2.curve.curvature(_curve_interior(fit2))["curvature"], -1 / Rr,
-                               rtol=1e-3)
+    np.testing.assert_allclose(fit2.curve.curvature(_curve_interior(fit2))["curvature"], -1 / Rr, rtol=1e-3)
 
 
 @pytest.mark.parametrize("method", ["interpolate", "approximate"])
@@ -153,8 +159,7 @@ def test_helix_curvature_and_torsion(method):
     np.testing.assert_allclose(c["curvature"], ref["curvature"], rtol=1e-9)
     np.testing.assert_allclose(c["torsion"], ref["torsion"], rtol=1e-9)
     # least squares on fewer segments than points is a little less accurate than interpolation
-    np.testing.assert_allclose(c["curvature"], a / (a * a + b * b),
-                               rtol=1e-3 if method == "interpolate" else 3e-3)
+    np.testing.assert_allclose(c["curvature"], a / (a * a + b * b), rtol=1e-3 if method == "interpolate" else 3e-3)
     # torsion needs the third derivative, piecewise constant for cubics: a looser (but tight) bound
     np.testing.assert_allclose(c["torsion"], b / (a * a + b * b), rtol=2e-2)
     assert np.all(c["curvature"] >= 0)

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Behaviour met on the way: warnings and limits that a user should see, not silent choices."""
+
 import numpy as np
 import pytest
 
@@ -47,8 +48,9 @@ def test_scaling_both_weights_changes_nothing_but_the_energy(c):
         "approximate_curve": lambda a: fs.approximate_curve(P, segments=20, alpha=a, beta=a),
         "interpolate_surface": lambda a: fs.interpolate_surface(G, alpha=a, beta=a),
         "masked interpolate_surface": lambda a: fs.interpolate_surface(G, mask=mask, alpha=a, beta=a, adp=False),
-        "masked approximate_surface": lambda a: fs.approximate_surface(G, mask=mask, segments=8, alpha=a, beta=a,
-                                                                       adp=False),
+        "masked approximate_surface": lambda a: fs.approximate_surface(
+            G, mask=mask, segments=8, alpha=a, beta=a, adp=False
+        ),
     }
     for name, fit in fits.items():
         one, scaled = fit(1.0), fit(c)
@@ -56,5 +58,5 @@ def test_scaling_both_weights_changes_nothing_but_the_energy(c):
         Cc = (scaled.curve if hasattr(scaled, "curve") else scaled.surface).coefficients
         np.testing.assert_allclose(Cc, C1, rtol=0, atol=1e-8 * np.abs(C1).max(), err_msg=name)
         # the product functional (16) multiplies the u and v weights: it scales as c^2
-        factor = c ** 2 if getattr(one, "energy_name", None) == "paper" else c
+        factor = c**2 if getattr(one, "energy_name", None) == "paper" else c
         assert scaled.energy == pytest.approx(factor * one.energy, rel=1e-6), name

@@ -3,6 +3,7 @@
 (matplotlib's point-in-polygon, exact integer segment tests, lifted-paraboloid determinants), the mesh
 topology (edge counts with a Counter, BFS distances from scipy.sparse.csgraph), triangle crossings (a
 segment-plane formulation) and the lattice completion of a range map."""
+
 from collections import Counter
 
 import numpy as np
@@ -41,8 +42,14 @@ def u_shape(k=12):
     return np.array(pts, float)
 
 
-POLYGONS = [("star", star(40, 1)), ("star-cw", star(60, 2)[::-1]), ("circle", star(50, 3, wobble=0.0)),
-            ("spiky", star(120, 4, wobble=0.9)), ("U", u_shape()), ("triangle", np.array([[0, 0], [1, 0], [0, 1.0]]))]
+POLYGONS = [
+    ("star", star(40, 1)),
+    ("star-cw", star(60, 2)[::-1]),
+    ("circle", star(50, 3, wobble=0.0)),
+    ("spiky", star(120, 4, wobble=0.9)),
+    ("U", u_shape()),
+    ("triangle", np.array([[0, 0], [1, 0], [0, 1.0]])),
+]
 
 
 def _area(P, T):
@@ -68,7 +75,7 @@ def test_triangulation_covers_the_polygon_edge_for_edge(name, poly):
     for i in range(n):  # every rim edge exactly once, the others (interior) once each way
         j = (i + 1) % n
         assert ((i, j) in uses) != ((j, i) in uses)
-    for (a, b) in uses:
+    for a, b in uses:
         rim = (b - a) % n in (1, n - 1) and a < n and b < n
         assert rim or (b, a) in uses
     assert set(np.unique(T)) == set(range(n + m))  # every interior point is a vertex
@@ -92,7 +99,7 @@ def test_triangulation_is_constrained_delaunay(name, poly):
         if d is None:
             continue
         M = np.array([[*P[v], P[v] @ P[v], 1.0] for v in (a, b, c, d)])
-        assert np.linalg.det(M) <= 1e-9 * scale ** 4, (a, b, c, d)
+        assert np.linalg.det(M) <= 1e-9 * scale**4, (a, b, c, d)
 
 
 def test_points_in_polygon_and_distances_match_independent_references():
@@ -114,17 +121,20 @@ def test_points_in_polygon_and_distances_match_independent_references():
 
 def _segments_meet_exact(p, q, r, s):
     """Closed segments pq and rs meet (exact integer orientation tests)."""
+
     def o(a, b, c):
         v = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
         return (v > 0) - (v < 0)
 
     def on(a, b, c):
         return min(a[0], b[0]) <= c[0] <= max(a[0], b[0]) and min(a[1], b[1]) <= c[1] <= max(a[1], b[1])
+
     o1, o2, o3, o4 = o(p, q, r), o(p, q, s), o(r, s, p), o(r, s, q)
     if o1 != o2 and o3 != o4:
         return True
-    return any(x == 0 and on(*seg, c) for x, seg, c in ((o1, (p, q), r), (o2, (p, q), s), (o3, (r, s), p),
-                                                          (o4, (r, s), q)))
+    return any(
+        x == 0 and on(*seg, c) for x, seg, c in ((o1, (p, q), r), (o2, (p, q), s), (o3, (r, s), p), (o4, (r, s), q))
+    )
 
 
 def test_polygon_is_simple_matches_exact_brute_force():
@@ -235,6 +245,7 @@ def test_rings_are_graph_distances():
 # ------------------------------------------------------------------------------------------------
 def _cross_reference(A, B):
     """Crossing by segment-plane points and barycentric coordinates (another formulation)."""
+
     def seg_hits(p, q, tri):
         n = np.cross(tri[1] - tri[0], tri[2] - tri[0])
         dp, dq = n @ (p - tri[0]), n @ (q - tri[0])
@@ -244,6 +255,7 @@ def _cross_reference(A, B):
         M = np.c_[tri[1] - tri[0], tri[2] - tri[0]]
         lam = np.linalg.lstsq(M, x - tri[0], rcond=None)[0]
         return lam[0] > 0 and lam[1] > 0 and lam.sum() < 1
+
     return any(seg_hits(A[k], A[(k + 1) % 3], B) or seg_hits(B[k], B[(k + 1) % 3], A) for k in range(3))
 
 
@@ -251,7 +263,7 @@ def test_triangles_cross_matches_a_reference():
     rng = np.random.default_rng(3)
     A = rng.normal(size=(300, 3, 3))
     B = rng.normal(size=(300, 3, 3)) * 0.8
-    got = np.array([triangles_cross(A[i:i + 1], B[i:i + 1])[0] for i in range(300)])
+    got = np.array([triangles_cross(A[i : i + 1], B[i : i + 1])[0] for i in range(300)])
     ref = np.array([_cross_reference(A[i], B[i]) for i in range(300)])
     np.testing.assert_array_equal(got, ref)
     assert 30 < got.sum() < 270
@@ -287,6 +299,10 @@ def test_lattice_fill_completes_a_range_map_triangulation():
     odd = np.array([[idx[2, 2], idx[4, 2], idx[2, 4]]])
     F2 = np.r_[full[(np.abs(cells[full][:, :, 0] - 3) > 2).any(1) | (np.abs(cells[full][:, :, 1] - 3) > 2).any(1)], odd]
     extra2 = lattice_fill(idx, cells, F2, np.ones((nu, nv), bool))
-    touched = (cells[extra2][:, :, 0] <= 5).all(1) & (cells[extra2][:, :, 1] <= 5).all(1) & \
-              (cells[extra2][:, :, 0] >= 1).all(1) & (cells[extra2][:, :, 1] >= 1).all(1)
+    touched = (
+        (cells[extra2][:, :, 0] <= 5).all(1)
+        & (cells[extra2][:, :, 1] <= 5).all(1)
+        & (cells[extra2][:, :, 0] >= 1).all(1)
+        & (cells[extra2][:, :, 1] >= 1).all(1)
+    )
     assert not touched.any()

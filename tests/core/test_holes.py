@@ -5,6 +5,7 @@ radius 0.15 (252 cells).  Missing cells hold NaN: the library must not read them
 over the disc: 3-D distance between the fitted point at the cell's parameters and the true point
 for fairspline (its x, y also move, by < 1e-12 here), height error for griddata (x, y exact).
 """
+
 import numpy as np
 import pytest
 from scipy.interpolate import griddata
@@ -23,7 +24,7 @@ def sheet():
     x = np.linspace(0, 1, N)
     X, Y = np.meshgrid(x, x, indexing="ij")
     G = np.dstack([X, Y, truth(X, Y)])
-    mask = (X - 0.5) ** 2 + (Y - 0.45) ** 2 > 0.15 ** 2
+    mask = (X - 0.5) ** 2 + (Y - 0.45) ** 2 > 0.15**2
     return G, mask
 
 
@@ -32,9 +33,9 @@ def fill_rms(G, mask, **kw):
     g[~mask] = np.nan
     s = fs.interpolate_surface(g, mask=mask, **kw)
     W = s.surface(*s.parameters)
-    np.testing.assert_allclose(W[mask], G[mask], atol=1e-9)        # still interpolates
+    np.testing.assert_allclose(W[mask], G[mask], atol=1e-9)  # still interpolates
     d = W[~mask] - G[~mask]
-    return float(np.sqrt(np.mean(np.sum(d ** 2, axis=1))))
+    return float(np.sqrt(np.mean(np.sum(d**2, axis=1))))
 
 
 def griddata_rms(G, mask):
@@ -95,9 +96,13 @@ def test_masked_cells_are_never_read_nor_written(sheet, mode, monkeypatch):
     """Whatever the masked cells hold, the fit is that of the zero-filled grid and the caller's grid is
     untouched; the masked-grid accumulations run in chunks of rows (made small here) with the same result."""
     from fairspline.core import solvers
+
     G, mask = sheet
-    fit = lambda g: (fs.interpolate_surface(g, mask=mask, adp=False) if mode == "interpolate"
-                     else fs.approximate_surface(g, mask=mask, segments=(12, 9), adp=False))
+    fit = lambda g: (
+        fs.interpolate_surface(g, mask=mask, adp=False)
+        if mode == "interpolate"
+        else fs.approximate_surface(g, mask=mask, segments=(12, 9), adp=False)
+    )
     ref = fit(np.where(mask[..., None], G, 0.0))
     g = G.copy()
     g[~mask] = [np.nan, np.inf, -1e300]
@@ -130,6 +135,7 @@ def _noisy_sheet_and_dem():
     import os
 
     import matplotlib
+
     path = os.path.join(os.path.dirname(matplotlib.__file__), "mpl-data", "sample_data", "jacksboro_fault_dem.npz")
     if os.path.exists(path):
         Z = np.load(path)["elevation"].astype(float)[::2, ::2].T
@@ -146,6 +152,7 @@ def test_surface_filter_defaults_fill_noisy_and_real_scans_best():
     engine keeps it as its default, printed in test_print_fill_ratios.)
     """
     from fairspline.app import catalogue as filters
+
     d = filters.SURFACE.defaults()
     a, b = (d["alpha"],) * 2, (d["beta"],) * 2
     other = [e for e in ("paper", "thin-plate") if e != d["energy"]][0]
@@ -161,8 +168,10 @@ def test_surface_filter_defaults_fill_noisy_and_real_scans_best():
         assert ours < g
 
 
-@pytest.mark.parametrize("energy, holes, adp", [("paper", True, False), ("thin-plate", True, False),
-                                                ("paper", False, False), ("paper", False, True)])
+@pytest.mark.parametrize(
+    "energy, holes, adp",
+    [("paper", True, False), ("thin-plate", True, False), ("paper", False, False), ("paper", False, True)],
+)
 def test_rms_equals_the_residual_of_every_measured_cell(sheet, energy, holes, adp):
     # approximations report their residual from ||P||^2 - 2<B^T P, V> + V^T G V (masked: one joint solve;
     # complete: the separable passes, with and without inserted rows); evaluate it cell by cell

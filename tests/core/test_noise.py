@@ -9,6 +9,7 @@ estimate is a median over ~4000 (curves) or ~27000 (grids) projected differences
 sigma = 0.001 to 1 spacing (the worst, 5-7% low, is noise only along the normal at sigma = spacing,
 where the estimated normal tilts by the noise), so 15% is about 3 sampling SDs beyond the bias.
 """
+
 import os
 
 import numpy as np
@@ -17,7 +18,7 @@ import pytest
 from fairspline.core import noise as N
 from fairspline.core.errors import FairsplineError
 
-RATIOS = [0.001, 0.01, 0.1, 0.5, 1.0]      # sigma / spacing
+RATIOS = [0.001, 0.01, 0.1, 0.5, 1.0]  # sigma / spacing
 TOL = 0.15
 
 
@@ -34,7 +35,7 @@ def sine(n):
     return np.c_[x, np.sin(x)]
 
 
-def spiral(n):       # spacing grows along the curve (t^1.5), curvature falls
+def spiral(n):  # spacing grows along the curve (t^1.5), curvature falls
     t = np.linspace(0, 1, n) ** 1.5 * 6 * np.pi
     return np.c_[(1 + t / 3) * np.cos(t), (1 + t / 3) * np.sin(t)]
 
@@ -59,12 +60,12 @@ def plane(n=120):
     return np.dstack([X, Y, 0.3 * X - 0.2 * Y])
 
 
-def sphere(n=120):   # latitude-longitude patch of the unit sphere
+def sphere(n=120):  # latitude-longitude patch of the unit sphere
     T, F = np.meshgrid(np.linspace(0.3, 2.8, n), np.linspace(0, 2.5, n), indexing="ij")
     return np.dstack([np.sin(T) * np.cos(F), np.sin(T) * np.sin(F), np.cos(T)])
 
 
-def camera_sphere(n=120):   # rays of a pinhole camera 3 radii away hitting the unit sphere
+def camera_sphere(n=120):  # rays of a pinhole camera 3 radii away hitting the unit sphere
     a = np.linspace(-0.2, 0.2, n)
     A, B = np.meshgrid(a, a, indexing="ij")
     d = np.dstack([A, B, np.ones_like(A)])
@@ -80,14 +81,13 @@ def cylinder(n=120):
     return np.dstack([np.cos(T), np.sin(T), Z])
 
 
-def wavy(n=120):     # a height field with curvature changing everywhere
+def wavy(n=120):  # a height field with curvature changing everywhere
     x = np.linspace(0, 1, n)
     X, Y = np.meshgrid(x, x, indexing="ij")
     return np.dstack([X, Y, 0.2 * np.sin(6 * X) * np.cos(5 * Y)])
 
 
-SURFACES = {"plane": plane, "sphere": sphere, "camera sphere": camera_sphere, "cylinder": cylinder,
-            "wavy": wavy}
+SURFACES = {"plane": plane, "sphere": sphere, "camera sphere": camera_sphere, "cylinder": cylinder, "wavy": wavy}
 
 
 def spacing(G):
@@ -108,8 +108,9 @@ def noisy(shape, normals, sigma, kind, seed):
 
 
 @pytest.mark.parametrize("ratio", RATIOS)
-@pytest.mark.parametrize("name,kind", [(c, "isotropic") for c in CURVES] +
-                         [(c, "normal") for c in ("circle", "sine", "spiral")])
+@pytest.mark.parametrize(
+    "name,kind", [(c, "isotropic") for c in CURVES] + [(c, "normal") for c in ("circle", "sine", "spiral")]
+)
 def test_curve_noise(name, kind, ratio):
     P = CURVES[name](4000)
     sigma = ratio * float(np.median(np.linalg.norm(np.diff(P, axis=0), axis=1)))
@@ -132,8 +133,10 @@ def test_second_differences_carry_the_curvature_third_do_not():
     dominates, on a curve and on a sphere; the projected third difference has none there."""
     P = circle(2000)
     G = sphere()
-    for shape, estimate, h in ((P, N.estimate_noise_curve, float(np.linalg.norm(P[1] - P[0]))),
-                               (G, N.estimate_noise_grid, spacing(G))):
+    for shape, estimate, h in (
+        (P, N.estimate_noise_curve, float(np.linalg.norm(P[1] - P[0]))),
+        (G, N.estimate_noise_grid, spacing(G)),
+    ):
         sigma = 0.001 * h
         Q = shape + np.random.default_rng(5).normal(scale=sigma, size=shape.shape)
         assert estimate(Q, order=2) > 1.5 * sigma
@@ -149,7 +152,7 @@ def test_non_gaussian_noise():
     d3 = e[3:] - 3 * e[2:-1] + 3 * e[1:-2] - e[:-3]
     factor = np.median(np.abs(d3)) / (0.6744897501960817 * np.sqrt(20) / np.sqrt(12))
     G = wavy()
-    a = 0.1 * spacing(G) * np.sqrt(3)                       # uniform on (-a, a): SD 0.1 spacing
+    a = 0.1 * spacing(G) * np.sqrt(3)  # uniform on (-a, a): SD 0.1 spacing
     Q = G + rng.uniform(-a, a, size=G.shape)
     assert N.estimate_noise_grid(Q) == pytest.approx(factor * a / np.sqrt(3), rel=0.05)
     assert factor == pytest.approx(1.055, abs=0.01)
@@ -163,13 +166,13 @@ def test_a_few_outliers_move_the_estimate_little():
     G = wavy()
     sigma = 0.1 * spacing(G)
     Q = G + rng.normal(scale=sigma, size=G.shape)
-    i, j = rng.integers(0, 120, 60), rng.integers(0, 120, 60)             # 0.4% of the cells
+    i, j = rng.integers(0, 120, 60), rng.integers(0, 120, 60)  # 0.4% of the cells
     Q[i, j] += rng.normal(scale=50 * sigma, size=(60, 3))
     assert N.estimate_noise_grid(Q) == pytest.approx(sigma, rel=TOL)
     P = sine(4000)
     h = float(np.median(np.linalg.norm(np.diff(P, axis=0), axis=1)))
     Qc = P + rng.normal(scale=0.1 * h, size=P.shape)
-    Qc[rng.integers(0, 4000, 16)] += 5 * h                                  # 0.4% of the points
+    Qc[rng.integers(0, 4000, 16)] += 5 * h  # 0.4% of the points
     assert N.estimate_noise_curve(Qc) == pytest.approx(0.1 * h, rel=TOL)
 
 
@@ -177,7 +180,7 @@ def test_depth_steps_move_the_estimate_little():
     G = plane()
     sigma = 0.1 * spacing(G)
     Q = G + np.random.default_rng(7).normal(scale=sigma, size=G.shape)
-    Q[60:, :, 2] += 0.3                                                     # a cliff across the grid
+    Q[60:, :, 2] += 0.3  # a cliff across the grid
     Q[:, 80:, 2] -= 0.2
     assert N.estimate_noise_grid(Q) == pytest.approx(sigma, rel=TOL)
 
@@ -188,16 +191,16 @@ def test_masked_cells_are_never_read():
     sigma = 0.1 * spacing(G)
     Q = G + rng.normal(scale=sigma, size=G.shape)
     I, J = np.meshgrid(np.arange(120), np.arange(120), indexing="ij")
-    mask = ((I - 40) ** 2 + (J - 70) ** 2 > 15 ** 2) & ((I - 90) ** 2 + (J - 25) ** 2 > 8 ** 2)
-    mask &= rng.random(mask.shape) > 0.03                                   # and scattered dropouts
+    mask = ((I - 40) ** 2 + (J - 70) ** 2 > 15**2) & ((I - 90) ** 2 + (J - 25) ** 2 > 8**2)
+    mask &= rng.random(mask.shape) > 0.03  # and scattered dropouts
     complete = N.estimate_noise_grid(Q)
     Q[~mask] = np.nan
     holed = N.estimate_noise_grid(Q, mask)
     assert holed == pytest.approx(sigma, rel=TOL)
     assert holed == pytest.approx(complete, rel=0.05)
-    Q[~mask] = 1e300                                                        # garbage, not NaN: same
+    Q[~mask] = 1e300  # garbage, not NaN: same
     assert N.estimate_noise_grid(Q, mask) == holed
-    assert N.estimate_noise_grid(Q, np.ones_like(mask)) != holed            # (the garbage is read if unmasked)
+    assert N.estimate_noise_grid(Q, np.ones_like(mask)) != holed  # (the garbage is read if unmasked)
 
 
 def test_units_scale_and_rigid_motions_do_not_matter():
@@ -215,16 +218,16 @@ def test_units_scale_and_rigid_motions_do_not_matter():
 # Bad input
 # --------------------------------------------------------------------------------------------
 def test_degenerate_input_raises_fairspline_error():
-    few = N.REACH * 2 + 3 + N.MIN_SAMPLES - 1              # one stencil short of enough
+    few = N.REACH * 2 + 3 + N.MIN_SAMPLES - 1  # one stencil short of enough
     with pytest.raises(FairsplineError, match="needs at least"):
         N.estimate_noise_curve(sine(few))
     noisy = sine(few + 1) + np.random.default_rng(0).normal(scale=1e-3, size=(few + 1, 2))
-    assert N.estimate_noise_curve(noisy) > 0                # one more point is enough
+    assert N.estimate_noise_curve(noisy) > 0  # one more point is enough
     with pytest.raises(FairsplineError, match="too few"):
         N.estimate_noise_grid(plane(6))
     with pytest.raises(FairsplineError, match="too few"):
         m = np.zeros((120, 120), bool)
-        m[10:20, 10:13] = True                              # measured, but no stencil with neighbours
+        m[10:20, 10:13] = True  # measured, but no stencil with neighbours
         N.estimate_noise_grid(plane(), m)
     with pytest.raises(FairsplineError, match="finite"):
         N.estimate_noise_curve(np.r_[sine(50), [[np.nan, 0.0]]])
@@ -247,6 +250,7 @@ def test_degenerate_input_raises_fairspline_error():
 def test_face000_noise(face000_path, capsys):
     from fairspline.io import read_scan
     from fairspline.scan import grid_from_scan
+
     sg = grid_from_scan(read_scan(face000_path))
     g, m = sg.grid, sg.mask
     h = float(np.median(np.linalg.norm(g[1:, :] - g[:-1, :], axis=2)[m[1:] & m[:-1]]))
@@ -256,8 +260,10 @@ def test_face000_noise(face000_path, capsys):
     assert 0 < s[3] < 0.2 * h
     assert s[2] > s[3]
     with capsys.disabled():
-        print(f"\n  face000 noise (normal SD): order 3 {s[3]:.4g} (order 2 {s[2]:.4g}, order 5 {s[5]:.4g}); "
-              f"row spacing {h:.4g}; ratio {s[3] / h:.3f}")
+        print(
+            f"\n  face000 noise (normal SD): order 3 {s[3]:.4g} (order 2 {s[2]:.4g}, order 5 {s[5]:.4g}); "
+            f"row spacing {h:.4g}; ratio {s[3] / h:.3f}"
+        )
 
 
 def test_jacksboro_dem_noise(capsys):
@@ -266,13 +272,16 @@ def test_jacksboro_dem_noise(capsys):
     if not os.path.exists(path):
         pytest.skip("matplotlib does not ship jacksboro_fault_dem.npz")
     out = {}
-    for step in (1, 2):                                     # full grid, and test_holes' [::2, ::2]
+    for step in (1, 2):  # full grid, and test_holes' [::2, ::2]
         Z = np.load(path)["elevation"].astype(float)[::step, ::step].T
         I, J = np.meshgrid(np.arange(Z.shape[0]), np.arange(Z.shape[1]), indexing="ij")
         out[step] = {k: N.estimate_noise_grid(np.dstack([I * 1.0, J * 1.0, Z]), order=k) for k in (2, 3, 5)}
         assert 0 < out[step][3] < 0.01 * (Z.max() - Z.min())
     with capsys.disabled():
         for step, s in out.items():
-            print(f"\n  Jacksboro DEM [::{step}] noise (normal SD, elevation units): order 3 {s[3]:.4g} "
-                  f"(order 2 {s[2]:.4g}, order 5 {s[5]:.4g})", end="")
+            print(
+                f"\n  Jacksboro DEM [::{step}] noise (normal SD, elevation units): order 3 {s[3]:.4g} "
+                f"(order 2 {s[2]:.4g}, order 5 {s[5]:.4g})",
+                end="",
+            )
         print()

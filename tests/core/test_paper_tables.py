@@ -3,6 +3,7 @@
 Every expected value is computed here or in tests/reference_dense.py from the paper's equations
 (ADP rule; eq. 6-11 for interpolation; eq. 13-15 for approximation), never from the library.
 """
+
 import numpy as np
 import pytest
 import reference_dense as R
@@ -11,7 +12,7 @@ from scipy.interpolate import make_interp_spline
 import fairspline as fs
 
 TABLES = {"table1": R.TABLE1, "table2": R.TABLE2}
-WEIGHTS = [(1.0, 1.0), (1.0, 0.2), (0.2, 1.0)]       # Fig. 4/5a-b, Fig. 5b, Fig. 5c
+WEIGHTS = [(1.0, 1.0), (1.0, 0.2), (0.2, 1.0)]  # Fig. 4/5a-b, Fig. 5b, Fig. 5c
 
 
 def _by_hand_counts(P):
@@ -38,7 +39,7 @@ def test_adp_counts_table1_by_hand():
 def test_adp_counts_table2_by_hand():
     n = _by_hand_counts(R.TABLE2)
     # chords ~1.00 1.00 1.02 1.17 5.69 1.17 1.02 1.00 1.00; mean 1.5645 -> interval 4 ratio 3.64
-    assert n == [1, 1, 1, 1, 4, 1, 1, 1, 1]        # three unknown points, as p6, p7, p8 in Fig. 1
+    assert n == [1, 1, 1, 1, 4, 1, 1, 1, 1]  # three unknown points, as p6, p7, p8 in Fig. 1
     fit = fs.interpolate_curve(R.TABLE2)
     np.testing.assert_array_equal(fit.parameters, [0, 1, 2, 3, 4, 8, 9, 10, 11, 12])
     np.testing.assert_array_equal(fit.inserted, [5, 6, 7])
@@ -125,7 +126,7 @@ def test_approximation_parameters_table1_L3():
 # Inflections (Fig. 4, 5): the paper's claim that fairing removes extraneous inflections
 # --------------------------------------------------------------------------------------------
 KAPPA_EPS = 1e-6
-END_FRACTION = 0.02     # "interior" inflections: farther than 2% of the domain from either end
+END_FRACTION = 0.02  # "interior" inflections: farther than 2% of the domain from either end
 
 
 def inflections_of(curve_like, t):
@@ -151,21 +152,25 @@ def inflection_table():
         tt = np.linspace(0, u[-1], 20001)
         # Type 1 end conditions (tangents given): here the end chords' directions, unit speed
         clamped = ([(1, (P[1] - P[0]) / d[0])], [(1, (P[-1] - P[-2]) / d[-1])])
-        for lab, bc in [("scipy chord not-a-knot", None), ("scipy chord natural", "natural"),
-                        ("scipy chord clamped", clamped)]:
+        for lab, bc in [
+            ("scipy chord not-a-knot", None),
+            ("scipy chord natural", "natural"),
+            ("scipy chord clamped", clamped),
+        ]:
             s = make_interp_spline(u, P, k=3, bc_type=bc)
             r[lab] = inflections_of(lambda x, o, s=s: s(x, nu=o), tt)
-        for lab, kw in [("fairspline adp=False", dict(adp=False)),
-                        ("fairspline ADP a=1 b=1", dict()),
-                        ("fairspline ADP a=1 b=0.2", dict(alpha=1.0, beta=0.2)),
-                        ("fairspline ADP a=0.2 b=1", dict(alpha=0.2, beta=1.0))]:
+        for lab, kw in [
+            ("fairspline adp=False", dict(adp=False)),
+            ("fairspline ADP a=1 b=1", dict()),
+            ("fairspline ADP a=1 b=0.2", dict(alpha=1.0, beta=0.2)),
+            ("fairspline ADP a=0.2 b=1", dict(alpha=0.2, beta=1.0)),
+        ]:
             fit = fs.interpolate_curve(P, **kw)
             t = np.linspace(0, fit.segments, 20001)
             r[lab] = inflections_of(fit.curve.derivative, t)
             # the library's curvature agrees with the derivative formula
             k_lib = fit.curve.curvature(t[::97])["curvature"]
-            k_ref = R.curve_curvature(fit.curve.derivative(t[::97], 1),
-                                      fit.curve.derivative(t[::97], 2))["curvature"]
+            k_ref = R.curve_curvature(fit.curve.derivative(t[::97], 1), fit.curve.derivative(t[::97], 2))["curvature"]
             np.testing.assert_allclose(k_lib, k_ref, rtol=1e-9, atol=1e-12)
         rows[name] = r
     return rows
@@ -187,14 +192,24 @@ def data_polygon_inflections(P):
 #    on Table 2), and the free end conditions add tiny ones (|kappa| < 0.02) within 0.5% of the ends.
 #  * the data polygons themselves turn sign 2 times (Table 1) and once (Table 2).
 EXPECTED_INFLECTIONS = {
-    "table1": {"scipy chord not-a-knot": (3, 3), "scipy chord natural": (3, 3),
-               "scipy chord clamped": (5, 4), "fairspline adp=False": (8, 6),
-               "fairspline ADP a=1 b=1": (4, 3), "fairspline ADP a=1 b=0.2": (4, 3),
-               "fairspline ADP a=0.2 b=1": (4, 3)},
-    "table2": {"scipy chord not-a-knot": (3, 3), "scipy chord natural": (3, 3),
-               "scipy chord clamped": (5, 5), "fairspline adp=False": (9, 7),
-               "fairspline ADP a=1 b=1": (5, 3), "fairspline ADP a=1 b=0.2": (5, 3),
-               "fairspline ADP a=0.2 b=1": (5, 3)},
+    "table1": {
+        "scipy chord not-a-knot": (3, 3),
+        "scipy chord natural": (3, 3),
+        "scipy chord clamped": (5, 4),
+        "fairspline adp=False": (8, 6),
+        "fairspline ADP a=1 b=1": (4, 3),
+        "fairspline ADP a=1 b=0.2": (4, 3),
+        "fairspline ADP a=0.2 b=1": (4, 3),
+    },
+    "table2": {
+        "scipy chord not-a-knot": (3, 3),
+        "scipy chord natural": (3, 3),
+        "scipy chord clamped": (5, 5),
+        "fairspline adp=False": (9, 7),
+        "fairspline ADP a=1 b=1": (5, 3),
+        "fairspline ADP a=1 b=0.2": (5, 3),
+        "fairspline ADP a=0.2 b=1": (5, 3),
+    },
 }
 
 
@@ -203,9 +218,10 @@ def test_inflection_counts(capsys):
     with capsys.disabled():
         print()
         for name, r in rows.items():
-            print(f"  inflections (total, interior) {name} [data polygon: "
-                  f"{data_polygon_inflections(TABLES[name])}]: "
-                  + ", ".join(f"{k}: {v}" for k, v in r.items()))
+            print(
+                f"  inflections (total, interior) {name} [data polygon: "
+                f"{data_polygon_inflections(TABLES[name])}]: " + ", ".join(f"{k}: {v}" for k, v in r.items())
+            )
     assert data_polygon_inflections(R.TABLE1) == 2
     assert data_polygon_inflections(R.TABLE2) == 1
     for name in TABLES:
@@ -213,8 +229,7 @@ def test_inflection_counts(capsys):
         # the reference curve gives the same count as the library (same curve to 1e-9)
         ref = R.fair_interpolate_curve(TABLES[name])
         t = np.linspace(0, ref["L"], 20001)
-        assert inflections_of(lambda x, o: R.evaluate(ref["V"], x, 3, o), t) == \
-            r["fairspline ADP a=1 b=1"]
+        assert inflections_of(lambda x, o: R.evaluate(ref["V"], x, 3, o), t) == r["fairspline ADP a=1 b=1"]
         # true: fairing with ADP has fewer inflections than the plain (uniform) interpolant
         for lab in ("fairspline ADP a=1 b=1", "fairspline ADP a=1 b=0.2", "fairspline ADP a=0.2 b=1"):
             assert r[lab][0] < r["fairspline adp=False"][0]

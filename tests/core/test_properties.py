@@ -5,6 +5,7 @@ energy among all interpolants on its knot vector (others built by the reference 
 free unknowns, energies from the reference's own K); the least L meets the tolerance and L-1 does
 not; curves equal the dense reference for all degrees.
 """
+
 import numpy as np
 import pytest
 import reference_dense as R
@@ -14,7 +15,7 @@ from hypothesis import strategies as st
 import fairspline as fs
 
 SETTINGS = settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-seeds = st.integers(0, 2 ** 32 - 1)
+seeds = st.integers(0, 2**32 - 1)
 degrees = st.integers(2, 5)
 dims = st.sampled_from([2, 3])
 
@@ -64,11 +65,11 @@ def test_fair_interpolant_has_least_energy(seed, p, dim, adp):
     scale = np.abs(P).max()
     for kind in ("paper", "random"):
         # other interpolants on the same knot vector: random end conditions / inserted values
-        V0, X0, _, _ = R.fair_interpolate_known(P, known, N, p=p, alpha=alpha, beta=beta,
-                                                kind=kind, rng=seed)
+        V0, X0, _, _ = R.fair_interpolate_known(P, known, N, p=p, alpha=alpha, beta=beta, kind=kind, rng=seed)
         X = X0 + rng.normal(size=X0.shape) * rng.choice([1e-3, 0.1, 1.0])
-        V, _, _, _ = R.fair_interpolate_known(P, known, N, p=p, alpha=alpha, beta=beta,
-                                              kind=kind, rng=seed, X_override=X)
+        V, _, _, _ = R.fair_interpolate_known(
+            P, known, N, p=p, alpha=alpha, beta=beta, kind=kind, rng=seed, X_override=X
+        )
         np.testing.assert_allclose(R.evaluate(V, known, p), P, atol=1e-8 * scale)
         e_other = float(np.einsum("id,ij,jd->", V, K, V))
         assert fit.energy <= e_other * (1 + 1e-9) + 1e-12
@@ -97,13 +98,13 @@ def test_affine_equivariance(seed, p, dim, approx):
     def run(Q, par):
         if approx:
             N = len(Q) + int(np.sum(R.adp_counts(Q, par) - 1))
-            return fs.approximate_curve(Q, segments=max(1, min(4, N - p)), degree=p,
-                                        parameterization=par, adp="paper", alpha=1.0)
+            return fs.approximate_curve(
+                Q, segments=max(1, min(4, N - p)), degree=p, parameterization=par, adp="paper", alpha=1.0
+            )
         return fs.interpolate_curve(Q, degree=p, parameterization=par, adp="paper")
 
     # similarities keep chord ratios, hence the ADP layout; general affine maps with "uniform"
-    for par, make in (("chord", _random_similarity), ("centripetal", _random_similarity),
-                      ("uniform", _random_affine)):
+    for par, make in (("chord", _random_similarity), ("centripetal", _random_similarity), ("uniform", _random_affine)):
         A, b = make(rng, dim)
         f0 = run(P, par)
         f1 = run(P @ A.T + b, par)
@@ -119,7 +120,7 @@ def test_affine_equivariance(seed, p, dim, approx):
 def test_least_L_meets_tolerance_and_L_minus_1_does_not(seed, p, dim, pick):
     rng = np.random.default_rng(seed)
     P = random_points(seed, dim, m_min=10, m_max=16) + rng.normal(size=(1, dim)) * 0.0
-    P = P + rng.normal(scale=0.05, size=P.shape)                 # a little noise
+    P = P + rng.normal(scale=0.05, size=P.shape)  # a little noise
     r = int(np.sum(R.adp_counts(P) - 1))
     N = len(P) + r
     # well-posed L only: A = B^T B nonsingular (L + p <= N) and fewer unknown points than the
@@ -134,12 +135,15 @@ def test_least_L_meets_tolerance_and_L_minus_1_does_not(seed, p, dim, pick):
     lo, hi = min(rms), max(rms)
     # below Ls[0] the fair approximation degenerates to a constant curve (the unknown points can
     # absorb every non-constant control mode, see the report); keep the tolerance under those
-    degenerate = [fs.approximate_curve(P, segments=L, degree=p, adp="paper", alpha=1.0).rms_error
-                  for L in range(1, Ls[0])]
+    degenerate = [
+        fs.approximate_curve(P, segments=L, degree=p, adp="paper", alpha=1.0).rms_error for L in range(1, Ls[0])
+    ]
     hi = min([hi] + [0.999 * e for e in degenerate])
     assume(hi > lo)
     tol = lo + pick * (hi - lo)
-    fit = fs.approximate_curve(P, tolerance=tol, degree=p, smoothing="paper", adp="paper", alpha=1.0)  # the paper's least L
+    fit = fs.approximate_curve(
+        P, tolerance=tol, degree=p, smoothing="paper", adp="paper", alpha=1.0
+    )  # the paper's least L
     L = fit.segments
     assert fit.rms_error <= tol
     scale = np.abs(P).max()
@@ -160,8 +164,7 @@ def test_least_L_meets_tolerance_and_L_minus_1_does_not(seed, p, dim, pick):
             # cond 2.4e8, the reference off by 3e-6 where 50-digit arithmetic puts ours within 3e-9)
             ref1 = R.fair_approximate_curve(P, L - 1, p=p)
             bound1 = 50 * R.approx_condition(P, L - 1, p=p) * np.finfo(float).eps * np.abs(ref1["V"]).max()
-            assert prev.rms_error == pytest.approx(rms[Ls.index(L - 1)], rel=1e-6,
-                                                   abs=max(1e-7 * scale, bound1))
+            assert prev.rms_error == pytest.approx(rms[Ls.index(L - 1)], rel=1e-6, abs=max(1e-7 * scale, bound1))
 
 
 @SETTINGS
@@ -177,10 +180,10 @@ def test_approximation_equals_reference(seed, p, dim, frac):
     ref = R.fair_approximate_curve(P, L, p=p, alpha=alpha, beta=beta)
     fit = fs.approximate_curve(P, segments=L, degree=p, alpha=alpha, beta=beta, adp="paper")
     scale = np.abs(P).max()
-    vscale = max(scale, np.abs(ref["V"]).max())       # near-degenerate L can give wild polygons
+    vscale = max(scale, np.abs(ref["V"]).max())  # near-degenerate L can give wild polygons
     np.testing.assert_allclose(fit.curve.coefficients, ref["V"], rtol=0, atol=1e-8 * vscale)
     assert fit.rms_error == pytest.approx(ref["rms"], rel=1e-7, abs=1e-10 * vscale)
-    assert fit.energy == pytest.approx(ref["energy"], rel=1e-6, abs=1e-10 * vscale ** 2)
+    assert fit.energy == pytest.approx(ref["energy"], rel=1e-6, abs=1e-10 * vscale**2)
 
 
 # ill-conditioned eq. (11) (the unknowns nearly absorb every control mode): the dense eq. (11)
@@ -210,18 +213,20 @@ def test_near_degenerate_accuracy(seed, p, dim, frac):
 def test_bad_input_raises_fairspline_error():
     assert issubclass(fs.FairsplineError, ValueError)
     P = R.TABLE1
-    bad = [lambda: fs.interpolate_curve(P[:1]),
-           lambda: fs.interpolate_curve(np.r_[P, [[np.nan, 1.0]]]),
-           lambda: fs.approximate_curve(P),
-           lambda: fs.approximate_curve(P, segments=3, tolerance=0.1),
-           lambda: fs.approximate_curve(P, segments=9),          # L + 3 > N = 11
-           lambda: fs.interpolate_curve(P, degree=1),
-           lambda: fs.interpolate_curve(P, alpha=-1.0),
-           lambda: fs.interpolate_curve(P, parameterization="foo"),
-           lambda: fs.interpolate_surface(np.zeros((5, 5))),
-           lambda: fs.interpolate_surface(np.random.rand(5, 5, 3), mask=np.ones((4, 5), bool)),
-           lambda: fs.interpolate_surface(np.random.rand(5, 5, 3), energy="foo")]
+    bad = [
+        lambda: fs.interpolate_curve(P[:1]),
+        lambda: fs.interpolate_curve(np.r_[P, [[np.nan, 1.0]]]),
+        lambda: fs.approximate_curve(P),
+        lambda: fs.approximate_curve(P, segments=3, tolerance=0.1),
+        lambda: fs.approximate_curve(P, segments=9),  # L + 3 > N = 11
+        lambda: fs.interpolate_curve(P, degree=1),
+        lambda: fs.interpolate_curve(P, alpha=-1.0),
+        lambda: fs.interpolate_curve(P, parameterization="foo"),
+        lambda: fs.interpolate_surface(np.zeros((5, 5))),
+        lambda: fs.interpolate_surface(np.random.rand(5, 5, 3), mask=np.ones((4, 5), bool)),
+        lambda: fs.interpolate_surface(np.random.rand(5, 5, 3), energy="foo"),
+    ]
     for f in bad:
         with pytest.raises(fs.FairsplineError):
             f()
-    fs.approximate_curve(P, segments=8)                            # the largest valid L
+    fs.approximate_curve(P, segments=8)  # the largest valid L

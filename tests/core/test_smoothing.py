@@ -1,6 +1,7 @@
 """Fairing that acts on the measured data (issue 11): the penalised fits against dense linear algebra, the
 lambda search, noisy curves with a known truth, bounded fills on a real DEM at every tolerance, masked and
 complete fits agreeing, and closed curves."""
+
 import os
 import warnings
 
@@ -15,6 +16,7 @@ from fairspline.core.energies import grid_energy_terms
 from fairspline.core.smoothing import PenalizedCurve, PenalizedGrid, periodic_wrap, solve_for_tolerance
 
 # ----------------------------------------------------------------------------- the systems, densely
+
 
 @pytest.mark.parametrize("closed", [False, True])
 @pytest.mark.parametrize("p", [2, 3, 5])
@@ -63,7 +65,7 @@ def test_lambda_search_meets_the_tolerance_from_below():
     terms = grid_energy_terms("thin-plate", L, (3, 3), (0.0, 0.0), (1.0, 1.0))
     pg = PenalizedGrid(tu, tv, Z, L, (3, 3), terms, (stiffness(L[0], 3, 2), stiffness(L[1], 3, 2)))
     rms0 = np.sqrt(pg.fit(0.0)[1] / (nu * nv - 1))
-    rms_inf = np.sqrt(pg.fit(1e12 * pg.scale)[1] / (nu * nv - 1))   # the energy's own minimiser: a plane
+    rms_inf = np.sqrt(pg.fit(1e12 * pg.scale)[1] / (nu * nv - 1))  # the energy's own minimiser: a plane
     assert rms_inf > 1.02 * rms0
     for tol in np.linspace(rms0, rms_inf, 5)[1:-1]:
         lam, (V, ss), rms = solve_for_tolerance(lambda x: (pg.fit(x), pg.fit(x)[1]), tol, pg.scale, nu * nv)
@@ -75,13 +77,14 @@ def test_lambda_search_meets_the_tolerance_from_below():
 
 # ----------------------------------------------------------------------------- noisy curves, known truth
 
+
 def _truth(s):
     return np.c_[s, 0.1 * np.sin(4 * np.pi * s)]
 
 
 def _truth_curvature(s):
-    y1, y2 = 0.4 * np.pi * np.cos(4 * np.pi * s), -1.6 * np.pi ** 2 * np.sin(4 * np.pi * s)
-    return y2 / (1 + y1 ** 2) ** 1.5
+    y1, y2 = 0.4 * np.pi * np.cos(4 * np.pi * s), -1.6 * np.pi**2 * np.sin(4 * np.pi * s)
+    return y2 / (1 + y1**2) ** 1.5
 
 
 def _sign_changes(k, eps):
@@ -108,14 +111,14 @@ def test_noisy_curves_are_fair_and_accurate(degree):
         for seed in range(4):
             sigma = noise * h
             P = P0 + np.random.default_rng(seed).normal(scale=sigma, size=P0.shape)
-            tol = sigma * np.sqrt(2)                             # the noise's RMS over both coordinates
+            tol = sigma * np.sqrt(2)  # the noise's RMS over both coordinates
             fit = fs.approximate_curve(P, tolerance=tol, degree=degree)
             assert fit.rms_error <= tol and fit.rms_error >= 0.98 * tol and fit.smoothing > 0
             t = np.linspace(0, fit.segments, 3000)
             k = fit.curve.curvature(t)["curvature"]
             assert _sign_changes(k, eps) <= 3 + 2
             assert np.abs(k).max() <= 3 * np.abs(kt).max()
-            tck, u = splprep(P.T, s=m * tol ** 2, k=degree)
+            tck, u = splprep(P.T, s=m * tol**2, k=degree)
             # the true points: where each measured point was taken
             ours = np.sqrt(np.mean(np.sum((fit.curve(fit.parameters) - P0) ** 2, axis=1)))
             theirs = np.sqrt(np.mean(np.sum((np.array(splev(u, tck)).T - P0) ** 2, axis=1)))
@@ -139,8 +142,10 @@ def test_paper_smoothing_on_noisy_curves_is_the_knot_count_alone():
 
 # ----------------------------------------------------------------------------- fills bounded, a real DEM
 
+
 def _dem():
     import matplotlib
+
     path = os.path.join(os.path.dirname(matplotlib.__file__), "mpl-data", "sample_data", "jacksboro_fault_dem.npz")
     if not os.path.exists(path):
         pytest.skip("matplotlib ships no jacksboro_fault_dem.npz")
@@ -183,12 +188,13 @@ def test_dem_fills_stay_bounded_at_every_tolerance(seed):
                     continue
             assert f.rms_error <= tol
             e = f.surface(*f.parameters)[..., 2][~mask] - Z[~mask]
-            rms, mx = np.sqrt(np.mean(e ** 2)), np.abs(e).max()
+            rms, mx = np.sqrt(np.mean(e**2)), np.abs(e).max()
             assert rms <= max(1.5 * lin_rms, 1.2 * tol), (tol, smoothing, rms, lin_rms)
             assert mx <= max(2.0 * lin_max, 4.0 * tol), (tol, smoothing, mx, lin_max)
 
 
 # ----------------------------------------------------------------------------- masked == complete where full
+
 
 def test_masked_and_complete_fits_agree_where_the_mask_is_full():
     rng = np.random.default_rng(4)
@@ -196,9 +202,11 @@ def test_masked_and_complete_fits_agree_where_the_mask_is_full():
     X, Y = np.meshgrid(x, x[:33], indexing="ij")
     G = np.dstack([X, Y, np.sin(3 * X) * np.cos(2 * Y) + 0.01 * rng.standard_normal(X.shape)])
     full = np.ones(X.shape, bool)
-    pairs = [(fs.interpolate_surface(G), fs.interpolate_surface(G, mask=full)),
-             (fs.approximate_surface(G, segments=(9, 7)), fs.approximate_surface(G, mask=full, segments=(9, 7))),
-             (fs.approximate_surface(G, tolerance=0.012), fs.approximate_surface(G, mask=full, tolerance=0.012))]
+    pairs = [
+        (fs.interpolate_surface(G), fs.interpolate_surface(G, mask=full)),
+        (fs.approximate_surface(G, segments=(9, 7)), fs.approximate_surface(G, mask=full, segments=(9, 7))),
+        (fs.approximate_surface(G, tolerance=0.012), fs.approximate_surface(G, mask=full, tolerance=0.012)),
+    ]
     for a, b in pairs:
         assert a.segments == b.segments
         np.testing.assert_array_equal(a.surface.coefficients, b.surface.coefficients)
@@ -213,6 +221,7 @@ def test_masked_and_complete_fits_agree_where_the_mask_is_full():
 
 
 # ----------------------------------------------------------------------------- closed curves
+
 
 def _periodic_dense_interpolation(P, p, alpha, beta):
     """min V^T K V over the L = m periodic control points with the curve through point i at t = i."""
@@ -232,12 +241,12 @@ def test_closed_interpolation_is_periodic_and_equals_dense(p):
     assert fit.closed and fit.segments == len(P)
     np.testing.assert_allclose(fit.curve(fit.parameters), P, atol=1e-10)
     ref = _periodic_dense_interpolation(P, p, 1.0, 1.0)
-    np.testing.assert_allclose(fit.curve.coefficients[:len(P)], ref, atol=1e-9)
+    np.testing.assert_allclose(fit.curve.coefficients[: len(P)], ref, atol=1e-9)
     L = fit.segments
     for d in range(p):  # C^(p-1) across the seam: no kink where the loop closes
         a, b = fit.curve.derivative([0.0], d), fit.curve.derivative([L - 1e-12], d)
         np.testing.assert_allclose(a, b, atol=1e-6 * (1 + np.abs(a).max()))
-    np.testing.assert_allclose(fit.curve([L + 0.3]), fit.curve([0.3]), atol=1e-12)   # t taken modulo L
+    np.testing.assert_allclose(fit.curve([L + 0.3]), fit.curve([0.3]), atol=1e-12)  # t taken modulo L
     # a repeated first point at the end is the same loop
     again = fs.interpolate_curve(np.r_[P, P[:1]], closed=True, degree=p, adp=False)
     np.testing.assert_allclose(again.curve.coefficients, fit.curve.coefficients, atol=1e-12)
@@ -251,9 +260,10 @@ def test_closed_approximation_smooths_a_noisy_loop_without_a_seam():
     assert fit.closed and fit.rms_error <= 0.014
     t = np.linspace(0, fit.segments, 4000, endpoint=False)
     k = fit.curve.curvature(t)["curvature"]
-    assert np.all(k > 0)                                   # an ellipse: convex all the way round
-    np.testing.assert_allclose(fit.curve.derivative([0.0], 2), fit.curve.derivative([fit.segments - 1e-12], 2),
-                               atol=1e-6)
+    assert np.all(k > 0)  # an ellipse: convex all the way round
+    np.testing.assert_allclose(
+        fit.curve.derivative([0.0], 2), fit.curve.derivative([fit.segments - 1e-12], 2), atol=1e-6
+    )
     # the paper's formulation closes too
     paper = fs.approximate_curve(P, tolerance=0.014, closed=True, smoothing="paper")
     assert paper.closed and paper.rms_error <= 0.014

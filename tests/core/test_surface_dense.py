@@ -7,6 +7,7 @@ V = A_u^-1 D A_v^-1 (eq. 18) or the tensor least squares.  Masked grids: a dense
 min vec(V)^T K vec(V) subject to interpolation of the measured cells, K the thin-plate functional
 built from exact Gram and stiffness matrices (Kronecker products).
 """
+
 import numpy as np
 import pytest
 import reference_dense as R
@@ -33,8 +34,8 @@ def test_reference_counts_for_gapped_grid():
 def test_grid_counts_are_max_over_isoparametric_curves():
     # one column alone has a gap: its count must be applied to the whole u direction
     g = gapped_grid()[:, :, :].copy()
-    g[:, :, 0] = np.arange(7.0)[:, None]           # remove the x gap ...
-    g[4:, 2, 2] += 6.0                             # ... but column 2 jumps in z between rows 3, 4
+    g[:, :, 0] = np.arange(7.0)[:, None]  # remove the x gap ...
+    g[4:, 2, 2] += 6.0  # ... but column 2 jumps in z between rows 3, 4
     nsu, _ = R.grid_adp_counts(g)
     per_column = np.array([R.adp_counts(g[:, j]) for j in range(g.shape[1])])
     assert per_column[:, 3].max() > 1 and per_column[:, 3].min() == 1
@@ -97,8 +98,8 @@ def small_masked():
     Z = 0.3 * np.sin(X) + 0.2 * np.cos(1.3 * Y) + 0.05 * X * Y
     g = np.dstack([X, Y, Z])
     mask = np.ones((nu, nv), bool)
-    mask[2, 2] = mask[3, 2] = mask[3, 1] = False   # an interior hole
-    mask[0, 4] = False                              # a missing corner
+    mask[2, 2] = mask[3, 2] = mask[3, 1] = False  # an interior hole
+    mask[0, 4] = False  # a missing corner
     return g, mask
 
 
@@ -107,7 +108,7 @@ def test_masked_interpolation_equals_dense_minimiser(energy):
     g, mask = small_masked()
     nu, nv = mask.shape
     g_in = g.copy()
-    g_in[~mask] = 1e3                               # must not be read
+    g_in[~mask] = 1e3  # must not be read
     sfit = fs.interpolate_surface(g_in, mask=mask, adp=False, energy=energy, alpha=1.0, beta=1.0)
     u, v = (np.asarray(a, float) for a in sfit.parameters)
     np.testing.assert_array_equal(u, np.arange(nu))

@@ -7,6 +7,7 @@ among them.  Worker deaths are real and need nothing in fairspline: the ``worker
 multiprocessing parent: the local pool's forkserver children, Dask's nanny-spawned workers) the moment
 it opens ``crashme.ply``, as the kernel's OOM killer would.
 """
+
 import csv
 import json
 import os
@@ -53,15 +54,25 @@ def worker_killer(tmp_path_factory):
     """A folder to put first on a worker's PYTHONPATH: its sitecustomize kills the worker on crashme.ply."""
     d = tmp_path_factory.mktemp("worker_killer")
     (d / "sitecustomize.py").write_text(KILLER)
-    r = subprocess.run([sys.executable, "-c", "import sitecustomize; print(sitecustomize.__file__)"],
-                       env=_env(str(d)), capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-c", "import sitecustomize; print(sitecustomize.__file__)"],
+        env=_env(str(d)),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.stdout.strip() == str(d / "sitecustomize.py"), r.stderr  # ours is the one Python loads
     return str(d)
 
 
 def _cli(*args, env=None, timeout=120):
-    return subprocess.run([sys.executable, "-m", "fairspline.doors.cli", *args], env=env or _env(), capture_output=True,
-                          text=True, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "fairspline.doors.cli", *args],
+        env=env or _env(),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 def _report(outdir):
@@ -74,7 +85,7 @@ def _truncated_ply(src, dst):
     data = open(src, "rb").read()
     end = data.index(b"end_header\n") + len(b"end_header\n")
     with open(dst, "wb") as fh:
-        fh.write(data[:end + (len(data) - end) // 3])  # valid header, a third of the body
+        fh.write(data[: end + (len(data) - end) // 3])  # valid header, a third of the body
     return dst
 
 
@@ -100,8 +111,14 @@ def scans(make_samples, tmp_path_factory):
     _truncated_ply(os.path.join(gen, "rangemap.ply"), str(root / "bad" / "corrupt.ply"))
     (root / "crash").mkdir()
     shutil.copy(os.path.join(gen, "sheet.ply"), root / "crash" / "crashme.ply")
-    return {"good": str(good), "sub": str(good / "sub"), "bad": str(root / "bad"), "crash": str(root / "crash"),
-            "corrupt": str(root / "bad" / "corrupt.ply"), "crashme": str(root / "crash" / "crashme.ply")}
+    return {
+        "good": str(good),
+        "sub": str(good / "sub"),
+        "bad": str(root / "bad"),
+        "crash": str(root / "crash"),
+        "corrupt": str(root / "bad" / "corrupt.ply"),
+        "crashme": str(root / "crash" / "crashme.ply"),
+    }
 
 
 def _inputs(scans, *extra):
@@ -109,6 +126,7 @@ def _inputs(scans, *extra):
 
 
 # ----------------------------------------------------------------------------- names and inputs
+
 
 def test_output_names_avoid_collisions():
     names = batch.output_names(["a/scan.ply", "b/scan.ply", "c/x/sheet.ply", "c/x/sheet.ptx", "d/one.ptx"])
@@ -127,6 +145,7 @@ def test_usage_errors_exit_2(scans, tmp_path):
 
 
 # ----------------------------------------------------------------------------- local pool
+
 
 @pytest.fixture(scope="module")
 def local_run(scans, tmp_path_factory):
@@ -181,8 +200,7 @@ def test_resume_skips_done_scans_and_redoes_a_deleted_one(scans, tmp_path):
 
 def test_local_worker_death_fails_only_that_scan(scans, tmp_path, worker_killer):
     out = str(tmp_path / "out")
-    r = _cli("batch", *_inputs(scans, scans["crashme"]), "-o", out, "--workers", "2", *FAST,
-             env=_env(worker_killer))
+    r = _cli("batch", *_inputs(scans, scans["crashme"]), "-o", out, "--workers", "2", *FAST, env=_env(worker_killer))
     assert r.returncode == 1, r.stderr
     data, recs = _report(out)
     assert recs["crashme.ply"]["status"] == "failed"
@@ -192,27 +210,42 @@ def test_local_worker_death_fails_only_that_scan(scans, tmp_path, worker_killer)
 
 def test_spline_and_format_options(scans, tmp_path):
     out = str(tmp_path / "out")
-    recs = batch.run([os.path.join(scans["good"], "rangemap.ply")], out, params={"tolerance": 0.5}, workers=1,
-                     fmt=".obj", spline=True, progress=False)
+    recs = batch.run(
+        [os.path.join(scans["good"], "rangemap.ply")],
+        out,
+        params={"tolerance": 0.5},
+        workers=1,
+        fmt=".obj",
+        spline=True,
+        progress=False,
+    )
     assert recs[0]["status"] == "ok"
     assert os.path.isfile(os.path.join(out, "rangemap.obj")) and os.path.isfile(os.path.join(out, "rangemap.npz"))
     from fairspline.io import load_spline
+
     assert load_spline(os.path.join(out, "rangemap.npz")).coefficients.ndim == 3
 
 
 def test_curve_filter(make_samples, tmp_path):
     make_samples.make_profile(str(tmp_path))
-    recs = batch.run([str(tmp_path / "profile.ply"), str(tmp_path / "table2.ply")], str(tmp_path / "out"),
-                     filter="curve", workers=1, progress=False)
+    recs = batch.run(
+        [str(tmp_path / "profile.ply"), str(tmp_path / "table2.ply")],
+        str(tmp_path / "out"),
+        filter="curve",
+        workers=1,
+        progress=False,
+    )
     assert [r["status"] for r in recs] == ["ok", "ok"]
     assert all(r["inserted"] >= 0 and r["segments"] > 0 for r in recs)
 
 
 def test_scheduler_without_the_dask_extra(scans, tmp_path):
     out = str(tmp_path / "out")
-    code = ("import sys; sys.modules['distributed'] = None\n"
-            "from fairspline.doors.cli import main\n"
-            f"sys.exit(main(['batch', {scans['good']!r}, '-o', {out!r}, '--scheduler', 'tcp://127.0.0.1:9']))")
+    code = (
+        "import sys; sys.modules['distributed'] = None\n"
+        "from fairspline.doors.cli import main\n"
+        f"sys.exit(main(['batch', {scans['good']!r}, '-o', {out!r}, '--scheduler', 'tcp://127.0.0.1:9']))"
+    )
     r = subprocess.run([sys.executable, "-c", code], env=_env(), capture_output=True, text=True, timeout=60)
     assert r.returncode == 2, r.stderr
     assert "pip install fairspline[dask]" in r.stderr and "Traceback" not in r.stderr
@@ -226,20 +259,28 @@ def test_benchmark_returns_scans_per_minute():
 
 # ----------------------------------------------------------------------------- a real Dask cluster
 
+
 @pytest.fixture(scope="module")
 def dask_cluster(worker_killer):
     """A scheduler and two worker processes on 127.0.0.1; the workers die when they open crashme.ply
     (worker_killer); a scan whose worker dies is tried on a second worker, then reported."""
     distributed = pytest.importorskip("distributed")
     import dask
+
     saved = {"PYTHONPATH": os.environ.get("PYTHONPATH")}
     # kept for the cluster's whole life: the nannies live in this process and give the environment to
     # the workers they restart, so a restarted worker dies on crashme.ply too, as a real one would
     os.environ["PYTHONPATH"] = os.pathsep.join(p for p in [worker_killer, os.environ.get("PYTHONPATH", "")] if p)
     try:
         with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
-            cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                               dashboard_address=None, worker_dashboard_address=None)
+            cluster = distributed.LocalCluster(
+                n_workers=2,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+                worker_dashboard_address=None,
+            )
         try:
             yield cluster
         finally:
@@ -254,8 +295,9 @@ def dask_cluster(worker_killer):
 
 def test_dask_batch_matches_local_and_names_workers(dask_cluster, scans, local_run, tmp_path):
     out = str(tmp_path / "out")
-    r = _cli("batch", *_inputs(scans, scans["corrupt"]), "-o", out, "--scheduler", dask_cluster.scheduler_address,
-             *FAST)
+    r = _cli(
+        "batch", *_inputs(scans, scans["corrupt"]), "-o", out, "--scheduler", dask_cluster.scheduler_address, *FAST
+    )
     assert r.returncode == 1, r.stderr
     data, recs = _report(out)
     assert data["summary"] == {"scans": 6, "ok": 5, "failed": 1, "skipped": 0}
@@ -276,8 +318,9 @@ def test_dask_batch_matches_local_and_names_workers(dask_cluster, scans, local_r
 
 def test_dask_worker_death_is_retried_then_reported(dask_cluster, scans, tmp_path):
     out = str(tmp_path / "out")
-    r = _cli("batch", *_inputs(scans, scans["crashme"]), "-o", out, "--scheduler", dask_cluster.scheduler_address,
-             *FAST)
+    r = _cli(
+        "batch", *_inputs(scans, scans["crashme"]), "-o", out, "--scheduler", dask_cluster.scheduler_address, *FAST
+    )
     assert r.returncode == 1, r.stderr
     _, recs = _report(out)
     crash = recs["crashme.ply"]
@@ -295,9 +338,20 @@ def test_pymeshlab_batch_example_script(scans, tmp_path):
     src.mkdir()
     shutil.copy(os.path.join(scans["good"], "rangemap.ply"), src / "rangemap.ply")
     shutil.copy(scans["corrupt"], src / "corrupt.ply")
-    r = subprocess.run([sys.executable, os.path.join(ROOT, "scripts", "pymeshlab_batch_example.py"), str(src),
-                        str(tmp_path / "out"), "--tolerance", "0.5"], env=_env(), capture_output=True, text=True,
-                       timeout=120)
+    r = subprocess.run(
+        [
+            sys.executable,
+            os.path.join(ROOT, "scripts", "pymeshlab_batch_example.py"),
+            str(src),
+            str(tmp_path / "out"),
+            "--tolerance",
+            "0.5",
+        ],
+        env=_env(),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 1 and "corrupt.ply: failed" in r.stderr, r.stderr
     assert "rangemap.ply: segments" in r.stdout
     assert len(read_scan(str(tmp_path / "out" / "rangemap_fair.ply"))["vertices"]) > 100
@@ -306,17 +360,36 @@ def test_pymeshlab_batch_example_script(scans, tmp_path):
 def test_ctrl_c_keeps_finished_outputs_and_writes_the_report(tmp_path):
     import signal
     import time
+
     src = tmp_path / "scans"
     src.mkdir()
     for k in range(8):
         batch._bench_scan(str(src / f"scan{k}.ply"), k, 200, 150)
     out = tmp_path / "out"
-    p = subprocess.Popen([sys.executable, "-m", "fairspline.doors.cli", "batch", str(src), "-o", str(out), "--workers", "2",
-                          "--tolerance", "0.05"], env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, start_new_session=True)
+    p = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "fairspline.doors.cli",
+            "batch",
+            str(src),
+            "-o",
+            str(out),
+            "--workers",
+            "2",
+            "--tolerance",
+            "0.05",
+        ],
+        env=_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
     t0 = time.monotonic()
-    while time.monotonic() - t0 < 60 and not (out.is_dir() and any(f.endswith(".ply") and not f.startswith(".")
-                                                                   for f in os.listdir(out))):
+    while time.monotonic() - t0 < 60 and not (
+        out.is_dir() and any(f.endswith(".ply") and not f.startswith(".") for f in os.listdir(out))
+    ):
         time.sleep(0.05)
     os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole foreground group
     _, err = p.communicate(timeout=60)

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The cad parameter through the doors that read the catalogue unchanged: pymeshlab's MeshSet and the MeshLab
 bridge (``python -m fairspline.doors.bridge``) write the CAD file too, under the same output policy."""
+
 import json
 import os
 import subprocess
@@ -39,9 +40,24 @@ def test_bridge_writes_the_3dm_file(samples, tmp_path):
     params = tmp_path / "params.json"
     params.write_text(json.dumps({"tolerance": 0.05, "cad": str(tmp_path / "s.3dm"), "cad_units": "m"}))
     env = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "plugin"))
-    r = subprocess.run([sys.executable, "-m", "fairspline.doors.bridge", "generate_fair_bspline_surface", "--input",
-                        samples["sheet"]["ply"], "--output", tmp_path / "out.ply", "--params", params],
-                       capture_output=True, text=True, env=env, timeout=600)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "fairspline.doors.bridge",
+            "generate_fair_bspline_surface",
+            "--input",
+            samples["sheet"]["ply"],
+            "--output",
+            tmp_path / "out.ply",
+            "--params",
+            params,
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr
     model = cad.read_cad(tmp_path / "s.3dm")
     assert model.Settings.ModelUnitSystem == rhino3dm.UnitSystem.Meters

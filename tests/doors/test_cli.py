@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The fairspline CLI as a user runs it: a subprocess, real files."""
+
 import json
 import os
 import subprocess
@@ -10,8 +11,13 @@ import pytest
 
 
 def cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "fairspline.doors.cli", *map(str, args)], capture_output=True,
-                          text=True, cwd=cwd, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "fairspline.doors.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=600,
+    )
 
 
 def test_help_shows_units_and_defaults():
@@ -19,6 +25,7 @@ def test_help_shows_units_and_defaults():
     assert r.returncode == 0
     text = " ".join(r.stdout.split())
     from fairspline.app import catalogue as filters
+
     for p in filters.SURFACE.params:
         assert "--" + p.name.replace("_", "-") in text
     assert "[mesh units] (default: 0.0" in text and "(default: mean)" in text and "[MB]" in text
@@ -27,14 +34,30 @@ def test_help_shows_units_and_defaults():
 def test_surface_writes_mesh_png_report_spline(samples, tmp_path):
     src = samples["sheet"]["ply"]
     out, rep, png, spl = (tmp_path / n for n in ("fair.ply", "r.json", "fair.png", "fair.npz"))
-    r = cli("-q", "surface", src, "-o", out, "--report", rep, "--png", png, "--spline", spl,
-            "--tolerance", "0.05", "--curvature", "gaussian")
+    r = cli(
+        "-q",
+        "surface",
+        src,
+        "-o",
+        out,
+        "--report",
+        rep,
+        "--png",
+        png,
+        "--spline",
+        spl,
+        "--tolerance",
+        "0.05",
+        "--curvature",
+        "gaussian",
+    )
     assert r.returncode == 0, r.stderr
     report = json.loads(rep.read_text())
     m = report["measures"]
     assert m["rms_error"] <= 0.05 and m["curvature"] == "gaussian" and report["params"]["tolerance"] == 0.05
     assert png.stat().st_size > 10000 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     from fairspline import io
+
     surf = io.load_spline(spl)
     assert tuple(surf.segments) == tuple(m["segments"])
     mesh = io.read_scan(out)
@@ -42,6 +65,7 @@ def test_surface_writes_mesh_png_report_spline(samples, tmp_path):
     (u0, u1), (v0, v1) = surf.domain
     dense = surf(np.linspace(u0, u1, 400), np.linspace(v0, v1, 400)).reshape(-1, 3)
     from scipy.spatial import cKDTree
+
     d, _ = cKDTree(dense).query(mesh["vertices"])
     assert d.max() < 0.2
     assert not [f for f in os.listdir(tmp_path) if f.startswith(".")]  # no temporary files left
@@ -49,12 +73,26 @@ def test_surface_writes_mesh_png_report_spline(samples, tmp_path):
 
 def test_curve_png_and_edges(samples, tmp_path):
     src = samples["profile"]["ply"]
-    r = cli("-q", "curve", src, "-o", tmp_path / "c.ply", "--png", tmp_path / "c.png", "--mode", "approximate",
-            "--tolerance", "0.3", "--report", tmp_path / "c.json")
+    r = cli(
+        "-q",
+        "curve",
+        src,
+        "-o",
+        tmp_path / "c.ply",
+        "--png",
+        tmp_path / "c.png",
+        "--mode",
+        "approximate",
+        "--tolerance",
+        "0.3",
+        "--report",
+        tmp_path / "c.json",
+    )
     assert r.returncode == 0, r.stderr
     m = json.loads((tmp_path / "c.json").read_text())["measures"]
     assert m["rms_error"] <= 0.3 and m["source"] in ("edges", "vertex_order")
     from fairspline import io
+
     c = io.read_scan(tmp_path / "c.ply")
     assert c["edges"] is not None and len(c["edges"]) == len(c["vertices"]) - 1
     assert (tmp_path / "c.png").stat().st_size > 10000
@@ -64,6 +102,7 @@ def test_grid_command(samples, tmp_path):
     r = cli("-q", "grid", samples["rangemap"]["path"], "-o", tmp_path / "g.ply")
     assert r.returncode == 0, r.stderr
     from fairspline import io
+
     g = io.read_scan(tmp_path / "g.ply")
     assert set(np.unique(g["vertex_properties"]["quality"])) <= {0.0, 1.0}
 
@@ -87,14 +126,17 @@ def test_existing_output_needs_overwrite_and_input_is_never_overwritten(samples,
     assert open(src, "rb").read() == raw
 
 
-@pytest.mark.parametrize("args, needle", [
-    (("surface", "nofile.ply", "-o", "x.ply"), "no such file"),
-    (("surface", "{src}", "-o", "x.ply", "--tolerance", "-1"), "tolerance"),
-    (("surface", "{src}", "-o", "x.ply", "--energy", "soap"), "invalid choice"),
-    (("surface", "{src}", "-o", "x.ply", "--alpha", "abc"), "alpha"),
-    (("surface", "{src}", "-o", "x.xyz"), "cannot write"),
-    (("frobnicate",), "invalid choice"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (("surface", "nofile.ply", "-o", "x.ply"), "no such file"),
+        (("surface", "{src}", "-o", "x.ply", "--tolerance", "-1"), "tolerance"),
+        (("surface", "{src}", "-o", "x.ply", "--energy", "soap"), "invalid choice"),
+        (("surface", "{src}", "-o", "x.ply", "--alpha", "abc"), "alpha"),
+        (("surface", "{src}", "-o", "x.xyz"), "cannot write"),
+        (("frobnicate",), "invalid choice"),
+    ],
+)
 def test_bad_input_exits_2_with_one_line(samples, tmp_path, args, needle):
     args = [a.format(src=samples["sheet"]["ply"]) for a in args]
     r = cli(*args, cwd=tmp_path)
@@ -106,6 +148,7 @@ def test_bad_input_exits_2_with_one_line(samples, tmp_path, args, needle):
 
 def test_conversions_evaluate_like_ours():
     import fairspline as fs
+
     x = np.linspace(0, 1, 12)
     X, Y = np.meshgrid(x, x, indexing="ij")
     fit = fs.approximate_surface(np.dstack([X, Y, np.sin(3 * X) * Y]), segments=(5, 4))

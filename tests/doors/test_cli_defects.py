@@ -5,6 +5,7 @@ Types (--degree 3.7), runaway work (--resolution 16 on face000), messages on the
 the door's own spelling, -q and --debug anywhere, demo's folder, the scheduler address, batch's curve
 options, and a progress bar on a (pseudo-)terminal.
 """
+
 import json
 import os
 import re
@@ -21,8 +22,14 @@ from fairspline.app import catalogue as filters
 
 def cli(*args, cwd=None, timeout=600):
     env = dict(os.environ)
-    return subprocess.run([sys.executable, "-m", "fairspline.doors.cli", *map(str, args)], capture_output=True,
-                          text=True, env=env, cwd=cwd, timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "fairspline.doors.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=cwd,
+        timeout=timeout,
+    )
 
 
 def one_error_line(r, *words):
@@ -56,6 +63,7 @@ def profile(make_samples, tmp_path_factory):
 
 # ----------------------------------------------------------------------------- types
 
+
 def test_integer_options_are_not_truncated(sheet, tmp_path):
     line = one_error_line(cli("surface", sheet, "-o", tmp_path / "o.ply", "--degree", "3.7"), "--degree", "'3.7'")
     assert "integer" in line
@@ -82,10 +90,16 @@ def test_help_gives_ranges_that_exist():
 
 # ----------------------------------------------------------------------------- runaway work
 
+
 def test_resolution_16_on_face000_is_refused_before_the_fit(face000_path, tmp_path):
     out = tmp_path / "o.ply"
-    line = one_error_line(cli("surface", face000_path, "-o", out, "--resolution", "16", "--max-memory", "4000"),
-                          "resolution 16", "MB", "max_memory", "give resolution")
+    line = one_error_line(
+        cli("surface", face000_path, "-o", out, "--resolution", "16", "--max-memory", "4000"),
+        "resolution 16",
+        "MB",
+        "max_memory",
+        "give resolution",
+    )
     # the figure is the estimate's, at least the 4 GB the run had reached when it was stopped by hand
     need = float(re.search(r"needs about ([\d,]+) MB", line).group(1).replace(",", ""))
     assert need > 4000
@@ -94,19 +108,51 @@ def test_resolution_16_on_face000_is_refused_before_the_fit(face000_path, tmp_pa
     assert not out.exists()
     # the resolution it names does fit the same limit
     from fairspline.app.memory import estimate_tessellation
+
     assert estimate_tessellation((308, 425), fits) <= 4000 * 2**20 < estimate_tessellation((308, 425), 16)
 
 
 def test_max_memory_error_advises_what_the_mode_can_change(sheet, tmp_path):
-    approx = one_error_line(cli("surface", sheet, "-o", tmp_path / "o.ply", "--segments-u", "8", "--segments-v", "6",
-                                "--grid", "plane", "--max-memory", "0.0001"), "MB", "max_memory")
+    approx = one_error_line(
+        cli(
+            "surface",
+            sheet,
+            "-o",
+            tmp_path / "o.ply",
+            "--segments-u",
+            "8",
+            "--segments-v",
+            "6",
+            "--grid",
+            "plane",
+            "--max-memory",
+            "0.0001",
+        ),
+        "MB",
+        "max_memory",
+    )
     assert "fewer segments" in approx and "mode=approximate" not in approx
-    interp = one_error_line(cli("surface", sheet, "-o", tmp_path / "o.ply", "--mode", "interpolate", "--grid",
-                                "plane", "--max-memory", "0.0001"), "MB", "max_memory")
+    interp = one_error_line(
+        cli(
+            "surface",
+            sheet,
+            "-o",
+            tmp_path / "o.ply",
+            "--mode",
+            "interpolate",
+            "--grid",
+            "plane",
+            "--max-memory",
+            "0.0001",
+        ),
+        "MB",
+        "max_memory",
+    )
     assert "mode=approximate rather than interpolate" in interp and "segments" not in interp
 
 
 # ----------------------------------------------------------------------------- streams and wording
+
 
 def test_success_goes_to_stdout_for_every_subcommand(sheet, profile, tmp_path):
     runs = {
@@ -123,12 +169,23 @@ def test_success_goes_to_stdout_for_every_subcommand(sheet, profile, tmp_path):
         if name != "batch":  # not a terminal: no bar, nothing on stderr
             assert r.stderr == "", (name, r.stderr)
     # the success lines give the report's figures, worded per filter
-    for name, pattern in (("surface", r"wrote .*s\.ply: ([\d,]+) vertices, ([\d,]+) faces, (\d+) x (\d+) segments, "
-                                      r"rms [\d.e-]+ in [\d.]+ s$"),
-                          ("curve", r"wrote .*c\.ply: a curve of (\d+) segments through (\d+) points \((\w+), (\d+) "
-                                    r"inserted\), ([\d,]+) vertices, rms [\d.e+-]+ in [\d.]+ s$"),
-                          ("grid", r"wrote .*g\.ply: the (\d+) x (\d+) parameter grid \(plane\): ([\d,]+) measured "
-                                   r"and ([\d,]+) filled cells, ([\d,]+) vertices in [\d.]+ s$")):
+    for name, pattern in (
+        (
+            "surface",
+            r"wrote .*s\.ply: ([\d,]+) vertices, ([\d,]+) faces, (\d+) x (\d+) segments, "
+            r"rms [\d.e-]+ in [\d.]+ s$",
+        ),
+        (
+            "curve",
+            r"wrote .*c\.ply: a curve of (\d+) segments through (\d+) points \((\w+), (\d+) "
+            r"inserted\), ([\d,]+) vertices, rms [\d.e+-]+ in [\d.]+ s$",
+        ),
+        (
+            "grid",
+            r"wrote .*g\.ply: the (\d+) x (\d+) parameter grid \(plane\): ([\d,]+) measured "
+            r"and ([\d,]+) filled cells, ([\d,]+) vertices in [\d.]+ s$",
+        ),
+    ):
         m = re.fullmatch(pattern, runs[name].stdout.strip())
         assert m, runs[name].stdout
         rep = json.loads((tmp_path / f"{name[0]}.json").read_text())
@@ -140,8 +197,12 @@ def test_success_goes_to_stdout_for_every_subcommand(sheet, profile, tmp_path):
         elif name == "curve":
             assert figures == [meas["segments"], meas["points"], meas["inserted"], len(mesh["vertices"])]
         else:
-            assert figures == [*meas["grid_shape"], meas["measured_cells"], meas["filled_samples"],
-                               len(mesh["vertices"])]
+            assert figures == [
+                *meas["grid_shape"],
+                meas["measured_cells"],
+                meas["filled_samples"],
+                len(mesh["vertices"]),
+            ]
     assert re.fullmatch(r"fairspline batch: 1 ok, 0 failed, 0 skipped; report in .*", runs["batch"].stdout.strip())
 
 
@@ -178,8 +239,9 @@ def test_png_runs_and_the_curve_on_a_real_scan_keep_stderr_clean(face000_path, s
     clean_stderr(r.stderr)
     assert r.stderr == ""
     # face000's boundary made numpy warn about the torsion (0/0) and Python print the source line
-    r = cli("curve", face000_path, "-o", tmp_path / "c.ply", "--png", tmp_path / "c.png", "--report",
-            tmp_path / "c.json")
+    r = cli(
+        "curve", face000_path, "-o", tmp_path / "c.ply", "--png", tmp_path / "c.png", "--report", tmp_path / "c.json"
+    )
     assert r.returncode == 0, r.stderr
     clean_stderr(r.stderr)
     rep = json.loads((tmp_path / "c.json").read_text())
@@ -213,6 +275,7 @@ def test_cylinder_error_advises_no_option_that_does_not_exist(bunny_path, tmp_pa
 
 # ----------------------------------------------------------------------------- demo
 
+
 def test_demo_into_an_existing_file_is_bad_input(tmp_path):
     f = tmp_path / "existing"
     f.write_bytes(b"keep")
@@ -241,10 +304,15 @@ def test_demo_writes_its_four_files_quietly(face000_path, tmp_path):
 
 # ----------------------------------------------------------------------------- batch
 
+
 def test_scheduler_garbage_fails_at_once_and_cleanly(sheet, tmp_path):
     out = tmp_path / "out"
-    line = one_error_line(cli("batch", sheet, "-o", out, "--scheduler", "garbage", timeout=30),
-                          "garbage", "not a Dask scheduler address", "tcp://")
+    line = one_error_line(
+        cli("batch", sheet, "-o", out, "--scheduler", "garbage", timeout=30),
+        "garbage",
+        "not a Dask scheduler address",
+        "tcp://",
+    )
     assert "__del__" not in line
     with socket.socket() as s:  # a port on which nothing listens
         s.bind(("127.0.0.1", 0))
@@ -256,8 +324,24 @@ def test_scheduler_garbage_fails_at_once_and_cleanly(sheet, tmp_path):
 
 def test_batch_curve_takes_the_curve_options(profile, sheet, tmp_path):
     out = tmp_path / "out"
-    r = cli("batch", profile, "-o", out, "--filter", "curve", "--samples", "4", "--mode", "approximate",
-            "--tolerance", "0.3", "--source", "edges", "--workers", "1")
+    r = cli(
+        "batch",
+        profile,
+        "-o",
+        out,
+        "--filter",
+        "curve",
+        "--samples",
+        "4",
+        "--mode",
+        "approximate",
+        "--tolerance",
+        "0.3",
+        "--source",
+        "edges",
+        "--workers",
+        "1",
+    )
     assert r.returncode == 0, r.stderr
     rec = json.loads((out / "report.json").read_text())
     assert rec["params"]["samples"] == 4 and rec["params"]["mode"] == "approximate"
@@ -272,15 +356,26 @@ def test_batch_curve_takes_the_curve_options(profile, sheet, tmp_path):
 
 # ----------------------------------------------------------------------------- progress on a terminal
 
+
 def test_progress_bar_on_a_terminal_only(sheet, tmp_path):
     import fcntl
     import pty
     import select
     import struct
     import termios
+
     env = dict(os.environ)
-    argv = [sys.executable, "-m", "fairspline.doors.cli", "surface", str(sheet), "-o", str(tmp_path / "t.ply"),
-            "--tolerance", "0.05"]
+    argv = [
+        sys.executable,
+        "-m",
+        "fairspline.doors.cli",
+        "surface",
+        str(sheet),
+        "-o",
+        str(tmp_path / "t.ply"),
+        "--tolerance",
+        "0.05",
+    ]
     pid, fd = pty.fork()
     if pid == 0:  # the child: the CLI on the pseudo-terminal, as a user types it
         os.execvpe(argv[0], argv, env)

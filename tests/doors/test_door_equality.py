@@ -6,6 +6,7 @@ the pipeline the mesh without the PLY camera element), batch on local processes,
 scheduler with a worker on 127.0.0.1, and the MeshLab bridge's Python side run as the C++ plugin runs it
 (``python -m fairspline.doors.bridge``).  Vertices and faces are compared with ``np.array_equal``.
 """
+
 import json
 import subprocess
 import sys
@@ -31,14 +32,25 @@ def meshes(face000_path, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("doors")
     out = {}
 
-    _run("fairspline.doors.cli", "-q", "surface", face000_path, "-o", str(tmp / "cli.ply"), "--tolerance",
-         str(TOL), "--report", str(tmp / "cli.json"))
+    _run(
+        "fairspline.doors.cli",
+        "-q",
+        "surface",
+        face000_path,
+        "-o",
+        str(tmp / "cli.ply"),
+        "--tolerance",
+        str(TOL),
+        "--report",
+        str(tmp / "cli.json"),
+    )
     rep = json.loads((tmp / "cli.json").read_text())
     m = read_scan(tmp / "cli.ply")
     out["cli"] = (m["vertices"], m["faces"], rep["measures"]["grid_shape"], rep["measures"]["segments"])
 
     pymeshlab = pytest.importorskip("pymeshlab")
     import fairspline.meshlab  # noqa: F401  (adds the filters to pymeshlab.MeshSet)
+
     ms = pymeshlab.MeshSet()
     ms.load_new_mesh(face000_path)
     res = ms.generate_fair_bspline_surface(tolerance=TOL)
@@ -51,18 +63,39 @@ def meshes(face000_path, tmp_path_factory):
     out["batch local"] = (m["vertices"], m["faces"], recs[0]["measures"]["grid_shape"], recs[0]["segments"])
 
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                  dashboard_address=None, worker_dashboard_address=None) as cluster:
-        recs = batch.run([face000_path], str(tmp / "dask"), params={"tolerance": TOL},
-                         scheduler=cluster.scheduler_address, progress=False)
+    with distributed.LocalCluster(
+        n_workers=1,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        worker_dashboard_address=None,
+    ) as cluster:
+        recs = batch.run(
+            [face000_path],
+            str(tmp / "dask"),
+            params={"tolerance": TOL},
+            scheduler=cluster.scheduler_address,
+            progress=False,
+        )
     assert recs[0]["status"] == "ok", recs[0]["error"]
     assert recs[0]["worker"].startswith("tcp://127.0.0.1:")
     m = read_scan(recs[0]["output"])
     out["batch dask"] = (m["vertices"], m["faces"], recs[0]["measures"]["grid_shape"], recs[0]["segments"])
 
     (tmp / "params.json").write_text(json.dumps({"tolerance": TOL}))
-    _run("fairspline.doors.bridge", "generate_fair_bspline_surface", "--input", face000_path, "--output",
-         str(tmp / "bridge.ply"), "--params", str(tmp / "params.json"), "--report", str(tmp / "bridge.json"))
+    _run(
+        "fairspline.doors.bridge",
+        "generate_fair_bspline_surface",
+        "--input",
+        face000_path,
+        "--output",
+        str(tmp / "bridge.ply"),
+        "--params",
+        str(tmp / "params.json"),
+        "--report",
+        str(tmp / "bridge.json"),
+    )
     rep = json.loads((tmp / "bridge.json").read_text())
     m = read_scan(tmp / "bridge.ply")
     out["bridge"] = (m["vertices"], m["faces"], rep["measures"]["grid_shape"], rep["measures"]["segments"])

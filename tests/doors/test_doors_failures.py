@@ -8,6 +8,7 @@ extra layer files) only with ``--overwrite``; no temporary files are left after 
 pymeshlab door: after a failed call the MeshSet has the same layers, ids, current layer and vertices.
 Batch: a scan that is not a grid is reported and skipped; the others are fitted.
 """
+
 import os
 import subprocess
 import sys
@@ -20,8 +21,13 @@ from fairspline.doors import cli
 
 
 def _cli(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "fairspline.doors.cli", "-q", *map(str, args)], capture_output=True,
-                          text=True, cwd=cwd, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "fairspline.doors.cli", "-q", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=120,
+    )
 
 
 def _one_line_error(r, code=2, *words):
@@ -54,11 +60,14 @@ def work(tmp_path, scan):
 
 # ----------------------------------------------------------------------------- CLI: bad input, usage
 
+
 def test_cli_bad_input_and_usage_exit_2_with_one_line(work, bunny_path):
     d, src = work
     garbage = d / "garbage.ply"
-    garbage.write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 100\nproperty float x\n"
-                        b"property float y\nproperty float z\nend_header\n" + os.urandom(100))
+    garbage.write_bytes(
+        b"ply\nformat binary_little_endian 1.0\nelement vertex 100\nproperty float x\n"
+        b"property float y\nproperty float z\nend_header\n" + os.urandom(100)
+    )
     cases = [
         (("surface", d / "missing.ply", "-o", d / "o.ply"), ["no such file"]),
         (("surface", garbage, "-o", d / "o.ply"), ["truncated"]),
@@ -86,6 +95,7 @@ def test_cli_internal_failure_exits_1_with_one_line(work, monkeypatch, capsys):
 
     def boom(*a, **k):
         raise RuntimeError("simulated bug")
+
     monkeypatch.setattr("fairspline.app.pipeline.run_surface", boom)
     assert cli.main(["-q", "surface", str(src), "-o", str(d / "o.ply")]) == 1
     err = capsys.readouterr().err
@@ -96,6 +106,7 @@ def test_cli_internal_failure_exits_1_with_one_line(work, monkeypatch, capsys):
 
 
 # ----------------------------------------------------------------------------- CLI: nothing is lost
+
 
 @pytest.mark.parametrize("how", ["same", "symlink", "hardlink"])
 def test_cli_never_overwrites_the_input(work, how):
@@ -119,12 +130,28 @@ def test_cli_never_overwrites_the_input(work, how):
 @pytest.mark.parametrize("which", ["mesh", "report", "png", "spline", "extra layer"])
 def test_cli_existing_outputs_need_overwrite(work, which):
     d, src = work
-    names = {"mesh": "o.ply", "report": "r.json", "png": "p.png", "spline": "s.npz",
-             "extra layer": "o_inserted_points.ply"}
+    names = {
+        "mesh": "o.ply",
+        "report": "r.json",
+        "png": "p.png",
+        "spline": "s.npz",
+        "extra layer": "o_inserted_points.ply",
+    }
     existing = d / names[which]
     existing.write_bytes(b"keep me")
-    args = ["surface", src, "-o", d / "o.ply", "--grid", "plane", "--inserted-layer", "--report", d / "r.json",
-            "--spline", d / "s.npz"]
+    args = [
+        "surface",
+        src,
+        "-o",
+        d / "o.ply",
+        "--grid",
+        "plane",
+        "--inserted-layer",
+        "--report",
+        d / "r.json",
+        "--spline",
+        d / "s.npz",
+    ]
     if which == "png":
         args += ["--png", d / "p.png"]
     _one_line_error(_cli(*args), 2, "already exists", "overwrite")
@@ -158,10 +185,12 @@ def test_unwritable_folder_fails_clearly_at_write_time(tmp_path):
 
 # ----------------------------------------------------------------------------- pymeshlab door
 
+
 @pytest.fixture()
 def meshset(scan):
     pymeshlab = pytest.importorskip("pymeshlab")
     import fairspline.meshlab  # noqa: F401  (adds the methods)
+
     ms = pymeshlab.MeshSet()
     ms.load_new_mesh(scan)
     return ms
@@ -169,8 +198,7 @@ def meshset(scan):
 
 def _state(ms):
     cur = ms.current_mesh_id()
-    return ms.mesh_number(), cur, np.array(ms.current_mesh().vertex_matrix()).copy(), \
-        ms.current_mesh().face_number()
+    return ms.mesh_number(), cur, np.array(ms.current_mesh().vertex_matrix()).copy(), ms.current_mesh().face_number()
 
 
 def _same(ms, before):
@@ -215,6 +243,7 @@ def test_pymeshlab_on_a_closed_mesh(meshset, bunny_path):
 def test_pymeshlab_empty_meshset():
     pymeshlab = pytest.importorskip("pymeshlab")
     import fairspline.meshlab  # noqa: F401
+
     ms = pymeshlab.MeshSet()
     with pytest.raises(FairsplineError, match="load one first"):
         ms.generate_fair_bspline_surface()
@@ -226,6 +255,7 @@ def python_door():
     """The Python door: it adds layers with MeshSet.add_mesh (the native plugin adds them in C++, all or
     nothing), which the next test makes fail."""
     import fairspline.meshlab as fm
+
     fm.install("python")
     yield
     fm.install()
@@ -233,6 +263,7 @@ def python_door():
 
 def test_pymeshlab_failure_while_adding_layers_rolls_back(meshset, monkeypatch, python_door):
     import pymeshlab
+
     before = _state(meshset)
     real = pymeshlab.MeshSet.add_mesh
     calls = []
@@ -242,6 +273,7 @@ def test_pymeshlab_failure_while_adding_layers_rolls_back(meshset, monkeypatch, 
         if len(calls) == 2:
             raise RuntimeError("simulated failure adding the second layer")
         return real(self, *a, **k)
+
     monkeypatch.setattr(pymeshlab.MeshSet, "add_mesh", flaky)
     with pytest.raises(RuntimeError):
         meshset.generate_fair_bspline_surface(grid="plane", inserted_layer=True)
@@ -252,6 +284,7 @@ def test_pymeshlab_failure_while_adding_layers_rolls_back(meshset, monkeypatch, 
 
 
 # ----------------------------------------------------------------------------- batch
+
 
 def test_batch_reports_and_skips_a_scan_that_is_not_a_grid(work, bunny_path):
     batch = pytest.importorskip("fairspline.doors.batch")

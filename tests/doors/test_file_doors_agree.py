@@ -4,6 +4,7 @@ Python side and the batch runner's local pool, for the same scan and parameters 
 Batch on Dask against the local pool: tests/doors/test_batch.py; every door on face000, the pymeshlab
 door included: the door-equality test.
 """
+
 import json
 import os
 import subprocess
@@ -19,8 +20,9 @@ PARAMS = {"tolerance": 0.3, "inserted_layer": True, "curvature": "gaussian", "al
 
 def _run(module, *args):
     env = dict(os.environ)
-    r = subprocess.run([sys.executable, "-m", module, *map(str, args)], env=env, capture_output=True, text=True,
-                       timeout=300)
+    r = subprocess.run(
+        [sys.executable, "-m", module, *map(str, args)], env=env, capture_output=True, text=True, timeout=300
+    )
     assert r.returncode == 0, r.stderr
     return r
 
@@ -35,8 +37,16 @@ def test_cli_bridge_and_batch_write_the_same_bytes(samples, tmp_path, which):
     _run("fairspline.doors.cli", "-q", "surface", src, "-o", tmp_path / "cli" / "scan.ply", *flags)
     (tmp_path / "bridge").mkdir()
     (tmp_path / "params.json").write_text(json.dumps(PARAMS))
-    _run("fairspline.doors.bridge", filters.SURFACE.name, "--input", src, "--output", tmp_path / "bridge" / "scan.ply",
-         "--params", tmp_path / "params.json")
+    _run(
+        "fairspline.doors.bridge",
+        filters.SURFACE.name,
+        "--input",
+        src,
+        "--output",
+        tmp_path / "bridge" / "scan.ply",
+        "--params",
+        tmp_path / "params.json",
+    )
     bridge_report = json.loads((tmp_path / "bridge" / "scan.json").read_text())
     recs = batch.run([src], tmp_path / "batch", params=PARAMS, workers=1, progress=False)
     assert recs[0]["status"] == "ok", recs[0]["error"]
@@ -50,4 +60,3 @@ def test_cli_bridge_and_batch_write_the_same_bytes(samples, tmp_path, which):
         got = {door: (tmp_path / door / f).read_bytes() for door in ("cli", "bridge", "batch")}
         assert got["cli"] == got["bridge"] == got["batch"], f
         assert len(got["cli"]) > 1000
-

@@ -2,6 +2,7 @@
 """The hole filler through every door (issue 14): pymeshlab (a new layer, the patch selected, the input
 untouched), ``fairspline fill``, ``fairspline batch --filter fill``, the MeshLab bridge, and the surface
 filter's ``--mode fill``; real files, real MeshSets, subprocesses."""
+
 import json
 import os
 import subprocess
@@ -21,8 +22,9 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 
 def run(*args, module="fairspline.doors.cli"):
     env = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "plugin"))
-    return subprocess.run([sys.executable, "-m", module, *map(str, args)], capture_output=True, text=True, env=env,
-                          timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", module, *map(str, args)], capture_output=True, text=True, env=env, timeout=600
+    )
 
 
 @pytest.fixture(scope="module")
@@ -45,9 +47,9 @@ def test_pymeshlab_adds_a_closed_layer_with_the_patch_selected(meshes):
     m = ms.current_mesh()
     assert m.selected_face_number() == out["patch_faces"] == m.face_number() - len(f0) > 0
     sel = m.face_selection_array()
-    assert not sel[:len(f0)].any() and sel[len(f0):].all()
-    np.testing.assert_array_equal(m.face_scalar_array()[len(f0):] > 0, True)
-    np.testing.assert_array_equal(m.vertex_matrix()[:len(v0)], v0)
+    assert not sel[: len(f0)].any() and sel[len(f0) :].all()
+    np.testing.assert_array_equal(m.face_scalar_array()[len(f0) :] > 0, True)
+    np.testing.assert_array_equal(m.vertex_matrix()[: len(v0)], v0)
     t = ms.get_topological_measures()
     assert t["boundary_edges"] == 0 and t["is_mesh_two_manifold"]
     ms.set_current_mesh(0)  # the input layer is as it was
@@ -76,10 +78,10 @@ def test_cli_fill_writes_the_mesh_and_a_report(meshes, tmp_path):
     assert m["holes_closed"] == 4 and report["params"]["rings"] == 3 and len(m["holes"]) == 4
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     res, src = read_scan(out), read_scan(meshes["holed"])
-    np.testing.assert_array_equal(res["vertices"][:len(src["vertices"])], src["vertices"])  # doubles in the PLY
+    np.testing.assert_array_equal(res["vertices"][: len(src["vertices"])], src["vertices"])  # doubles in the PLY
     assert not mesh_topology(res["faces"], len(res["vertices"])).loops
     patch = res["vertex_properties"]["fill_patch"]
-    assert (patch[:len(src["vertices"])] == 0).all() and (patch[len(src["vertices"]):] > 0).all()
+    assert (patch[: len(src["vertices"])] == 0).all() and (patch[len(src["vertices"]) :] > 0).all()
     r = run("fill", meshes["holed"], "-o", out)  # no --overwrite: refused, nothing written
     assert r.returncode == 2 and "already exists" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
@@ -95,8 +97,20 @@ def test_cli_no_holes_exits_0_with_a_note_and_a_cloud_exits_2(meshes, tmp_path):
 
 
 def test_batch_fill_reports_each_mesh(meshes, tmp_path):
-    r = run("batch", meshes["holed"], meshes["whole"], meshes["cloud"], "-o", tmp_path / "out", "--filter", "fill",
-            "--workers", "1", "--rings", "3")
+    r = run(
+        "batch",
+        meshes["holed"],
+        meshes["whole"],
+        meshes["cloud"],
+        "-o",
+        tmp_path / "out",
+        "--filter",
+        "fill",
+        "--workers",
+        "1",
+        "--rings",
+        "3",
+    )
     assert r.returncode == 1, r.stderr  # the point cloud failed alone
     rep = json.loads((tmp_path / "out" / "report.json").read_text())
     status = {os.path.basename(s["input"]): s for s in rep["scans"]}
@@ -113,13 +127,29 @@ def test_bridge_runs_the_fill_filter(meshes, tmp_path):
     params = tmp_path / "p.json"
     params.write_text(json.dumps({"rings": 2, "select_patch": True}))
     out, rep = tmp_path / "out.ply", tmp_path / "rep.json"
-    r = run("meshing_close_holes_fair_bspline", "--input", meshes["holed"], "--output", out, "--params", params,
-            "--report", rep, module="fairspline.doors.bridge")
+    r = run(
+        "meshing_close_holes_fair_bspline",
+        "--input",
+        meshes["holed"],
+        "--output",
+        out,
+        "--params",
+        params,
+        "--report",
+        rep,
+        module="fairspline.doors.bridge",
+    )
     assert r.returncode == 0, r.stderr
     report = json.loads(rep.read_text())
     assert report["measures"]["holes_closed"] == 4 and report["layers"][0]["faces"] > 0
-    r = run("meshing_close_holes_fair_bspline", "--input", meshes["cloud"], "--output", tmp_path / "o2.ply",
-            module="fairspline.doors.bridge")
+    r = run(
+        "meshing_close_holes_fair_bspline",
+        "--input",
+        meshes["cloud"],
+        "--output",
+        tmp_path / "o2.ply",
+        module="fairspline.doors.bridge",
+    )
     assert r.returncode == 2 and r.stderr.startswith("ERROR ") and "point cloud" in r.stderr
 
 
@@ -129,7 +159,15 @@ def test_surface_mode_fill_through_the_cli(samples, tmp_path):
     assert r.returncode == 0, r.stderr
     res, src = read_scan(out), read_scan(samples["rangemap"]["path"])
     island = samples["rangemap"]["island"][samples["rangemap"]["mask"]]  # the floating island is dropped
-    np.testing.assert_array_equal(res["vertices"][:int((~island).sum())], src["vertices"][~island])
-    r = run("surface", samples["rangemap"]["path"], "-o", tmp_path / "f2.ply", "--mode", "fill", "--spline",
-            tmp_path / "f2.npz")
+    np.testing.assert_array_equal(res["vertices"][: int((~island).sum())], src["vertices"][~island])
+    r = run(
+        "surface",
+        samples["rangemap"]["path"],
+        "-o",
+        tmp_path / "f2.ply",
+        "--mode",
+        "fill",
+        "--spline",
+        tmp_path / "f2.npz",
+    )
     assert r.returncode == 2 and "spline" in r.stderr and not (tmp_path / "f2.ply").exists()

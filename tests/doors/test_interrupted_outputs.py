@@ -6,6 +6,7 @@ CLI's PYTHONPATH (nothing in fairspline) installs an audit hook that sends the p
 either when the spline file is opened for writing (mid-write) or when the first output is renamed
 into place (mid-commit).
 """
+
 import json
 import os
 import signal
@@ -59,10 +60,28 @@ def run(folder, scan, *extra, interrupt=None, sitedir=None):
         env["PYTHONPATH"] = sitedir
     if interrupt:
         env["INTERRUPT_AT"] = interrupt
-    args = ["surface", scan, "-o", folder / "fair.ply", "--spline", folder / "fair.npz", "--png", folder / "fair.png",
-            "--report", folder / "fair.json", "--tolerance", "0.05", *extra]
-    return subprocess.run([sys.executable, "-m", "fairspline.doors.cli", *map(str, args)], env=env,
-                          capture_output=True, text=True, timeout=300)
+    args = [
+        "surface",
+        scan,
+        "-o",
+        folder / "fair.ply",
+        "--spline",
+        folder / "fair.npz",
+        "--png",
+        folder / "fair.png",
+        "--report",
+        folder / "fair.json",
+        "--tolerance",
+        "0.05",
+        *extra,
+    ]
+    return subprocess.run(
+        [sys.executable, "-m", "fairspline.doors.cli", *map(str, args)],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
 
 
 def contents(folder):

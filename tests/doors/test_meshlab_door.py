@@ -2,6 +2,7 @@
 """The pymeshlab door on real MeshSets, through both ways in: the native plugin (when it is installed for
 this pymeshlab: ``scripts/install-meshlab-plugin --pymeshlab``) and the Python door.  Layers added, the
 input unchanged, measures returned, and bad calls refused as pymeshlab refuses them."""
+
 import inspect
 import os
 
@@ -35,8 +36,13 @@ def face(door, face000_path):
 
 
 def snapshot(ms):
-    return (ms.mesh_number(), ms.current_mesh_id(), ms.current_mesh().vertex_matrix().copy(),
-            ms.current_mesh().face_matrix().copy(), ms.current_mesh().has_vertex_color())
+    return (
+        ms.mesh_number(),
+        ms.current_mesh_id(),
+        ms.current_mesh().vertex_matrix().copy(),
+        ms.current_mesh().face_matrix().copy(),
+        ms.current_mesh().has_vertex_color(),
+    )
 
 
 def assert_unchanged(ms, before):
@@ -52,15 +58,25 @@ def test_methods_exist_with_catalogue_docs(door):
         for p in f.params:
             assert p.name in method.__doc__
         sig = inspect.signature(method)  # (self, **kwargs): no hidden parameter that picks the filter
-        assert [p.kind for p in sig.parameters.values()] == [inspect.Parameter.POSITIONAL_OR_KEYWORD,
-                                                             inspect.Parameter.VAR_KEYWORD]
+        assert [p.kind for p in sig.parameters.values()] == [
+            inspect.Parameter.POSITIONAL_OR_KEYWORD,
+            inspect.Parameter.VAR_KEYWORD,
+        ]
 
 
 def test_surface_on_face000_adds_a_coloured_layer(face):
     n0, id0, v0, f0, c0 = snapshot(face)
     out = face.generate_fair_bspline_surface(tolerance=1.0, inserted_layer=True, control_net_layer=True)
-    for key in ("rms_error", "segments", "inserted_rows", "inserted_cols", "filled_samples", "curvature_range",
-                "timings", "layer_ids"):
+    for key in (
+        "rms_error",
+        "segments",
+        "inserted_rows",
+        "inserted_cols",
+        "filled_samples",
+        "curvature_range",
+        "timings",
+        "layer_ids",
+    ):
         assert key in out
     assert out["rms_error"] <= 1.0 and out["filled_samples"] > 0
     assert face.mesh_number() == n0 + 3 and len(out["layer_ids"]) == 3  # surface, inserted points, control net
@@ -68,8 +84,9 @@ def test_surface_on_face000_adds_a_coloured_layer(face):
     assert face.current_mesh_id() == out["layer_ids"][0]
     assert m.vertex_number() > 5000 and m.face_number() > 5000
     assert m.has_vertex_color() and m.has_vertex_scalar()
-    np.testing.assert_allclose(m.vertex_scalar_array(), m.vertex_custom_scalar_attribute_array("curvature_mean"),
-                               rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(
+        m.vertex_scalar_array(), m.vertex_custom_scalar_attribute_array("curvature_mean"), rtol=1e-6, atol=1e-9
+    )
     assert np.all(np.isfinite(m.vertex_custom_scalar_attribute_array("curvature_gaussian")))
     # the input layer is untouched: same data, and no colour appeared on it
     face.set_current_mesh(id0)
@@ -93,8 +110,9 @@ def test_lengths_take_percentage_and_pure_values(face, face000_path):
     assert out["tolerance"] == pytest.approx(diag * 0.004, rel=1e-6)
     other = pymeshlab.MeshSet()
     other.load_new_mesh(face000_path)
-    pure = other.generate_fair_bspline_surface(tolerance=pymeshlab.PureValue(0.75), resolution=0.5,
-                                               grid="plane", cell_size=pymeshlab.PercentageValue(0.5))
+    pure = other.generate_fair_bspline_surface(
+        tolerance=pymeshlab.PureValue(0.75), resolution=0.5, grid="plane", cell_size=pymeshlab.PercentageValue(0.5)
+    )
     assert pure["tolerance"] == 0.75 and pure["grid_strategy"] == "plane"
 
 
@@ -112,7 +130,7 @@ BAD = [
     (dict(inserted_layer="no"), "parameter 'inserted_layer' must be True or False, not 'no'"),
     (dict(tolerance="abc"), "parameter 'tolerance' must be a number, pymeshlab.PureValue or pymeshlab.PercentageValue"),
     (dict(alpha=pymeshlab.PureValue(1.0)), "parameter 'alpha' must be a number"),  # not a length
-    (dict(_name="generate_scan_parameter_grid"), "unknown parameter(s) _name"),   # cannot switch the filter
+    (dict(_name="generate_scan_parameter_grid"), "unknown parameter(s) _name"),  # cannot switch the filter
 ]
 
 
@@ -184,8 +202,14 @@ def test_both_doors_close_holes_alike(make_samples, bunny_path, tmp_path):
             n_faces = ms.current_mesh().face_number()
             out = ms.meshing_close_holes_fair_bspline()
             m = ms.current_mesh()
-            got[name] = (out, n_faces, m.vertex_matrix().copy(), m.face_matrix().copy(),
-                         m.face_selection_array().copy(), m.face_scalar_array().copy())
+            got[name] = (
+                out,
+                n_faces,
+                m.vertex_matrix().copy(),
+                m.face_matrix().copy(),
+                m.face_selection_array().copy(),
+                m.face_scalar_array().copy(),
+            )
     finally:
         fm.install()
     (po, pn, pv, pf, psel, pq), (no, nn, nv, nf, nsel, nq) = got["python"], got["native"]

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The fair curve leaves for CAD: one B-spline edge (STEP, IGES) or a NurbsCurve (3dm), read back with the real
 OpenCASCADE and rhino3dm, equal to fairspline's curve."""
+
 import os
 import subprocess
 import sys
@@ -54,8 +55,8 @@ def test_curve_round_trip(tmp_path, mode):
     diag = float(np.linalg.norm(pts.max(0) - pts.min(0)))
     t = np.random.default_rng(3).uniform(0, L, 200)
     step = paths[0].read_text()
-    entity = step[step.index("B_SPLINE_CURVE_WITH_KNOTS"):]
-    entity = "".join(entity[:entity.index(";")].split())
+    entity = step[step.index("B_SPLINE_CURVE_WITH_KNOTS") :]
+    entity = "".join(entity[: entity.index(";")].split())
     assert "),(" + ",".join(f"{k:.0f}." for k in np.arange(-p, L + p + 1)) + ")," in entity  # the knots, unclamped
     for path in paths[:2]:
         c, rng = _occ_curve(path)
@@ -86,9 +87,34 @@ def test_cli_curve_cad_matches_the_written_polyline(samples, tmp_path):
     """``fairspline curve --cad`` writes the same curve as the edge layer it writes (sampled at t = k / samples)."""
     env = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "plugin"))
     out, step, m3 = tmp_path / "c.ply", tmp_path / "c.step", tmp_path / "c.3dm"
-    r = subprocess.run([sys.executable, "-m", "fairspline.doors.cli", "-q", "curve", samples["profile"]["ply"], "-o",
-                        out, "--mode", "approximate", "--tolerance", "0.3", "--samples", "8", "--cad", step, "--cad",
-                        m3, "--cad-units", "cm"], capture_output=True, text=True, env=env, timeout=600)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "fairspline.doors.cli",
+            "-q",
+            "curve",
+            samples["profile"]["ply"],
+            "-o",
+            out,
+            "--mode",
+            "approximate",
+            "--tolerance",
+            "0.3",
+            "--samples",
+            "8",
+            "--cad",
+            step,
+            "--cad",
+            m3,
+            "--cad-units",
+            "cm",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
     assert r.returncode == 0, r.stderr
     verts = fs.io.read_scan(out)["vertices"]
     c, (t0, t1) = _occ_curve(step, units="cm")  # read in the file's unit: the coordinates as they were written

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Bad CAD outputs: an unknown extension, the [cad] extra missing, an output that is the input, an existing
 file; each a clear error with nothing written (the io/output.py policy), and the trims of synthetic footprints."""
+
 import hashlib
 import os
 import subprocess
@@ -20,14 +21,16 @@ HIDE = "import sys; sys.modules['OCP'] = sys.modules['OCP.BRepCheck'] = sys.modu
 def cli(*args, hide=False, cwd=None):
     env = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "plugin"))
     code = (HIDE if hide else "") + "import sys; from fairspline.doors.cli import main; sys.exit(main(sys.argv[1:]))"
-    return subprocess.run([sys.executable, "-c", code, *map(str, args)], capture_output=True, text=True, env=env,
-                          cwd=cwd, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-c", code, *map(str, args)], capture_output=True, text=True, env=env, cwd=cwd, timeout=600
+    )
 
 
 @pytest.fixture(scope="module")
 def sheet_fit(samples):
     scan = fs.io.read_scan(samples["sheet"]["ply"])
     from fairspline.app.pipeline import run_surface
+
     return run_surface(scan, tolerance=0.05)
 
 
@@ -37,6 +40,7 @@ def _digest(path):
 
 def test_catalogue_formats_are_the_writers():
     from fairspline.io import cad
+
     assert filters.CAD_EXTENSIONS == tuple(cad.CAD_FORMATS)
     assert filters.CAD_UNITS == tuple(cad.CAD_UNITS)
     for filt in (filters.SURFACE, filters.CURVE):
@@ -100,9 +104,9 @@ def test_output_equal_to_the_input(samples, tmp_path):
     assert r.returncode == 2 and "input" in r.stderr and r.stderr.count("\n") == 1
     assert _digest(src) == before and sorted(os.listdir(tmp_path)) == ["scan.ply", "scan.step"]
     from fairspline.io.cad import write_surface_cad
+
     with pytest.raises(FairsplineError, match="refusing to overwrite the input"):
-        write_surface_cad(tmp_path / "scan.step", _plane(), input_paths=[src],
-                          overwrite=True)
+        write_surface_cad(tmp_path / "scan.step", _plane(), input_paths=[src], overwrite=True)
     assert _digest(src) == before
 
 
@@ -127,6 +131,7 @@ def test_existing_output_needs_overwrite(sheet_fit, tmp_path):
 
 def test_batch_refuses_one_cad_file_for_many_scans(samples, tmp_path):
     from fairspline.doors import batch
+
     with pytest.raises(FairsplineError, match="batch fits many scans"):
         batch.run([samples["sheet"]["ply"]], tmp_path / "out", params={"cad": str(tmp_path / "x.step")})
     assert not (tmp_path / "out").exists()
@@ -134,15 +139,19 @@ def test_batch_refuses_one_cad_file_for_many_scans(samples, tmp_path):
 
 # --- trims of known footprints ----------------------------------------------------------------------------
 
+
 def _states(shape, points):
     from OCP.BRepClass import BRepClass_FaceClassifier
     from OCP.gp import gp_Pnt2d
 
     from fairspline.io import cad
+
     out = []
     for u, v in points:
-        states = {BRepClass_FaceClassifier(f, gp_Pnt2d(float(u), float(v)), 1e-9).State().name
-                  for f in cad.sub_shapes(shape, "face")}
+        states = {
+            BRepClass_FaceClassifier(f, gp_Pnt2d(float(u), float(v)), 1e-9).State().name
+            for f in cad.sub_shapes(shape, "face")
+        }
         out.append("IN" if "TopAbs_IN" in states else "OUT")
     return out
 
@@ -154,6 +163,7 @@ def test_footprint_with_a_hole_and_two_pieces(tmp_path):
     from OCP.BRepCheck import BRepCheck_Analyzer
 
     from fairspline.io import cad
+
     n = 60
     surf = _plane(n - 1)  # 59 segments: grid cell k sits at parameter k
     params = (np.arange(n, dtype=float), np.arange(n, dtype=float))
@@ -175,8 +185,11 @@ def test_footprint_with_a_hole_and_two_pieces(tmp_path):
     probes = [(20, 20), (20, 30), (20, 10), (50, 30), (40, 30), (58, 58), (50, 5)]
     assert _states(shape, probes) == ["OUT", "IN", "IN", "IN", "OUT", "OUT", "OUT"]
     model = cad.read_cad(out[1])
-    trims = sorted(o.Attributes.GetUserString("fairspline.trim") for o in model.Objects
-                   if o.Attributes.GetUserString("fairspline.trim"))
+    trims = sorted(
+        o.Attributes.GetUserString("fairspline.trim")
+        for o in model.Objects
+        if o.Attributes.GetUserString("fairspline.trim")
+    )
     assert trims == ["face 0 inner loop 1", "face 0 outer loop 0", "face 1 outer loop 0"]
     assert sum(isinstance(o.Geometry, rhino3dm.NurbsSurface) for o in model.Objects) == 1
 
@@ -184,6 +197,7 @@ def test_footprint_with_a_hole_and_two_pieces(tmp_path):
 def test_trim_curve_follows_a_disc():
     """The fair closed curve around a disc of cells stays within a cell of the disc's edge."""
     from fairspline.io import cad
+
     n = 80
     i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
     fp = np.hypot(i - 40, j - 40) <= 30

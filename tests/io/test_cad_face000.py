@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """face000's fair surface leaves for CAD: STEP, IGES and 3dm written by ``fairspline surface --cad`` and read back
 with the real OpenCASCADE (cadquery-ocp) and rhino3dm, against the saved ``.npz`` spline and the mesh."""
+
 import os
 import subprocess
 import sys
@@ -31,13 +32,33 @@ def written(face000_path, tmp_path_factory):
     d = tmp_path_factory.mktemp("cad_face000")
     paths = {k: d / f"face000.{k}" for k in ("step", "igs", "3dm")}
     env = dict(os.environ, PYTHONPATH=os.path.join(ROOT, "plugin"))
-    r = subprocess.run([sys.executable, "-m", "fairspline.doors.cli", "-q", "surface", face000_path, "-o", d / "fair.ply",
-                        "--tolerance", "0.5", "--spline", d / "fair.npz", "--report", d / "report.json",
-                        *sum((["--cad", p] for p in paths.values()), [])], capture_output=True, text=True, env=env,
-                       timeout=900)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "fairspline.doors.cli",
+            "-q",
+            "surface",
+            face000_path,
+            "-o",
+            d / "fair.ply",
+            "--tolerance",
+            "0.5",
+            "--spline",
+            d / "fair.npz",
+            "--report",
+            d / "report.json",
+            *sum((["--cad", p] for p in paths.values()), []),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=900,
+    )
     assert r.returncode == 0, r.stderr
     assert r.stdout == ""  # OpenCASCADE's translator statistics are not printed
     import json
+
     report = json.loads((d / "report.json").read_text())
     surf = io.load_spline(d / "fair.npz")
     mesh = io.read_scan(d / "fair.ply")
@@ -78,8 +99,15 @@ def test_occ_reads_one_valid_bspline_face_equal_to_the_npz(written, ext):
     assert {geom.UMultiplicity(i) for i in range(1, geom.NbUKnots() + 1)} == {1}
     assert geom.Bounds() == (0.0, float(Lu), 0.0, float(Lv))
     C = surf.coefficients
-    poles = np.array([[[geom.Pole(i + 1, j + 1).X(), geom.Pole(i + 1, j + 1).Y(), geom.Pole(i + 1, j + 1).Z()]
-                       for j in range(C.shape[1])] for i in range(C.shape[0])])
+    poles = np.array(
+        [
+            [
+                [geom.Pole(i + 1, j + 1).X(), geom.Pole(i + 1, j + 1).Y(), geom.Pole(i + 1, j + 1).Z()]
+                for j in range(C.shape[1])
+            ]
+            for i in range(C.shape[0])
+        ]
+    )
     np.testing.assert_allclose(poles, C, rtol=0, atol=1e-9 * _diag(written))
     # and OpenCASCADE's own evaluation at random (u, v) is fairspline's
     u, v = _random_uv(surf)
@@ -105,6 +133,7 @@ def test_trim_keeps_the_footprint_and_cuts_the_rest(written, face000_path):
     from scipy import ndimage
 
     from fairspline.app.pipeline import run_surface
+
     r = run_surface(io.read_scan(face000_path), tolerance=0.5)
     assert r["fit"].segments == tuple(written["surface"].segments)
     fp, (pu, pv) = r["footprint"], r["fit"].parameters
@@ -144,6 +173,7 @@ def test_edges_are_the_images_of_the_uv_trim_curves(written):
 def test_rhino_reads_the_exact_surface_and_its_trim_curves(written):
     model = cad.read_cad(written["paths"]["3dm"])
     import rhino3dm
+
     objs = list(model.Objects)
     surfaces = [o.Geometry for o in objs if isinstance(o.Geometry, rhino3dm.NurbsSurface)]
     assert len(surfaces) == 1
@@ -175,9 +205,10 @@ def test_units_and_metadata(written):
     rms = rep["measures"]["rms_error"]
     assert rep["measures"]["cad"] == [str(p) for p in written["paths"].values()]
     step = written["paths"]["step"].read_text()
-    header = step[:step.index("ENDSEC;")]
+    header = step[: step.index("ENDSEC;")]
     flat = " ".join(header.replace("'\n'", "").split())
     from fairspline import __version__
+
     for text in (f"fairspline {__version__}", "tolerance 0.5 mm", f"rms {rms:.6g} mm", "units mm"):
         assert text in flat
     assert "SI_UNIT(.MILLI.,.METRE.)" in step.replace(" ", "")
@@ -187,6 +218,7 @@ def test_units_and_metadata(written):
     glob = "".join(line[:72] for line in igs if line[72:73] == "G")
     assert ",2,2HMM," in glob  # IGES unit flag 2: millimetres
     import rhino3dm
+
     model = cad.read_cad(written["paths"]["3dm"])
     assert model.Settings.ModelUnitSystem == rhino3dm.UnitSystem.Millimeters
     assert "tolerance 0.5 mm" in model.ApplicationDetails

@@ -7,6 +7,7 @@ OBJ goes through pymeshlab, whose loader can abort the whole process on corrupt 
 text first, and the OBJ case runs in a subprocess so that a regression shows as a failure, not a
 dead test run.  Bounded: max_examples per format, well under 30 s in all.
 """
+
 import json
 import os
 import subprocess
@@ -39,22 +40,34 @@ def originals(tmp_path_factory, make_samples):
     v = rng.random((40, 3))
     f = rng.integers(0, 40, (30, 3))
     out = {}
-    io.write_mesh(d / "w.ply", v, f, vertex_colors=rng.random((40, 3)), vertex_quality=rng.random(40),
-                  attributes={"k": rng.random(40)})
+    io.write_mesh(
+        d / "w.ply",
+        v,
+        f,
+        vertex_colors=rng.random((40, 3)),
+        vertex_quality=rng.random(40),
+        attributes={"k": rng.random(40)},
+    )
     out["ply"] = ("ply", (d / "w.ply").read_bytes())
     io.write_mesh(d / "e.ply", v, None, edges=np.c_[np.arange(39), np.arange(1, 40)])
     out["ply_edges"] = ("ply", (d / "e.ply").read_bytes())
-    asc = "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n" \
-          "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3\n"
+    asc = (
+        "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
+        "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3\n"
+    )
     out["ply_ascii"] = ("ply", asc.encode())
     try:  # face000's header (camera element, flags, quality) with the start of its body
         from fairspline.io.sample_data import face000_path
+
         data = open(face000_path(), "rb").read()
         end = data.index(b"end_header\n") + len(b"end_header\n")
-        head = data[:end].replace(b"element vertex 85849", b"element vertex 400").replace(
-            b"element face 166259", b"element face 0")
+        head = (
+            data[:end]
+            .replace(b"element vertex 85849", b"element vertex 400")
+            .replace(b"element face 166259", b"element face 0")
+        )
         assert head != data[:end]
-        out["face000"] = ("ply", head + data[end:end + 23 * 4 + 400 * 20])  # camera (23 x 4 bytes), 400 vertices
+        out["face000"] = ("ply", head + data[end : end + 23 * 4 + 400 * 20])  # camera (23 x 4 bytes), 400 vertices
     except (FairsplineError, ValueError):
         pass
     s = make_samples.make_sheet(str(d), nu=12, nv=10)
@@ -81,7 +94,7 @@ def _mutate(data, draw):
         return bytes(b)
     if op == "insert":
         return bytes(b[:i]) + draw(st.binary(min_size=1, max_size=24)) + bytes(b[i:])
-    return bytes(b[:i]) + bytes(b[i + draw(st.integers(1, 64)):])
+    return bytes(b[:i]) + bytes(b[i + draw(st.integers(1, 64)) :])
 
 
 FORMATS = ["ply", "ply_edges", "ply_ascii", "face000", "ptx", "npz", "npy", "asc"]
@@ -105,6 +118,7 @@ def test_read_scan_fuzz(name, originals, tmp_path):
             assert path in msg and "\n" not in msg.strip()
             return
         _valid(scan)
+
     fuzz()
 
 
@@ -118,8 +132,9 @@ def _write(folder, name, data):
 def test_obj_fuzz_in_a_subprocess(tmp_path):
     """pymeshlab aborted (heap corruption, SIGSEGV) on byte-flipped OBJ files before io checked the text."""
     rng = np.random.default_rng(1)
-    io.write_mesh(tmp_path / "w.obj", rng.random((30, 3)), rng.integers(0, 30, (20, 3)),
-                  vertex_colors=rng.random((30, 3)))
+    io.write_mesh(
+        tmp_path / "w.obj", rng.random((30, 3)), rng.integers(0, 30, (20, 3)), vertex_colors=rng.random((30, 3))
+    )
     data = (tmp_path / "w.obj").read_bytes()
     paths = []
     for k in range(90):
@@ -147,7 +162,8 @@ def test_obj_fuzz_in_a_subprocess(tmp_path):
         "        out['fe'] += 1\n"
         "    except Exception as e:\n"
         "        out['other'].append(p + ': ' + repr(e))\n"
-        "print(json.dumps(out))\n")
+        "print(json.dumps(out))\n"
+    )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, f"the reader crashed the process (rc {r.returncode}): {r.stderr[-500:]}"
     out = json.loads(r.stdout.strip().splitlines()[-1])

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """io: readers against pymeshlab, every bad file a FairsplineError naming the path, atomic writes."""
+
 import os
 
 import numpy as np
@@ -39,9 +40,11 @@ def test_obj_via_pymeshlab(bunny_path):
 
 def test_ply_ascii_polygons_and_edges(tmp_path, make_samples, samples):
     p = tmp_path / "quad.ply"
-    p.write_text("ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nproperty float y\nproperty float z\n"
-                 "element face 2\nproperty list uchar int vertex_indices\nend_header\n"
-                 "0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n4 0 1 2 3\n3 1 4 2\n")
+    p.write_text(
+        "ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nproperty float y\nproperty float z\n"
+        "element face 2\nproperty list uchar int vertex_indices\nend_header\n"
+        "0 0 0\n1 0 0\n1 1 0\n0 1 0\n2 0 0\n4 0 1 2 3\n3 1 4 2\n"
+    )
     s = io.read_scan(p)
     assert s["faces"].tolist() == [[0, 1, 2], [0, 2, 3], [1, 4, 2]]
     pr = io.read_scan(samples["profile"]["ply"])
@@ -56,8 +59,14 @@ def test_written_ply_readable_by_pymeshlab(tmp_path):
     f = np.array([[0, 1, 2], [2, 3, 4]])
     col = np.tile([255, 0, 0, 255], (20, 1)).astype(np.uint8)
     q = np.arange(20.0)
-    out = io.write_mesh(tmp_path / "m.ply", v, f, vertex_colors=col, vertex_quality=q,
-                        attributes={"mean curvature": np.linspace(0, 1, 20)})
+    out = io.write_mesh(
+        tmp_path / "m.ply",
+        v,
+        f,
+        vertex_colors=col,
+        vertex_quality=q,
+        attributes={"mean curvature": np.linspace(0, 1, 20)},
+    )
     ms = pymeshlab.MeshSet()
     ms.load_new_mesh(out)
     m = ms.current_mesh()
@@ -73,6 +82,7 @@ def test_written_ply_readable_by_pymeshlab(tmp_path):
 
 # ---------------------------------------------------------------- bad files
 
+
 def test_missing_empty_unknown(tmp_path):
     _raises_with_path(tmp_path / "nope.ply", match="no such file")
     e = tmp_path / "empty.ply"
@@ -85,8 +95,10 @@ def test_missing_empty_unknown(tmp_path):
 
 
 def _binary_ply(nv, nf, body):
-    head = (f"ply\nformat binary_little_endian 1.0\nelement vertex {nv}\nproperty float x\nproperty float y\n"
-            f"property float z\nelement face {nf}\nproperty list uchar int vertex_indices\nend_header\n")
+    head = (
+        f"ply\nformat binary_little_endian 1.0\nelement vertex {nv}\nproperty float x\nproperty float y\n"
+        f"property float z\nelement face {nf}\nproperty list uchar int vertex_indices\nend_header\n"
+    )
     return head.encode() + body
 
 
@@ -103,8 +115,10 @@ def test_truncated_and_overdeclared_ply(tmp_path, face000_path):
     hdr.write_bytes(b"ply\nformat ascii 1.0\nelement vertex 3\n")
     _raises_with_path(hdr, match="end_header")
     asc = tmp_path / "short.ply"
-    asc.write_text("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
-                   "end_header\n0 0 0\n1 1 1\n")
+    asc.write_text(
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+        "end_header\n0 0 0\n1 1 1\n"
+    )
     _raises_with_path(asc, match="truncated")
 
 

@@ -7,6 +7,7 @@ binary writer with a camera element (no focal length, viewport = width x height,
 NaN for dropouts) and an ASCII file with ``obj_info num_cols / num_rows``; and a third with no header
 hint, which needs ``--grid order --width``.
 """
+
 import json
 import os
 import struct
@@ -33,23 +34,57 @@ def organised(tmp_path_factory):
     v[drop.ravel()] = np.nan  # a dropout has no x and y either
     np.save(d / "heights.npy", z)
 
-    names = ["view_px", "view_py", "view_pz", "x_axisx", "x_axisy", "x_axisz", "y_axisx", "y_axisy", "y_axisz",
-             "z_axisx", "z_axisy", "z_axisz", "focal", "scalex", "scaley", "centerx", "centery"]
-    head = ["ply", "format binary_little_endian 1.0", "comment PCL generated",
-            f"element vertex {len(v)}", "property float x", "property float y", "property float z",
-            "element face 0", "property list uchar int vertex_indices", "element camera 1"]
-    head += [f"property float {n}" for n in names] + ["property int viewportx", "property int viewporty",
-                                                       "property float k1", "property float k2", "end_header"]
+    names = [
+        "view_px",
+        "view_py",
+        "view_pz",
+        "x_axisx",
+        "x_axisy",
+        "x_axisz",
+        "y_axisx",
+        "y_axisy",
+        "y_axisz",
+        "z_axisx",
+        "z_axisy",
+        "z_axisz",
+        "focal",
+        "scalex",
+        "scaley",
+        "centerx",
+        "centery",
+    ]
+    head = [
+        "ply",
+        "format binary_little_endian 1.0",
+        "comment PCL generated",
+        f"element vertex {len(v)}",
+        "property float x",
+        "property float y",
+        "property float z",
+        "element face 0",
+        "property list uchar int vertex_indices",
+        "element camera 1",
+    ]
+    head += [f"property float {n}" for n in names] + [
+        "property int viewportx",
+        "property int viewporty",
+        "property float k1",
+        "property float k2",
+        "end_header",
+    ]
     cam = struct.pack("<12f", 0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1) + struct.pack("<5f", 0, 0, 0, 0, 0)
     cam += struct.pack("<ii", COLS, ROWS) + struct.pack("<2f", 0, 0)
     (d / "pcl.ply").write_bytes(("\n".join(head) + "\n").encode() + v.astype("<f4").tobytes() + cam)
 
     rows = "\n".join(" ".join("nan" if np.isnan(c) else repr(float(c)) for c in p) for p in v.astype(np.float32))
-    (d / "ascii.ply").write_text("ply\nformat ascii 1.0\nobj_info num_cols %d\nobj_info num_rows %d\nelement vertex "
-                                 "%d\nproperty float x\nproperty float y\nproperty float z\nend_header\n%s\n"
-                                 % (COLS, ROWS, len(v), rows))
-    (d / "plain.ply").write_text("ply\nformat ascii 1.0\nelement vertex %d\nproperty float x\nproperty float y\n"
-                                 "property float z\nend_header\n%s\n" % (len(v), rows))
+    (d / "ascii.ply").write_text(
+        "ply\nformat ascii 1.0\nobj_info num_cols %d\nobj_info num_rows %d\nelement vertex "
+        "%d\nproperty float x\nproperty float y\nproperty float z\nend_header\n%s\n" % (COLS, ROWS, len(v), rows)
+    )
+    (d / "plain.ply").write_text(
+        "ply\nformat ascii 1.0\nelement vertex %d\nproperty float x\nproperty float y\n"
+        "property float z\nend_header\n%s\n" % (len(v), rows)
+    )
     return {"dir": d, "vertices": v.astype(np.float32).astype(float), "measured": ~drop}
 
 
@@ -78,13 +113,19 @@ def test_nan_vertices_become_missing_cells(organised, name, width):
 
 
 def _surface(*args):
-    r = subprocess.run([sys.executable, "-m", "fairspline.doors.cli", "-q", "surface", *args, "--tolerance", "0.05",
-                        "--overwrite"], capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [sys.executable, "-m", "fairspline.doors.cli", "-q", "surface", *args, "--tolerance", "0.05", "--overwrite"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     return r
 
 
-@pytest.mark.parametrize("name, extra", [("pcl.ply", []), ("ascii.ply", ["--grid", "order"]),
-                                         ("plain.ply", ["--grid", "order", "--width", str(COLS)])])
+@pytest.mark.parametrize(
+    "name, extra",
+    [("pcl.ply", []), ("ascii.ply", ["--grid", "order"]), ("plain.ply", ["--grid", "order", "--width", str(COLS)])],
+)
 def test_cli_fits_an_organised_ply_with_dropouts_as_it_fits_the_npy(organised, name, extra):
     d = organised["dir"]
     ref = _surface(str(d / "heights.npy"), "-o", str(d / "npy.ply"), "--report", str(d / "npy.json"))
@@ -104,7 +145,9 @@ def test_cli_fits_an_organised_ply_with_dropouts_as_it_fits_the_npy(organised, n
 
 def test_infinite_coordinates_are_still_corrupt(tmp_path):
     p = tmp_path / "inf.ply"
-    p.write_text("ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
-                 "end_header\n0 0 0\n1 inf 0\n0 1 0\n")
+    p.write_text(
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+        "end_header\n0 0 0\n1 inf 0\n0 1 0\n"
+    )
     with pytest.raises(FairsplineError, match="infinite"):
         io.read_scan(p)

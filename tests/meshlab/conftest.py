@@ -11,6 +11,7 @@ missing host is a failure.  Failure paths of the plumbing (a crash, a hang, garb
 exception) are reached through :func:`fake_python`: an executable the plugin runs instead of Python
 (``FAIRSPLINE_PYTHON``), written by the test.
 """
+
 from __future__ import annotations
 
 import importlib.util
@@ -54,15 +55,19 @@ def missing(why):
 
 def catalogue():
     """The catalogue as the plugin's generator sees it (JSON from ``python -m fairspline.app.catalogue``)."""
-    out = subprocess.run([sys.executable, "-m", "fairspline.app.catalogue"], env=bridge_env(), check=True,
-                         capture_output=True, text=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-m", "fairspline.app.catalogue"], env=bridge_env(), check=True, capture_output=True, text=True
+    ).stdout
     return json.loads(out)
 
 
 def plugin_dir():
     """Debian MeshLab's plugin folder (next to libmeshlab-common.so), or None."""
-    for d in ("/usr/lib/x86_64-linux-gnu/meshlab/plugins", "/usr/lib/aarch64-linux-gnu/meshlab/plugins",
-              "/usr/lib/meshlab/plugins"):
+    for d in (
+        "/usr/lib/x86_64-linux-gnu/meshlab/plugins",
+        "/usr/lib/aarch64-linux-gnu/meshlab/plugins",
+        "/usr/lib/meshlab/plugins",
+    ):
         if os.path.isdir(d):
             return d
     return None
@@ -77,8 +82,10 @@ def meshlab():
         missing("xvfb-run is not installed (run scripts/install-meshlab-plugin)")
     d = plugin_dir()
     if not d or not os.path.isfile(os.path.join(d, PLUGIN_SO)):
-        pytest.fail(f"meshlabserver is installed but {PLUGIN_SO} is not in MeshLab's plugin folder {d}: "
-                    "run scripts/install-meshlab-plugin")
+        pytest.fail(
+            f"meshlabserver is installed but {PLUGIN_SO} is not in MeshLab's plugin folder {d}: "
+            "run scripts/install-meshlab-plugin"
+        )
     return d
 
 
@@ -95,8 +102,15 @@ def bridge_env(**extra):
 def run_meshlabserver(args, timeout=300, **env):
     """``xvfb-run -a meshlabserver ARGS``; returns the CompletedProcess (stdout+stderr in .stdout)."""
     cmd = ["xvfb-run", "-a", "-s", "-screen 0 1280x1024x24", "meshlabserver", *map(str, args)]
-    p = subprocess.run(cmd, check=False, env=bridge_env(**env), stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                       timeout=timeout, cwd=str(REPO))
+    p = subprocess.run(
+        cmd,
+        check=False,
+        env=bridge_env(**env),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        timeout=timeout,
+        cwd=str(REPO),
+    )
     p.stdout = p.stdout.decode("utf-8", "replace")
     return p
 
@@ -142,18 +156,21 @@ def fake_python(tmp_path):
     exit 1, no ERROR line), ``garbage`` (a truncated report, exit 0), ``garbage_ply`` (a valid report
     naming a file that is not a PLY).
     """
+
     def make(mode):
         pidfile = tmp_path / f"fake-{mode}.pid"
         path = tmp_path / f"fake-python-{mode}"
         path.write_text(FAKE.format(python=sys.executable, mode=mode, pidfile=str(pidfile)))
         path.chmod(0o755)
         return path, pidfile
+
     return make
 
 
 def process_gone(pidfile, timeout=10.0):
     """True once the process whose pid ``pidfile`` holds no longer exists (zombies count as gone)."""
     import time
+
     pid = int(Path(pidfile).read_text())
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
@@ -180,8 +197,14 @@ def face000():
 def cli_face000(face000, tmp_path_factory):
     """The CLI's fair surface of face000 at tolerance 0.5 (the reference every door must give)."""
     out = tmp_path_factory.mktemp("cli") / "fair.ply"
-    p = subprocess.run([sys.executable, "-m", "fairspline.doors.cli", "surface", str(face000), "-o", str(out),
-                        "--tolerance", "0.5"], check=False, env=bridge_env(), capture_output=True, text=True, timeout=900)
+    p = subprocess.run(
+        [sys.executable, "-m", "fairspline.doors.cli", "surface", str(face000), "-o", str(out), "--tolerance", "0.5"],
+        check=False,
+        env=bridge_env(),
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert p.returncode == 0, p.stderr
     return out
 
@@ -204,6 +227,7 @@ def mesh_arrays(path):
 def script_filter(mlx):
     """The MeshLab name of the (first) filter a FilterScript applies."""
     import xml.etree.ElementTree as ET
+
     return ET.parse(mlx).getroot().find("filter").get("name")
 
 
@@ -220,10 +244,12 @@ def holed_bunny(make_samples, bunny_path, tmp_path_factory):
 def example_input(face000, holed_bunny):
     """``example_input(mlx)`` -> (the mesh an example FilterScript is meant for, what its layer must show):
     the hole filler closes holes in a mesh, the scan filters take face000."""
+
     def pick(mlx):
         if script_filter(mlx) == HOLE_FILLER:
             return Path(holed_bunny["path"]), "closed"
         return face000, "coloured"
+
     return pick
 
 
@@ -239,9 +265,11 @@ def small_mesh(tmp_path):
             faces += [(a, a + 1, a + n + 1), (a, a + n + 1, a + n)]
     path = tmp_path / "small.ply"
     with open(path, "w") as fh:
-        fh.write(f"ply\nformat ascii 1.0\nelement vertex {len(verts)}\nproperty float x\nproperty float y\n"
-                 f"property float z\nelement face {len(faces)}\nproperty list uchar int vertex_indices\n"
-                 "end_header\n")
+        fh.write(
+            f"ply\nformat ascii 1.0\nelement vertex {len(verts)}\nproperty float x\nproperty float y\n"
+            f"property float z\nelement face {len(faces)}\nproperty list uchar int vertex_indices\n"
+            "end_header\n"
+        )
         fh.writelines(f"{x} {y} {z}\n" for x, y, z in verts)
         fh.writelines(f"3 {a} {b} {c}\n" for a, b, c in faces)
     return path
@@ -254,8 +282,9 @@ def write_mlx(path, filter_name="generate_fair_bspline_surface", **overrides):
     """
     cat = catalogue()
     raw = {k: v for k, v in overrides.items() if isinstance(v, str) and v.startswith("raw:")}
-    text = gen_catalogue.filterscript(cat, [filter_name],
-                                      {filter_name: {k: v for k, v in overrides.items() if k not in raw}})
+    text = gen_catalogue.filterscript(
+        cat, [filter_name], {filter_name: {k: v for k, v in overrides.items() if k not in raw}}
+    )
     for k, v in raw.items():
         text = re.sub(rf'(<Param name="{k}" type="\w+" value=")[^"]*"', rf'\g<1>{v[4:]}"', text)
     Path(path).write_text(text)
@@ -282,16 +311,23 @@ def assert_clean_failure(p, *needles):
 
 # --- MeshLab 2025.07 (built from source) ----------------------------------------------------------
 
+
 @pytest.fixture(scope="session")
 def meshlab2025():
     """The MeshLab 2025.07 build tree with the single flavour and fairspline-meshlab-run installed."""
     distrib = MESHLAB_2025 / "src" / "distrib"
-    need = [distrib / "meshlab", distrib / "plugins" / PLUGIN_SO, distrib / "plugins" / "libio_base.so",
-            distrib / "fairspline-meshlab-run"]
+    need = [
+        distrib / "meshlab",
+        distrib / "plugins" / PLUGIN_SO,
+        distrib / "plugins" / "libio_base.so",
+        distrib / "fairspline-meshlab-run",
+    ]
     absent = [str(p) for p in need if not p.exists()]
     if absent:
-        missing(f"MeshLab 2025.07 is not built with the plugin ({', '.join(absent)} missing): run "
-                f"scripts/install-meshlab-plugin --build-meshlab {MESHLAB_2025}")
+        missing(
+            f"MeshLab 2025.07 is not built with the plugin ({', '.join(absent)} missing): run "
+            f"scripts/install-meshlab-plugin --build-meshlab {MESHLAB_2025}"
+        )
     return distrib
 
 
@@ -305,4 +341,3 @@ def run_host(distrib, args, timeout=900, **env):
         summary = None
     assert summary is not None or p.returncode == 2, f"no JSON summary (exit {p.returncode}):\n{p.stderr[-3000:]}"
     return p.returncode, summary, p.stderr
-

@@ -1,4 +1,5 @@
 """``python -m fairspline.doors.bridge``: the protocol the C++ plugin relies on (no MeshLab needed)."""
+
 from __future__ import annotations
 
 import json
@@ -11,8 +12,14 @@ from conftest import bridge_env, load_ply
 
 
 def bridge(*args, **env):
-    return subprocess.run([sys.executable, "-m", "fairspline.doors.bridge", *map(str, args)], check=False,
-                          env=bridge_env(**env), capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "fairspline.doors.bridge", *map(str, args)],
+        check=False,
+        env=bridge_env(**env),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 def error_line(p):
@@ -78,8 +85,9 @@ def test_write_ply_round_trip(tmp_path):
     f = np.array([[0, 1, 2], [2, 3, 4]])
     e = np.array([[5, 6], [6, 7]])
     col = np.tile(np.array([[10, 20, 30, 255]], np.uint8), (50, 1))
-    assert write_ply(tmp_path / "a.ply", {"vertices": v, "faces": f, "edges": e, "vertex_colors": col,
-                                          "vertex_quality": v[:, 0]}) == (50, 2, 2)
+    assert write_ply(
+        tmp_path / "a.ply", {"vertices": v, "faces": f, "edges": e, "vertex_colors": col, "vertex_quality": v[:, 0]}
+    ) == (50, 2, 2)
     pymeshlab = pytest.importorskip("pymeshlab")
     ms = pymeshlab.MeshSet()
     ms.load_new_mesh(str(tmp_path / "a.ply"))

@@ -1,4 +1,5 @@
 """The plugin's filters and dialogs are the catalogue's (fairspline.app.catalogue): one source of truth."""
+
 from __future__ import annotations
 
 import re
@@ -9,8 +10,14 @@ from conftest import EXAMPLES, catalogue, gen_catalogue, run_meshlabserver
 
 # lengths (mesh units) are MeshLab's absolute-or-percentage parameters; the other floats are plain
 TYPE_NAMES = {"bool": "Bool", "int": "Int", "float": "Float", "enum": "Enum", "length": "AbsPerc", "path": "FileName"}
-RICH = {"bool": "RichBool", "int": "RichInt", "float": "RichFloat", "enum": "RichEnum", "length": "RichAbsPerc",
-        "path": "RichSaveFile"}
+RICH = {
+    "bool": "RichBool",
+    "int": "RichInt",
+    "float": "RichFloat",
+    "enum": "RichEnum",
+    "length": "RichAbsPerc",
+    "path": "RichSaveFile",
+}
 
 
 def parse_dump(text):
@@ -19,8 +26,9 @@ def parse_dump(text):
     for block in re.split(r"\n\\section f\d+ ", "\n" + text)[1:]:
         name, _, rest = block.partition("\n")
         info, _, params = rest.strip("\n").partition("<H2> Parameters </h2>")
-        rows = re.findall(r"<TR><TD> \\c (\w+)  </TD> <TD> (.*?) </TD> <TD><i> (.*?) -- </i></TD> </TR>",
-                          params, flags=re.DOTALL)
+        rows = re.findall(
+            r"<TR><TD> \\c (\w+)  </TD> <TD> (.*?) </TD> <TD><i> (.*?) -- </i></TD> </TR>", params, flags=re.DOTALL
+        )
         out[name.strip()] = (info.strip(), rows)
     return out
 
@@ -42,10 +50,14 @@ def test_dump_lists_filter_with_catalogue_parameters(dump, filt):
     lines = info.split("<br>")
     assert re.sub(r"\s*\([^()]*\)", "", filt["info"]).startswith(" ".join(lines)) and " ".join(lines).endswith(".")
     assert all(len(line) <= gen_catalogue.DIALOG_LINE_CHARS for line in lines)
-    expected = [(TYPE_NAMES[gen_catalogue.kind(p)], gen_catalogue.description(p), gen_catalogue.tooltip(p))
-                for p in filt["params"]]
-    assert rows == expected, "the installed plugin's parameters drifted from fairspline.app.catalogue: rebuild " \
-                             "it with scripts/install-meshlab-plugin"
+    expected = [
+        (TYPE_NAMES[gen_catalogue.kind(p)], gen_catalogue.description(p), gen_catalogue.tooltip(p))
+        for p in filt["params"]
+    ]
+    assert rows == expected, (
+        "the installed plugin's parameters drifted from fairspline.app.catalogue: rebuild "
+        "it with scripts/install-meshlab-plugin"
+    )
     # and independently of the generator's wording: every help text, default and choice is there
     for p, (_, desc, tip) in zip(filt["params"], rows):
         assert p["help"].rstrip() in tip
@@ -59,8 +71,9 @@ def test_dump_lists_filter_with_catalogue_parameters(dump, filt):
 
 def test_dump_has_no_stale_fairspline_filter(dump):
     ours = {f["menu_name"] for f in catalogue()}
-    stale = [n for n, (info, _) in dump.items() if "Vassilev" in info or "fair B-spline" in info.lower()
-             if n not in ours]
+    stale = [
+        n for n, (info, _) in dump.items() if "Vassilev" in info or "fair B-spline" in info.lower() if n not in ours
+    ]
     assert not stale, f"filters in the plugin but not in the catalogue: {stale}"
 
 

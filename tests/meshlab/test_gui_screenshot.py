@@ -3,6 +3,7 @@
 with the real engine, and, with a fake engine that never finishes, a GUI that stays alive and a Cancel
 that stops the engine and leaves the scan as it was.  The pixel positions are those of each version's
 layout at the script's screen size (1280x900 for 2020.09, 1440x1200 for 2025.07)."""
+
 from __future__ import annotations
 
 import re
@@ -38,9 +39,19 @@ def gui(request):
 
 def screenshots(gui, out, mesh, timeout=300, **env):
     _, args = gui
-    p = subprocess.run([str(REPO / "scripts" / "meshlab-screenshot"), *args, str(out), str(mesh)], check=False,
-                       env=bridge_env(**env), capture_output=True, text=True, timeout=timeout)
-    log = (out / "meshlab-screenshot.log").read_text(errors="replace") if (out / "meshlab-screenshot.log").exists() else ""
+    p = subprocess.run(
+        [str(REPO / "scripts" / "meshlab-screenshot"), *args, str(out), str(mesh)],
+        check=False,
+        env=bridge_env(**env),
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+    log = (
+        (out / "meshlab-screenshot.log").read_text(errors="replace")
+        if (out / "meshlab-screenshot.log").exists()
+        else ""
+    )
     assert p.returncode == 0, p.stderr + log[-3000:]
     return {f.stem: np.asarray(Image.open(f).convert("RGB")).astype(int) for f in out.glob("*.png")}, log
 
@@ -96,8 +107,9 @@ def test_menu_dialog_and_apply(gui, face000, tmp_path):
         cut = [b for b in boxes if 12 <= b[1] < 20]
         assert len(whole) == len(edits) and not cut, boxes
     # the whole dialog, its buttons included, is on the screen (2020.09: 1280x900)
-    x, y, w, h, sw, sh = map(int, re.search(
-        r"filter dialog: x (\d+) y (\d+) width (\d+) height (\d+) on screen (\d+)x(\d+)", log).groups())
+    x, y, w, h, sw, sh = map(
+        int, re.search(r"filter dialog: x (\d+) y (\d+) width (\d+) height (\d+) on screen (\d+)x(\d+)", log).groups()
+    )
     assert x + w <= sw and y + h <= sh, (x, y, w, h, sw, sh)
     after = shots["after-apply"]
     assert "fairspline: added layer 'fair_bspline_surface'" in log
@@ -114,8 +126,9 @@ def test_gui_stays_alive_and_cancel_stops_the_engine(gui, face000, tmp_path, fak
     colour appeared on it; Debian's 2020.09 used to turn it white after any failed run)."""
     version, _ = gui
     python, pidfile = fake_python("hang")
-    shots, log = screenshots(gui, tmp_path, face000, FAIRSPLINE_PYTHON=python, FAIRSPLINE_SCREENSHOT_CANCEL=1,
-                             FAIRSPLINE_TIMEOUT=600)
+    shots, log = screenshots(
+        gui, tmp_path, face000, FAIRSPLINE_PYTHON=python, FAIRSPLINE_SCREENSHOT_CANCEL=1, FAIRSPLINE_TIMEOUT=600
+    )
     assert process_gone(pidfile)
     assert "cancelled; the Python engine was stopped and the document is unchanged" in log
     one, two = shots["progress-1"], shots["progress-2"]
@@ -131,8 +144,9 @@ def test_gui_stays_alive_and_cancel_stops_the_engine(gui, face000, tmp_path, fak
 def test_a_failed_run_leaves_the_scan_as_it_was(gui, face000, tmp_path, fake_python):
     version, _ = gui
     python, _ = fake_python("raise")
-    shots, log = screenshots(gui, tmp_path, face000, FAIRSPLINE_PYTHON=python, FAIRSPLINE_SCREENSHOT_APPLY=1,
-                             FAIRSPLINE_SCREENSHOT_WAIT=30)
+    shots, log = screenshots(
+        gui, tmp_path, face000, FAIRSPLINE_PYTHON=python, FAIRSPLINE_SCREENSHOT_APPLY=1, FAIRSPLINE_SCREENSHOT_WAIT=30
+    )
     assert "RuntimeError: a Python error inside the engine" in log
     assert "failure" in shots
     view = LAYOUT[version]["view"]
@@ -143,7 +157,8 @@ def test_letters_typed_into_the_tolerance_are_refused(gui, face000, tmp_path):
     """Tolerance is a length, shown as MeshLab shows lengths (spin boxes, absolute and %): typed letters
     never reach it, so "abc" cannot silently become 0 (the automatic tolerance), as it did in the plain
     text field; the number typed after them is what runs."""
-    shots, log = screenshots(gui, tmp_path, face000, FAIRSPLINE_SCREENSHOT_TOLERANCE="abc0.75",
-                             FAIRSPLINE_SCREENSHOT_APPLY=1)
+    shots, log = screenshots(
+        gui, tmp_path, face000, FAIRSPLINE_SCREENSHOT_TOLERANCE="abc0.75", FAIRSPLINE_SCREENSHOT_APPLY=1
+    )
     assert "fairspline: tolerance = 0.75" in log, log[-3000:]
     assert "typed" in shots

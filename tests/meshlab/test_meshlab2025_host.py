@@ -1,6 +1,7 @@
 """The single flavour in MeshLab 2025.07 built from source, without the GUI: ``fairspline-meshlab-run``
 loads the plugins through that build's own PluginManager, opens face000 with its io_base plugin and
 applies our filters (by name, or from a FilterScript) as meshlabserver did."""
+
 from __future__ import annotations
 
 import time
@@ -26,8 +27,9 @@ def test_the_filters_are_listed_with_their_pymeshlab_names(meshlab2025):
 
 def test_surface_on_face000_gives_the_cli_mesh_and_leaves_the_scan(meshlab2025, face000, cli_face000, tmp_path):
     out = tmp_path / "fair.ply"
-    rc, summary, err = run_host(meshlab2025, ["-i", face000, "-f", "generate_fair_bspline_surface", "tolerance=0.5",
-                                              "-o", out])
+    rc, summary, err = run_host(
+        meshlab2025, ["-i", face000, "-f", "generate_fair_bspline_surface", "tolerance=0.5", "-o", out]
+    )
     assert rc == 0, err
     (run,) = summary["runs"]
     values = run["output_values"]
@@ -60,8 +62,9 @@ def test_example_filterscripts_run(meshlab2025, mlx, example_input, tmp_path):
 
 
 def test_lengths_take_a_percentage(meshlab2025, face000):
-    rc, summary, err = run_host(meshlab2025, ["-i", face000, "-f", "generate_fair_bspline_surface",
-                                              "tolerance=0.4%", "resolution=0.5"])
+    rc, summary, err = run_host(
+        meshlab2025, ["-i", face000, "-f", "generate_fair_bspline_surface", "tolerance=0.4%", "resolution=0.5"]
+    )
     assert rc == 0, err
     ms_diag = read_mesh(face000).bounding_box().diagonal()
     assert summary["runs"][0]["output_values"]["tolerance"] == pytest.approx(0.004 * ms_diag, rel=1e-5)
@@ -78,8 +81,12 @@ def test_a_bad_parameter_fails_and_changes_nothing(meshlab2025, face000):
 def test_cancel_through_the_callback_stops_the_engine(meshlab2025, small_mesh, fake_python):
     python, pidfile = fake_python("hang")
     t0 = time.monotonic()
-    rc, summary, err = run_host(meshlab2025, ["-i", small_mesh, "-f", "generate_scan_parameter_grid",
-                                              "--cancel-after", "2"], FAIRSPLINE_PYTHON=python, timeout=120)
+    rc, summary, err = run_host(
+        meshlab2025,
+        ["-i", small_mesh, "-f", "generate_scan_parameter_grid", "--cancel-after", "2"],
+        FAIRSPLINE_PYTHON=python,
+        timeout=120,
+    )
     assert rc == 1 and "cancelled; the Python engine was stopped" in summary["error"], err
     assert time.monotonic() - t0 < 30
     assert process_gone(pidfile)
@@ -87,12 +94,18 @@ def test_cancel_through_the_callback_stops_the_engine(meshlab2025, small_mesh, f
     assert "fairspline: pretending to fit" in err  # the engine's progress reached the callback
 
 
-@pytest.mark.parametrize("mode,message", [("crash", "the Python engine crashed"),
-                                          ("garbage", "the Python engine's report is not valid"),
-                                          ("raise", "RuntimeError: a Python error inside the engine")])
+@pytest.mark.parametrize(
+    "mode,message",
+    [
+        ("crash", "the Python engine crashed"),
+        ("garbage", "the Python engine's report is not valid"),
+        ("raise", "RuntimeError: a Python error inside the engine"),
+    ],
+)
 def test_engine_failures_are_filter_failures(meshlab2025, small_mesh, fake_python, mode, message):
     python, _ = fake_python(mode)
-    rc, summary, err = run_host(meshlab2025, ["-i", small_mesh, "-f", "generate_scan_parameter_grid"],
-                                FAIRSPLINE_PYTHON=python, timeout=120)
+    rc, summary, err = run_host(
+        meshlab2025, ["-i", small_mesh, "-f", "generate_scan_parameter_grid"], FAIRSPLINE_PYTHON=python, timeout=120
+    )
     assert rc == 1 and message in summary["error"], err
     assert [layer["id"] for layer in summary["layers"]] == [0]

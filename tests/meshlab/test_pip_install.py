@@ -1,6 +1,7 @@
 """``pip install fairspline`` users get the native pymeshlab plugin with one command: a wheel built from
 this checkout, installed into a fresh virtual environment (its dependencies from pip's cache or PyPI),
 then ``python -m fairspline.meshlab --install``, then pymeshlab runs our filter natively."""
+
 from __future__ import annotations
 
 import os
@@ -11,8 +12,15 @@ from conftest import CACHE, REPO, missing
 
 
 def _run(cmd, timeout, **env):
-    p = subprocess.run([str(c) for c in cmd], check=False, capture_output=True, text=True, timeout=timeout,
-                       env=dict(os.environ, **env), cwd="/")
+    p = subprocess.run(
+        [str(c) for c in cmd],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env=dict(os.environ, **env),
+        cwd="/",
+    )
     assert p.returncode == 0, f"{cmd}: exit {p.returncode}\n{p.stdout[-2000:]}\n{p.stderr[-3000:]}"
     return p
 
@@ -29,19 +37,30 @@ def test_one_command_gives_the_native_door(tmp_path):
     py = venv / "bin" / "python"
     _run([py, "-m", "pip", "install", "-q", wheel], 1200)
     env = {k: v for k, v in os.environ.items() if not k.startswith(("FAIRSPLINE_PYTHON", "PYTHONPATH"))}
-    p = subprocess.run([str(py), "-m", "fairspline.meshlab", "--install"], check=False, capture_output=True, text=True,
-                       timeout=1200, cwd="/", env=dict(env, MESHLAB_SRC=src, FAIRSPLINE_NO_APT="1"))
+    p = subprocess.run(
+        [str(py), "-m", "fairspline.meshlab", "--install"],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=1200,
+        cwd="/",
+        env=dict(env, MESHLAB_SRC=src, FAIRSPLINE_NO_APT="1"),
+    )
     assert p.returncode == 0, p.stderr[-3000:]
     assert "import fairspline.meshlab -> door: native" in p.stderr
-    check = ("import os, pymeshlab, fairspline.meshlab as fm\n"
-             "assert fm.door() == ('native', None), fm.door()\n"
-             "assert 'generate_fair_bspline_surface' in pymeshlab.filter_list()\n"
-             "ms = pymeshlab.MeshSet()\n"
-             "ms.load_new_mesh(os.path.join(os.path.dirname(pymeshlab.__file__), 'tests', 'sample_meshes', "
-             "'rangemaps', 'face000.ply'))\n"
-             "out = ms.apply_filter('generate_scan_parameter_grid')\n"
-             "print(out['grid_strategy'], out['grid_shape'], fm.plugin_path())\n")
-    p = subprocess.run([str(py), "-c", check], check=False, capture_output=True, text=True, timeout=600, cwd="/", env=env)
+    check = (
+        "import os, pymeshlab, fairspline.meshlab as fm\n"
+        "assert fm.door() == ('native', None), fm.door()\n"
+        "assert 'generate_fair_bspline_surface' in pymeshlab.filter_list()\n"
+        "ms = pymeshlab.MeshSet()\n"
+        "ms.load_new_mesh(os.path.join(os.path.dirname(pymeshlab.__file__), 'tests', 'sample_meshes', "
+        "'rangemaps', 'face000.ply'))\n"
+        "out = ms.apply_filter('generate_scan_parameter_grid')\n"
+        "print(out['grid_strategy'], out['grid_shape'], fm.plugin_path())\n"
+    )
+    p = subprocess.run(
+        [str(py), "-c", check], check=False, capture_output=True, text=True, timeout=600, cwd="/", env=env
+    )
     assert p.returncode == 0, p.stderr[-3000:]
     strategy, *_, path = p.stdout.split()
     assert strategy == "camera" and path.startswith(str(venv))

@@ -1,5 +1,6 @@
 """The double flavour in the real pymeshlab 2025.7.post1 wheel: pymeshlab's own filters, FilterScripts,
 types and exceptions, the output values, and the same mesh as the CLI."""
+
 from __future__ import annotations
 
 import subprocess
@@ -16,6 +17,7 @@ SURFACE = "generate_fair_bspline_surface"
 @pytest.fixture(scope="module")
 def door():
     import fairspline.meshlab as fm
+
     try:
         fm.install("native")
     except ValueError as exc:
@@ -89,8 +91,9 @@ def test_apply_filter_on_face000_gives_the_cli_mesh(face, cli_face000):
     assert m.has_vertex_color() and m.has_vertex_scalar()
     colours = m.vertex_color_matrix()
     assert np.ptp(colours[:, 0]) > 0.5 and np.ptp(colours[:, 2]) > 0.5  # a blue-white-red map, not white
-    np.testing.assert_allclose(m.vertex_custom_scalar_attribute_array("curvature_mean"), m.vertex_scalar_array(),
-                               rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(
+        m.vertex_custom_scalar_attribute_array("curvature_mean"), m.vertex_scalar_array(), rtol=1e-6, atol=1e-9
+    )
     v_cli, f_cli = mesh_arrays(cli_face000)
     np.testing.assert_array_equal(m.vertex_matrix(), v_cli)  # double precision end to end: exactly
     np.testing.assert_array_equal(m.face_matrix(), f_cli)
@@ -112,6 +115,7 @@ def test_method_and_apply_filter_are_the_same_filter(face, face000):
 def test_output_values_are_pymeshlabs_dict(face):
     """pymeshlab's own apply_filter, unwrapped: the plugin's measures as numbers and numpy arrays."""
     from fairspline.doors.pymeshlab import raw_apply_filter
+
     out = raw_apply_filter(face, "generate_scan_parameter_grid")
     assert isinstance(out["measured_cells"], int) and out["measured_cells"] > 80000
     np.testing.assert_array_equal(out["grid_shape"], [308, 425])
@@ -150,10 +154,18 @@ def test_filterscript_gives_the_same_mesh_as_the_call(face, face000, tmp_path):
 
 
 def test_the_fallback_is_announced_once_where_the_plugin_cannot_load(tmp_path):
-    code = ("import warnings, pymeshlab\nwarnings.simplefilter('default')\nimport fairspline.meshlab as fm\n"
-            "import fairspline.meshlab\nfm.install(); fm.install('auto')\nprint(fm.door()[0])\n")
-    p = subprocess.run([sys.executable, "-c", code], check=False, capture_output=True, text=True, timeout=120,
-                       env=bridge_env(FAIRSPLINE_PYMESHLAB_PLUGIN=str(tmp_path / "nope.so")))
+    code = (
+        "import warnings, pymeshlab\nwarnings.simplefilter('default')\nimport fairspline.meshlab as fm\n"
+        "import fairspline.meshlab\nfm.install(); fm.install('auto')\nprint(fm.door()[0])\n"
+    )
+    p = subprocess.run(
+        [sys.executable, "-c", code],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=bridge_env(FAIRSPLINE_PYMESHLAB_PLUGIN=str(tmp_path / "nope.so")),
+    )
     assert p.returncode == 0, p.stderr
     assert p.stdout.split() == ["python"]
     notices = [line for line in p.stderr.splitlines() if "using the Python door" in line]
@@ -161,8 +173,14 @@ def test_the_fallback_is_announced_once_where_the_plugin_cannot_load(tmp_path):
 
 
 def test_status_command(door):
-    p = subprocess.run([sys.executable, "-m", "fairspline.meshlab", "--status"], check=False, capture_output=True, text=True,
-                       timeout=120, env=bridge_env())
+    p = subprocess.run(
+        [sys.executable, "-m", "fairspline.meshlab", "--status"],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env=bridge_env(),
+    )
     assert p.returncode == 0 and p.stdout.startswith("door: native ("), p.stdout + p.stderr
 
 
@@ -171,21 +189,29 @@ def test_failed_filters_do_not_corrupt_later_loads(door, face000):
     filters too): the next load into a new MeshSet wrote into freed memory and crashed or raised
     std::bad_alloc.  Through fairspline.meshlab a failed call is followed by a clean one; run in a child
     process so that a crash fails this test instead of killing the session."""
-    code = ("import sys, pymeshlab, fairspline.meshlab as fm\n"
-            "fm.install('native')\n"
-            "for i in range(12):\n"
-            "    ms = pymeshlab.MeshSet()\n"
-            "    ms.load_new_mesh(sys.argv[1])\n"
-            "    for call in (lambda: ms.generate_fair_bspline_surface(tolerance=-1),\n"
-            "                 lambda: ms.compute_selection_by_condition_per_vertex(condselect='x >')):\n"
-            "        try:\n"
-            "            call()\n"
-            "        except pymeshlab.PyMeshLabException:\n"
-            "            pass\n"
-            "    del ms\n"
-            "print('survived')\n")
-    p = subprocess.run([sys.executable, "-c", code, str(face000)], check=False, capture_output=True, text=True, timeout=600,
-                       env=bridge_env())
+    code = (
+        "import sys, pymeshlab, fairspline.meshlab as fm\n"
+        "fm.install('native')\n"
+        "for i in range(12):\n"
+        "    ms = pymeshlab.MeshSet()\n"
+        "    ms.load_new_mesh(sys.argv[1])\n"
+        "    for call in (lambda: ms.generate_fair_bspline_surface(tolerance=-1),\n"
+        "                 lambda: ms.compute_selection_by_condition_per_vertex(condselect='x >')):\n"
+        "        try:\n"
+        "            call()\n"
+        "        except pymeshlab.PyMeshLabException:\n"
+        "            pass\n"
+        "    del ms\n"
+        "print('survived')\n"
+    )
+    p = subprocess.run(
+        [sys.executable, "-c", code, str(face000)],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=600,
+        env=bridge_env(),
+    )
     assert p.returncode == 0 and p.stdout.strip() == "survived", (p.returncode, p.stderr[-2000:])
 
 

@@ -2,6 +2,7 @@
 """A hole's neighbourhood as a local height-field grid (fairspline.scan.hole), on surfaces of known
 shape: the frame, the sampled heights (against matplotlib's linear interpolation of the same
 triangles) and the holes that are no height field (a tube, a fold, an outer border)."""
+
 import numpy as np
 import pytest
 from matplotlib.tri import LinearTriInterpolator, Triangulation

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The scan stage: every strategy recovers the known grid of a generated scan; the real face000."""
+
 import time
 
 import numpy as np
@@ -28,6 +29,7 @@ def _outward(g):
 
 # ---------------------------------------------------------------- face000, the real range map
 
+
 @pytest.fixture(scope="module")
 def face000(face000_path):
     return io.read_scan(face000_path)
@@ -41,9 +43,11 @@ def test_face000_camera_lattice(face000):
     dt = time.perf_counter() - t
     vc = g.vertex_cell
     assert np.all(vc >= 0)
-    distinct = len(np.unique(vc[:, 0] * 10 ** 6 + vc[:, 1])) / len(vc)
-    print(f"face000 camera lattice {g.shape}, distinct {distinct:.5f}, measured fraction "
-          f"{g.info['measured_fraction']:.3f}, {dt:.3f} s")
+    distinct = len(np.unique(vc[:, 0] * 10**6 + vc[:, 1])) / len(vc)
+    print(
+        f"face000 camera lattice {g.shape}, distinct {distinct:.5f}, measured fraction "
+        f"{g.info['measured_fraction']:.3f}, {dt:.3f} s"
+    )
     assert distinct >= 0.99
     assert abs(g.shape[0] - 308) <= 3 and abs(g.shape[1] - 449) <= 3
     assert g.info["lattice_residual_p99"] < 0.1
@@ -58,17 +62,21 @@ def test_face000_lattice_from_mesh_only(face000):
     g = scan.grid_from_points(s["vertices"], s["faces"], strategy="camera", min_island=0)
     assert g.info["lattice_from"] == "mesh"
     vc = g.vertex_cell
-    distinct = len(np.unique(vc[:, 0] * 10 ** 6 + vc[:, 1])) / len(vc)
+    distinct = len(np.unique(vc[:, 0] * 10**6 + vc[:, 1])) / len(vc)
     assert distinct >= 0.99
     assert sorted(g.shape) == pytest.approx([308, 449], abs=25)
     # auto without a camera finds the lattice too
     assert scan.grid_from_points(s["vertices"], s["faces"]).strategy == "camera"
 
 
-
 def _same_grid(a, b):
-    return (a.shape == b.shape and np.array_equal(a.grid, b.grid, equal_nan=True) and np.array_equal(a.mask, b.mask)
-            and np.array_equal(a.vertex_cell, b.vertex_cell) and np.array_equal(a.footprint, b.footprint))
+    return (
+        a.shape == b.shape
+        and np.array_equal(a.grid, b.grid, equal_nan=True)
+        and np.array_equal(a.mask, b.mask)
+        and np.array_equal(a.vertex_cell, b.vertex_cell)
+        and np.array_equal(a.footprint, b.footprint)
+    )
 
 
 @pytest.mark.parametrize("turn", [None, 0, 1, 2])
@@ -76,6 +84,7 @@ def test_face000_same_grid_with_or_without_camera(face000, turn):
     """The pymeshlab door hands over no camera: the lattice from the mesh alone must be the camera's,
     with the same orientation and cells, also when the whole scene (scan and camera) is turned."""
     from scipy.spatial.transform import Rotation
+
     s = dict(face000)
     if turn is not None:
         R = Rotation.random(random_state=turn).as_matrix()
@@ -110,6 +119,7 @@ def test_face000_footprint(face000):
 
 # ---------------------------------------------------------------- every strategy on generated truth
 
+
 def test_camera_strategy_synthetic_rangemap(samples):
     r = samples["rangemap"]
     s = io.read_scan(r["path"])
@@ -127,7 +137,6 @@ def test_camera_strategy_synthetic_rangemap(samples):
         assert np.allclose(g.grid[g.vertex_cell[ok, 0], g.vertex_cell[ok, 1]], s["vertices"][ok])
         assert g.info["cracks_filled"] >= 8 and g.info["holes_filled"] > 0
         assert _outward(g).sum(axis=0) @ (s["camera"]["position"] - s["vertices"].mean(0)) > 0
-
 
 
 def test_synthetic_rangemap_same_grid_with_or_without_camera(samples):
@@ -233,6 +242,7 @@ def test_heightfield_array():
 
 # ---------------------------------------------------------------- footprint
 
+
 def test_footprint_synthetic_mask():
     m = np.zeros((30, 30), bool)
     m[5:25, 5:25] = True
@@ -247,11 +257,12 @@ def test_footprint_synthetic_mask():
     assert not fp[:5].any() and not fp[:, 25:].any()  # exterior not output
     assert fp.sum() == 400
     # the largest piece is always kept, even if small
-    _, k2, i2 = scan.footprint(m, min_island=10 ** 6)
+    _, k2, i2 = scan.footprint(m, min_island=10**6)
     assert k2.sum() == m[5:25, 5:25].sum() and i2["islands_dropped"] == 1
 
 
 # ---------------------------------------------------------------- closed meshes and two sheets
+
 
 def test_bunny_is_refused_with_a_strategy(bunny_path):
     s = io.read_scan(bunny_path)

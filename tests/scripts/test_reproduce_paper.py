@@ -1,5 +1,6 @@
 """scripts/reproduce_paper: --help is help (it made a folder called '--help'), the figures are written,
 and a missing matplotlib is one line naming the extra."""
+
 import os
 import subprocess
 import sys
@@ -10,8 +11,10 @@ SCRIPT = os.path.join(ROOT, "scripts", "reproduce_paper")
 
 def _run(*args, cwd, block=None):
     if block:  # the module made unimportable, as on a machine without the extra
-        code = (f"import runpy, sys; sys.modules[{block!r}] = None; sys.argv = {[SCRIPT, *args]!r}; "
-                f"runpy.run_path({SCRIPT!r}, run_name='__main__')")
+        code = (
+            f"import runpy, sys; sys.modules[{block!r}] = None; sys.argv = {[SCRIPT, *args]!r}; "
+            f"runpy.run_path({SCRIPT!r}, run_name='__main__')"
+        )
         cmd = [sys.executable, "-c", code]
     else:
         cmd = [sys.executable, SCRIPT, *args]

@@ -18,6 +18,7 @@ entry there is a new choice in every door (``tests/app/test_catalogue_sources.py
 * the scan and mesh file formats (:data:`SCAN_FORMATS`, :data:`MESH_FORMATS`, for the doors' help and
   options): :data:`fairspline.io.READERS` and :data:`fairspline.io.WRITERS`.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -109,8 +110,9 @@ class Param:
                 raise TypeError
             v = kind(float(value)) if kind is int else kind(value)
         except (TypeError, ValueError, OverflowError):
-            raise FairsplineError(f"{where} must be {'an integer' if kind is int else 'a number'}, "
-                                  f"not {value!r}") from None
+            raise FairsplineError(
+                f"{where} must be {'an integer' if kind is int else 'a number'}, not {value!r}"
+            ) from None
         if kind is float and not (v == v and abs(v) != float("inf")):
             raise FairsplineError(f"{where} must be a finite number, not {value!r}")
         unit = " " + self.unit if self.unit else ""
@@ -119,7 +121,6 @@ class Param:
         if self.maximum is not None and v > self.maximum:
             raise FairsplineError(f"{where} is {v}; it must be at most {self.maximum}{unit}")
         return v
-
 
     def _check_path(self, value, where):
         items = list(value) if isinstance(value, (list, tuple)) else [value]
@@ -132,8 +133,10 @@ class Param:
             v = os.fspath(v)
             ext = os.path.splitext(v)[1].lower()
             if self.formats and ext not in self.formats:
-                raise FairsplineError(f"{where}: {v}: cannot write {ext or '(no extension)'!r} files; give a name "
-                                      f"ending in one of {', '.join(self.formats)}")
+                raise FairsplineError(
+                    f"{where}: {v}: cannot write {ext or '(no extension)'!r} files; give a name "
+                    f"ending in one of {', '.join(self.formats)}"
+                )
             out.append(v)
         if self.multiple:
             return tuple(out)
@@ -199,15 +202,43 @@ class Filter:
 
 def _grid_params():
     return (
-        Param("grid", "enum", "auto", "How scan vertices become a rectangular parameter grid: auto picks "
-              "camera for range maps with a camera lattice, order for PTX/organised clouds, else plane.",
-              label="Grid strategy", choices=_default_first(STRATEGIES, "auto")),
-        Param("width", "int", 0, "Columns of an organised scan for grid=order (0: from the file header "
-              "or guessed from the vertex order).", label="Grid width", unit="cells", minimum=0, maximum=10**6),
-        Param("cell_size", "float", 0.0, "Bin size for grid=plane/cylinder (0: the median spacing of "
-              "neighbouring vertices).", label="Cell size", unit="mesh units", minimum=0.0),
-        Param("min_island", "int", 200, "Connected pieces of measured cells smaller than this are "
-              "floating islands: dropped and counted.", label="Minimum island", unit="cells", minimum=0),
+        Param(
+            "grid",
+            "enum",
+            "auto",
+            "How scan vertices become a rectangular parameter grid: auto picks "
+            "camera for range maps with a camera lattice, order for PTX/organised clouds, else plane.",
+            label="Grid strategy",
+            choices=_default_first(STRATEGIES, "auto"),
+        ),
+        Param(
+            "width",
+            "int",
+            0,
+            "Columns of an organised scan for grid=order (0: from the file header or guessed from the vertex order).",
+            label="Grid width",
+            unit="cells",
+            minimum=0,
+            maximum=10**6,
+        ),
+        Param(
+            "cell_size",
+            "float",
+            0.0,
+            "Bin size for grid=plane/cylinder (0: the median spacing of neighbouring vertices).",
+            label="Cell size",
+            unit="mesh units",
+            minimum=0.0,
+        ),
+        Param(
+            "min_island",
+            "int",
+            200,
+            "Connected pieces of measured cells smaller than this are floating islands: dropped and counted.",
+            label="Minimum island",
+            unit="cells",
+            minimum=0,
+        ),
     )
 
 
@@ -219,32 +250,72 @@ CAD_UNITS = ("mm", "cm", "m", "um", "in", "ft")
 
 def _cad_params(what):
     return (
-        Param("cad", "path", "", f"Also write {what} for CAD, by the extension: STEP (.step, .stp), IGES (.iges, "
-              ".igs) or Rhino (.3dm); repeatable on the command line. Needs pip install fairspline[cad].",
-              label="CAD file", formats=CAD_EXTENSIONS, multiple=True),
-        Param("cad_units", "enum", "mm", "Length unit of the scan, written into the CAD file (coordinates are "
-              "written as they are, not scaled).", label="CAD units", choices=CAD_UNITS),
+        Param(
+            "cad",
+            "path",
+            "",
+            f"Also write {what} for CAD, by the extension: STEP (.step, .stp), IGES (.iges, "
+            ".igs) or Rhino (.3dm); repeatable on the command line. Needs pip install fairspline[cad].",
+            label="CAD file",
+            formats=CAD_EXTENSIONS,
+            multiple=True,
+        ),
+        Param(
+            "cad_units",
+            "enum",
+            "mm",
+            "Length unit of the scan, written into the CAD file (coordinates are written as they are, not scaled).",
+            label="CAD units",
+            choices=CAD_UNITS,
+        ),
     )
 
 
-def _fit_params(tolerance_help, adp_default=True, alpha_default=1.0,
-                adp_help="Insert additional data points where data is lacking (off: the plain fit, for comparison)."):
+def _fit_params(
+    tolerance_help,
+    adp_default=True,
+    alpha_default=1.0,
+    adp_help="Insert additional data points where data is lacking (off: the plain fit, for comparison).",
+):
     return (
         Param("tolerance", "float", 0.0, tolerance_help, label="Tolerance", unit="mesh units", minimum=0.0),
-        Param("alpha", "float", alpha_default, "Stretching weight of the energy (paper eq. 1; the paper uses 1)." + (
-              " 0 by default for curves: in a smoothing fit stretching shortens the curve and adds inflections."
-              if alpha_default == 0.0 else " Small by default for surfaces: stretching makes filled holes sag "
-              "(tests/core/test_holes.py)." if alpha_default != 1.0 else ""), label="Alpha", minimum=0.0),
+        Param(
+            "alpha",
+            "float",
+            alpha_default,
+            "Stretching weight of the energy (paper eq. 1; the paper uses 1)."
+            + (
+                " 0 by default for curves: in a smoothing fit stretching shortens the curve and adds inflections."
+                if alpha_default == 0.0
+                else " Small by default for surfaces: stretching makes filled holes sag (tests/core/test_holes.py)."
+                if alpha_default != 1.0
+                else ""
+            ),
+            label="Alpha",
+            minimum=0.0,
+        ),
         Param("beta", "float", 1.0, "Bending weight of the energy (paper eq. 1).", label="Beta", minimum=0.0),
-        Param("parameterization", "enum", "chord", "How gaps are measured to place the additional data "
-              "points (paper Fig. 2).", label="Parameterization", choices=_default_first(PARAMETERIZATIONS, "chord")),
+        Param(
+            "parameterization",
+            "enum",
+            "chord",
+            "How gaps are measured to place the additional data points (paper Fig. 2).",
+            label="Parameterization",
+            choices=_default_first(PARAMETERIZATIONS, "chord"),
+        ),
         Param("adp", "bool", adp_default, adp_help, label="Additional data points"),
         Param("degree", "int", 3, "Degree of the B-spline.", label="Degree", minimum=2, maximum=5),
-        Param("smoothing", "enum", "auto", "How an approximation meets the tolerance: auto fairs the measured "
-              "data too (penalised least squares: enough segments to resolve the data, then the energy's weight "
-              "lambda that brings the RMS to the tolerance); paper is the paper's least number of segments, "
-              "where only the inserted points are faired.", label="Smoothing",
-              choices=_default_first(SMOOTHING, "auto")),
+        Param(
+            "smoothing",
+            "enum",
+            "auto",
+            "How an approximation meets the tolerance: auto fairs the measured "
+            "data too (penalised least squares: enough segments to resolve the data, then the energy's weight "
+            "lambda that brings the RMS to the tolerance); paper is the paper's least number of segments, "
+            "where only the inserted points are faired.",
+            label="Smoothing",
+            choices=_default_first(SMOOTHING, "auto"),
+        ),
     )
 
 
@@ -252,46 +323,116 @@ SURFACE = Filter(
     name="generate_fair_bspline_surface",
     menu_name="Fair B-spline Surface from Scan Grid",
     meshlab_class=("RangeMap", "Remeshing", "VertexColoring"),
-    info=("Fits a fair B-spline surface to a digitized scan grid (Vassilev, Fair B-spline interpolation and "
-          "approximation by insertion of additional data points). The scan is resampled into a rectangular "
-          "parameter grid; missing cells and sparse gaps become unknown data points chosen to minimise a "
-          "stretching-and-bending energy. The surface is tessellated over the scan's footprint (holes and "
-          "cracks filled, small floating islands dropped) and coloured by its exact curvature, which is "
-          "also stored in vertex quality and per-vertex attributes."),
-    params=_grid_params() + (
-        Param("mode", "enum", "approximate", "approximate: least segments meeting the tolerance; "
-              "interpolate: pass through every measured sample; fill: keep every measured vertex and its "
-              "faces and patch only the holes and cracks (the surface interpolates the measured cells).",
-              label="Mode", choices=("approximate", "interpolate", "fill")),
-    ) + _fit_params("Bound on the RMS distance from measured samples to the surface (0: auto, the scan's "
-                    "noise estimated from lattice differences, reported as noise). Ignored when segments are given.",
-                    adp_default=False, alpha_default=0.01,
-                    adp_help="Also insert whole rows and columns of data points where the grid has genuinely sparse "
-                    "rows or columns (the robust rule: not from depth jumps or noise; paper section 3; missing cells "
-                    "are always unknowns). Off by default for camera scans, whose rows are evenly spaced in the "
-                    "image (face000: 17 rows and 42 columns at grazing bands).") + (
-        Param("segments_u", "int", 0, "Segments along the grid rows (0: least number meeting the "
-              "tolerance).", label="Segments u", minimum=0, maximum=100000),
-        Param("segments_v", "int", 0, "Segments along the grid columns (0: least number meeting the "
-              "tolerance).", label="Segments v", minimum=0, maximum=100000),
-        Param("energy", "enum", "thin-plate", "Energy that decides the surface where data is missing: "
-              "thin-plate (Celniker-Gossard; fills noisy and real scans best in BENCHMARKS.md) or paper "
-              "(the product functional, eq. 16; best on smooth noise-free sheets).", label="Energy",
-              choices=_default_first(ENERGIES, "thin-plate")),
-        Param("resolution", "float", 1.0, "Tessellation density relative to the parameter grid "
-              "(1: one vertex per grid cell).", label="Resolution", unit="x grid", minimum=0.05, maximum=16.0),
-        Param("curvature", "enum", "mean", "Curvature field shown in vertex colour and quality.",
-              label="Curvature", choices=(*_default_first(CURVATURE_FIELDS, "mean"), "none")),
-        Param("percentile", "float", 2.0, "Robust colour range: clip the curvature at this percentile "
-              "and its complement.", label="Colour percentile", unit="%", minimum=0.0, maximum=49.0),
-        Param("inserted_layer", "bool", False, "Also add a point layer with the inserted data points.",
-              label="Add inserted points layer"),
-        Param("control_net_layer", "bool", False, "Also add a layer with the control net.",
-              label="Add control net layer"),
-        Param("max_memory", "float", 0.0, "Refuse solves estimated to need more memory than this; a "
-              "tolerance search stays within it (0: the memory available).", label="Memory limit", unit="MB",
-              minimum=0.0),
-    ) + _cad_params("the fair surface as a B-spline face trimmed to the scan's footprint"),
+    info=(
+        "Fits a fair B-spline surface to a digitized scan grid (Vassilev, Fair B-spline interpolation and "
+        "approximation by insertion of additional data points). The scan is resampled into a rectangular "
+        "parameter grid; missing cells and sparse gaps become unknown data points chosen to minimise a "
+        "stretching-and-bending energy. The surface is tessellated over the scan's footprint (holes and "
+        "cracks filled, small floating islands dropped) and coloured by its exact curvature, which is "
+        "also stored in vertex quality and per-vertex attributes."
+    ),
+    params=_grid_params()
+    + (
+        Param(
+            "mode",
+            "enum",
+            "approximate",
+            "approximate: least segments meeting the tolerance; "
+            "interpolate: pass through every measured sample; fill: keep every measured vertex and its "
+            "faces and patch only the holes and cracks (the surface interpolates the measured cells).",
+            label="Mode",
+            choices=("approximate", "interpolate", "fill"),
+        ),
+    )
+    + _fit_params(
+        "Bound on the RMS distance from measured samples to the surface (0: auto, the scan's "
+        "noise estimated from lattice differences, reported as noise). Ignored when segments are given.",
+        adp_default=False,
+        alpha_default=0.01,
+        adp_help="Also insert whole rows and columns of data points where the grid has genuinely sparse "
+        "rows or columns (the robust rule: not from depth jumps or noise; paper section 3; missing cells "
+        "are always unknowns). Off by default for camera scans, whose rows are evenly spaced in the "
+        "image (face000: 17 rows and 42 columns at grazing bands).",
+    )
+    + (
+        Param(
+            "segments_u",
+            "int",
+            0,
+            "Segments along the grid rows (0: least number meeting the tolerance).",
+            label="Segments u",
+            minimum=0,
+            maximum=100000,
+        ),
+        Param(
+            "segments_v",
+            "int",
+            0,
+            "Segments along the grid columns (0: least number meeting the tolerance).",
+            label="Segments v",
+            minimum=0,
+            maximum=100000,
+        ),
+        Param(
+            "energy",
+            "enum",
+            "thin-plate",
+            "Energy that decides the surface where data is missing: "
+            "thin-plate (Celniker-Gossard; fills noisy and real scans best in BENCHMARKS.md) or paper "
+            "(the product functional, eq. 16; best on smooth noise-free sheets).",
+            label="Energy",
+            choices=_default_first(ENERGIES, "thin-plate"),
+        ),
+        Param(
+            "resolution",
+            "float",
+            1.0,
+            "Tessellation density relative to the parameter grid (1: one vertex per grid cell).",
+            label="Resolution",
+            unit="x grid",
+            minimum=0.05,
+            maximum=16.0,
+        ),
+        Param(
+            "curvature",
+            "enum",
+            "mean",
+            "Curvature field shown in vertex colour and quality.",
+            label="Curvature",
+            choices=(*_default_first(CURVATURE_FIELDS, "mean"), "none"),
+        ),
+        Param(
+            "percentile",
+            "float",
+            2.0,
+            "Robust colour range: clip the curvature at this percentile and its complement.",
+            label="Colour percentile",
+            unit="%",
+            minimum=0.0,
+            maximum=49.0,
+        ),
+        Param(
+            "inserted_layer",
+            "bool",
+            False,
+            "Also add a point layer with the inserted data points.",
+            label="Add inserted points layer",
+        ),
+        Param(
+            "control_net_layer", "bool", False, "Also add a layer with the control net.", label="Add control net layer"
+        ),
+        Param(
+            "max_memory",
+            "float",
+            0.0,
+            "Refuse solves estimated to need more memory than this; a "
+            "tolerance search stays within it (0: the memory available).",
+            label="Memory limit",
+            unit="MB",
+            minimum=0.0,
+        ),
+    )
+    + _cad_params("the fair surface as a B-spline face trimmed to the scan's footprint"),
     run=".pipeline:run_surface",
     outputs=("mesh", "inserted", "control_net"),
 )
@@ -300,26 +441,62 @@ CURVE = Filter(
     name="generate_fair_bspline_curve",
     menu_name="Fair B-spline Curve from Polyline",
     meshlab_class=("MeshCreation", "VertexColoring"),
-    info=("Fits a fair B-spline curve to an ordered polyline: the edges of an edge layer, the vertex order of "
-          "a point layer, or the longest boundary loop of a mesh. Additional data points are inserted where "
-          "the points are sparse and chosen to minimise a stretching-and-bending energy (Vassilev). Adds an "
-          "edge layer with the curve, its curvature in vertex quality and colour."),
+    info=(
+        "Fits a fair B-spline curve to an ordered polyline: the edges of an edge layer, the vertex order of "
+        "a point layer, or the longest boundary loop of a mesh. Additional data points are inserted where "
+        "the points are sparse and chosen to minimise a stretching-and-bending energy (Vassilev). Adds an "
+        "edge layer with the curve, its curvature in vertex quality and colour."
+    ),
     params=(
-        Param("source", "enum", "auto", "Which polyline: auto (the edges, else the longest boundary loop, else "
-              "the vertex order of points that are in polyline order; a closed mesh or a point cloud is an "
-              "error), or that source alone (vertex_order: the points in file order).",
-              label="Source", choices=("auto", "edges", "vertex_order", "boundary")),
-        Param("mode", "enum", "interpolate", "interpolate: through every point; approximate: least "
-              "segments meeting the tolerance.", label="Mode", choices=("interpolate", "approximate")),
-    ) + _fit_params("Bound on the RMS distance from the points to the curve, for mode=approximate (0: auto, "
-                    "the points' noise estimated from their differences).", alpha_default=0.0) + (
-        Param("segments", "int", 0, "Segments of the approximating curve (0: least meeting the tolerance).",
-              label="Segments", minimum=0, maximum=10**7),
-        Param("samples", "int", 16, "Output vertices per segment.", label="Samples per segment",
-              minimum=1, maximum=1000),
-        Param("percentile", "float", 2.0, "Robust colour range percentile.", label="Colour percentile",
-              unit="%", minimum=0.0, maximum=49.0),
-    ) + _cad_params("the fair curve as a B-spline curve"),
+        Param(
+            "source",
+            "enum",
+            "auto",
+            "Which polyline: auto (the edges, else the longest boundary loop, else "
+            "the vertex order of points that are in polyline order; a closed mesh or a point cloud is an "
+            "error), or that source alone (vertex_order: the points in file order).",
+            label="Source",
+            choices=("auto", "edges", "vertex_order", "boundary"),
+        ),
+        Param(
+            "mode",
+            "enum",
+            "interpolate",
+            "interpolate: through every point; approximate: least segments meeting the tolerance.",
+            label="Mode",
+            choices=("interpolate", "approximate"),
+        ),
+    )
+    + _fit_params(
+        "Bound on the RMS distance from the points to the curve, for mode=approximate (0: auto, "
+        "the points' noise estimated from their differences).",
+        alpha_default=0.0,
+    )
+    + (
+        Param(
+            "segments",
+            "int",
+            0,
+            "Segments of the approximating curve (0: least meeting the tolerance).",
+            label="Segments",
+            minimum=0,
+            maximum=10**7,
+        ),
+        Param(
+            "samples", "int", 16, "Output vertices per segment.", label="Samples per segment", minimum=1, maximum=1000
+        ),
+        Param(
+            "percentile",
+            "float",
+            2.0,
+            "Robust colour range percentile.",
+            label="Colour percentile",
+            unit="%",
+            minimum=0.0,
+            maximum=49.0,
+        ),
+    )
+    + _cad_params("the fair curve as a B-spline curve"),
     run=".pipeline:run_curve",
     outputs=("curve",),
 )
@@ -328,10 +505,12 @@ GRID = Filter(
     name="generate_scan_parameter_grid",
     menu_name="Scan Parameter Grid",
     meshlab_class=("RangeMap",),
-    info=("Resamples a scan into the rectangular parameter grid the fair B-spline filters use, and adds it as "
-          "a mesh layer: one vertex per grid cell, measured cells with quality 1, missing cells (filled by "
-          "the surface filter) with quality 0. Shows how the camera lattice, vertex order or planar and "
-          "cylindrical binning read the scan."),
+    info=(
+        "Resamples a scan into the rectangular parameter grid the fair B-spline filters use, and adds it as "
+        "a mesh layer: one vertex per grid cell, measured cells with quality 1, missing cells (filled by "
+        "the surface filter) with quality 0. Shows how the camera lattice, vertex order or planar and "
+        "cylindrical binning read the scan."
+    ),
     params=_grid_params(),
     run=".pipeline:run_grid",
     outputs=("grid",),
@@ -341,38 +520,86 @@ FILL = Filter(
     name="meshing_close_holes_fair_bspline",
     menu_name="Close Holes with Fair B-spline Patches",
     meshlab_class=("Remeshing",),
-    info=("Closes the holes of a triangle mesh with fair B-spline patches and keeps every vertex and face of "
-          "the mesh as it is. For each hole, the rim and a few rings of faces around it are resampled as a "
-          "height field over a local plane; the cells inside the hole are unknown data points chosen to "
-          "minimise a stretching-and-bending energy (Vassilev's fair interpolation), so the patch continues "
-          "the surrounding surface smoothly. The patch is tessellated at the rim's edge length and stitched "
-          "to the rim vertices exactly. A hole whose surroundings are not a height field over any plane (a "
-          "tube, a fold, an outer border) or that is larger than the limits is left open, with the reason "
-          "in the results."),
+    info=(
+        "Closes the holes of a triangle mesh with fair B-spline patches and keeps every vertex and face of "
+        "the mesh as it is. For each hole, the rim and a few rings of faces around it are resampled as a "
+        "height field over a local plane; the cells inside the hole are unknown data points chosen to "
+        "minimise a stretching-and-bending energy (Vassilev's fair interpolation), so the patch continues "
+        "the surrounding surface smoothly. The patch is tessellated at the rim's edge length and stitched "
+        "to the rim vertices exactly. A hole whose surroundings are not a height field over any plane (a "
+        "tube, a fold, an outer border) or that is larger than the limits is left open, with the reason "
+        "in the results."
+    ),
     params=(
-        Param("max_hole_edges", "int", 0, "Largest hole to close, in boundary edges (0: no limit).",
-              label="Max hole edges", unit="edges", minimum=0),
-        Param("max_hole_size", "float", 25.0, "Largest hole to close: the rim's diameter as a share of the "
-              "mesh's bounding-box diagonal (0: no limit). An open surface's outer border is larger and "
-              "stays open.", label="Max hole size", unit="% of diagonal", minimum=0.0, maximum=1000.0),
-        Param("rings", "int", 2, "Rings of faces around each hole that the patch interpolates; it meets "
-              "them with continuous tangent and curvature.", label="Rings", unit="rings", minimum=1, maximum=50),
+        Param(
+            "max_hole_edges",
+            "int",
+            0,
+            "Largest hole to close, in boundary edges (0: no limit).",
+            label="Max hole edges",
+            unit="edges",
+            minimum=0,
+        ),
+        Param(
+            "max_hole_size",
+            "float",
+            25.0,
+            "Largest hole to close: the rim's diameter as a share of the "
+            "mesh's bounding-box diagonal (0: no limit). An open surface's outer border is larger and "
+            "stays open.",
+            label="Max hole size",
+            unit="% of diagonal",
+            minimum=0.0,
+            maximum=1000.0,
+        ),
+        Param(
+            "rings",
+            "int",
+            2,
+            "Rings of faces around each hole that the patch interpolates; it meets "
+            "them with continuous tangent and curvature.",
+            label="Rings",
+            unit="rings",
+            minimum=1,
+            maximum=50,
+        ),
         # as the surface filter's, with the defaults pinned: the patches were measured with these (BENCHMARKS.md)
         dataclasses.replace(SURFACE.param("energy"), default="thin-plate"),
-        dataclasses.replace(SURFACE.param("alpha"), default=0.01, help="Stretching weight of the energy (paper "
-                            "eq. 1), per cell of the hole's local grid (0.75 x the rings' edge length). Small: "
-                            "stretching flattens the patch (alpha = 0.1 doubles the error on pymeshlab's bunny; "
-                            "0 is the pure thin plate)."),
+        dataclasses.replace(
+            SURFACE.param("alpha"),
+            default=0.01,
+            help="Stretching weight of the energy (paper "
+            "eq. 1), per cell of the hole's local grid (0.75 x the rings' edge length). Small: "
+            "stretching flattens the patch (alpha = 0.1 doubles the error on pymeshlab's bunny; "
+            "0 is the pure thin plate).",
+        ),
         dataclasses.replace(SURFACE.param("beta"), default=1.0),
         dataclasses.replace(SURFACE.param("degree"), default=3),
-        Param("resolution", "float", 1.0, "Patch vertex spacing relative to the rim's mean edge length "
-              "(1: the rim's own edge length; 2: twice as dense).", label="Resolution", unit="x rim",
-              minimum=0.1, maximum=10.0),
-        Param("select_patch", "bool", True, "Select the patch faces in the new layer (as MeshLab's Close "
-              "Holes does); they also have face quality = hole number.", label="Select patch faces"),
-        dataclasses.replace(SURFACE.param("curvature"), default="none",
-                            help="Colour the patch vertices by this curvature of their B-spline (vertex "
-                            "quality too; the mesh's own vertices stay grey), or none."),
+        Param(
+            "resolution",
+            "float",
+            1.0,
+            "Patch vertex spacing relative to the rim's mean edge length "
+            "(1: the rim's own edge length; 2: twice as dense).",
+            label="Resolution",
+            unit="x rim",
+            minimum=0.1,
+            maximum=10.0,
+        ),
+        Param(
+            "select_patch",
+            "bool",
+            True,
+            "Select the patch faces in the new layer (as MeshLab's Close "
+            "Holes does); they also have face quality = hole number.",
+            label="Select patch faces",
+        ),
+        dataclasses.replace(
+            SURFACE.param("curvature"),
+            default="none",
+            help="Colour the patch vertices by this curvature of their B-spline (vertex "
+            "quality too; the mesh's own vertices stay grey), or none.",
+        ),
         SURFACE.param("percentile"),
     ),
     run=".fill:run_fill",
@@ -417,8 +644,7 @@ def check_params(filt, params):
     known = {p.name: p for p in filt.params}
     unknown = sorted(set(params) - set(known))
     if unknown:
-        raise FairsplineError(f"{filt.name}: unknown parameter(s) {', '.join(unknown)}; "
-                              f"known: {', '.join(known)}")
+        raise FairsplineError(f"{filt.name}: unknown parameter(s) {', '.join(unknown)}; known: {', '.join(known)}")
     out = filt.defaults()
     for k, v in params.items():
         out[k] = known[k].check(v, filt.name)
@@ -433,14 +659,35 @@ def catalogue_json():
     str
         A list of filters with their parameters (type, default, help, label, unit, choices, range).
     """
-    return json.dumps([{
-        "name": f.name, "menu_name": f.menu_name, "meshlab_class": list(f.meshlab_class), "info": f.info,
-        "outputs": list(f.outputs),
-        "params": [{"name": p.name, "type": p.type, "default": p.default, "help": p.help,
-                    "label": p.label or p.name, "unit": p.unit, "choices": list(p.choices),
-                    "minimum": p.minimum, "maximum": p.maximum, "formats": list(p.formats),
-                    "multiple": p.multiple} for p in f.params],
-    } for f in FILTERS], indent=1)
+    return json.dumps(
+        [
+            {
+                "name": f.name,
+                "menu_name": f.menu_name,
+                "meshlab_class": list(f.meshlab_class),
+                "info": f.info,
+                "outputs": list(f.outputs),
+                "params": [
+                    {
+                        "name": p.name,
+                        "type": p.type,
+                        "default": p.default,
+                        "help": p.help,
+                        "label": p.label or p.name,
+                        "unit": p.unit,
+                        "choices": list(p.choices),
+                        "minimum": p.minimum,
+                        "maximum": p.maximum,
+                        "formats": list(p.formats),
+                        "multiple": p.multiple,
+                    }
+                    for p in f.params
+                ],
+            }
+            for f in FILTERS
+        ],
+        indent=1,
+    )
 
 
 if __name__ == "__main__":

@@ -21,6 +21,7 @@ fair interpolation of the scan grid, one window around each gap.
 
 Like :mod:`fairspline.app.pipeline`, nothing here reads or writes files.
 """
+
 from __future__ import annotations
 
 import time
@@ -62,9 +63,11 @@ def _mesh(scan):
     v = np.asarray(scan["vertices"], float)
     f = scan.get("faces")
     if f is None or not len(f):
-        raise FairsplineError(f"the input has {len(v)} vertices and no faces (a point cloud); closing holes needs "
-                              "a triangle mesh — reconstruct a surface first (e.g. MeshLab's Screened Poisson, "
-                              "or `fairspline surface` for a scan)")
+        raise FairsplineError(
+            f"the input has {len(v)} vertices and no faces (a point cloud); closing holes needs "
+            "a triangle mesh — reconstruct a surface first (e.g. MeshLab's Screened Poisson, "
+            "or `fairspline surface` for a scan)"
+        )
     f = np.asarray(f, np.int64)
     if not np.all(np.isfinite(v[np.unique(f)])):
         raise FairsplineError("faces use vertices with NaN or infinite coordinates; remove those vertices first")
@@ -74,21 +77,27 @@ def _mesh(scan):
 def _check_topology(topo):
     if len(topo.nonmanifold_edges):
         a, b = (int(x) for x in topo.nonmanifold_edges[0])
-        raise FairsplineError(f"the mesh has {len(topo.nonmanifold_edges)} non-manifold edge(s) (shared by more "
-                              f"than two faces, e.g. vertices {a}-{b}), so its holes are not well defined; repair "
-                              "them first (pymeshlab: ms.meshing_repair_non_manifold_edges(); MeshLab: Filters > "
-                              "Cleaning and Repairing > Repair non Manifold Edges)")
+        raise FairsplineError(
+            f"the mesh has {len(topo.nonmanifold_edges)} non-manifold edge(s) (shared by more "
+            f"than two faces, e.g. vertices {a}-{b}), so its holes are not well defined; repair "
+            "them first (pymeshlab: ms.meshing_repair_non_manifold_edges(); MeshLab: Filters > "
+            "Cleaning and Repairing > Repair non Manifold Edges)"
+        )
     if len(topo.bad_rim_vertices):
         k = int(topo.bad_rim_vertices[0])
-        raise FairsplineError(f"the mesh has {len(topo.bad_rim_vertices)} non-manifold rim vertex(es) (e.g. "
-                              f"vertex {k}: more than one hole, or a flipped face, meets there), so the hole "
-                              "rims are ambiguous; repair them first (pymeshlab: "
-                              "ms.meshing_repair_non_manifold_vertices(), ms.meshing_re_orient_faces_coherently())")
+        raise FairsplineError(
+            f"the mesh has {len(topo.bad_rim_vertices)} non-manifold rim vertex(es) (e.g. "
+            f"vertex {k}: more than one hole, or a flipped face, meets there), so the hole "
+            "rims are ambiguous; repair them first (pymeshlab: "
+            "ms.meshing_repair_non_manifold_vertices(), ms.meshing_re_orient_faces_coherently())"
+        )
     if len(topo.misoriented_edges):
         a, b = (int(x) for x in topo.misoriented_edges[0])
-        raise FairsplineError(f"the faces are not consistently oriented ({len(topo.misoriented_edges)} edge(s) "
-                              f"used twice the same way, e.g. {a}-{b}), so a patch cannot be oriented; re-orient "
-                              "them first (pymeshlab: ms.meshing_re_orient_faces_coherently())")
+        raise FairsplineError(
+            f"the faces are not consistently oriented ({len(topo.misoriented_edges)} edge(s) "
+            f"used twice the same way, e.g. {a}-{b}), so a patch cannot be oriented; re-orient "
+            "them first (pymeshlab: ms.meshing_re_orient_faces_coherently())"
+        )
 
 
 def _diameter(points, cap=2000):
@@ -96,7 +105,7 @@ def _diameter(points, cap=2000):
     p = points[np.linspace(0, len(points) - 1, min(len(points), cap)).astype(int)]
     best = 0.0
     for k in range(0, len(p), 256):
-        d = np.linalg.norm(p[k:k + 256, None] - p[None], axis=-1)
+        d = np.linalg.norm(p[k : k + 256, None] - p[None], axis=-1)
         best = max(best, float(d.max()))
     return best
 
@@ -109,8 +118,9 @@ def _graph_curvature(fit, u, v, du, dv):
     z = np.zeros_like(u)
     ru = np.stack([np.full_like(u, du), z, d[1, 0]], 1)
     rv = np.stack([z, np.full_like(u, dv), d[0, 1]], 1)
-    return surface_curvature(ru, rv, np.stack([z, z, d[2, 0]], 1), np.stack([z, z, d[1, 1]], 1),
-                             np.stack([z, z, d[0, 2]], 1))
+    return surface_curvature(
+        ru, rv, np.stack([z, z, d[2, 0]], 1), np.stack([z, z, d[1, 1]], 1), np.stack([z, z, d[0, 2]], 1)
+    )
 
 
 def _cell_params(params, n):
@@ -134,8 +144,9 @@ def _patch(V, F, loop, adjacency, p, n_next):
     edge = float(np.median(np.linalg.norm(e, axis=2)))
     hg = hole_grid(V, loop, ring_faces, np.flatnonzero(dist > 0), CELL * edge)
     t1 = time.perf_counter()
-    fit = interpolate_surface(hg.heights, mask=hg.mask, energy=p["energy"], alpha=p["alpha"], beta=p["beta"],
-                              adp=False, degree=p["degree"])
+    fit = interpolate_surface(
+        hg.heights, mask=hg.mask, energy=p["energy"], alpha=p["alpha"], beta=p["beta"], adp=False, degree=p["degree"]
+    )
     t2 = time.perf_counter()
     rim = hg.rim
     spacing = float(np.mean(np.linalg.norm(np.roll(rim, -1, axis=0) - rim, axis=1))) / p["resolution"]
@@ -152,16 +163,25 @@ def _patch(V, F, loop, adjacency, p, n_next):
     curv = _graph_curvature(fit, u, v, hg.cell / su, hg.cell / sv) if len(pts) else None
     # the patch runs counter-clockwise seen from n, the faces around it too: every rim edge a -> b of
     # the loop appears as b -> a in the patch (checked, since a wrong patch would make the mesh non-orientable)
-    he = set(zip(faces[:, 0].tolist(), faces[:, 1].tolist())) | set(zip(faces[:, 1].tolist(), faces[:, 2].tolist())) \
+    he = (
+        set(zip(faces[:, 0].tolist(), faces[:, 1].tolist()))
+        | set(zip(faces[:, 1].tolist(), faces[:, 2].tolist()))
         | set(zip(faces[:, 2].tolist(), faces[:, 0].tolist()))
+    )
     if not all((int(loop[(k + 1) % m]), int(loop[k])) in he for k in range(m)):
         raise RuntimeError("a patch does not run its rim the opposite way to the faces around it")
     local = np.where(faces >= n_next, faces - n_next + len(V), faces)  # into [V, new]
     _check_clear(V, F, ring_index, np.concatenate([V, new])[local])
-    info = {"rim_edges": m, "grid": list(hg.mask.shape), "sampled_cells": int(hg.mask.sum()),
-            "unknown_cells": int((~hg.mask).sum()), "steepest_face_deg": float(np.degrees(np.arccos(hg.min_cos))),
-            "patch_vertices": int(len(pts)), "patch_faces": int(len(faces)),
-            "seconds": {"grid": t1 - t0, "fit": t2 - t1, "tessellate": time.perf_counter() - t2}}
+    info = {
+        "rim_edges": m,
+        "grid": list(hg.mask.shape),
+        "sampled_cells": int(hg.mask.sum()),
+        "unknown_cells": int((~hg.mask).sum()),
+        "steepest_face_deg": float(np.degrees(np.arccos(hg.min_cos))),
+        "patch_vertices": int(len(pts)),
+        "patch_faces": int(len(faces)),
+        "seconds": {"grid": t1 - t0, "fit": t2 - t1, "tessellate": time.perf_counter() - t2},
+    }
     return new, faces, curv, info
 
 
@@ -176,8 +196,10 @@ def _check_clear(V, F, ring_index, tris):
         return
     hit = triangles_cross(tris, T[near])
     if hit.any():
-        raise OpenHole(f"the patch would cut through the surface beyond the rings ({int(hit.sum())} patch faces "
-                       "cross other faces of the mesh); give more rings or close it by hand")
+        raise OpenHole(
+            f"the patch would cut through the surface beyond the rings ({int(hit.sum())} patch faces "
+            "cross other faces of the mesh); give more rings or close it by hand"
+        )
 
 
 def run_fill(scan, progress=None, **params):
@@ -219,14 +241,20 @@ def run_fill(scan, progress=None, **params):
     for k, loop in enumerate(topo.loops):
         _progress(progress, 0.05 + 0.9 * k / len(topo.loops), f"hole {k + 1} of {len(topo.loops)}")
         size = _diameter(V[loop])
-        rec = {"hole": k, "rim_edges": int(len(loop)), "size": size,
-               "size_percent": 100.0 * size / diag if diag > 0 else 0.0}
+        rec = {
+            "hole": k,
+            "rim_edges": int(len(loop)),
+            "size": size,
+            "size_percent": 100.0 * size / diag if diag > 0 else 0.0,
+        }
         reason = None
         if p["max_hole_edges"] and len(loop) > p["max_hole_edges"]:
             reason = f"larger than max_hole_edges ({len(loop)} > {p['max_hole_edges']} edges)"
         elif p["max_hole_size"] and rec["size_percent"] > p["max_hole_size"]:
-            reason = (f"larger than max_hole_size ({rec['size_percent']:.3g}% > {p['max_hole_size']:g}% of the "
-                      f"bounding-box diagonal)")
+            reason = (
+                f"larger than max_hole_size ({rec['size_percent']:.3g}% > {p['max_hole_size']:g}% of the "
+                f"bounding-box diagonal)"
+            )
         if reason is None:
             t1 = time.perf_counter()
             try:
@@ -249,18 +277,26 @@ def run_fill(scan, progress=None, **params):
     left = [{k: h[k] for k in ("hole", "rim_edges", "size", "reason")} for h in holes if h["status"] == "open"]
     times["total"] = time.perf_counter() - t0
     measures = {
-        "holes_found": len(holes), "holes_closed": len(closed), "holes_left_open": len(left), "left_open": left,
-        "holes": holes, "patch_vertices": int(layer["vertices"].shape[0] - len(V)),
+        "holes_found": len(holes),
+        "holes_closed": len(closed),
+        "holes_left_open": len(left),
+        "left_open": left,
+        "holes": holes,
+        "patch_vertices": int(layer["vertices"].shape[0] - len(V)),
         "filled_samples": int(layer["vertices"].shape[0] - len(V)),
-        "patch_faces": int(layer["faces"].shape[0] - len(F)), "vertices": int(layer["vertices"].shape[0]),
-        "faces": int(layer["faces"].shape[0]), "timings": times, "curvature": p["curvature"],
+        "patch_faces": int(layer["faces"].shape[0] - len(F)),
+        "vertices": int(layer["vertices"].shape[0]),
+        "faces": int(layer["faces"].shape[0]),
+        "timings": times,
+        "curvature": p["curvature"],
         "curvature_range": layer.pop("_range", None),
     }
     if not holes:  # not an error: a batch of meshes may hold closed ones (the doors show it as a notice)
         measures["note"] = "the mesh has no holes (no boundary edges); the new layer is a copy of it"
         warnings.warn(measures["note"], FairsplineWarning, stacklevel=2)
-    measures["summary"] = (f"closed {len(closed)} of {len(holes)} hole(s) with {measures['patch_faces']} patch "
-                           f"faces" + (f", {len(left)} left open" if left else ""))
+    measures["summary"] = f"closed {len(closed)} of {len(holes)} hole(s) with {measures['patch_faces']} patch faces" + (
+        f", {len(left)} left open" if left else ""
+    )
     _progress(progress, 1.0, "done")
     return {"layers": [layer], "measures": measures}
 
@@ -272,8 +308,13 @@ def _fill_layer(V, F, new_v, new_f, new_id, curv, p):
     faces = np.concatenate([F] + new_f) if new_f else F.copy()
     vid = np.concatenate([np.zeros(len(V))] + [a for a, _ in new_id]) if new_id else np.zeros(len(V))
     fid = np.concatenate([np.zeros(len(F))] + [b for _, b in new_id]) if new_id else np.zeros(len(F))
-    layer = {"name": "closed_holes_fair_bspline", "vertices": verts, "faces": faces, "face_quality": fid,
-             "attributes": {"fill_patch": vid}}
+    layer = {
+        "name": "closed_holes_fair_bspline",
+        "vertices": verts,
+        "faces": faces,
+        "face_quality": fid,
+        "attributes": {"fill_patch": vid},
+    }
     if p["select_patch"]:
         layer["face_selection"] = fid > 0
     field = p["curvature"]
@@ -281,11 +322,11 @@ def _fill_layer(V, F, new_v, new_f, new_id, curv, p):
         vals = np.full(len(verts), np.nan)
         if nv:
             c = {k: np.concatenate([x[k] for x in curv if x is not None]) for k in ("gaussian", "mean", "k1", "k2")}
-            vals[len(V):] = curvature_field(c, field)
+            vals[len(V) :] = curvature_field(c, field)
             for k, a in c.items():
                 layer["attributes"][f"curvature_{k}"] = np.r_[np.zeros(len(V)), a]
         rgba, rng = colorize(vals, p["percentile"], signed=CURVATURE_FIELDS[field].signed)
-        rgba[:len(V)] = _GREY
+        rgba[: len(V)] = _GREY
         layer["vertex_colors"], layer["vertex_quality"] = rgba, np.nan_to_num(vals)
         layer["_range"] = list(rng)
     return layer
@@ -320,14 +361,19 @@ def fill_scan(scan, sg, footprint, p, times, progress=None):
     and ``cells`` (the grid cell of each output vertex).
     """
     from scipy import ndimage
+
     if p["control_net_layer"]:
-        raise FairsplineError("mode=fill solves one window per gap, so there is no single control net; turn "
-                              "control_net_layer off or use mode=interpolate")
+        raise FairsplineError(
+            "mode=fill solves one window per gap, so there is no single control net; turn "
+            "control_net_layer off or use mode=interpolate"
+        )
     collisions = int(sg.info.get("collisions", 0))
     if collisions:
-        raise FairsplineError(f"mode=fill keeps every measured vertex, so it needs one vertex per grid cell, but "
-                              f"{collisions} vertices share a cell with another (grid={sg.strategy} bins them); "
-                              "give a smaller cell_size, a lattice strategy (camera, order), or mode=interpolate")
+        raise FairsplineError(
+            f"mode=fill keeps every measured vertex, so it needs one vertex per grid cell, but "
+            f"{collisions} vertices share a cell with another (grid={sg.strategy} bins them); "
+            "give a smaller cell_size, a lattice strategy (camera, order), or mode=interpolate"
+        )
     t0 = time.perf_counter()
     V = np.asarray(scan["vertices"], float)
     vc = np.asarray(sg.vertex_cell)
@@ -337,16 +383,23 @@ def fill_scan(scan, sg, footprint, p, times, progress=None):
     lab, n_gaps = ndimage.label(gaps, structure=np.ones((3, 3), bool))
     values = np.full(mask.shape + (3,), np.nan)
     curv = {k: np.full(mask.shape, np.nan) for k in ("gaussian", "mean", "k1", "k2")}
-    kw = dict(alpha=p["alpha"], beta=p["beta"], parameterization=p["parameterization"], adp=p["adp"],
-              energy=p["energy"], degree=p["degree"])
+    kw = dict(
+        alpha=p["alpha"],
+        beta=p["beta"],
+        parameterization=p["parameterization"],
+        adp=p["adp"],
+        energy=p["energy"],
+        degree=p["degree"],
+    )
     largest = (0, 0)
     for k, sl in enumerate(ndimage.find_objects(lab)):
         _progress(progress, 0.1 + 0.6 * k / max(n_gaps, 1), f"gap {k + 1} of {n_gaps}")
-        win = tuple(slice(max(s.start - SCAN_MARGIN, 0), min(s.stop + SCAN_MARGIN, n))
-                    for s, n in zip(sl, mask.shape))
+        win = tuple(slice(max(s.start - SCAN_MARGIN, 0), min(s.stop + SCAN_MARGIN, n)) for s, n in zip(sl, mask.shape))
         if mask[win].sum() < 4:
-            raise FairsplineError(f"gap {k + 1} of the footprint has fewer than 4 measured cells around it; "
-                                  f"give a larger min_island or use mode=interpolate")
+            raise FairsplineError(
+                f"gap {k + 1} of the footprint has fewer than 4 measured cells around it; "
+                f"give a larger min_island or use mode=interpolate"
+            )
         fit = interpolate_surface(grid[win], mask=mask[win], **kw)
         u, v = fit.parameters
         inside = lab[win] == k + 1
@@ -376,7 +429,7 @@ def fill_scan(scan, sg, footprint, p, times, progress=None):
     # half-quads of measured and filled cells that reach them, where there are such
     bare = np.ones(len(verts), bool)
     bare[F.ravel()] = False
-    bare[len(kept):] = False
+    bare[len(kept) :] = False
     attach = np.zeros(mask.shape, bool)
     attach[cells[bare, 0], cells[bare, 1]] = True
     extra = lattice_fill(vertex_of_cell, cells, F, footprint & (vertex_of_cell >= 0), verts, attach=attach)
@@ -389,9 +442,13 @@ def fill_scan(scan, sg, footprint, p, times, progress=None):
     times["tessellate"] = time.perf_counter() - t1
     n_new = len(new_cells)
     is_new = np.r_[np.zeros(len(kept)), np.ones(n_new)]
-    layer = {"name": "fair_bspline_surface", "vertices": verts, "faces": faces,
-             "face_quality": np.r_[np.zeros(len(F)), np.ones(len(extra))],
-             "attributes": {"fill_patch": is_new}}
+    layer = {
+        "name": "fair_bspline_surface",
+        "vertices": verts,
+        "faces": faces,
+        "face_quality": np.r_[np.zeros(len(F)), np.ones(len(extra))],
+        "attributes": {"fill_patch": is_new},
+    }
     fields = {k: np.r_[np.full(len(kept), np.nan), a[gaps]] for k, a in curv.items()}
     field = p["curvature"]
     if field == "none":
@@ -399,28 +456,57 @@ def fill_scan(scan, sg, footprint, p, times, progress=None):
     else:
         vals = curvature_field(fields, field)
         rgba, rng = colorize(vals, p["percentile"], signed=CURVATURE_FIELDS[field].signed)
-        rgba[:len(kept)] = _GREY
+        rgba[: len(kept)] = _GREY
         layer["vertex_colors"], layer["vertex_quality"] = rgba, np.nan_to_num(vals)
-        colour = {"curvature": field, "curvature_range": list(rng),
-                  "curvature_saturated": saturated_fraction(vals[len(kept):], rng) if n_new else 0.0}
+        colour = {
+            "curvature": field,
+            "curvature_range": list(rng),
+            "curvature_saturated": saturated_fraction(vals[len(kept) :], rng) if n_new else 0.0,
+        }
         layer["attributes"].update({f"curvature_{k}": np.nan_to_num(a) for k, a in fields.items()})
     layers = [layer]
     if p["inserted_layer"]:
         layers.append({"name": "inserted_points", "vertices": values[gaps], "faces": None})
     times["total"] = times.get("grid", 0.0) + time.perf_counter() - t0
     measures = {
-        "rms_error": 0.0, "tolerance": None, "segments": None, "mode": "fill", "energy_name": p["energy"],
-        "energy": None, "inserted_rows": 0, "inserted_cols": 0, "filled_samples": int(n_new),
-        "unknown_cells": int(n_new), "gaps": int(n_gaps), "largest_window": list(largest),
-        "grid_shape": list(mask.shape), "grid_strategy": sg.strategy, "measured_cells": int(mask.sum()),
-        "footprint_cells": int(footprint.sum()), "islands_dropped": int(sg.info.get("islands_dropped", 0)),
-        "vertices_kept": int(len(kept)), "vertices_dropped": int(len(V) - len(kept)),
+        "rms_error": 0.0,
+        "tolerance": None,
+        "segments": None,
+        "mode": "fill",
+        "energy_name": p["energy"],
+        "energy": None,
+        "inserted_rows": 0,
+        "inserted_cols": 0,
+        "filled_samples": int(n_new),
+        "unknown_cells": int(n_new),
+        "gaps": int(n_gaps),
+        "largest_window": list(largest),
+        "grid_shape": list(mask.shape),
+        "grid_strategy": sg.strategy,
+        "measured_cells": int(mask.sum()),
+        "footprint_cells": int(footprint.sum()),
+        "islands_dropped": int(sg.info.get("islands_dropped", 0)),
+        "vertices_kept": int(len(kept)),
+        "vertices_dropped": int(len(V) - len(kept)),
         "vertices_without_faces": int(bare.sum()),
-        "patch_faces": int(len(extra)), "vertices": int(len(verts)), "faces": int(len(faces)),
-        "boundary_loops": len(pieces), "holes_left_open": len(inner), "timings": times, **colour,
-        "summary": (f"kept {len(kept):,} measured vertices and filled {n_gaps} gaps ({n_new:,} cells, {len(extra):,} "
-                    f"faces); {len(pieces)} boundary piece(s), {len(inner)} hole(s) left inside the footprint"),
+        "patch_faces": int(len(extra)),
+        "vertices": int(len(verts)),
+        "faces": int(len(faces)),
+        "boundary_loops": len(pieces),
+        "holes_left_open": len(inner),
+        "timings": times,
+        **colour,
+        "summary": (
+            f"kept {len(kept):,} measured vertices and filled {n_gaps} gaps ({n_new:,} cells, {len(extra):,} "
+            f"faces); {len(pieces)} boundary piece(s), {len(inner)} hole(s) left inside the footprint"
+        ),
     }
     _progress(progress, 1.0, "done")
-    return {"layers": layers, "measures": measures, "fit": None, "scan_grid": sg, "footprint": footprint,
-            "cells": cells}
+    return {
+        "layers": layers,
+        "measures": measures,
+        "fit": None,
+        "scan_grid": sg,
+        "footprint": footprint,
+        "cells": cells,
+    }

@@ -20,6 +20,7 @@ They are collected as one-line ``notices`` (:class:`~fairspline.core.errors.Fair
 was repaired, a result is doubtful) and ``warnings`` (anything else, e.g. numpy's RuntimeWarning) and go
 into the result and the report; each door shows the notices its own way.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -34,6 +35,7 @@ __all__ = ["run_scan", "run_file", "layer_paths", "report", "demo"]
 
 
 # ----------------------------------------------------------------------------- warnings -> notices
+
 
 @contextlib.contextmanager
 def _collect_warnings(notices, others):
@@ -67,6 +69,7 @@ def _one_blas_thread():
     second thread costs more than it gains on a busy machine (face000 at tolerance 0.1: fit 1.4 s on one
     thread, 4.1 s on two, BENCHMARKS.md)."""
     from threadpoolctl import threadpool_limits
+
     return threadpool_limits(limits=1, user_api="blas")
 
 
@@ -79,10 +82,13 @@ def _cad_paths(filt, checked, inputs, overwrite):
     library)."""
     paths = list(checked.get("cad") or ())
     if paths and checked.get("mode") == "fill":
-        raise FairsplineError("mode=fill makes no one spline surface to write for CAD (it solves one window per "
-                              "gap); drop cad or use mode=interpolate or approximate")
+        raise FairsplineError(
+            "mode=fill makes no one spline surface to write for CAD (it solves one window per "
+            "gap); drop cad or use mode=interpolate or approximate"
+        )
     if paths:
         from ..io.cad import check_cad_output
+
         for path in paths:
             check_cad_output(path, overwrite=overwrite, input_paths=inputs)
     return paths
@@ -92,9 +98,16 @@ def _write_cad(filt, result, paths, inputs, overwrite, into=None):
     """Write the fit of ``result`` to the ``cad`` files ``paths`` (into the staged files ``into`` if
     given); the measures record them."""
     from ..io import cad
+
     m, fit = result["measures"], result["fit"]
-    kw = dict(units=result["params"]["cad_units"], tolerance=m.get("tolerance"), rms_error=m.get("rms_error"),
-              overwrite=overwrite, input_paths=inputs, into=into)
+    kw = dict(
+        units=result["params"]["cad_units"],
+        tolerance=m.get("tolerance"),
+        rms_error=m.get("rms_error"),
+        overwrite=overwrite,
+        input_paths=inputs,
+        into=into,
+    )
     if filt is filters.SURFACE:
         cad.write_surface_cad(paths, fit.surface, footprint=result.get("footprint"), parameters=fit.parameters, **kw)
     else:
@@ -103,6 +116,7 @@ def _write_cad(filt, result, paths, inputs, overwrite, into=None):
 
 
 # ----------------------------------------------------------------------------- in memory
+
 
 def run_scan(filt, scan, params=None, *, progress=None, overwrite=False, input_paths=(), write_cad=True):
     """Run a catalogue filter on a scan dict: the in-memory unit of work of every door.
@@ -140,6 +154,7 @@ def run_scan(filt, scan, params=None, *, progress=None, overwrite=False, input_p
         Bad parameters, or a scan the filter cannot use; nothing was changed.
     """
     from ..io import jsonable
+
     filt = _filter(filt)
     checked = filters.check_params(filt, dict(params or {}))
     cad_paths = _cad_paths(filt, checked, list(input_paths), overwrite)
@@ -150,8 +165,14 @@ def run_scan(filt, scan, params=None, *, progress=None, overwrite=False, input_p
     if not isinstance(result, dict) or not isinstance(result.get("layers"), (list, tuple)) or not result["layers"]:
         raise RuntimeError(f"{filt.run} returned {type(result).__name__}, not a dict with a non-empty 'layers' list")
     out = dict(result)
-    out.update(filter=filt.name, params=jsonable(checked), layers=list(result["layers"]),
-               measures=jsonable(result.get("measures") or {}), notices=notices, warnings=others)
+    out.update(
+        filter=filt.name,
+        params=jsonable(checked),
+        layers=list(result["layers"]),
+        measures=jsonable(result.get("measures") or {}),
+        notices=notices,
+        warnings=others,
+    )
     if cad_paths and write_cad:
         with _collect_warnings(notices, others):
             _write_cad(filt, out, cad_paths, list(input_paths), overwrite)
@@ -160,6 +181,7 @@ def run_scan(filt, scan, params=None, *, progress=None, overwrite=False, input_p
 
 
 # ----------------------------------------------------------------------------- files
+
 
 def layer_paths(output, layers):
     """The file of each layer: the first is ``output``; the next ones go beside it as
@@ -194,16 +216,29 @@ def _layer_counts(layer):
 
     def rows(a, width):
         return 0 if a is None else int(np.size(a)) // width
-    return {"vertices": rows(layer.get("vertices"), 3), "faces": rows(layer.get("faces"), 3),
-            "edges": rows(layer.get("edges"), 2)}
+
+    return {
+        "vertices": rows(layer.get("vertices"), 3),
+        "faces": rows(layer.get("faces"), 3),
+        "edges": rows(layer.get("edges"), 2),
+    }
 
 
 def _write_layer(path, layer, inputs):
     from ..io import write_mesh
+
     try:
-        write_mesh(path, layer["vertices"], layer.get("faces"), vertex_colors=layer.get("vertex_colors"),
-                   vertex_quality=layer.get("vertex_quality"), attributes=layer.get("attributes"),
-                   edges=layer.get("edges"), overwrite=True, input_paths=inputs)
+        write_mesh(
+            path,
+            layer["vertices"],
+            layer.get("faces"),
+            vertex_colors=layer.get("vertex_colors"),
+            vertex_quality=layer.get("vertex_quality"),
+            attributes=layer.get("attributes"),
+            edges=layer.get("edges"),
+            overwrite=True,
+            input_paths=inputs,
+        )
     except KeyError:
         raise FairsplineError(f"layer {layer.get('name')!r} has no vertices") from None
 
@@ -229,24 +264,46 @@ def report(result, input_path, output, paths, seconds):
         name, in the output's folder), ``vertices``, ``faces``, ``edges``), ``measures``, ``notices``,
         ``warnings`` and ``seconds``; plain JSON data.
     """
-    layers = [dict(name=str(layer.get("name") or f"layer {k}"), file=os.path.basename(p), **_layer_counts(layer))
-              for k, (layer, p) in enumerate(zip(result["layers"], paths))]
-    return {"filter": result["filter"], "input": os.fspath(input_path), "output": os.fspath(output),
-            "params": result["params"], "layers": layers, "measures": result["measures"],
-            "notices": list(result["notices"]), "warnings": list(result["warnings"]),
-            "seconds": round(float(seconds), 4)}
+    layers = [
+        dict(name=str(layer.get("name") or f"layer {k}"), file=os.path.basename(p), **_layer_counts(layer))
+        for k, (layer, p) in enumerate(zip(result["layers"], paths))
+    ]
+    return {
+        "filter": result["filter"],
+        "input": os.fspath(input_path),
+        "output": os.fspath(output),
+        "params": result["params"],
+        "layers": layers,
+        "measures": result["measures"],
+        "notices": list(result["notices"]),
+        "warnings": list(result["warnings"]),
+        "seconds": round(float(seconds), 4),
+    }
 
 
 def _render(filt, path, result):
     from ..io import render
+
     if filt is filters.CURVE:
         render.plot_curve(path, result["points"], result["fit"])
     else:
         render.render_meshes(path, [dict(result["layers"][0], title=f"fair B-spline, {_title(result)}")])
 
 
-def run_file(filt, input_path, output, *, params=None, report_path=None, png=None, spline=None, overwrite=False,
-             cad_overwrite=None, progress=None, renders=()):
+def run_file(
+    filt,
+    input_path,
+    output,
+    *,
+    params=None,
+    report_path=None,
+    png=None,
+    spline=None,
+    overwrite=False,
+    cad_overwrite=None,
+    progress=None,
+    renders=(),
+):
     """Read a scan, run a filter on it and write its layers and report: the whole file job.
 
     Parameters
@@ -286,6 +343,7 @@ def run_file(filt, input_path, output, *, params=None, report_path=None, png=Non
         the fit where possible.  No output is left half-written or without the others.
     """
     from ..io import check_output, read_scan, save_spline, staged_outputs, write_json
+
     filt = _filter(filt)
     t0 = time.perf_counter()
     say = progress or (lambda fraction, text: None)
@@ -293,11 +351,14 @@ def run_file(filt, input_path, output, *, params=None, report_path=None, png=Non
     if spline and filt is not filters.SURFACE:
         raise FairsplineError(f"{filt.name} makes no spline surface to save; a spline file is for the surface filter")
     if spline and checked.get("mode") == "fill":
-        raise FairsplineError("mode=fill makes no one spline surface to save (it solves one window per gap); drop "
-                              "the spline file or use mode=interpolate")
+        raise FairsplineError(
+            "mode=fill makes no one spline surface to save (it solves one window per gap); drop "
+            "the spline file or use mode=interpolate"
+        )
     inputs = [input_path]
-    wanted = [(output, {})] + [(p, {"formats": f}) for p, f in ((report_path, (".json",)), (png, (".png",)),
-                                                                 (spline, (".npz",))) if p]
+    wanted = [(output, {})] + [
+        (p, {"formats": f}) for p, f in ((report_path, (".json",)), (png, (".png",)), (spline, (".npz",))) if p
+    ]
     wanted += [(p, {"formats": (".png",)}) for p, _ in renders]
     for path, kw in wanted:  # refuse bad outputs before any work
         check_output(path, overwrite=overwrite, input_paths=inputs, **kw)
@@ -306,6 +367,7 @@ def run_file(filt, input_path, output, *, params=None, report_path=None, png=Non
     wanted += [(p, {}) for p in cad_paths]
     if png or renders:  # and a missing render extra
         from ..io.render import require_backend
+
         require_backend(curve=filt is filters.CURVE and not renders)
     if filt is filters.CURVE and os.path.splitext(os.fspath(output))[1].lower() == ".stl":
         raise FairsplineError(f"{output}: STL cannot hold a curve (edges); write .ply or .obj")
@@ -318,6 +380,7 @@ def run_file(filt, input_path, output, *, params=None, report_path=None, png=Non
     def inner(fraction, text):  # the filter's own progress, inside this job's; its "done" is not ours yet
         if fraction < 1.0:
             say(0.05 + 0.8 * fraction, text)
+
     result = run_scan(filt, scan, checked, progress=inner, write_cad=False)
     result["notices"][:0], result["warnings"][:0] = notices, others
     paths = layer_paths(output, result["layers"])
@@ -326,12 +389,14 @@ def run_file(filt, input_path, output, *, params=None, report_path=None, png=Non
     taken = {os.path.abspath(os.fspath(p)) for p, _ in wanted}
     for path in paths[1:]:
         if os.path.abspath(path) in taken:
-            raise FairsplineError(f"{path}: the {filt.name} layer file would replace another output; choose "
-                                  "other output names")
+            raise FairsplineError(
+                f"{path}: the {filt.name} layer file would replace another output; choose other output names"
+            )
 
     say(0.85, "writing the result")
-    writes = [(p, lambda tmp, layer=layer: _write_layer(tmp, layer, inputs))
-              for p, layer in zip(paths, result["layers"])]
+    writes = [
+        (p, lambda tmp, layer=layer: _write_layer(tmp, layer, inputs)) for p, layer in zip(paths, result["layers"])
+    ]
     if spline:
         writes.append((spline, lambda tmp: save_spline(tmp, result["fit"].surface, overwrite=True, input_paths=inputs)))
     if png:
@@ -345,7 +410,7 @@ def run_file(filt, input_path, output, *, params=None, report_path=None, png=Non
                 write(tmp)
         if cad_paths:  # all CAD files from one trimmed face
             with _collect_warnings(result["notices"], result["warnings"]):
-                _write_cad(filt, result, cad_paths, inputs, True, into=tmps[len(writes):len(writes) + len(cad_paths)])
+                _write_cad(filt, result, cad_paths, inputs, True, into=tmps[len(writes) : len(writes) + len(cad_paths)])
         if report_path:  # last: it says how long the rest took and what they warned
             rep = report(result, input_path, output, paths, time.perf_counter() - t0)
             write_json(tmps[-1], rep, overwrite=True, input_paths=inputs)
@@ -367,6 +432,7 @@ def _title(result):
 
 
 # ----------------------------------------------------------------------------- the demo
+
 
 def demo(outdir, tolerance, overwrite, progress=None):
     """The README's first command: the real face scan to a fair mesh, renders and a report.
@@ -390,6 +456,7 @@ def demo(outdir, tolerance, overwrite, progress=None):
     """
     from ..io import render
     from ..io.sample_data import face000_path
+
     params = {"tolerance": tolerance, "curvature": "mean"}
     filters.check_params(filters.SURFACE, params)  # before the folder is made
     outdir = os.fspath(outdir)
@@ -404,15 +471,31 @@ def demo(outdir, tolerance, overwrite, progress=None):
 
     def side_by_side(tmp, result, scan):
         m, fair = result["measures"], result["layers"][0]
-        render.render_meshes(tmp, [
-            dict(vertices=scan["vertices"], faces=scan["faces"], title=f"raw scan: {os.path.basename(src)}"),
-            dict(vertices=fair["vertices"], faces=fair["faces"], title=f"fair B-spline surface ({m['segments'][0]} x "
-                 f"{m['segments'][1]} segments, rms {m['rms_error']:.3g})")])
+        render.render_meshes(
+            tmp,
+            [
+                dict(vertices=scan["vertices"], faces=scan["faces"], title=f"raw scan: {os.path.basename(src)}"),
+                dict(
+                    vertices=fair["vertices"],
+                    faces=fair["faces"],
+                    title=f"fair B-spline surface ({m['segments'][0]} x "
+                    f"{m['segments'][1]} segments, rms {m['rms_error']:.3g})",
+                ),
+            ],
+        )
+
     try:
-        return run_file(filters.SURFACE, src, os.path.join(outdir, "fair.ply"), params=params,
-                        report_path=os.path.join(outdir, "report.json"), png=os.path.join(outdir, "curvature.png"),
-                        overwrite=overwrite, progress=progress,
-                        renders=[(os.path.join(outdir, "render.png"), side_by_side)])
+        return run_file(
+            filters.SURFACE,
+            src,
+            os.path.join(outdir, "fair.ply"),
+            params=params,
+            report_path=os.path.join(outdir, "report.json"),
+            png=os.path.join(outdir, "curvature.png"),
+            overwrite=overwrite,
+            progress=progress,
+            renders=[(os.path.join(outdir, "render.png"), side_by_side)],
+        )
     except BaseException:
         if made:
             with contextlib.suppress(OSError):

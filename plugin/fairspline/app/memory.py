@@ -1,5 +1,6 @@
 """Memory: what a surface solve is estimated to need, checked before any allocation, and the bound a
 memory limit puts on a tolerance search."""
+
 from __future__ import annotations
 
 import math
@@ -64,7 +65,7 @@ def estimate_memory(grid_shape, segments, masked, mode):
         n = (nu + 2) * (nv + 2) + cells
     else:
         n = (segments[0] + 3) * (segments[1] + 3)
-    return int(base + 40 * n ** 1.5 + 49 * 8 * n)  # + the matrix in band storage
+    return int(base + 40 * n**1.5 + 49 * 8 * n)  # + the matrix in band storage
 
 
 def _mb(nbytes):
@@ -81,11 +82,16 @@ def _memory_error(need, limit_mb, what, mode="approximate"):
     """The refusal, advising only what the run can change (mode=approximate only during interpolation)."""
     limit = _memory_limit(limit_mb)
     # an interpolation has no segments to lower: its unknowns are the grid's
-    fewer = "mode=approximate rather than interpolate" if mode == "interpolate" else \
-        "fewer segments (segments_u, segments_v)"
-    return FairsplineError(f"{what} needs about {_mb(need)} MB, over the limit of {_mb(limit)} MB"
-                           f"{' (max_memory)' if limit_mb else ' (the memory available)'}; use a coarser grid "
-                           f"(a larger cell_size), {fewer}, or raise max_memory")
+    fewer = (
+        "mode=approximate rather than interpolate"
+        if mode == "interpolate"
+        else "fewer segments (segments_u, segments_v)"
+    )
+    return FairsplineError(
+        f"{what} needs about {_mb(need)} MB, over the limit of {_mb(limit)} MB"
+        f"{' (max_memory)' if limit_mb else ' (the memory available)'}; use a coarser grid "
+        f"(a larger cell_size), {fewer}, or raise max_memory"
+    )
 
 
 def _check_memory(need, limit_mb, what, mode="approximate"):
@@ -154,10 +160,12 @@ def check_tessellation(grid_shape, resolution, limit_mb):
     fits = float(f"{lo:.2g}")
     samples = _lattice_count(grid_shape[0], resolution) * _lattice_count(grid_shape[1], resolution)
     advice = f"give resolution {fits:g} or less" if fits >= 0.05 else "use a coarser grid (a larger cell_size)"
-    raise FairsplineError(f"resolution {resolution:g} samples the {grid_shape[0]} x {grid_shape[1]} grid at "
-                          f"{samples:,} points, which needs about {_mb(need)} MB, over the limit of {_mb(limit)} MB"
-                          f"{' (max_memory)' if limit_mb else ' (the memory available)'}; {advice}, or raise "
-                          f"max_memory")
+    raise FairsplineError(
+        f"resolution {resolution:g} samples the {grid_shape[0]} x {grid_shape[1]} grid at "
+        f"{samples:,} points, which needs about {_mb(need)} MB, over the limit of {_mb(limit)} MB"
+        f"{' (max_memory)' if limit_mb else ' (the memory available)'}; {advice}, or raise "
+        f"max_memory"
+    )
 
 
 def _search_cap(shape, limit_mb):

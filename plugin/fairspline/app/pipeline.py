@@ -7,6 +7,7 @@ and returns ``{"layers": [...], "measures": {...}}``; a layer is a dict with ``n
 ``faces`` or ``edges``, ``vertex_colors`` (n, 4) uint8, ``vertex_quality`` (n,), ``normals`` and
 ``attributes`` (name -> (n,) float).  Nothing here reads or writes files; the doors do.
 """
+
 from __future__ import annotations
 
 import time
@@ -29,8 +30,6 @@ from .memory import _check_memory, _memory_error, _search_cap, check_tessellatio
 __all__ = ["run_surface", "run_curve", "run_grid", "curvature_field", "polyline", "walk_boundary_loops"]
 
 
-
-
 def _progress(cb, fraction, text):
     if cb is not None:
         cb(float(fraction), text)
@@ -39,23 +38,26 @@ def _progress(cb, fraction, text):
 def _check_segments(grid, mask, segments, p):
     """Refuse more segments than the grid (with its inserted rows and columns) determines, before the
     memory estimate: a huge request would otherwise read as a memory problem."""
-    n = [int(grid_adp_counts(grid, mask, p["parameterization"], ax).sum()) + 1 if p["adp"] else grid.shape[ax]
-         for ax in (0, 1)]
+    n = [
+        int(grid_adp_counts(grid, mask, p["parameterization"], ax).sum()) + 1 if p["adp"] else grid.shape[ax]
+        for ax in (0, 1)
+    ]
     hi = [k - p["degree"] for k in n]
     if min(hi) >= 1 and (segments[0] > hi[0] or segments[1] > hi[1]):
-        raise FairsplineError(f"segments {segments[0]} x {segments[1]} (segments_u={p['segments_u']}, "
-                              f"segments_v={p['segments_v']}): the {grid.shape[0]} x {grid.shape[1]} grid "
-                              f"({n[0]} x {n[1]} with inserted rows and columns) determines at most {hi[0]} x "
-                              f"{hi[1]} segments of degree {p['degree']}; give fewer (0 = the least meeting "
-                              f"the tolerance)")
+        raise FairsplineError(
+            f"segments {segments[0]} x {segments[1]} (segments_u={p['segments_u']}, "
+            f"segments_v={p['segments_v']}): the {grid.shape[0]} x {grid.shape[1]} grid "
+            f"({n[0]} x {n[1]} with inserted rows and columns) determines at most {hi[0]} x "
+            f"{hi[1]} segments of degree {p['degree']}; give fewer (0 = the least meeting "
+            f"the tolerance)"
+        )
 
 
 def _colour_layer(layer, field, values, percentile):
     rgba, rng = colorize(values, percentile, CURVATURE_FIELDS[field].signed)
     layer["vertex_colors"] = rgba
     layer["vertex_quality"] = np.asarray(values, float)
-    return {"curvature": field, "curvature_range": list(rng),
-            "curvature_saturated": saturated_fraction(values, rng)}
+    return {"curvature": field, "curvature_range": list(rng), "curvature_saturated": saturated_fraction(values, rng)}
 
 
 def run_surface(scan, progress=None, **params):
@@ -94,24 +96,36 @@ def run_surface(scan, progress=None, **params):
     times = {}
     t0 = time.perf_counter()
     _progress(progress, 0.02, "resampling the scan into a parameter grid")
-    sg = grid_from_scan(scan, strategy=p["grid"], width=p["width"], cell_size=p["cell_size"],
-                        min_island=p["min_island"])
+    sg = grid_from_scan(
+        scan, strategy=p["grid"], width=p["width"], cell_size=p["cell_size"], min_island=p["min_island"]
+    )
     grid, mask = sg.grid, sg.mask
     fp = sg.footprint if sg.footprint is not None else _footprint(mask, min_island=p["min_island"])[0]
     if int(mask.sum()) < 16:
-        raise FairsplineError(f"the scan gives only {int(mask.sum())} measured grid cells; a surface needs "
-                              f"at least 16 — check the grid strategy (grid=plane with a smaller cell_size?)")
+        raise FairsplineError(
+            f"the scan gives only {int(mask.sum())} measured grid cells; a surface needs "
+            f"at least 16 — check the grid strategy (grid=plane with a smaller cell_size?)"
+        )
     times["grid"] = time.perf_counter() - t0
     if p["mode"] == "fill":  # the scan's own vertices and faces kept, only the footprint's gaps patched
         return fill_scan(scan, sg, fp, p, times, progress)
-    kw = dict(mask=mask, alpha=p["alpha"], beta=p["beta"], parameterization=p["parameterization"],
-              adp=p["adp"], energy=p["energy"], degree=p["degree"])
+    kw = dict(
+        mask=mask,
+        alpha=p["alpha"],
+        beta=p["beta"],
+        parameterization=p["parameterization"],
+        adp=p["adp"],
+        energy=p["energy"],
+        degree=p["degree"],
+    )
     segments = None
     tolerance = p["tolerance"] or "auto"  # 0: the scan's noise (core.noise)
     if p["mode"] == "approximate" and (p["segments_u"] or p["segments_v"]):
         nu, nv = grid.shape[:2]
-        segments = (p["segments_u"] or max(1, p["segments_v"] * nu // nv),
-                    p["segments_v"] or max(1, p["segments_u"] * nv // nu))
+        segments = (
+            p["segments_u"] or max(1, p["segments_v"] * nu // nv),
+            p["segments_v"] or max(1, p["segments_u"] * nv // nu),
+        )
     if segments is not None:
         _check_segments(grid, mask, segments, p)
     what = f"an {p['mode']} fit of a {grid.shape[0]} x {grid.shape[1]} grid"
@@ -121,8 +135,12 @@ def run_surface(scan, progress=None, **params):
         if cap == ():  # not even 4 segments a side fit
             raise _memory_error(estimate_memory(grid.shape[:2], (4, 4), True, "approximate"), p["max_memory"], what)
     else:
-        _check_memory(estimate_memory(grid.shape[:2], segments or grid.shape[:2], not mask.all(), p["mode"]),
-                      p["max_memory"], what, p["mode"])
+        _check_memory(
+            estimate_memory(grid.shape[:2], segments or grid.shape[:2], not mask.all(), p["mode"]),
+            p["max_memory"],
+            what,
+            p["mode"],
+        )
     check_tessellation(grid.shape[:2], p["resolution"], p["max_memory"])  # before the fit, not after it
     _progress(progress, 0.1, f"fitting a fair surface to a {grid.shape[0]} x {grid.shape[1]} grid")
     t1 = time.perf_counter()
@@ -137,15 +155,21 @@ def run_surface(scan, progress=None, **params):
     t2 = time.perf_counter()
     tess = tessellate(fit.surface, fit.parameters, fp, p["resolution"])
     if tess["faces"].shape[0] == 0:
-        raise FairsplineError("the footprint gives no faces at this resolution; give a larger resolution "
-                              "or a smaller min_island")
+        raise FairsplineError(
+            "the footprint gives no faces at this resolution; give a larger resolution or a smaller min_island"
+        )
     u, v = tess["lattice_params"]
     curv = fit.surface.curvature(u, v)
     keep = tess["keep"].ravel()
     fields = {k: curv[k].ravel()[keep] for k in ("gaussian", "mean", "k1", "k2")}
     times["tessellate"] = time.perf_counter() - t2
-    layer = {"name": "fair_bspline_surface", "vertices": tess["vertices"], "faces": tess["faces"],
-             "normals": tess["normals"], "attributes": {f"curvature_{k}": a for k, a in fields.items()}}
+    layer = {
+        "name": "fair_bspline_surface",
+        "vertices": tess["vertices"],
+        "faces": tess["faces"],
+        "normals": tess["normals"],
+        "attributes": {f"curvature_{k}": a for k, a in fields.items()},
+    }
     field = p["curvature"]
     if field == "none":
         layer["vertex_quality"] = fields["mean"]
@@ -157,19 +181,33 @@ def run_surface(scan, progress=None, **params):
         layers.append(_inserted_layer(fit, mask, fp))
     if p["control_net_layer"]:
         C = fit.surface.coefficients
-        layers.append({"name": "control_net", "vertices": C.reshape(-1, 3),
-                       "faces": grid_faces(np.ones(C.shape[:2], bool))})
+        layers.append(
+            {"name": "control_net", "vertices": C.reshape(-1, 3), "faces": grid_faces(np.ones(C.shape[:2], bool))}
+        )
     times["total"] = time.perf_counter() - t0
     _progress(progress, 1.0, "done")
     measures = {
-        "rms_error": fit.rms_error, "tolerance": fit.tolerance, "noise": fit.noise, "smoothing": fit.smoothing,
-        "segments": list(fit.segments), "mode": p["mode"], "energy_name": fit.energy_name, "energy": fit.energy,
-        "inserted_rows": int(len(fit.inserted[0])), "inserted_cols": int(len(fit.inserted[1])),
-        "filled_samples": int((fp & ~mask).sum()), "unknown_cells": fit.filled,
-        "grid_shape": list(grid.shape[:2]), "grid_strategy": sg.strategy, "measured_cells": int(mask.sum()),
-        "footprint_cells": int(fp.sum()), "islands_dropped": int(sg.info.get("islands_dropped", 0)),
-        "vertices": int(tess["vertices"].shape[0]), "faces": int(tess["faces"].shape[0]),
-        "timings": times, **colour,
+        "rms_error": fit.rms_error,
+        "tolerance": fit.tolerance,
+        "noise": fit.noise,
+        "smoothing": fit.smoothing,
+        "segments": list(fit.segments),
+        "mode": p["mode"],
+        "energy_name": fit.energy_name,
+        "energy": fit.energy,
+        "inserted_rows": int(len(fit.inserted[0])),
+        "inserted_cols": int(len(fit.inserted[1])),
+        "filled_samples": int((fp & ~mask).sum()),
+        "unknown_cells": fit.filled,
+        "grid_shape": list(grid.shape[:2]),
+        "grid_strategy": sg.strategy,
+        "measured_cells": int(mask.sum()),
+        "footprint_cells": int(fp.sum()),
+        "islands_dropped": int(sg.info.get("islands_dropped", 0)),
+        "vertices": int(tess["vertices"].shape[0]),
+        "faces": int(tess["faces"].shape[0]),
+        "timings": times,
+        **colour,
     }
     return {"layers": layers, "measures": measures, "fit": fit, "scan_grid": sg, "footprint": fp}
 
@@ -177,8 +215,11 @@ def run_surface(scan, progress=None, **params):
 def _inserted_layer(fit, mask, fp):
     """The inserted data points (the paper's squares): filled cells and inserted rows/columns on the surface."""
     (u, v), (iu, iv) = fit.parameters, fit.inserted
-    pts = [fit.surface.ev(np.repeat(u, mask.shape[1])[(fp & ~mask).ravel()],
-                          np.tile(v, mask.shape[0])[(fp & ~mask).ravel()])]
+    pts = [
+        fit.surface.ev(
+            np.repeat(u, mask.shape[1])[(fp & ~mask).ravel()], np.tile(v, mask.shape[0])[(fp & ~mask).ravel()]
+        )
+    ]
     for a, b in ((iu, v), (u, iv)):
         if len(a) and len(b):
             pts.append(fit.surface(a, b).reshape(-1, 3))
@@ -217,27 +258,32 @@ def polyline(scan, source="auto"):
         chain, closed = _chain(np.asarray(edges), len(v))
         return v[np.r_[chain, chain[:1]] if closed else chain], "edges", closed
     if source == "edges":
-        raise FairsplineError("the mesh has no edges; use source=boundary (a mesh's boundary loop) or "
-                              "source=vertex_order (points in file order)")
+        raise FairsplineError(
+            "the mesh has no edges; use source=boundary (a mesh's boundary loop) or "
+            "source=vertex_order (points in file order)"
+        )
     if source in ("auto", "boundary") and has_faces:
         loops = walk_boundary_loops(np.asarray(faces), len(v))
         if loops:
-            loop = max(loops, key=lambda lp: float(np.linalg.norm(np.diff(v[np.r_[lp, lp[:1]]], axis=0),
-                                                                  axis=1).sum()))
+            loop = max(loops, key=lambda lp: float(np.linalg.norm(np.diff(v[np.r_[lp, lp[:1]]], axis=0), axis=1).sum()))
             return v[np.r_[loop, loop[:1]]], "boundary", True
-        raise FairsplineError("the mesh is closed (it has no boundary loop) and has no edges, so it holds no "
-                              "polyline to fit; give an edge layer (e.g. a planar section) or an open mesh, or "
-                              "source=vertex_order to fit the vertices in file order")
+        raise FairsplineError(
+            "the mesh is closed (it has no boundary loop) and has no edges, so it holds no "
+            "polyline to fit; give an edge layer (e.g. a planar section) or an open mesh, or "
+            "source=vertex_order to fit the vertices in file order"
+        )
     if source == "boundary":
-        raise FairsplineError("the layer has no faces, so it has no boundary loop; use source=edges or "
-                              "source=vertex_order")
+        raise FairsplineError(
+            "the layer has no faces, so it has no boundary loop; use source=edges or source=vertex_order"
+        )
     if source == "auto":
         share = _in_polyline_order(v)
         if share < _ORDERED_SHARE:
             raise FairsplineError(
                 f"the {len(v)} points have no edges or faces and are not in polyline order (only "
                 f"{100 * share:.0f}% lie next to their nearest neighbour in the file, as a point cloud's do); give "
-                "an edge layer or a mesh with a boundary, or source=vertex_order to fit them in file order anyway")
+                "an edge layer or a mesh with a boundary, or source=vertex_order to fit them in file order anyway"
+            )
     return v, "vertex_order", False
 
 
@@ -251,6 +297,7 @@ def _in_polyline_order(v):
     """Share of the points whose nearest other point is their neighbour in file order (1 for fewer
     than 8 points, too few to tell a hand-made polyline from a cloud)."""
     from scipy.spatial import cKDTree
+
     p = v[np.all(np.isfinite(v), axis=1)]
     if len(p):
         p = p[np.r_[True, np.any(p[1:] != p[:-1], axis=1)]]  # repeated points: the engine drops them
@@ -286,13 +333,13 @@ def _chain(edges, n):
     deg = np.array([len(x) for x in adj])
     starts = np.flatnonzero(deg == 1)
     best = []
-    for s in (starts if starts.size else np.flatnonzero(deg > 0)[:1]):
+    for s in starts if starts.size else np.flatnonzero(deg > 0)[:1]:
         path = _walk(adj, int(s))
         if len(path) > len(best):
             best = path
     if len(best) < 2:
         raise FairsplineError("the edges do not form a polyline of two or more points")
-    closed = (not starts.size and len(best) > 2 and bool(np.all(deg[best] == 2)) and best[0] in adj[best[-1]])
+    closed = not starts.size and len(best) > 2 and bool(np.all(deg[best] == 2)) and best[0] in adj[best[-1]]
     return np.array(best), closed
 
 
@@ -347,8 +394,10 @@ def walk_boundary_loops(faces, n=None):
             if k == k0:
                 break
             if used[k]:  # a boundary edge reached twice: duplicated faces or a broken fan
-                raise FairsplineError("the mesh's boundary could not be followed (a boundary edge is reached "
-                                      "twice); remove duplicated faces and repair non-manifold edges first")
+                raise FairsplineError(
+                    "the mesh's boundary could not be followed (a boundary edge is reached "
+                    "twice); remove duplicated faces and repair non-manifold edges first"
+                )
             used[k] = True
             loop.append(here)
             here = int(b[k]) if a[k] == here else int(a[k])
@@ -364,9 +413,11 @@ def _next_border_slot(k, v, a, b, mate, border):
         if border[k]:
             return k
         if mate[k] < 0:
-            raise FairsplineError("the boundary runs through a non-manifold edge (one shared by more than two "
-                                  "faces), so its loops are ambiguous; repair non-manifold edges first (MeshLab: "
-                                  "Cleaning and Repairing)")
+            raise FairsplineError(
+                "the boundary runs through a non-manifold edge (one shared by more than two "
+                "faces), so its loops are ambiguous; repair non-manifold edges first (MeshLab: "
+                "Cleaning and Repairing)"
+            )
         k = mate[k]
     raise FairsplineError("the mesh's boundary could not be followed; clean the mesh and try again")
 
@@ -403,8 +454,9 @@ def run_curve(scan, progress=None, **params):
     p = filters.check_params(filters.CURVE, params)
     t0 = time.perf_counter()
     pts, source, closed = polyline(scan, p["source"])
-    kw = dict(alpha=p["alpha"], beta=p["beta"], parameterization=p["parameterization"], adp=p["adp"],
-              degree=p["degree"])
+    kw = dict(
+        alpha=p["alpha"], beta=p["beta"], parameterization=p["parameterization"], adp=p["adp"], degree=p["degree"]
+    )
     kw["closed"] = closed  # a loop (given with its first point repeated, which the engine drops) has no seam
     _progress(progress, 0.1, f"fitting a fair curve to {len(pts)} points")
     if p["mode"] == "interpolate":
@@ -418,19 +470,34 @@ def run_curve(scan, progress=None, **params):
     xyz = fit.curve(t)
     curv = fit.curve.curvature(t)
     k = np.arange(len(t))
-    layer = {"name": "fair_bspline_curve", "vertices": xyz, "faces": None,
-             "edges": np.stack([k, (k + 1) % len(t)], 1) if closed else np.stack([k[:-1], k[1:]], 1),
-             "attributes": {f"curve_{k}": a for k, a in curv.items()}, "parameters": t}
+    layer = {
+        "name": "fair_bspline_curve",
+        "vertices": xyz,
+        "faces": None,
+        "edges": np.stack([k, (k + 1) % len(t)], 1) if closed else np.stack([k[:-1], k[1:]], 1),
+        "attributes": {f"curve_{k}": a for k, a in curv.items()},
+        "parameters": t,
+    }
     field = "curvature" if xyz.shape[1] == 2 else "curvature_abs"
     vals = curv["curvature"]
     rgba, rng = colorize(vals, p["percentile"], signed=xyz.shape[1] == 2)
     layer["vertex_colors"], layer["vertex_quality"] = rgba, vals
-    measures = {"rms_error": fit.rms_error, "segments": fit.segments, "mode": p["mode"], "energy": fit.energy,
-                "tolerance": fit.tolerance, "noise": fit.noise, "smoothing": fit.smoothing,
-                "points": int(len(pts) - closed), "inserted": int(len(fit.inserted)), "source": source,
-                "closed": closed,
-                "curvature": field, "curvature_range": list(rng),
-                "timings": {"total": time.perf_counter() - t0}}
+    measures = {
+        "rms_error": fit.rms_error,
+        "segments": fit.segments,
+        "mode": p["mode"],
+        "energy": fit.energy,
+        "tolerance": fit.tolerance,
+        "noise": fit.noise,
+        "smoothing": fit.smoothing,
+        "points": int(len(pts) - closed),
+        "inserted": int(len(fit.inserted)),
+        "source": source,
+        "closed": closed,
+        "curvature": field,
+        "curvature_range": list(rng),
+        "timings": {"total": time.perf_counter() - t0},
+    }
     _progress(progress, 1.0, "done")
     return {"layers": [layer], "measures": measures, "fit": fit, "points": pts}
 
@@ -457,10 +524,12 @@ def run_grid(scan, progress=None, **params):
         cells, islands dropped) and ``scan_grid``.
     """
     from scipy import ndimage
+
     p = filters.check_params(filters.GRID, params)
     t0 = time.perf_counter()
-    sg = grid_from_scan(scan, strategy=p["grid"], width=p["width"], cell_size=p["cell_size"],
-                        min_island=p["min_island"])
+    sg = grid_from_scan(
+        scan, strategy=p["grid"], width=p["width"], cell_size=p["cell_size"], min_island=p["min_island"]
+    )
     fp = sg.footprint if sg.footprint is not None else _footprint(sg.mask, min_island=p["min_island"])[0]
     # unmeasured footprint cells get the position of the nearest measured cell, flagged by quality 0
     _, (ii, jj) = ndimage.distance_transform_edt(~sg.mask, return_indices=True)
@@ -472,10 +541,20 @@ def run_grid(scan, progress=None, **params):
     new[flat] = np.arange(flat.size)
     quality = sg.mask.ravel()[flat].astype(float)
     rgba, _ = colorize(quality, 0.0, signed=False, value_range=(0.0, 1.0))
-    layer = {"name": "scan_parameter_grid", "vertices": pos.reshape(-1, 3)[flat], "faces": new[faces],
-             "vertex_quality": quality, "vertex_colors": rgba}
-    measures = {"grid_shape": list(sg.shape), "grid_strategy": sg.strategy, "measured_cells": int(sg.mask.sum()),
-                "footprint_cells": int(fp.sum()), "filled_samples": int((fp & ~sg.mask).sum()),
-                "islands_dropped": int(sg.info.get("islands_dropped", 0)),
-                "timings": {"total": time.perf_counter() - t0}}
+    layer = {
+        "name": "scan_parameter_grid",
+        "vertices": pos.reshape(-1, 3)[flat],
+        "faces": new[faces],
+        "vertex_quality": quality,
+        "vertex_colors": rgba,
+    }
+    measures = {
+        "grid_shape": list(sg.shape),
+        "grid_strategy": sg.strategy,
+        "measured_cells": int(sg.mask.sum()),
+        "footprint_cells": int(fp.sum()),
+        "filled_samples": int((fp & ~sg.mask).sum()),
+        "islands_dropped": int(sg.info.get("islands_dropped", 0)),
+        "timings": {"total": time.perf_counter() - t0},
+    }
     return {"layers": [layer], "measures": measures, "scan_grid": sg}

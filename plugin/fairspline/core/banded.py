@@ -2,6 +2,7 @@ r"""Banded linear algebra for the fair systems: band LU and Cholesky of the 1-D 
 which are banded once their unknowns are sorted along the axis (:class:`_BandLU`), and symmetric band
 matrices applied to stacks of arrays along either axis (:class:`SymBand`).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -26,8 +27,8 @@ def _gram_bands(seg, vals, n):
 def _band(I, J, D):
     """Entries of the symmetric band matrix with upper diagonals D at rows I x cols J (and J x I if apart)."""
     for k in range(D.shape[0]):
-        v = D[k, :I.size - k]
-        for r, c in [(I[:I.size - k], J[k:])] + ([(I[k:], J[:J.size - k])] if k else []):
+        v = D[k, : I.size - k]
+        for r, c in [(I[: I.size - k], J[k:])] + ([(I[k:], J[: J.size - k])] if k else []):
             yield r, c, v
             if I is not J:
                 yield c, r, v
@@ -90,7 +91,7 @@ class _BandLU:
     def solve(self, offset, block, rows, start=0):
         """Rows [start, rows) of the solution whose right-hand side is ``block`` at rows offset.. and 0 elsewhere."""
         b = np.zeros((self.shape[0], block.shape[1]), order="F")
-        b[self.pos[offset:offset + block.shape[0]]] = block
+        b[self.pos[offset : offset + block.shape[0]]] = block
         x, info = lapack.dgbtrs(self.lu, self.kl, self.ku, b, self.piv, overwrite_b=1)
         return x[self.pos[start:rows]]
 
@@ -100,12 +101,14 @@ def _cholesky_bands(D, what):
     p = D.shape[0] - 1
     ab = np.zeros_like(D)
     for k in range(p + 1):  # upper storage: ab[p - k, j + k] = A[j, j + k]
-        ab[p - k, k:] = D[k, :D.shape[1] - k]
+        ab[p - k, k:] = D[k, : D.shape[1] - k]
     try:
         return cholesky_banded(ab, overwrite_ab=True, check_finite=False)
     except np.linalg.LinAlgError:
-        raise FairsplineError(f"{what}: the least-squares system is singular; the points do not determine "
-                              f"the segments — give fewer segments or more points") from None
+        raise FairsplineError(
+            f"{what}: the least-squares system is singular; the points do not determine "
+            f"the segments — give fewer segments or more points"
+        ) from None
 
 
 def _cho_solve(c, b):
@@ -128,14 +131,14 @@ class SymBand:
         D = np.zeros((k + 1, M.shape[0]))
         for off, row in zip(M.offsets, M.data):
             if 0 <= off <= k:
-                D[off, :M.shape[0] - off] = row[off:]
+                D[off, : M.shape[0] - off] = row[off:]
         return cls(D)
 
     def left(self, X):
         D = self.D
         out = D[0][:, None] * X
         for k in range(1, D.shape[0]):
-            c = D[k, :self.n - k][:, None]
+            c = D[k, : self.n - k][:, None]
             out[..., :-k, :] += c * X[..., k:, :]
             out[..., k:, :] += c * X[..., :-k, :]
         return out
@@ -144,7 +147,7 @@ class SymBand:
         D = self.D
         out = X * D[0]
         for k in range(1, D.shape[0]):
-            c = D[k, :self.n - k]
+            c = D[k, : self.n - k]
             out[..., :-k] += X[..., k:] * c
             out[..., k:] += X[..., :-k] * c
         return out

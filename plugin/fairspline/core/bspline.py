@@ -14,6 +14,7 @@ The energy matrices are the exact integrals :math:`K_d = \int_0^L B^{(d)} B^{(d)
 :math:`K_{2s}` of eq. (4), and ``stiffness`` assembles them over the segments into the band matrices of
 eq. (5).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -27,8 +28,16 @@ import scipy.sparse as sp
 from .errors import FairsplineError
 from .extras import require
 
-__all__ = ["basis_polynomials", "local_stiffness", "stiffness", "stiffness_bands", "collocation", "UniformBSpline",
-           "UniformBSplineSurface", "check_degree"]
+__all__ = [
+    "basis_polynomials",
+    "local_stiffness",
+    "stiffness",
+    "stiffness_bands",
+    "collocation",
+    "UniformBSpline",
+    "UniformBSplineSurface",
+    "check_degree",
+]
 
 MIN_DEGREE, MAX_DEGREE = 2, 5
 
@@ -76,8 +85,9 @@ def _local_stiffness_exact(p, d):
     g = [[Fraction(0)] * (p + 1) for _ in range(p + 1)]
     for a in range(p + 1):
         for b in range(p + 1):
-            g[a][b] = sum((rows[a][i] * rows[b][k] / (i + k + 1)
-                           for i in range(p + 1) for k in range(p + 1)), Fraction(0))
+            g[a][b] = sum(
+                (rows[a][i] * rows[b][k] / (i + k + 1) for i in range(p + 1) for k in range(p + 1)), Fraction(0)
+            )
     return g
 
 
@@ -103,7 +113,7 @@ def stiffness_bands(segments, degree=3, deriv=2):
     D = np.zeros((p + 1, L + p))
     for k in range(p + 1):
         for a in range(p + 1 - k):
-            D[k, a:a + L] += loc[a, a + k]
+            D[k, a : a + L] += loc[a, a + k]
     return D
 
 
@@ -111,7 +121,7 @@ def stiffness(segments, degree=3, deriv=2):
     r"""Global :math:`K_d = \int_0^L B^{(d)} B^{(d)T} dt` over L unit segments (sparse CSR, band 2p+1)."""
     D = stiffness_bands(segments, degree, deriv)
     p, n = D.shape[0] - 1, D.shape[1]
-    diags = [D[abs(k), :n - abs(k)] for k in range(-p, p + 1)]
+    diags = [D[abs(k), : n - abs(k)] for k in range(-p, p + 1)]
     return sp.diags(diags, list(range(-p, p + 1)), shape=(n, n), format="csr")
 
 
@@ -178,18 +188,20 @@ class UniformBSpline:
         C = self.coefficients
         out = vals[:, :1] * C[seg]
         for a in range(1, self.degree + 1):  # one (len(t), dim) temporary at a time, not (len(t), p+1, dim)
-            out += vals[:, a:a + 1] * C[seg + a]
+            out += vals[:, a : a + 1] * C[seg + a]
         return out
 
     def curvature(self, t):
         """Exact curvature (signed for planar curves) and torsion (space curves) at t."""
         from .curvature import curve_curvature
+
         d = [self.derivative(t, k) for k in (1, 2, 3)]
         return curve_curvature(*d)
 
     def to_scipy(self):
         """The same curve as a :class:`scipy.interpolate.BSpline`."""
         from scipy.interpolate import BSpline
+
         return BSpline(self.knots, self.coefficients, self.degree, extrapolate="periodic" if self.closed else True)
 
 
@@ -243,12 +255,14 @@ class UniformBSplineSurface:
     def curvature(self, u, v):
         """Exact Gaussian, mean and principal curvatures (and directions) on the grid u x v."""
         from .curvature import surface_curvature
+
         d = {k: self.derivative(u, v, *k) for k in ((1, 0), (0, 1), (2, 0), (1, 1), (0, 2))}
         return surface_curvature(d[1, 0], d[0, 1], d[2, 0], d[1, 1], d[0, 2])
 
     def tessellate(self, samples=(50, 50)):
         """Vertices (nu*nv, 3) and triangles of the whole domain sampled on a ``samples`` lattice."""
         from .tessellate import grid_faces
+
         (u0, u1), (v0, v1) = self.domain
         P = self(np.linspace(u0, u1, samples[0]), np.linspace(v0, v1, samples[1]))
         return P.reshape(-1, P.shape[-1]), grid_faces(np.ones(P.shape[:2], bool), P)
@@ -268,5 +282,6 @@ class UniformBSplineSurface:
     def to_scipy(self):
         """The same surface as a :class:`scipy.interpolate.NdBSpline`."""
         from scipy.interpolate import NdBSpline
+
         (Lu, Lv), (pu, pv) = self.segments, self.degree
         return NdBSpline((_knots(Lu, pu), _knots(Lv, pv)), self.coefficients, (pu, pv), extrapolate=True)

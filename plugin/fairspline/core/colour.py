@@ -5,6 +5,7 @@ extreme values (scan borders, spikes) do not wash out the rest; for signed field
 change sign) it is made symmetric about zero, so zero is always the middle colour.  Returns the
 colours and the range used, which the filters report.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -15,8 +16,15 @@ SIGNED_FIELDS = ("mean", "gaussian", "k1", "k2", "curvature", "torsion")
 
 # (position, r, g, b): a blue-white-red diverging map and a dark-to-yellow sequential map
 _DIVERGING = np.array([[0.0, 0.23, 0.30, 0.75], [0.5, 0.87, 0.87, 0.87], [1.0, 0.71, 0.02, 0.15]])
-_SEQUENTIAL = np.array([[0.0, 0.27, 0.00, 0.33], [0.25, 0.23, 0.32, 0.55], [0.5, 0.13, 0.57, 0.55],
-                        [0.75, 0.37, 0.79, 0.38], [1.0, 0.99, 0.91, 0.14]])
+_SEQUENTIAL = np.array(
+    [
+        [0.0, 0.27, 0.00, 0.33],
+        [0.25, 0.23, 0.32, 0.55],
+        [0.5, 0.13, 0.57, 0.55],
+        [0.75, 0.37, 0.79, 0.38],
+        [1.0, 0.99, 0.91, 0.14],
+    ]
+)
 
 
 def robust_range(values, percentile=2.0, signed=True):

@@ -15,6 +15,7 @@ Surfaces, from the first (E, F, G) and second (L, M, N) fundamental forms with t
 With this sign convention a sphere whose normal points outward has :math:`H = -1/R`.  The principal
 directions are the eigenvectors of the shape operator, returned as 3-D unit vectors.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -57,6 +58,7 @@ def surface_curvature(ru, rv, ruu, ruv, rvv):
     H = (E * N - 2 * F * M + G * L) / (2 * det)
     disc = np.sqrt(np.maximum(H * H - K, 0.0))
     k1, k2 = H + disc, H - disc
+
     # shape operator S = I^-1 II; eigenvector (a, b) for k1 solves (L - k E) a + (M - k F) b = 0
     def direction(k):
         a1, b1 = -(M - k * F), (L - k * E)
@@ -67,5 +69,5 @@ def surface_curvature(ru, rv, ruu, ruv, rvv):
         bad = np.linalg.norm(d, axis=-1) < 1e-12 * np.sqrt(E)  # umbilic: any tangent direction
         d = np.where(bad[..., None], ru, d)
         return d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), _TINY)
-    return {"gaussian": K, "mean": H, "k1": k1, "k2": k2, "dir1": direction(k1), "dir2": direction(k2),
-            "normal": n}
+
+    return {"gaussian": K, "mean": H, "k1": k1, "k2": k2, "dir1": direction(k1), "dir2": direction(k2), "normal": n}

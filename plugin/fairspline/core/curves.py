@@ -4,6 +4,7 @@ The paper's §2: the stretching-and-bending energy :math:`E = \int \alpha |w'|^2
 (eq. 1) of a uniform B-spline is minimised over additional data points (ADP) inserted where the
 points are sparse (Fig. 2), and over the free end conditions of interpolation (eq. 7).
 """
+
 from __future__ import annotations
 
 import warnings
@@ -33,16 +34,16 @@ class CurveFit:
     """Result of a fair curve fit; ``curve`` is a :class:`~fairspline.core.bspline.UniformBSpline`."""
 
     curve: UniformBSpline
-    parameters: np.ndarray   #: parameter of each input point
-    inserted: np.ndarray     #: parameters of the inserted (ADP) points
+    parameters: np.ndarray  #: parameter of each input point
+    inserted: np.ndarray  #: parameters of the inserted (ADP) points
     inserted_points: np.ndarray  #: their solved positions (the paper's squares)
     segments: int
-    rms_error: float         #: sqrt(E_A), eq. (15), over the measured points
-    energy: float            #: sum over coordinates of V^T K V, eq. (5)
+    rms_error: float  #: sqrt(E_A), eq. (15), over the measured points
+    energy: float  #: sum over coordinates of V^T K V, eq. (5)
     mode: str
-    smoothing: float = 0.0   #: lambda of the penalised fit (0: the paper's formulation)
+    smoothing: float = 0.0  #: lambda of the penalised fit (0: the paper's formulation)
     tolerance: float | None = None  #: the tolerance met (the estimated noise for tolerance="auto")
-    noise: float | None = None      #: the noise estimate, when tolerance="auto" asked for it
+    noise: float | None = None  #: the noise estimate, when tolerance="auto" asked for it
     closed: bool = False
 
     def to_scipy(self):
@@ -75,8 +76,10 @@ def check_adp(adp):
         return "paper"
     if adp is False or adp is None:
         return None
-    raise FairsplineError(f"adp={adp!r}: give True (insert where data is lacking, the robust rule), 'paper' (the "
-                          f"paper's rule, Fig. 2) or False")
+    raise FairsplineError(
+        f"adp={adp!r}: give True (insert where data is lacking, the robust rule), 'paper' (the "
+        f"paper's rule, Fig. 2) or False"
+    )
 
 
 def _number(x):
@@ -101,20 +104,27 @@ def _check_points(points, minimum):
     bad = ~np.isfinite(p).all(axis=1)
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
-        raise FairsplineError(f"point {i} is {p[i].tolist()}: coordinates must be finite; remove or repair "
-                              f"the {int(bad.sum())} non-finite point(s)")
+        raise FairsplineError(
+            f"point {i} is {p[i].tolist()}: coordinates must be finite; remove or repair "
+            f"the {int(bad.sum())} non-finite point(s)"
+        )
     # repeated consecutive points would give zero-length intervals; drop them (their parameter is the twin's)
     with np.errstate(over="ignore", invalid="ignore"):
         step = np.linalg.norm(np.diff(p, axis=0), axis=1)
     if not np.all(np.isfinite(step)):
         i = int(np.flatnonzero(~np.isfinite(step))[0])
-        raise FairsplineError(f"the distance from point {i} to point {i + 1} overflows (coordinates up to "
-                              f"{float(np.abs(p).max()):.3g}); rescale the points, e.g. to units near 1")
+        raise FairsplineError(
+            f"the distance from point {i} to point {i + 1} overflows (coordinates up to "
+            f"{float(np.abs(p).max()):.3g}); rescale the points, e.g. to units near 1"
+        )
     scale = max(float(np.abs(p).max()) if p.size else 0.0, 1e-300)
     dup = np.concatenate([[False], step <= 1e-14 * scale])
     if dup.any():
-        warnings.warn(f"dropped {int(dup.sum())} repeated consecutive point(s) (first at index "
-                      f"{int(np.flatnonzero(dup)[0])})", FairsplineWarning, stacklevel=3)
+        warnings.warn(
+            f"dropped {int(dup.sum())} repeated consecutive point(s) (first at index {int(np.flatnonzero(dup)[0])})",
+            FairsplineWarning,
+            stacklevel=3,
+        )
     keep = ~dup
     owner = np.cumsum(keep) - 1  # index into the kept points of each input point
     q = p[keep] if dup.any() else p
@@ -131,6 +141,7 @@ def _counts(points, parameterization, rule, closed):
         return np.ones(m if closed else m - 1, np.int64)
     pts = np.concatenate([points, points[:1]]) if closed else points
     import inspect
+
     kw = {"rule": rule} if "rule" in inspect.signature(adp_counts).parameters else {}
     return adp_counts(pts, parameterization, **kw)
 
@@ -151,9 +162,11 @@ def _finish(points, V, t, pos, known, X, L, energy, mode, owner, degree, closed,
     m = points.shape[0]
     rms = float(np.sqrt((res * res).sum() / max(m - 1, 1)))  # eq. (15)
     if not (np.isfinite(rms) and np.isfinite(energy) and np.all(np.isfinite(V))):
-        raise FairsplineError(f"the fit of {m} points gave non-finite values (coordinates up to "
-                              f"{float(np.abs(points).max()):.3g} overflow the energy); rescale the points, "
-                              f"e.g. to units near 1")
+        raise FairsplineError(
+            f"the fit of {m} points gave non-finite values (coordinates up to "
+            f"{float(np.abs(points).max()):.3g} overflow the energy); rescale the points, "
+            f"e.g. to units near 1"
+        )
     return CurveFit(curve, t_known[owner], t[~known], X, L, rms, energy, mode, closed=closed, **extra)
 
 
@@ -185,8 +198,10 @@ def _closed_paper(known, mode, segments, degree, alpha, beta, points):
     else:
         L = int(segments)
         if L < p + 1 or L > N:
-            raise FairsplineError(f"segments={L}: {N} points (measured and inserted) of a closed curve determine "
-                                  f"{p + 1} to {N} segments of degree {p}; give a number in that range")
+            raise FairsplineError(
+                f"segments={L}: {N} points (measured and inserted) of a closed curve determine "
+                f"{p + 1} to {N} segments of degree {p}; give a number in that range"
+            )
         t = np.arange(N) * (L / N)
     W = periodic_wrap(L, p)
     B = (collocation(t, L, p) @ W).tocsr()
@@ -205,7 +220,7 @@ def _closed_paper(known, mode, segments, degree, alpha, beta, points):
         else:  # V, X and the multipliers of A V - B_U^T X = B_K^T P_K
             M = sp.bmat([[K, None, A], [None, None, -BU], [A, -BU.T, None]], format="csc")
             rhs = np.zeros((2 * L + r, points.shape[1]))
-            rhs[L + r:] = BK.T @ points
+            rhs[L + r :] = BK.T @ points
     try:
         sol = spla.splu(M).solve(np.ascontiguousarray(rhs))
     except RuntimeError:
@@ -213,7 +228,7 @@ def _closed_paper(known, mode, segments, degree, alpha, beta, points):
     if not np.all(np.isfinite(sol)):
         raise FairsplineError(f"{what}: the system is singular; give more segments, adp=False or more points")
     Vp = sol[:L]
-    X = BU @ Vp if mode == "interpolate" or r == 0 else sol[L:L + r]
+    X = BU @ Vp if mode == "interpolate" or r == 0 else sol[L : L + r]
     energy = float(np.einsum("ij,ij->", Vp, (W.T @ (alpha * stiffness(L, p, 1) + beta * stiffness(L, p, 2)) @ W) @ Vp))
     return Vp[np.arange(L + p) % L], X, t, L, energy
 
@@ -227,8 +242,22 @@ def _penalized(points, layout, L, lam, alpha, beta, degree, owner, closed, **ext
     pc = PenalizedCurve(t[pos], points, L, degree, alpha, beta, closed=closed)
     V, _ = pc.fit(lam)
     X = UniformBSpline(V, degree, closed=closed)(t[~known]) if (~known).any() else np.zeros((0, points.shape[1]))
-    return _finish(points, V, t, pos, known, X, L, pc.energy(V), "approximate", owner, degree, closed,
-                   smoothing=float(lam), **extra)
+    return _finish(
+        points,
+        V,
+        t,
+        pos,
+        known,
+        X,
+        L,
+        pc.energy(V),
+        "approximate",
+        owner,
+        degree,
+        closed,
+        smoothing=float(lam),
+        **extra,
+    )
 
 
 def _common(alpha, beta, parameterization, degree):
@@ -241,7 +270,11 @@ def _common(alpha, beta, parameterization, degree):
 def _closed_points(pts, owner, closed):
     """A closed curve given with its first point repeated at the end: drop the repeat (its parameter is
     the first point's)."""
-    if closed and pts.shape[0] > 2 and np.allclose(pts[-1], pts[0], rtol=0, atol=1e-12 * max(np.abs(pts).max(), 1e-300)):
+    if (
+        closed
+        and pts.shape[0] > 2
+        and np.allclose(pts[-1], pts[0], rtol=0, atol=1e-12 * max(np.abs(pts).max(), 1e-300))
+    ):
         owner = np.where(owner == pts.shape[0] - 1, 0, owner)
         return pts[:-1], owner
     return pts, owner
@@ -291,8 +324,19 @@ def interpolate_curve(points, *, alpha=1.0, beta=1.0, parameterization="chord", 
     return _fit(pts, layout, "interpolate", None, alpha, beta, degree, owner, closed)
 
 
-def approximate_curve(points, *, segments=None, tolerance=None, alpha=0.0, beta=1.0, parameterization="chord",
-                      adp=True, degree=3, smoothing="auto", closed=False):
+def approximate_curve(
+    points,
+    *,
+    segments=None,
+    tolerance=None,
+    alpha=0.0,
+    beta=1.0,
+    parameterization="chord",
+    adp=True,
+    degree=3,
+    smoothing="auto",
+    closed=False,
+):
     r"""Fair B-spline approximation with additional data points (paper eq. 12-15), or penalised.
 
     The N = m + r points (measured and inserted) get parameters :math:`t_k = kL/(N-1)` (:math:`kL/N` when
@@ -340,8 +384,10 @@ def approximate_curve(points, *, segments=None, tolerance=None, alpha=0.0, beta=
     pts, owner = _check_points(points, degree + 1)
     pts, owner = _closed_points(pts, owner, closed)
     if (segments is None) == (tolerance is None):
-        raise FairsplineError("give exactly one of segments= (the number of polynomial segments L) or "
-                              "tolerance= (a bound on the RMS error, or 'auto')")
+        raise FairsplineError(
+            "give exactly one of segments= (the number of polynomial segments L) or "
+            "tolerance= (a bound on the RMS error, or 'auto')"
+        )
     layout = _layout(pts, parameterization, check_adp(adp), closed)
     N = layout[1]
     paper = smoothing == "paper" or (smoothing == "auto" and segments is not None)
@@ -349,15 +395,19 @@ def approximate_curve(points, *, segments=None, tolerance=None, alpha=0.0, beta=
     lo, hi = (degree + 1, N) if closed else (1, N - degree if paper or smoothing == 0 else N - 1)
     if segments is not None:
         if not _integral(segments) or not lo <= segments <= hi:
-            raise FairsplineError(f"segments={segments!r}: {pts.shape[0]} points ({N} with the inserted ones) "
-                                  f"determine {lo} to {hi} segments of degree {degree}; give an integer in that range")
+            raise FairsplineError(
+                f"segments={segments!r}: {pts.shape[0]} points ({N} with the inserted ones) "
+                f"determine {lo} to {hi} segments of degree {degree}; give an integer in that range"
+            )
     noise = None
     if tolerance is not None:
         if isinstance(tolerance, str) and tolerance.strip().lower() == "auto":
             from .noise import estimate_noise_curve
+
             # the estimate is per coordinate: the residual's RMS over the dim coordinates is sqrt(dim) times it
-            noise, tol = _auto_tolerance(lambda: np.sqrt(pts.shape[1]) * estimate_noise_curve(pts),
-                                         float(np.linalg.norm(np.ptp(pts, axis=0))))
+            noise, tol = _auto_tolerance(
+                lambda: np.sqrt(pts.shape[1]) * estimate_noise_curve(pts), float(np.linalg.norm(np.ptp(pts, axis=0)))
+            )
         else:
             tol = _check_tolerance(tolerance)
     extra = dict(tolerance=None if tolerance is None else tol, noise=noise)
@@ -375,8 +425,10 @@ def approximate_curve(points, *, segments=None, tolerance=None, alpha=0.0, beta=
     L = least_segments(meets, lo, hi)
     if L is None:
         best = min((f.rms_error for f in cache.values()), default=float("inf"))
-        raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: up to {hi} segments the least RMS "
-                              f"error is {best:.3g}; give a larger tolerance")
+        raise FairsplineError(
+            f"tolerance={tolerance!r} cannot be reached: up to {hi} segments the least RMS "
+            f"error is {best:.3g}; give a larger tolerance"
+        )
     return cache[L]
 
 
@@ -405,8 +457,10 @@ def _smooth_to_tolerance(pts, layout, lo, hi, tol, tolerance, alpha, beta, degre
         if rms <= _RESOLVE * tol:
             break
     if last is None or last[2] > tol:
-        raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: even {hi} segments give an RMS "
-                              f"error of {last[2] if last else float('nan'):.3g}; give a larger tolerance")
+        raise FairsplineError(
+            f"tolerance={tolerance!r} cannot be reached: even {hi} segments give an RMS "
+            f"error of {last[2] if last else float('nan'):.3g}; give a larger tolerance"
+        )
     L, pc, _ = last
     lam, _, _ = solve_for_tolerance(pc.fit, tol, pc.scale, m)
     return _penalized(pts, layout, L, lam, alpha, beta, degree, owner, closed, **extra)
@@ -418,8 +472,11 @@ def _auto_tolerance(estimate, extent):
     try:
         noise = float(estimate())
     except FairsplineError as e:
-        warnings.warn(f"tolerance='auto': {e}; using 0.1% of the bounding-box diagonal ({1e-3 * extent:.3g})",
-                      FairsplineWarning, stacklevel=4)
+        warnings.warn(
+            f"tolerance='auto': {e}; using 0.1% of the bounding-box diagonal ({1e-3 * extent:.3g})",
+            FairsplineWarning,
+            stacklevel=4,
+        )
         return None, _check_tolerance(1e-3 * extent)
     return noise, _check_tolerance(max(noise, 1e-12 * max(extent, 1e-300)))
 
@@ -440,6 +497,7 @@ def _check_tolerance(tolerance):
     except (TypeError, ValueError):
         raise FairsplineError(f"tolerance={tolerance!r} must be a number > 0") from None
     if not np.isfinite(tol) or tol <= 0:
-        raise FairsplineError(f"tolerance={tolerance!r} must be a finite number > 0 (a bound on the RMS "
-                              f"distance, in the points' units)")
+        raise FairsplineError(
+            f"tolerance={tolerance!r} must be a finite number > 0 (a bound on the RMS distance, in the points' units)"
+        )
     return tol

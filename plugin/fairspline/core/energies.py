@@ -8,6 +8,7 @@ For the spline, ``S`` gives the exact integrals :math:`K_d = \int B^{(d)} B^{(d)
 cell lattice (fills and preconditioners) it gives :math:`D_d^T D_d` of finite differences, so the same
 entry defines both.  To add an energy, add a function of ``(S, alpha, beta)`` to :data:`ENERGIES`.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -18,8 +19,16 @@ import scipy.sparse as sp
 from .bspline import stiffness
 from .errors import FairsplineError
 
-__all__ = ["ENERGIES", "Energy", "check_energy", "check_weights", "energy_matrix", "grid_energy_terms",
-           "grid_energy", "lattice_difference"]
+__all__ = [
+    "ENERGIES",
+    "Energy",
+    "check_energy",
+    "check_weights",
+    "energy_matrix",
+    "grid_energy_terms",
+    "grid_energy",
+    "lattice_difference",
+]
 
 
 def _paper(S, alpha, beta):
@@ -33,8 +42,13 @@ def _thin_plate(S, alpha, beta):
     r""":math:`\alpha_u |w_u|^2 + \alpha_v |w_v|^2 + \beta_u |w_{uu}|^2 + 2\sqrt{\beta_u\beta_v} |w_{uv}|^2
     + \beta_v |w_{vv}|^2`, with the Gram matrices (d = 0) for the integrals along the other direction."""
     (au, av), (bu, bv) = alpha, beta
-    terms = [(au, S(0, 1), S(1, 0)), (av, S(0, 0), S(1, 1)), (bu, S(0, 2), S(1, 0)),
-             (2.0 * np.sqrt(bu * bv), S(0, 1), S(1, 1)), (bv, S(0, 0), S(1, 2))]
+    terms = [
+        (au, S(0, 1), S(1, 0)),
+        (av, S(0, 0), S(1, 1)),
+        (bu, S(0, 2), S(1, 0)),
+        (2.0 * np.sqrt(bu * bv), S(0, 1), S(1, 1)),
+        (bv, S(0, 0), S(1, 2)),
+    ]
     return [t for t in terms if t[0] != 0]
 
 
@@ -50,8 +64,11 @@ class Energy:
 
 
 ENERGIES = {
-    "thin-plate": Energy("thin-plate", _thin_plate, "Celniker-Gossard stretching and bending, "
-                         "alpha (|w_u|^2 + |w_v|^2) + beta (|w_uu|^2 + 2 |w_uv|^2 + |w_vv|^2)"),
+    "thin-plate": Energy(
+        "thin-plate",
+        _thin_plate,
+        "Celniker-Gossard stretching and bending, alpha (|w_u|^2 + |w_v|^2) + beta (|w_uu|^2 + 2 |w_uv|^2 + |w_vv|^2)",
+    ),
     "paper": Energy("paper", _paper, "the paper's product functional (16)", unique_with_gaps=False),
 }
 
@@ -66,14 +83,20 @@ def check_weights(alpha, beta, where=""):
     try:
         a, b = float(alpha), float(beta)
     except (TypeError, ValueError):
-        raise FairsplineError(f"{where}alpha={alpha!r}, beta={beta!r}: the energy weights must be numbers >= 0 "
-                              f"(the paper uses alpha = beta = 1)") from None
+        raise FairsplineError(
+            f"{where}alpha={alpha!r}, beta={beta!r}: the energy weights must be numbers >= 0 "
+            f"(the paper uses alpha = beta = 1)"
+        ) from None
     if not (np.isfinite(a) and np.isfinite(b)) or a < 0 or b < 0:
-        raise FairsplineError(f"{where}alpha={alpha!r}, beta={beta!r}: the energy weights must be finite and "
-                              f">= 0 (the paper uses alpha = beta = 1)")
+        raise FairsplineError(
+            f"{where}alpha={alpha!r}, beta={beta!r}: the energy weights must be finite and "
+            f">= 0 (the paper uses alpha = beta = 1)"
+        )
     if a == 0 and b == 0:
-        raise FairsplineError(f"{where}alpha = beta = 0 leaves no energy to minimise; give alpha > 0 or "
-                              f"beta > 0 (the paper uses alpha = beta = 1)")
+        raise FairsplineError(
+            f"{where}alpha = beta = 0 leaves no energy to minimise; give alpha > 0 or "
+            f"beta > 0 (the paper uses alpha = beta = 1)"
+        )
     return a, b
 
 
@@ -97,6 +120,7 @@ def grid_energy_terms(energy, segments, degree, alpha, beta, tie_break=False):
         if (axis, d) not in cache:
             cache[axis, d] = stiffness(*((Lu, pu) if axis == 0 else (Lv, pv)), d)
         return cache[axis, d]
+
     return _terms(energy, S, alpha, beta, tie_break)
 
 
@@ -131,6 +155,7 @@ def lattice_terms(energy, shape, alpha, beta, tie_break=False):
         if (axis, d) not in cache:
             cache[axis, d] = lattice_difference(shape[axis], d)
         return cache[axis, d]
+
     return _terms(energy, S, alpha, beta, tie_break)
 
 

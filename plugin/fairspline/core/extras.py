@@ -7,6 +7,7 @@
 extra (tqdm; without it the commands run without a bar).  :func:`require` turns a missing one into an
 error that names the extra to install.
 """
+
 from __future__ import annotations
 
 import importlib
@@ -43,5 +44,6 @@ def require(module, extra, what):
     try:
         return importlib.import_module(module)
     except ImportError:
-        raise MissingExtraError(f"{what} needs {module}, which is not installed; install the {extra} extra: "
-                                f"pip install fairspline[{extra}]") from None
+        raise MissingExtraError(
+            f"{what} needs {module}, which is not installed; install the {extra} extra: pip install fairspline[{extra}]"
+        ) from None

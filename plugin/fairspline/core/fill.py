@@ -14,6 +14,7 @@ Far from any known cell (the exterior of a scan's footprint) nothing is decided 
 limits the solve to cells within that many cells of a known one and gives the rest the value of the
 nearest solved cell, which keeps the fill bounded and its cost proportional to the holes' rims.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -42,10 +43,17 @@ def lattice_energy(shape, energy, alpha, beta, rows=None):
     def diag(M, n, k):  # M[x, x + k] for every x (0 where x + k is off the lattice)
         out = np.zeros(n)
         d = M.diagonal(k)
-        out[max(0, -k):max(0, -k) + d.size] = d
+        out[max(0, -k) : max(0, -k) + d.size] = d
         return out
-    bands = [(w, {k: diag(Mu, nu, k) for k in range(-reach, reach + 1)},
-              {k: diag(Mv, nv, k) for k in range(-reach, reach + 1)}) for w, Mu, Mv in terms]
+
+    bands = [
+        (
+            w,
+            {k: diag(Mu, nu, k) for k in range(-reach, reach + 1)},
+            {k: diag(Mv, nv, k) for k in range(-reach, reach + 1)},
+        )
+        for w, Mu, Mv in terms
+    ]
     r_out, c_out, v_out = [], [], []
     for a in range(-reach, reach + 1):
         for b in range(-reach, reach + 1):
@@ -54,8 +62,9 @@ def lattice_energy(shape, energy, alpha, beta, rows=None):
             r_out.append(np.flatnonzero(keep))
             c_out.append(((i + a) * nv + (j + b))[keep])
             v_out.append(c[keep])
-    return sp.csr_matrix((np.concatenate(v_out), (np.concatenate(r_out), np.concatenate(c_out))),
-                         shape=(rows.size, nu * nv))
+    return sp.csr_matrix(
+        (np.concatenate(v_out), (np.concatenate(r_out), np.concatenate(c_out))), shape=(rows.size, nu * nv)
+    )
 
 
 class LatticeSolve:
@@ -70,8 +79,9 @@ class LatticeSolve:
         # a mass shift far below the energy keeps A_UU definite where a region touches no known cell
         Auu = Auu + sp.identity(Auu.shape[0], format="csc") * (1e-10 * max(float(Auu.diagonal().mean()), 1e-300))
         try:
-            self.lu = spla.splu(Auu, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                                options=dict(SymmetricMode=True))
+            self.lu = spla.splu(
+                Auu, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True)
+            )
         except RuntimeError as e:
             raise FairsplineError(f"{what}: the system is singular ({e}); give alpha > 0") from None
 
@@ -133,5 +143,6 @@ def _coarse_fill(values, known, energy, alpha, beta, c, at):
         flat[idx] = ls.solve(ls.rhs(flat))
     # block centres sit at (k + 1/2) c - 1/2 in cell indices: interpolate linearly between them
     coords = [(np.asarray(a, float) + 0.5) / c - 0.5 for a in at]
-    return np.stack([ndimage.map_coordinates(coarse[..., d], coords, order=1, mode="nearest") for d in range(dim)],
-                    axis=-1)
+    return np.stack(
+        [ndimage.map_coordinates(coarse[..., d], coords, order=1, mode="nearest") for d in range(dim)], axis=-1
+    )

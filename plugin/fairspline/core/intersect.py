@@ -6,6 +6,7 @@ aside, which a patch over a height field cannot make with a surface elsewhere). 
 triangle (a, b, c) when p and q lie on opposite sides of its plane and the line through them passes
 inside it: the three signed volumes of (p, q) with the triangle's edges have one sign.
 """
+
 from __future__ import annotations
 
 import numpy as np

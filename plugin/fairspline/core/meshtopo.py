@@ -6,6 +6,7 @@ a -> b is an edge as a face lists it; an edge is a *boundary* edge when one face
 loop is walked along its boundary half-edges, so it runs the way the faces around it run: the faces
 that close the hole must use each of its edges the other way round.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -156,6 +157,7 @@ def boundary_components(faces, n_vertices):
     list of (m,) int arrays of vertex indices
     """
     from scipy.sparse.csgraph import connected_components
+
     h = _half_edges(faces)
     und = np.sort(h, axis=1)
     uniq, count = np.unique(und, axis=0, return_counts=True)

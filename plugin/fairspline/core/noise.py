@@ -35,6 +35,7 @@ J. Immerkær, *Fast noise variance estimation*, Computer Vision and Image Unders
 P. J. Rousseeuw and C. Croux, *Alternatives to the median absolute deviation*, JASA 88 (1993)
 1273-1283 (the MAD as a robust scale).
 """
+
 from __future__ import annotations
 
 from math import comb
@@ -58,13 +59,16 @@ SAMPLES = 1 << 18
 
 def _check_order(order):
     if not isinstance(order, (int, np.integer)) or isinstance(order, bool) or not 1 <= order <= 8:
-        raise FairsplineError(f"order is {order!r}; give the difference order as an integer from 1 to 8 "
-                              f"(3, the default, is unbiased on circles, spheres and cylinders)")
+        raise FairsplineError(
+            f"order is {order!r}; give the difference order as an integer from 1 to 8 "
+            f"(3, the default, is unbiased on circles, spheres and cylinders)"
+        )
     return int(order)
 
 
 def _chi2_median(dof):
     from scipy.special import gammaincinv
+
     return float(2 * gammaincinv(dof / 2, 0.5))
 
 
@@ -118,23 +122,27 @@ def estimate_noise_curve(points, *, order=3):
         raise FairsplineError(f"point {i} is {p[i].tolist()}: coordinates must be finite")
     m, dim = p.shape
     w = REACH
-    S = m - k - 2 * w                                          # stencils s = w .. m-1-k-w
+    S = m - k - 2 * w  # stencils s = w .. m-1-k-w
     if S < MIN_SAMPLES:
-        raise FairsplineError(f"{m} point(s): estimating the noise from order-{k} differences needs at least "
-                              f"{k + 2 * w + MIN_SAMPLES} points; give more points, or give the tolerance "
-                              f"explicitly")
-    d = np.diff(p, n=k, axis=0)[w:w + S]
+        raise FairsplineError(
+            f"{m} point(s): estimating the noise from order-{k} differences needs at least "
+            f"{k + 2 * w + MIN_SAMPLES} points; give more points, or give the tolerance "
+            f"explicitly"
+        )
+    d = np.diff(p, n=k, axis=0)[w : w + S]
     if dim == 1:
         return _scale(np.abs(d[:, 0]), 1, k)
-    t = p[k + 2 * w:] - p[:S]                                  # p_{s+k+w} - p_{s-w}
+    t = p[k + 2 * w :] - p[:S]  # p_{s+k+w} - p_{s-w}
     tt = np.einsum("ij,ij->i", t, t)
     keep = tt > 0
     if keep.sum() < MIN_SAMPLES:
-        raise FairsplineError(f"only {int(keep.sum())} difference stencil(s) with a tangent (the points repeat): "
-                              f"too few to estimate the noise (need {MIN_SAMPLES}); give distinct points, or "
-                              f"give the tolerance explicitly")
+        raise FairsplineError(
+            f"only {int(keep.sum())} difference stencil(s) with a tangent (the points repeat): "
+            f"too few to estimate the noise (need {MIN_SAMPLES}); give distinct points, or "
+            f"give the tolerance explicitly"
+        )
     d, t, tt = d[keep], t[keep], tt[keep]
-    v = d - (np.einsum("ij,ij->i", d, t) / tt)[:, None] * t   # normal part
+    v = d - (np.einsum("ij,ij->i", d, t) / tt)[:, None] * t  # normal part
     return _scale(np.sqrt(np.einsum("ij,ij->i", v, v)), dim - 1, k)
 
 
@@ -143,11 +151,11 @@ def _grid_samples(g, m, k, w):
     line or, for large grids, on every s-th line (at most ~SAMPLES stencils); the normal's tangents
     reach w cells beyond the stencil (along) and w lines to either side (across)."""
     n, c = g.shape[:2]
-    S = n - k - 2 * w                     # stencil starts s = w .. n-1-k-w
+    S = n - k - 2 * w  # stencil starts s = w .. n-1-k-w
     if S < 1 or c < 2 * w + 1:
         return np.empty(0)
     stride = max(1, -(-S * (c - 2 * w) // SAMPLES))
-    J = slice(w, c - w, stride)                                # the lines used
+    J = slice(w, c - w, stride)  # the lines used
     right, left = slice(2 * w, c, stride), slice(0, c - 2 * w, stride)
     mid = sorted({k // 2, (k + 1) // 2})  # the stencil's middle cell(s), offsets from its start
     nj = len(range(w, c - w, stride))
@@ -158,21 +166,21 @@ def _grid_samples(g, m, k, w):
         s1 = min(s0 + step, w + S)
         B = s1 - s0
         with np.errstate(invalid="ignore", over="ignore"):
-            d = np.diff(g[s0:s1 + k, J], n=k, axis=0)                            # stencils s0 .. s1-1
-            tu = g[s0 + k + w:s1 + k + w, J] - g[s0 - w:s1 - w, J]         # p_{s+k+w} - p_{s-w}
-            tv = sum(g[s0 + o:s1 + o, right] - g[s0 + o:s1 + o, left] for o in mid)
+            d = np.diff(g[s0 : s1 + k, J], n=k, axis=0)  # stencils s0 .. s1-1
+            tu = g[s0 + k + w : s1 + k + w, J] - g[s0 - w : s1 - w, J]  # p_{s+k+w} - p_{s-w}
+            tv = sum(g[s0 + o : s1 + o, right] - g[s0 + o : s1 + o, left] for o in mid)
             nrm = np.cross(tu, tv)
             del tu, tv
             nn = np.einsum("ijk,ijk->ij", nrm, nrm)
             z = np.einsum("ijk,ijk->ij", d, nrm)
         ok = nn > 0
         if m is not None:
-            for r in [*range(k + 1), -w, k + w]:                            # stencil and along-tangent cells
-                ok &= m[s0 + r:s0 + r + B, J]
-            for o in mid:                                                   # across neighbours of the middle
-                ok &= m[s0 + o:s1 + o, right] & m[s0 + o:s1 + o, left]
+            for r in [*range(k + 1), -w, k + w]:  # stencil and along-tangent cells
+                ok &= m[s0 + r : s0 + r + B, J]
+            for o in mid:  # across neighbours of the middle
+                ok &= m[s0 + o : s1 + o, right] & m[s0 + o : s1 + o, left]
         z = np.abs(z[ok]) / np.sqrt(nn[ok])
-        out[used:used + z.size] = z
+        out[used : used + z.size] = z
         used += z.size
     return out[:used]
 
@@ -229,13 +237,18 @@ def estimate_noise_grid(grid, mask=None, *, order=3):
     bad = ~finite if m is None else (m & ~finite)
     if bad.any():
         i, j = map(int, np.argwhere(bad)[0])
-        raise FairsplineError(f"grid cell ({i}, {j}) is {g[i, j].tolist()} but counts as measured; coordinates "
-                              f"must be finite — set mask False there ({int(bad.sum())} such cells)")
+        raise FairsplineError(
+            f"grid cell ({i}, {j}) is {g[i, j].tolist()} but counts as measured; coordinates "
+            f"must be finite — set mask False there ({int(bad.sum())} such cells)"
+        )
     del finite, bad
-    z = np.concatenate([_grid_samples(np.moveaxis(g, a, 0), None if m is None else np.moveaxis(m, a, 0), k,
-                                      REACH) for a in (0, 1)])
+    z = np.concatenate(
+        [_grid_samples(np.moveaxis(g, a, 0), None if m is None else np.moveaxis(m, a, 0), k, REACH) for a in (0, 1)]
+    )
     if z.size < MIN_SAMPLES:
-        raise FairsplineError(f"only {z.size} usable stencil(s) of {k + 3} consecutive measured cells with measured "
-                              f"neighbours: too few to estimate the noise (need {MIN_SAMPLES}); give a larger "
-                              f"grid, or give the tolerance explicitly")
+        raise FairsplineError(
+            f"only {z.size} usable stencil(s) of {k + 3} consecutive measured cells with measured "
+            f"neighbours: too few to estimate the noise (need {MIN_SAMPLES}); give a larger "
+            f"grid, or give the tolerance explicitly"
+        )
     return _scale(z, 1, k)

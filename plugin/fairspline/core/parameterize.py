@@ -37,6 +37,7 @@ interval is a *gap*, judged against a robust scale of the intervals rather than 
 So the robust rule never inserts more points than the paper's, and on the paper's Tables 1 and 2,
 whose gaps are clear outliers, it inserts exactly the paper's points.
 """
+
 from __future__ import annotations
 
 import functools
@@ -70,8 +71,8 @@ WINDOW = 4
 EXCESS = 1.5
 
 _MAD_TO_SD = 1.482602218505602  # 1 / Phi^-1(3/4): the standard deviation of normal data from its MAD
-_TIE = 1e-9                      # lengths within 1e-9 of the median are rounding, not gaps (scale floor)
-_CHUNK = 1 << 16                 # cells per block of the grid passes (bounds their temporaries)
+_TIE = 1e-9  # lengths within 1e-9 of the median are rounding, not gaps (scale floor)
+_CHUNK = 1 << 16  # cells per block of the grid passes (bounds their temporaries)
 
 
 def check_method(method):
@@ -82,8 +83,10 @@ def check_method(method):
 
 def check_rule(rule):
     if rule not in RULES:
-        raise FairsplineError(f"ADP rule is {rule!r}; choose one of {', '.join(RULES)} ('paper' is the "
-                              f"paper's literal Fig. 2 rule, 'robust' inserts points only at real gaps)")
+        raise FairsplineError(
+            f"ADP rule is {rule!r}; choose one of {', '.join(RULES)} ('paper' is the "
+            f"paper's literal Fig. 2 rule, 'robust' inserts points only at real gaps)"
+        )
     return rule
 
 
@@ -115,9 +118,10 @@ def _chi_standardisation(df):
     """Median and 1.4826 MAD of the chi distribution with df degrees of freedom (the length of a
     df-dimensional standard normal vector: an interval that is pure noise)."""
     from scipy.special import gammainc, gammaincinv
+
     cdf = lambda x: gammainc(df / 2, x * x / 2)
     med = float(np.sqrt(2 * gammaincinv(df / 2, 0.5)))
-    lo, hi = 0.0, 10.0                      # the MAD t: P(|X - med| < t) = 1/2, by bisection
+    lo, hi = 0.0, 10.0  # the MAD t: P(|X - med| < t) = 1/2, by bisection
     for _ in range(60):
         t = 0.5 * (lo + hi)
         lo, hi = (t, hi) if cdf(med + t) - cdf(max(med - t, 0.0)) < 0.5 else (lo, t)
@@ -131,6 +135,7 @@ def _threshold(n, df):
     error of the median and MAD of n values (without it, 160 Rayleigh samples exceed the bare
     quantile 2% of the time, not 1%; tests/core/test_adp_rule.py measures the calibration)."""
     from scipy.special import gammainccinv
+
     med, s = _chi_standardisation(df)
     n = max(n, 1)
     return (float(np.sqrt(2 * gammainccinv(df / 2, ALPHA / n))) - med) / s * (1 + 1 / np.sqrt(n))
@@ -161,11 +166,11 @@ def _curve_gaps(points, chord):
         a = np.diff(points, axis=0)
         sm = np.stack([np.convolve(a[:, j], w, mode="valid") for j in range(points.shape[1])], axis=1)
         smooth = np.linalg.norm(sm, axis=1)
-        hit, _ = _outliers(smooth, dim)                           # intervals k-1 .. n-k
+        hit, _ = _outliers(smooth, dim)  # intervals k-1 .. n-k
         edges = np.flatnonzero(np.diff(np.concatenate([[0], hit.astype(np.int8), [0]])))
-        for lo, hi in zip(edges[::2] + k - 1, edges[1::2] + k - 1):   # each outlying run: one gap,
-            lo = 0 if lo == k - 1 else lo          # (a run cut off by the end of the smoothed range may
-            hi = n if hi == n - k + 1 else hi      # come from a gap among the last k - 1 intervals)
+        for lo, hi in zip(edges[::2] + k - 1, edges[1::2] + k - 1):  # each outlying run: one gap,
+            lo = 0 if lo == k - 1 else lo  # (a run cut off by the end of the smoothed range may
+            hi = n if hi == n - k + 1 else hi  # come from a gap among the last k - 1 intervals)
             # at the interval reaching farthest along the smoothed direction (the chord's length less
             # its noise across the curve, which would otherwise let a neighbour outgrow the gap)
             r = np.clip(np.arange(lo, hi) - (k - 1), 0, smooth.size - 1)
@@ -235,7 +240,7 @@ def _blocks(n_intervals, n_curves):
 
 def _measured(m, i0, i1):
     """Validity of intervals i0..i1-1 (both cells measured); None for a complete grid."""
-    return None if m is None else (m[i0 + 1:i1 + 1] & m[i0:i1])
+    return None if m is None else (m[i0 + 1 : i1 + 1] & m[i0:i1])
 
 
 def _differences(g, m, i0, i1):
@@ -243,7 +248,7 @@ def _differences(g, m, i0, i1):
     interval is not valid (masked cells may hold anything), and the validity (None: all valid)."""
     ok = _measured(m, i0, i1)
     with np.errstate(invalid="ignore", over="ignore"):
-        a = [g[i0 + 1:i1 + 1, :, k] - g[i0:i1, :, k] for k in range(g.shape[2])]
+        a = [g[i0 + 1 : i1 + 1, :, k] - g[i0:i1, :, k] for k in range(g.shape[2])]
     if ok is not None:
         for x in a:
             x[~ok] = 0.0
@@ -278,30 +283,30 @@ def _tangential_lengths(g, m, i0, i1):
         a, ok = _differences(g, m, i0, i1)
         E = _norm(a)
     else:
-        lo, hi = max(i0 - 2, 0), min(i1 + 2, n - 1)                # intervals i0-2 .. i1+1, clipped
+        lo, hi = max(i0 - 2, 0), min(i1 + 2, n - 1)  # intervals i0-2 .. i1+1, clipped
         A, okA = _differences(g, m, lo, hi)
-        ext = []                                                   # zero outside the grid (and if masked)
+        ext = []  # zero outside the grid (and if masked)
         for x in A:
             e = np.zeros((B + 4, c))
-            e[lo - i0 + 2:hi - i0 + 2] = x
+            e[lo - i0 + 2 : hi - i0 + 2] = x
             ext.append(e)
-        a = [e[2:B + 2] for e in ext]
-        ok = None if okA is None else okA[i0 - lo:i0 - lo + B]
+        a = [e[2 : B + 2] for e in ext]
+        ok = None if okA is None else okA[i0 - lo : i0 - lo + B]
         # along-curve direction from intervals i-2 and i+2: they share no cell with interval i (whose
         # noise would otherwise tilt the normal towards it) and none with a step at i +- 1
         tu = [e[:B] + e[4:] for e in ext]
         del ext, A
         tv = []
-        okF = None if m is None else (m[i0:i1 + 1, 1:] & m[i0:i1 + 1, :-1])
+        okF = None if m is None else (m[i0 : i1 + 1, 1:] & m[i0 : i1 + 1, :-1])
         with np.errstate(invalid="ignore", over="ignore"):
             for k in range(3):
-                F = g[i0:i1 + 1, 1:, k] - g[i0:i1 + 1, :-1, k]   # across differences, rows i0 .. i1
+                F = g[i0 : i1 + 1, 1:, k] - g[i0 : i1 + 1, :-1, k]  # across differences, rows i0 .. i1
                 if okF is not None:
                     F[~okF] = 0.0
                 T = np.zeros((B + 1, c))
-                T[:, :-1] += F                                   # forward difference at each cell
-                T[:, 1:] += F                                    # backward difference
-                tv.append(T[:-1] + T[1:])                        # at both ends of the interval
+                T[:, :-1] += F  # forward difference at each cell
+                T[:, 1:] += F  # backward difference
+                tv.append(T[:-1] + T[1:])  # at both ends of the interval
         del F, T
         nx = tu[1] * tv[2] - tu[2] * tv[1]
         ny = tu[2] * tv[0] - tu[0] * tv[2]
@@ -311,10 +316,10 @@ def _tangential_lengths(g, m, i0, i1):
         nn = nx * nx + ny * ny + nz * nz
         del nx, ny, nz
         E = a[0] * a[0] + a[1] * a[1] + a[2] * a[2]
-        np.divide(an * an, nn, out=an, where=nn > 0)             # (a . n)^2 / |n|^2; a itself if no normal
+        np.divide(an * an, nn, out=an, where=nn > 0)  # (a . n)^2 / |n|^2; a itself if no normal
         an[~(nn > 0)] = 0.0
-        E -= an                                                  # squared tangential part
-        steep = an > E      # closer to the normal than to the tangent plane: a depth jump
+        E -= an  # squared tangential part
+        steep = an > E  # closer to the normal than to the tangent plane: a depth jump
         np.sqrt(np.maximum(E, 0.0, out=E), out=E)
         E[steep] = -1.0
     if ok is not None:
@@ -328,13 +333,13 @@ def _lane_median(X, axis):
     lanes = X.shape[1 - axis]
     med, count = np.empty(lanes), np.empty(lanes, np.int64)
     for j0, j1 in _blocks(lanes, X.shape[axis]):
-        x = X[:, j0:j1] if axis == 0 else X[j0:j1].T                 # lanes along axis 0
+        x = X[:, j0:j1] if axis == 0 else X[j0:j1].T  # lanes along axis 0
         k = np.isfinite(x).sum(axis=0)
         count[j0:j1] = k
         if k.min() == x.shape[0]:
-            med[j0:j1] = np.median(x, axis=0)                        # complete: partition, no sort
+            med[j0:j1] = np.median(x, axis=0)  # complete: partition, no sort
             continue
-        S = np.sort(x, axis=0)                                       # NaN last
+        S = np.sort(x, axis=0)  # NaN last
         lo, hi = np.maximum(k - 1, 0) // 2, np.minimum(k // 2, np.maximum(k - 1, 0))
         cols = np.arange(x.shape[1])
         med[j0:j1] = np.where(k > 0, 0.5 * (S[lo, cols] + S[hi, cols]), np.nan)
@@ -360,7 +365,7 @@ def _grid_paper(g, m, method):
             k[~ok] = 1
         paper[i0:i1] = k.max(axis=1)
         votes = c if ok is None else ok.sum(axis=1)
-        most[i0:i1] = (k > 1).sum(axis=1) > votes // 2          # the lower median of the counts is > 1
+        most[i0:i1] = (k > 1).sum(axis=1) > votes // 2  # the lower median of the counts is > 1
     return paper, most, average
 
 
@@ -371,20 +376,20 @@ def _grid_robust(g, m, method, average, most):
         E[i0:i1] = _tangential_lengths(g, m, i0, i1)
     steep = E < 0
     E[steep] = np.nan
-    med, _ = _lane_median(E, 0)                                  # each curve's typical interval
+    med, _ = _lane_median(E, 0)  # each curve's typical interval
     bad = ~(med > 0)
     with np.errstate(invalid="ignore", divide="ignore"):
-        E /= np.where(bad, np.nan, med)                          # in place: lengths in the curve's units
+        E /= np.where(bad, np.nan, med)  # in place: lengths in the curve's units
     if bad.any():
         E[:, bad] = np.nan
     # the spread of one curve's intervals about its median (from at most ~2^20 of them: it only sets
     # the floor of the rows' scale below)
-    dev = E.ravel()[::max(1, E.size >> 20)]
+    dev = E.ravel()[:: max(1, E.size >> 20)]
     dev = np.abs(dev[np.isfinite(dev)] - 1.0)
     tau = _MAD_TO_SD * float(np.median(dev)) if dev.size else 0.0
-    E[steep] = 1.0          # a depth jump votes "typical": it neither makes nor hides a sparse row
+    E[steep] = 1.0  # a depth jump votes "typical": it neither makes nor hides a sparse row
     del steep, dev
-    rho, votes = _lane_median(E, 1)                              # each row interval's typical length
+    rho, votes = _lane_median(E, 1)  # each row interval's typical length
     del E
     rows = np.flatnonzero(votes > 0)
     out = np.ones(n - 1, np.int64)
@@ -399,7 +404,7 @@ def _grid_robust(g, m, method, average, most):
         k = _paper(d[0], average)
         k = k[average > 0] if ok is None else k[ok[0] & (average > 0)]
         if k.size:
-            out[i] = int(np.sort(k)[(k.size - 1) // 2])          # lower median over the curves
+            out[i] = int(np.sort(k)[(k.size - 1) // 2])  # lower median over the curves
     return out
 
 
@@ -467,7 +472,7 @@ def grid_adp_counts(grid, mask=None, method="chord", axis=0, *, rule="robust"):
     paper, most, average = _grid_paper(g, m, method)
     if rule == "paper":
         return paper
-    if not most.any():   # no interval where most curves' paper counts exceed 1: nothing to insert
+    if not most.any():  # no interval where most curves' paper counts exceed 1: nothing to insert
         return np.ones(n - 1, np.int64)
     return np.minimum(_grid_robust(g, m, method, average, most), paper)
 

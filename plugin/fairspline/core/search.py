@@ -1,5 +1,6 @@
 """The search for the least number of segments meeting a tolerance (paper §2, "Controlling the
 approximation error": a bisection followed by steps)."""
+
 from __future__ import annotations
 
 from .errors import FairsplineError
@@ -29,6 +30,7 @@ def tolerance_test(fit, tol):
             except FairsplineError as e:
                 fits[L] = Unresolved(e)
         return fits[L].rms_error <= tol
+
     meets.fits = fits
     return meets
 

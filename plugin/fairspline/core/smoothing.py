@@ -21,6 +21,7 @@ segments and :math:`\lambda` together meet a tolerance in the spirit of FITPACK'
   keeps those diagonals.  For the product functional the basis diagonalises it exactly and one step is
   the solution; for thin plate a few steps are.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -89,8 +90,7 @@ class PenalizedCurve:
         if self.closed:
             M = (self.A + lam * self.K).tocsc()
             try:
-                lu = spla.splu(M, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                               options=dict(SymmetricMode=True))
+                lu = spla.splu(M, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
             except RuntimeError:
                 raise FairsplineError(f"{what}: the system is singular; give fewer segments or more points") from None
             Vp = lu.solve(np.ascontiguousarray(self.BtP))
@@ -104,7 +104,7 @@ class PenalizedCurve:
     def energy(self, V):
         r""":math:`\sum_d V_d^T K V_d` of the open-form control points (eq. 5)."""
         if self.closed:
-            Vp = V[:self.L]
+            Vp = V[: self.L]
             return float(np.einsum("ij,ij->", Vp, self.K @ Vp))
         return float(np.einsum("ij,ij->", V, _band_matvec1(self.KD, V)))
 
@@ -122,7 +122,7 @@ class PenalizedGrid:
         (Lu, Lv), (pu, pv) = segments, degree
         Z = np.asarray(values, float)
         self.dim = Z.shape[2]
-        self.Zc = np.ascontiguousarray(np.moveaxis(Z, 2, 0))          # (dim, Nu, Nv)
+        self.Zc = np.ascontiguousarray(np.moveaxis(Z, 2, 0))  # (dim, Nu, Nv)
         self.Bu = collocation(t_u, Lu, pu).tocsr()
         self.Bv = collocation(t_v, Lv, pv).tocsr()
         self.Au = (self.Bu.T @ self.Bu).tocsr()
@@ -131,16 +131,19 @@ class PenalizedGrid:
         self.bterms = band_terms(terms, degree)
         self.bAu, self.bAv = SymBand.from_sparse(self.Au, pu), SymBand.from_sparse(self.Av, pv)
         self.n = (Lu + pu, Lv + pv)
-        self.b = self._sandwich(self.Bu.T, self.Zc, self.Bv.T)          # B_u^T P B_v, (dim, nu, nv)
+        self.b = self._sandwich(self.Bu.T, self.Zc, self.Bv.T)  # B_u^T P B_v, (dim, nu, nv)
         self.total = float(np.einsum("kij,kij->", self.Zc, self.Zc))
         mean_a = float(self.Au.diagonal().mean()) * float(self.Av.diagonal().mean())
         mean_k = sum(w * Mu.diagonal().mean() * Mv.diagonal().mean() for w, Mu, Mv in terms)
         self.scale = mean_a / max(float(mean_k), 1e-300)
         # with knots at the data (L = N - 1) A is singular along splines vanishing at every cell, which the
         # energy holds; a shift of 1e-8 of the mass matrix keeps the basis definite there
-        self.Q = [sl.eigh(M.toarray(), (A + (1e-8 * A.diagonal().mean() / G.diagonal().mean()) * G).toarray(),
-                          check_finite=False)[1]
-                  for A, M, G in ((self.Au, basis[0], stiffness(Lu, pu, 0)), (self.Av, basis[1], stiffness(Lv, pv, 0)))]
+        self.Q = [
+            sl.eigh(
+                M.toarray(), (A + (1e-8 * A.diagonal().mean() / G.diagonal().mean()) * G).toarray(), check_finite=False
+            )[1]
+            for A, M, G in ((self.Au, basis[0], stiffness(Lu, pu, 0)), (self.Av, basis[1], stiffness(Lv, pv, 0)))
+        ]
         # every term's factors in the eigenbases, kept on the diagonal: the preconditioner's spectrum
         self.diag = [(w, _qdiag(self.Q[0], Mu), _qdiag(self.Q[1], Mv)) for w, Mu, Mv in terms]
         self.V = None  # the last solution (dim, nu, nv): the warm start of the next lambda
@@ -151,8 +154,9 @@ class PenalizedGrid:
         """M_u X_d M_v^T for every coordinate d of X (dim, a, b), M sparse or dense."""
         dim, a, b = X.shape
         T = (Mu @ X.transpose(1, 0, 2).reshape(a, dim * b)).reshape(-1, dim, b).transpose(1, 0, 2)
-        return np.ascontiguousarray((Mv @ T.transpose(2, 0, 1).reshape(b, -1)).reshape(-1, dim, T.shape[1])
-                                    .transpose(1, 2, 0))
+        return np.ascontiguousarray(
+            (Mv @ T.transpose(2, 0, 1).reshape(b, -1)).reshape(-1, dim, T.shape[1]).transpose(1, 2, 0)
+        )
 
     def _apply(self, V, lam):
         """(A_u (x) A_v + lam K) V, and A_u V A_v on its own (for the residual identity)."""
@@ -258,6 +262,7 @@ def solve_for_tolerance(fit, tol, scale, count, guess=None, measure=None):
             res, ss = fit(float(np.exp(x)) if np.isfinite(x) else 0.0)
             cache[x] = (res, rms(ss))
         return cache[x]
+
     x0 = np.log(scale)
     lo_x = hi_x = None
     x = x0 if guess is None else np.log(guess)
@@ -273,8 +278,10 @@ def solve_for_tolerance(fit, tol, scale, count, guess=None, measure=None):
             hi_x = x
             x -= step
             if lo_x is None and x < x0 + np.log(_LAM_MIN_REL):
-                raise FairsplineError(f"the tolerance {tol:.3g} cannot be reached on these segments: even without "
-                                      f"smoothing the RMS error is {at(x + step)[1]:.3g}")
+                raise FairsplineError(
+                    f"the tolerance {tol:.3g} cannot be reached on these segments: even without "
+                    f"smoothing the RMS error is {at(x + step)[1]:.3g}"
+                )
     # Illinois regula falsi on g(x) = log(rms / tol), keeping the bracket
     g = lambda x: np.log(max(at(x)[1], 1e-300) / tol)
     glo, ghi = g(lo_x), g(hi_x)

@@ -21,6 +21,7 @@ When more unknown points fall in one segment than its p + 1 basis functions can 
 unique (V still is); a regulariser :math:`\delta |X - B_U V|^2` with :math:`\delta` twelve orders
 below the energy picks the X that lies on the curve and leaves V unchanged to rounding.
 """
+
 from __future__ import annotations
 
 import warnings
@@ -67,9 +68,11 @@ class AxisSolver:
         else:
             L = int(segments)
             if L < 1 or L + degree > N:
-                raise FairsplineError(f"segments={L}: {N} points (measured and inserted) determine a degree-"
-                                      f"{degree} approximation of 1 to {N - degree} segments; give fewer "
-                                      f"segments or use interpolation")
+                raise FairsplineError(
+                    f"segments={L}: {N} points (measured and inserted) determine a degree-"
+                    f"{degree} approximation of 1 to {N - degree} segments; give fewer "
+                    f"segments or use interpolation"
+                )
             t = np.arange(N) * (L / (N - 1))
         self.segments, self.t = L, t
         n = L + degree
@@ -88,11 +91,14 @@ class AxisSolver:
         V = np.arange(n)
         if mode == "interpolate":
             lam = n + np.arange(m)
-            self.lu = _BandLU(np.concatenate([V, t[known] + (p - 1) / 2]),
-                              lambda: chain(_band(V, V, KD), _rows(lam, V, sK, vK)))
+            self.lu = _BandLU(
+                np.concatenate([V, t[known] + (p - 1) / 2]), lambda: chain(_band(V, V, KD), _rows(lam, V, sK, vK))
+            )
             if self.lu.singular:
-                raise FairsplineError(f"{what}: the system is singular; the measured points do not determine the "
-                                      f"curve/surface — give more points, or alpha > 0")
+                raise FairsplineError(
+                    f"{what}: the system is singular; the measured points do not determine the "
+                    f"curve/surface — give more points, or alpha > 0"
+                )
             return
         self.BK = collocation(t[known], L, p).tocsr()
         AD = _gram_bands(seg, vals, n)
@@ -117,14 +123,19 @@ class AxisSolver:
         # them fall in one segment than its p + 1 basis functions tell apart (the LU is then singular)
         lu = _BandLU(key, lambda: entries(0.0)) if r < n - 1 else None
         if lu is None or lu.singular:
-            warnings.warn(f"{r} inserted points against {n} control points: the inserted points can absorb "
-                          f"a change of shape and the fit is not unique; give more segments or adp=False",
-                          FairsplineWarning, stacklevel=4)
+            warnings.warn(
+                f"{r} inserted points against {n} control points: the inserted points can absorb "
+                f"a change of shape and the fit is not unique; give more segments or adp=False",
+                FairsplineWarning,
+                stacklevel=4,
+            )
             delta = _DELTA  # K's mean diagonal is 1
             lu = _BandLU(key, lambda: entries(delta))
             if lu.exactly_singular:  # its smallest pivots are of the order of delta by design
-                raise FairsplineError(f"{what}: the system is singular; the measured points do not determine "
-                                      f"the curve/surface — give more points, fewer segments, or alpha > 0")
+                raise FairsplineError(
+                    f"{what}: the system is singular; the measured points do not determine "
+                    f"the curve/surface — give more points, fewer segments, or alpha > 0"
+                )
         self.lu = lu
 
     def energy(self, V):
@@ -133,7 +144,7 @@ class AxisSolver:
         D = self.KD
         e = float(np.sum(D[0][:, None] * V * V))
         for k in range(1, D.shape[0]):
-            e += 2.0 * float(np.sum(D[k, :V.shape[0] - k, None] * V[:-k] * V[k:]))
+            e += 2.0 * float(np.sum(D[k, : V.shape[0] - k, None] * V[:-k] * V[k:]))
         return e
 
     def _solve(self, offset, block, what):
@@ -141,8 +152,10 @@ class AxisSolver:
         rows = self.n + (self.r if self.mode != "interpolate" else 0)
         x = _cho_solve(self.chol, block) if self.lu is None else self.lu.solve(offset, block, rows)
         if not np.all(np.isfinite(x)):
-            raise FairsplineError(f"{what}: the solve produced non-finite values; the data or weights make "
-                                  f"the system singular — give more points, fewer segments, or alpha > 0")
+            raise FairsplineError(
+                f"{what}: the solve produced non-finite values; the data or weights make "
+                f"the system singular — give more points, fewer segments, or alpha > 0"
+            )
         return x
 
     def solve(self, values, block=None):
@@ -167,7 +180,7 @@ class AxisSolver:
         else:
             sol = self._solve(offset, block, what)
         V = sol[:n]
-        X = self.BU @ V if self.mode == "interpolate" else sol[n:n + r]
+        X = self.BU @ V if self.mode == "interpolate" else sol[n : n + r]
         tail = values.shape[1:]
         return V.reshape((n,) + tail), X.reshape((r,) + tail)
 
@@ -237,6 +250,7 @@ def solve_masked_grid(values, known, *, degree, alpha, beta, energy, rtol=1e-12,
     the separable interpolation exactly.
     """
     from .fill import LatticeSolve, lattice_energy
+
     Nu, Nv = known.shape
     dim = values.shape[2]
     (pu, pv), (au, av), (bu, bv) = degree, alpha, beta
@@ -245,7 +259,7 @@ def solve_masked_grid(values, known, *, degree, alpha, beta, energy, rtol=1e-12,
     bterms = band_terms(terms, degree)
     what = f"fair interpolation of a {Nu}x{Nv} grid with {int((~known).sum())} missing cells"
     Fu, Fv = InterpolationOperator(Nu, pu, au, bu), InterpolationOperator(Nv, pv, av, bv)
-    to_V = lambda Z: Fv.right(Fu.left(Z))           # F_u Z_d F_v^T for Z (dim, Nu, Nv)
+    to_V = lambda Z: Fv.right(Fu.left(Z))  # F_u Z_d F_v^T for Z (dim, Nu, Nv)
     H = lambda Z: Fv.right_t(Fu.left_t(band_energy_apply(bterms, to_V(Z))))
     unknown = np.flatnonzero(~known.ravel())
     Z = np.ascontiguousarray(np.moveaxis(np.where(known[..., None], values, 0.0), 2, 0), dtype=float)
@@ -260,6 +274,7 @@ def solve_masked_grid(values, known, *, degree, alpha, beta, energy, rtol=1e-12,
         Y = np.zeros((dim, Nu * Nv))
         Y[:, unknown] = xu.T
         return H(Y.reshape(dim, Nu, Nv)).reshape(dim, -1)[:, unknown].T * scale
+
     r = b - Hu(x)
     z = pre.solve(r)
     p = z.copy()

@@ -23,6 +23,7 @@ rule, or ``"paper"``: the count of an interval is the maximum over all isoparame
   :math:`\lambda` such that ``rms_error`` equals the tolerance, so the energy acts on the measured data
   too; ``smoothing="paper"`` is the paper's formulation (the least segments meeting the tolerance).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -69,17 +70,17 @@ class SurfaceFit:
     """Result of a fair surface fit; ``surface`` is a :class:`~fairspline.core.bspline.UniformBSplineSurface`."""
 
     surface: UniformBSplineSurface
-    parameters: tuple        #: (u of each grid row, v of each grid column)
-    inserted: tuple          #: (u of the inserted rows, v of the inserted columns)
-    segments: tuple          #: (Lu, Lv)
-    rms_error: float         #: sqrt of eq. (15) over the measured cells
-    energy: float            #: the chosen functional's value
-    filled: int              #: missing cells solved as unknowns
+    parameters: tuple  #: (u of each grid row, v of each grid column)
+    inserted: tuple  #: (u of the inserted rows, v of the inserted columns)
+    segments: tuple  #: (Lu, Lv)
+    rms_error: float  #: sqrt of eq. (15) over the measured cells
+    energy: float  #: the chosen functional's value
+    filled: int  #: missing cells solved as unknowns
     mode: str
     energy_name: str
-    smoothing: float = 0.0   #: lambda of the penalised fit (0: the paper's formulation)
+    smoothing: float = 0.0  #: lambda of the penalised fit (0: the paper's formulation)
     tolerance: float | None = None  #: the tolerance met (the estimated noise for tolerance="auto")
-    noise: float | None = None      #: the noise estimate, when tolerance="auto" asked for it
+    noise: float | None = None  #: the noise estimate, when tolerance="auto" asked for it
 
     def to_scipy(self):
         return self.surface.to_scipy()
@@ -112,15 +113,18 @@ def _check_grid(grid, mask, minimum):
     if g.ndim != 3 or g.shape[2] < 1:
         raise FairsplineError(f"grid has shape {g.shape}; give an (nu, nv, dim) array, e.g. (rows, cols, 3)")
     if g.shape[0] < minimum or g.shape[1] < minimum:
-        raise FairsplineError(f"grid is {g.shape[0]} x {g.shape[1]}; this fit needs at least {minimum} rows "
-                              f"and columns")
+        raise FairsplineError(
+            f"grid is {g.shape[0]} x {g.shape[1]}; this fit needs at least {minimum} rows and columns"
+        )
     if mask is None:
         m = np.ones(g.shape[:2], bool)
     else:
         m = np.asarray(mask)
         if m.shape != g.shape[:2]:
-            raise FairsplineError(f"mask has shape {m.shape} but the grid is {g.shape[0]} x {g.shape[1]}; give "
-                                  f"one bool per grid cell (True = measured)")
+            raise FairsplineError(
+                f"mask has shape {m.shape} but the grid is {g.shape[0]} x {g.shape[1]}; give "
+                f"one bool per grid cell (True = measured)"
+            )
         m = m.astype(bool)
     if not m.any():
         raise FairsplineError("the mask marks no cell as measured; there is nothing to fit")
@@ -132,11 +136,15 @@ def _check_grid(grid, mask, minimum):
     if not np.isfinite(big):
         bad = m & ~np.isfinite(g).all(axis=2)
         i, j = map(int, np.argwhere(bad)[0])
-        raise FairsplineError(f"grid cell ({i}, {j}) is marked measured but is {g[i, j].tolist()}; coordinates "
-                              f"must be finite — set mask False there ({int(bad.sum())} such cells)")
+        raise FairsplineError(
+            f"grid cell ({i}, {j}) is marked measured but is {g[i, j].tolist()}; coordinates "
+            f"must be finite — set mask False there ({int(bad.sum())} such cells)"
+        )
     if big > 1e150:  # squared distances and energies would overflow
-        raise FairsplineError(f"grid coordinates reach {big:.3g}, too large to square without overflow; rescale "
-                              f"the grid, e.g. to units near 1")
+        raise FairsplineError(
+            f"grid coordinates reach {big:.3g}, too large to square without overflow; rescale "
+            f"the grid, e.g. to units near 1"
+        )
     return g, m
 
 
@@ -156,6 +164,7 @@ def _layout(grid, mask, parameterization, rule):
 
 def _rule_kw(rule):
     import inspect
+
     return {"rule": rule} if "rule" in inspect.signature(grid_adp_counts).parameters else {}
 
 
@@ -181,13 +190,16 @@ def _result(V, grid, mask, layout, t_u, t_v, mode, degree, alpha, beta, energy, 
     with np.errstate(over="ignore", invalid="ignore"):
         e = grid_energy(V, grid_energy_terms(energy, segs, degree, alpha, beta))
     if not (np.isfinite(rms) and np.isfinite(e) and np.all(np.isfinite(V))):
-        raise FairsplineError(f"the fit of a {grid.shape[0]} x {grid.shape[1]} grid gave non-finite values "
-                              f"(coordinates up to {float(np.abs(grid[mask]).max()):.3g} overflow the solve); "
-                              f"rescale the grid, e.g. to units near 1")
+        raise FairsplineError(
+            f"the fit of a {grid.shape[0]} x {grid.shape[1]} grid gave non-finite values "
+            f"(coordinates up to {float(np.abs(grid[mask]).max()):.3g} overflow the solve); "
+            f"rescale the grid, e.g. to units near 1"
+        )
     ins_u = np.setdiff1d(np.arange(t_u.size), pos_u)
     ins_v = np.setdiff1d(np.arange(t_v.size), pos_v)
-    return SurfaceFit(surface, (u, v), (t_u[ins_u], t_v[ins_v]), segs, rms, e, int((~mask).sum()), mode, energy,
-                      **extra)
+    return SurfaceFit(
+        surface, (u, v), (t_u[ins_u], t_v[ins_v]), segs, rms, e, int((~mask).sum()), mode, energy, **extra
+    )
 
 
 def _separable(values, layout, mode, segments, alpha, beta, degree, total=None, need_sums=True):
@@ -195,14 +207,16 @@ def _separable(values, layout, mode, segments, alpha, beta, degree, total=None, 
     approximation, (ss, total) of the residual over every cell."""
     (pos_u, Nu), (pos_v, Nv) = layout
     segments = segments or (None, None)
-    su = AxisSolver(np.isin(np.arange(Nu), pos_u), mode=mode, segments=segments[0], degree=degree[0],
-                    alpha=alpha[0], beta=beta[0])
-    sv = AxisSolver(np.isin(np.arange(Nv), pos_v), mode=mode, segments=segments[1], degree=degree[1],
-                    alpha=alpha[1], beta=beta[1])
+    su = AxisSolver(
+        np.isin(np.arange(Nu), pos_u), mode=mode, segments=segments[0], degree=degree[0], alpha=alpha[0], beta=beta[0]
+    )
+    sv = AxisSolver(
+        np.isin(np.arange(Nv), pos_v), mode=mode, segments=segments[1], degree=degree[1], alpha=alpha[1], beta=beta[1]
+    )
     # B_u^T P, the one product over every cell, serves pass 1 and the RMS
     BtP = su.BK.T @ values.reshape(values.shape[0], -1) if mode == "approximate" else None
-    Z, _ = su.solve(values, block=BtP)                    # pass 1: every column along u (eq. 24)
-    V, _ = sv.solve(np.transpose(Z, (1, 0, 2)))           # pass 2: every row along v
+    Z, _ = su.solve(values, block=BtP)  # pass 1: every column along u (eq. 24)
+    V, _ = sv.solve(np.transpose(Z, (1, 0, 2)))  # pass 2: every row along v
     V = np.ascontiguousarray(np.transpose(V, (1, 0, 2)))
     sums = _separable_sums(values, BtP, V, su.BK, sv.BK, total) if BtP is not None and need_sums else None
     return V, su.t, sv.t, sums
@@ -249,8 +263,9 @@ def _common(grid, mask, alpha, beta, parameterization, energy, degree, approxima
     degs = tuple(degree) if np.ndim(degree) else (degree, degree)
     if len(degs) != 2:
         raise FairsplineError(f"degree={degree!r}: give one integer or a (u, v) pair, from 2 to 5 (3 = cubic)")
-    pu, pv = (check_degree(int(d) if isinstance(d, (float, np.floating)) and float(d).is_integer() else d)
-              for d in degs)
+    pu, pv = (
+        check_degree(int(d) if isinstance(d, (float, np.floating)) and float(d).is_integer() else d) for d in degs
+    )
     au, av = _pair(alpha, "alpha")
     bu, bv = _pair(beta, "beta")
     check_weights(au, bu, "along u: ")
@@ -261,8 +276,17 @@ def _common(grid, mask, alpha, beta, parameterization, energy, degree, approxima
     return g, m, (au, av), (bu, bv), (pu, pv)
 
 
-def interpolate_surface(grid, *, mask=None, alpha=(0.01, 0.01), beta=(1.0, 1.0), parameterization="chord",
-                        adp=True, energy="thin-plate", degree=3):
+def interpolate_surface(
+    grid,
+    *,
+    mask=None,
+    alpha=(0.01, 0.01),
+    beta=(1.0, 1.0),
+    parameterization="chord",
+    adp=True,
+    energy="thin-plate",
+    degree=3,
+):
     r"""Fair tensor-product interpolation of a grid with additional rows/columns (paper eq. 18-24).
 
     The measured cells sit at the joints (u_i, v_j) of a uniform spline with unit knot spacing; inserted
@@ -287,9 +311,21 @@ def interpolate_surface(grid, *, mask=None, alpha=(0.01, 0.01), beta=(1.0, 1.0),
     return _result(V, g, m, layout, t_u, t_v, "interpolate", d, a, b, energy)
 
 
-def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha=(0.01, 0.01), beta=(1.0, 1.0),
-                        parameterization="chord", adp=True, energy="thin-plate", degree=3, max_segments=None,
-                        smoothing="auto"):
+def approximate_surface(
+    grid,
+    *,
+    mask=None,
+    segments=None,
+    tolerance=None,
+    alpha=(0.01, 0.01),
+    beta=(1.0, 1.0),
+    parameterization="chord",
+    adp=True,
+    energy="thin-plate",
+    degree=3,
+    max_segments=None,
+    smoothing="auto",
+):
     r"""Fair least-squares tensor-product approximation with additional data points.
 
     Give ``segments=(Lu, Lv)`` (or one number for both), or ``tolerance`` (a number, or ``"auto"``: the
@@ -313,8 +349,9 @@ def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha
     g, m, a, b, d = _common(grid, mask, alpha, beta, parameterization, energy, degree, True)
     smoothing = check_smoothing(smoothing)
     if (segments is None) == (tolerance is None):
-        raise FairsplineError("give exactly one of segments=(Lu, Lv) or tolerance= (a bound on the RMS error, or "
-                              "'auto')")
+        raise FairsplineError(
+            "give exactly one of segments=(Lu, Lv) or tolerance= (a bound on the RMS error, or 'auto')"
+        )
     layout = _layout(g, m, parameterization, check_adp(adp))
     (pos_u, Nu), (pos_v, Nv) = layout
     paper = smoothing == "paper" or (smoothing == "auto" and segments is not None)
@@ -323,13 +360,16 @@ def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha
     if segments is not None:
         segs = (segments, segments) if np.ndim(segments) == 0 else tuple(segments)
         if len(segs) != 2 or any(not _integral(s) or not 1 <= s <= h for s, h in zip(segs, hi)):
-            raise FairsplineError(f"segments={segments!r}: a {Nu} x {Nv} grid (inserted rows and columns "
-                                  f"included) determines 1 to {hi[0]} segments along u and 1 to {hi[1]} along v")
+            raise FairsplineError(
+                f"segments={segments!r}: a {Nu} x {Nv} grid (inserted rows and columns "
+                f"included) determines 1 to {hi[0]} segments along u and 1 to {hi[1]} along v"
+            )
         segs = tuple(int(s) for s in segs)
     noise = median_target = None
     if tolerance is not None:
         if isinstance(tolerance, str) and tolerance.strip().lower() == "auto":
             from .noise import estimate_noise_grid
+
             noise, tol = _auto_tolerance(lambda: estimate_noise_grid(g, m), _extent(g, m))
             if noise is not None:
                 median_target = AUTO_MEDIAN * 0.6745 * noise
@@ -343,8 +383,21 @@ def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha
         hi = (min(hi[0], int(cap[0])), min(hi[1], int(cap[1])))
     extra = dict(tolerance=None if tolerance is None else tol, noise=noise)
     if paper:
-        return _paper_approximation(g, m, layout, segs if segments is not None else None,
-                                    tol if tolerance is not None else None, hi, full, tolerance, a, b, d, energy, extra)
+        return _paper_approximation(
+            g,
+            m,
+            layout,
+            segs if segments is not None else None,
+            tol if tolerance is not None else None,
+            hi,
+            full,
+            tolerance,
+            a,
+            b,
+            d,
+            energy,
+            extra,
+        )
     Z, known = _extended(g, m, layout)
     filled = Z if known.all() else fill_missing(Z, known, energy, a, b, reach=_FILL_REACH)
     terms_of = lambda s: grid_energy_terms(energy, s, d, a, b)
@@ -363,12 +416,14 @@ def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha
     def result(pg, V, t_u, t_v, lam, ss):
         sums = (ss, pg.total) if known.all() else None
         return _result(V, g, m, layout, t_u, t_v, "approximate", d, a, b, energy, sums, smoothing=float(lam), **extra)
+
     if segments is not None:  # a fixed lambda on fixed segments
         pg, t_u, t_v = penalized(segs)
         V, ss = pg.fit(smoothing)
         return result(pg, V, t_u, t_v, smoothing, ss)
     count = int(m.sum())
     if smoothing == "auto":
+
         def search(s, tol, median=None):
             pg, t_u, t_v = penalized(s)
 
@@ -379,16 +434,26 @@ def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha
                     return (V, r), med
                 r = rss(pg, V, t_u, t_v, ss)
                 return (V, ss), (ss if r is None else r)
+
             try:
                 # filled cells lie close to the surface (they are smooth), so every cell's residual is the measured one's
                 guess = pg.guess_lambda(tol * tol * (count - 1))
-                lam, (V, ss), _ = solve_for_tolerance(fit, median or tol, pg.scale, count, guess=guess,
-                                                      measure=(lambda x: x) if median is not None else None)
+                lam, (V, ss), _ = solve_for_tolerance(
+                    fit,
+                    median or tol,
+                    pg.scale,
+                    count,
+                    guess=guess,
+                    measure=(lambda x: x) if median is not None else None,
+                )
             except FairsplineError as e:
                 capped = " (max_segments)" if hi != full else ""
-                raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: even {s[0]} x {s[1]} segments"
-                                      f"{capped} give an RMS error above it ({e}); give a larger tolerance") from None
+                raise FairsplineError(
+                    f"tolerance={tolerance!r} cannot be reached: even {s[0]} x {s[1]} segments"
+                    f"{capped} give an RMS error above it ({e}); give a larger tolerance"
+                ) from None
             return pg, V, t_u, t_v, lam, ss
+
         if median_target is not None:
             # tolerance="auto": the fit whose median distance to the measured cells is AUTO_MEDIAN times the
             # noise's, found on half the resolution first for the RMS that then picks the segments
@@ -406,11 +471,13 @@ def approximate_surface(grid, *, mask=None, segments=None, tolerance=None, alpha
         s = _resolving_segments(filled, known, g, m, layout, hi, tol, a, b, d, tolerance)
         pg, V, t_u, t_v, lam, ss = search(s, tol)
         return result(pg, V, t_u, t_v, lam, ss)
+
     # a fixed lambda: the least segments meeting the tolerance, searched as in the paper's formulation
     def fixed(s):
         pg, t_u, t_v = penalized(s)
         V, ss = pg.fit(smoothing)
         return result(pg, V, t_u, t_v, smoothing, ss)
+
     return _least_segments_search(fixed, hi, full, tol, tolerance)
 
 
@@ -423,7 +490,7 @@ def _basis(energy, segments, degree, alpha, beta):
     """The 1-D matrices whose eigenvectors precondition the penalised grid system: the product
     functional's own factors (exact), else each direction's bending (or stretching) matrix."""
     if energy == "paper":
-        (_, Mu, Mv), = grid_energy_terms("paper", segments, degree, alpha, beta)
+        ((_, Mu, Mv),) = grid_energy_terms("paper", segments, degree, alpha, beta)
         return Mu, Mv
     return tuple(stiffness(L, p, 2 if bb > 0 else 1) for L, p, bb in zip(segments, degree, beta))
 
@@ -460,6 +527,7 @@ def _resolving_segments(filled, known, g, m, layout, hi, tol, alpha, beta, degre
             else:
                 ss = _masked_rss(filled, known, UniformBSplineSurface(V, tuple(degree)), t_u, t_v)
             self.rms_error = float(np.sqrt(ss / max(count - 1, 1)))
+
     try:
         least = _least_segments_search(_Fit, ls_max, ls_max, tol, tolerance).segments_
     except FairsplineError:  # not even the finest well-posed least squares meets it
@@ -475,6 +543,7 @@ def _paper_approximation(g, m, layout, segs, tol, hi, full, tolerance, a, b, d, 
     def fit(s):
         V, t_u, t_v, sums = _separable(G, layout, "approximate", s, a, b, d, total, m.all())
         return _result(V, g, m, layout, t_u, t_v, "approximate", d, a, b, energy, sums, **extra)
+
     if segs is not None:
         return fit(segs)
     return _least_segments_search(fit, hi, full, tol, tolerance)
@@ -490,9 +559,11 @@ def _least_segments_search(fit, hi, full, tol, tolerance):
     if k is None:
         capped = " (max_segments)" if hi != full else ""
         best = min((f.rms_error for f in cache.values()), default=float("inf"))
-        raise FairsplineError(f"tolerance={tolerance!r} cannot be reached: up to {hi[0]} x {hi[1]} segments{capped} the "
-                              f"least RMS error is {best:.3g} (plain least squares grows ill-posed as the segments "
-                              f"approach the grid's resolution); give a larger tolerance, or smoothing='auto'")
+        raise FairsplineError(
+            f"tolerance={tolerance!r} cannot be reached: up to {hi[0]} x {hi[1]} segments{capped} the "
+            f"least RMS error is {best:.3g} (plain least squares grows ill-posed as the segments "
+            f"approach the grid's resolution); give a larger tolerance, or smoothing='auto'"
+        )
     Lu, Lv = diag(k)
     Lu = least_segments(lambda k: meets((k, Lv)), 1, Lu, start=Lu)
     Lv = least_segments(lambda k: meets((Lu, k)), 1, Lv, start=Lv)

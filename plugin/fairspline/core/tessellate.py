@@ -5,6 +5,7 @@ The surface is sampled on a lattice ``resolution`` times as dense as the paramet
 parameters of the grid rows and columns, and is kept when its nearest grid cell is in the footprint.
 Each lattice quad with four kept corners becomes two triangles, split along the shorter diagonal.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -71,6 +72,7 @@ def _drop_fragments(faces, n, min_faces):
     """Faces minus the pieces (connected through shared vertices) of fewer than ``min_faces`` faces."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
+
     if not len(faces) or min_faces <= 1:
         return faces
     # vertex graph of the faces' edges; each face belongs to its first vertex's piece
@@ -95,8 +97,10 @@ def tessellate(surface, params, footprint, resolution=1.0, min_faces=32):
     pu, pv = params
     count = [max(2, int(round((len(q) - 1) * r)) + 1) for q in (pu, pv)]  # as lattice() counts, before allocating
     if count[0] * count[1] > MAX_VERTICES:
-        raise FairsplineError(f"resolution={resolution!r} asks for {count[0] * count[1]:,} vertices (limit "
-                              f"{MAX_VERTICES:,}); give a smaller resolution")
+        raise FairsplineError(
+            f"resolution={resolution!r} asks for {count[0] * count[1]:,} vertices (limit "
+            f"{MAX_VERTICES:,}); give a smaller resolution"
+        )
     su, u = lattice(pu, r)
     sv, v = lattice(pv, r)
     fp = np.asarray(footprint, bool)
@@ -114,15 +118,23 @@ def tessellate(surface, params, footprint, resolution=1.0, min_faces=32):
     flat = np.flatnonzero(used)
     new[flat] = np.arange(flat.size)
     U, V = np.meshgrid(u, v, indexing="ij")
-    return {"vertices": P.reshape(-1, P.shape[-1])[flat], "faces": new[faces], "normals": N.reshape(-1, 3)[flat],
-            "u": U.ravel()[flat], "v": V.ravel()[flat], "lattice": (su, sv), "keep": keep,
-            "lattice_params": (u, v)}
+    return {
+        "vertices": P.reshape(-1, P.shape[-1])[flat],
+        "faces": new[faces],
+        "normals": N.reshape(-1, 3)[flat],
+        "u": U.ravel()[flat],
+        "v": V.ravel()[flat],
+        "lattice": (su, sv),
+        "keep": keep,
+        "lattice_params": (u, v),
+    }
 
 
 def boundary_loops(faces):
     """Number of boundary loops of a triangle mesh (connected pieces of edges used by one face)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
+
     f = np.asarray(faces, np.int64).reshape(-1, 3)
     if not len(f):
         return 0
@@ -186,7 +198,7 @@ def lattice_fill(vertex_of_cell, cells, faces, fill, points=None, attach=None):
     other = np.ones(len(fc), bool)
     other[np.flatnonzero(half)[distinct]] = False
     for (i0, j0), (si, sj) in zip(lo[other], span[other]):  # every quad the face may overlap
-        blocked[max(i0 - 1, 0):min(i0 + si + 1, nu - 1), max(j0 - 1, 0):min(j0 + sj + 1, nv - 1)] = True
+        blocked[max(i0 - 1, 0) : min(i0 + si + 1, nu - 1), max(j0 - 1, 0) : min(j0 + sj + 1, nv - 1)] = True
     f = fill
     quad = f[:-1, :-1] & f[1:, :-1] & f[1:, 1:] & f[:-1, 1:] & ~blocked[:-1, :-1]
     cov = covered[:-1, :-1]
@@ -209,9 +221,10 @@ def lattice_fill(vertex_of_cell, cells, faces, fill, points=None, attach=None):
         m = np.argmax(cov[one], axis=-1)  # the corner the covering face lacks
         A, B, C, D = a[one], b[one], c[one], d[one]
         # the complementary half: the missing corner with the covering face's diagonal
-        comp = np.select([(m == k)[:, None] for k in range(4)],
-                         [np.stack([A, B, D], 1), np.stack([A, B, C], 1), np.stack([B, C, D], 1),
-                          np.stack([A, C, D], 1)])
+        comp = np.select(
+            [(m == k)[:, None] for k in range(4)],
+            [np.stack([A, B, D], 1), np.stack([A, B, C], 1), np.stack([B, C, D], 1), np.stack([A, C, D], 1)],
+        )
         out.append(comp)
     if attach is not None:
         corners = np.stack([f[:-1, :-1], f[1:, :-1], f[1:, 1:], f[:-1, 1:]], -1)  # a, b, c, d
@@ -220,7 +233,10 @@ def lattice_fill(vertex_of_cell, cells, faces, fill, points=None, attach=None):
         if three.any():
             m = np.argmin(corners[three], axis=-1)  # the missing corner
             A, B, C, D = a[three], b[three], c[three], d[three]
-            out.append(np.select([(m == k)[:, None] for k in range(4)],
-                                 [np.stack([B, C, D], 1), np.stack([A, C, D], 1), np.stack([A, B, D], 1),
-                                  np.stack([A, B, C], 1)]))
+            out.append(
+                np.select(
+                    [(m == k)[:, None] for k in range(4)],
+                    [np.stack([B, C, D], 1), np.stack([A, C, D], 1), np.stack([A, B, D], 1), np.stack([A, B, C], 1)],
+                )
+            )
     return np.concatenate(out).astype(np.int64) if out else np.zeros((0, 3), np.int64)

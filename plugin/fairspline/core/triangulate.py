@@ -9,14 +9,21 @@ split, so the result meets the rim edge for edge: stitched to the mesh, every ri
 its second face.  :func:`lattice_points` places the interior points on a triangular lattice at a
 given spacing, clear of the rim.  numpy only; the loops are over the hole's own points.
 """
+
 from __future__ import annotations
 
 import numpy as np
 
 from .errors import FairsplineError
 
-__all__ = ["signed_area", "polygon_is_simple", "points_in_polygon", "distance_to_polygon", "lattice_points",
-           "triangulate_polygon"]
+__all__ = [
+    "signed_area",
+    "polygon_is_simple",
+    "points_in_polygon",
+    "distance_to_polygon",
+    "lattice_points",
+    "triangulate_polygon",
+]
 
 _CHUNK = 1 << 18  # pair evaluations per numpy chunk
 
@@ -116,11 +123,11 @@ def points_in_polygon(points, poly):
     inside = np.zeros(len(pts), bool)
     step = max(1, _CHUNK // max(len(p), 1))
     for k in range(0, len(pts), step):
-        x, y = pts[k:k + step, :1], pts[k:k + step, 1:]
+        x, y = pts[k : k + step, :1], pts[k : k + step, 1:]
         crosses = (a[None, :, 1] > y) != (b[None, :, 1] > y)
         with np.errstate(divide="ignore", invalid="ignore"):
             xc = a[None, :, 0] + (y - a[None, :, 1]) * (b[None, :, 0] - a[None, :, 0]) / (b[None, :, 1] - a[None, :, 1])
-        inside[k:k + step] = (np.count_nonzero(crosses & (x < xc), axis=1) % 2) == 1
+        inside[k : k + step] = (np.count_nonzero(crosses & (x < xc), axis=1) % 2) == 1
     return inside
 
 
@@ -143,9 +150,9 @@ def distance_to_polygon(points, poly):
     out = np.empty(len(pts))
     step = max(1, _CHUNK // max(len(p), 1))
     for k in range(0, len(pts), step):
-        q = pts[k:k + step, None, :] - a[None]
+        q = pts[k : k + step, None, :] - a[None]
         t = np.clip((q * d[None]).sum(-1) / dd[None], 0.0, 1.0)
-        out[k:k + step] = np.sqrt(((q - t[..., None] * d[None]) ** 2).sum(-1).min(axis=1))
+        out[k : k + step] = np.sqrt(((q - t[..., None] * d[None]) ** 2).sum(-1).min(axis=1))
     return out
 
 
@@ -171,8 +178,10 @@ def lattice_points(poly, spacing, clearance=0.6):
     R = int(np.ceil(max(hi[1] - c[1], c[1] - lo[1]) / dy)) + 1
     C = int(np.ceil(max(hi[0] - c[0], c[0] - lo[0]) / h)) + 1
     if (2 * R + 1) * (2 * C + 1) > 50_000_000:
-        raise FairsplineError(f"a hole of {np.round(hi - lo, 6).tolist()} at a spacing of {h:.3g} needs "
-                              f"{(2 * R + 1) * (2 * C + 1):,} lattice points; give a coarser resolution")
+        raise FairsplineError(
+            f"a hole of {np.round(hi - lo, 6).tolist()} at a spacing of {h:.3g} needs "
+            f"{(2 * R + 1) * (2 * C + 1):,} lattice points; give a coarser resolution"
+        )
     r, k = np.meshgrid(np.arange(-R, R + 1), np.arange(-C, C + 1), indexing="ij")
     x = c[0] + k * h + (r % 2) * (h / 2.0)
     y = c[1] + r * dy
@@ -207,7 +216,7 @@ class _Mesh2D:
     def __init__(self, P, capacity):
         self.P = [(float(x), float(y)) for x, y in P]
         size = float(np.ptp(P, axis=0).max()) if len(P) else 1.0
-        self.eps = 1e-12 * size ** 4
+        self.eps = 1e-12 * size**4
         self.T = [None] * capacity
         self.n = 0
         self.edge = {}
@@ -285,7 +294,7 @@ class _Mesh2D:
         else:
             t = None
         if t is None:
-            T = np.array(self.T[:self.n])
+            T = np.array(self.T[: self.n])
             Q = np.array(P)
             a, b, c = Q[T[:, 0]], Q[T[:, 1]], Q[T[:, 2]]
             qa = np.asarray(q)
@@ -371,8 +380,7 @@ def _ear_clip(P, n):
         i = nxt[i]
         stall += 1
         if stall > left:  # only degenerate (collinear) ears left: clip the flattest convex-or-straight one
-            cand = [j for j in np.flatnonzero(alive)
-                    if _orient(P[prev[j]], P[j], P[nxt[j]]) >= -eps]
+            cand = [j for j in np.flatnonzero(alive) if _orient(P[prev[j]], P[j], P[nxt[j]]) >= -eps]
             if not cand:
                 raise FairsplineError("the hole's rim, projected on its plane, could not be triangulated")
             ear[cand[0]] = True
@@ -413,7 +421,7 @@ def triangulate_polygon(poly, points=None):
     mesh.legalize([e for e in list(mesh.edge)])
     for p in range(n, n + m):
         mesh.insert(p)
-    T = np.array(mesh.T[:mesh.n], np.int64).reshape(-1, 3)
+    T = np.array(mesh.T[: mesh.n], np.int64).reshape(-1, 3)
     if flip:  # back to the caller's numbering of the polygon
         T = np.where(T < n, order[np.minimum(T, n - 1)], T)
     return T

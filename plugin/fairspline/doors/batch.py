@@ -40,6 +40,7 @@ Exit codes of ``fairspline batch``: 0 when every scan is ok or skipped, 1 when s
 usage errors (no scans found, bad options, no ``[dask]`` extra, a malformed or unreachable scheduler
 address: checked in a few seconds, before any output is made).
 """
+
 from __future__ import annotations
 
 import collections
@@ -61,13 +62,24 @@ from ..io import MESH_FORMATS, SCAN_FORMATS, atomic_path, jsonable
 
 __all__ = ["run", "collect_inputs", "output_names", "main_from_args", "benchmark", "REPORT_FIELDS"]
 
-REPORT_FIELDS = ("input", "output", "status", "error", "rms_error", "segments", "inserted", "filled",
-                 "seconds", "worker")
+REPORT_FIELDS = (
+    "input",
+    "output",
+    "status",
+    "error",
+    "rms_error",
+    "segments",
+    "inserted",
+    "filled",
+    "seconds",
+    "worker",
+)
 CHECKPOINT_SECONDS = 10.0
 _DASK_HINT = "pip install fairspline[dask]"
 
 
 # ----------------------------------------------------------------------------- inputs and names
+
 
 def collect_inputs(inputs, outdir=None):
     """Scan files named by ``inputs``: files, folders (their scan files, not recursive) and glob
@@ -81,16 +93,23 @@ def collect_inputs(inputs, outdir=None):
         if os.path.isdir(item):
             if out_real and os.path.realpath(item) == out_real:
                 raise FairsplineError(f"{item}: is the output folder; write the outputs to another folder")
-            found = sorted(os.path.join(item, f) for f in os.listdir(item)
-                           if os.path.splitext(f)[1].lower() in SCAN_FORMATS
-                           and not f.startswith(".") and os.path.isfile(os.path.join(item, f)))
+            found = sorted(
+                os.path.join(item, f)
+                for f in os.listdir(item)
+                if os.path.splitext(f)[1].lower() in SCAN_FORMATS
+                and not f.startswith(".")
+                and os.path.isfile(os.path.join(item, f))
+            )
             if not found:
                 raise FairsplineError(f"{item}: folder holds no scan files ({', '.join(SCAN_FORMATS)})")
         elif os.path.isfile(item):
             found = [item]
         elif glob.has_magic(item):
-            found = sorted(p for p in glob.glob(item, recursive=True)
-                           if os.path.isfile(p) and os.path.splitext(p)[1].lower() in SCAN_FORMATS)
+            found = sorted(
+                p
+                for p in glob.glob(item, recursive=True)
+                if os.path.isfile(p) and os.path.splitext(p)[1].lower() in SCAN_FORMATS
+            )
             if not found:
                 raise FairsplineError(f"{item}: pattern matches no scan files ({', '.join(SCAN_FORMATS)})")
         else:
@@ -148,10 +167,12 @@ def _fresh(output, input_path, spline):
 
 # ----------------------------------------------------------------------------- the unit of work
 
+
 def _where():
     if "distributed" in sys.modules:
         try:
             from distributed import get_worker
+
             return get_worker().address
         except Exception:  # not inside a Dask worker
             pass
@@ -171,17 +192,28 @@ def _record(task, status, error="", measures=None, seconds=0.0, worker=""):
         inserted = int(m.get("inserted_rows", 0)) + int(m.get("inserted_cols", 0))
     else:
         inserted = m.get("inserted")
-    return {"input": task["input"], "output": task["output"], "spline": task.get("spline"), "status": status,
-            "error": error, "rms_error": m.get("rms_error"), "segments": m.get("segments"),
-            "inserted": inserted, "filled": m.get("filled_samples"),
-            "inserted_rows": m.get("inserted_rows"), "inserted_cols": m.get("inserted_cols"),
-            "seconds": round(float(seconds), 4), "worker": worker,
-            "measures": {k: v for k, v in m.items() if k not in ("params", "input", "output")} or None}
+    return {
+        "input": task["input"],
+        "output": task["output"],
+        "spline": task.get("spline"),
+        "status": status,
+        "error": error,
+        "rms_error": m.get("rms_error"),
+        "segments": m.get("segments"),
+        "inserted": inserted,
+        "filled": m.get("filled_samples"),
+        "inserted_rows": m.get("inserted_rows"),
+        "inserted_cols": m.get("inserted_cols"),
+        "seconds": round(float(seconds), 4),
+        "worker": worker,
+        "measures": {k: v for k, v in m.items() if k not in ("params", "input", "output")} or None,
+    }
 
 
 def _fit_one(task):
     """Fit one scan; never raises for a bad scan.  Runs in the worker (local process or Dask)."""
     from ..app.jobs import run_file
+
     worker = _where()
     t0 = time.perf_counter()
     old = None
@@ -191,12 +223,23 @@ def _fit_one(task):
         except ValueError:
             old = None
     try:
-        rep = run_file(task["filter"], task["input"], task["output"], params=task["params"],
-                       spline=task.get("spline"), overwrite=True)
+        rep = run_file(
+            task["filter"],
+            task["input"],
+            task["output"],
+            params=task["params"],
+            spline=task.get("spline"),
+            overwrite=True,
+        )
         return _record(task, "ok", measures=rep["measures"], seconds=time.perf_counter() - t0, worker=worker)
     except KeyboardInterrupt:
-        return _record(task, "failed", "interrupted (Ctrl-C) before this scan finished; run again to resume",
-                       seconds=time.perf_counter() - t0, worker=worker)
+        return _record(
+            task,
+            "failed",
+            "interrupted (Ctrl-C) before this scan finished; run again to resume",
+            seconds=time.perf_counter() - t0,
+            worker=worker,
+        )
     except Exception as e:  # FairsplineError and anything else: this scan fails alone
         return _record(task, "failed", _one_line(e), seconds=time.perf_counter() - t0, worker=worker)
     finally:
@@ -213,8 +256,10 @@ def _worker_init():
 
 # ----------------------------------------------------------------------------- executors
 
+
 def _pool_context():
     import multiprocessing
+
     try:
         ctx = multiprocessing.get_context("forkserver")
         # Third-party modules only: the fork server imports its preload with the default sys.path (Python
@@ -228,8 +273,13 @@ def _pool_context():
 
 
 def _died(task):
-    return _record(task, "failed", "the worker process died while fitting this scan (killed, out of memory, "
-                   "or a crash in native code); the other scans went on", worker="local")
+    return _record(
+        task,
+        "failed",
+        "the worker process died while fitting this scan (killed, out of memory, "
+        "or a crash in native code); the other scans went on",
+        worker="local",
+    )
 
 
 def _run_local(tasks, workers, done):
@@ -238,6 +288,7 @@ def _run_local(tasks, workers, done):
     pool on its own is reported failed."""
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
+
     ctx = _pool_context()
     queue, suspects = collections.deque(tasks), collections.deque()
     inflight, pool = {}, None
@@ -294,37 +345,48 @@ def _check_scheduler(scheduler, timeout=5.0):
     try:
         from distributed.comm.addressing import get_address_host_port, parse_address
     except ImportError:
-        raise FairsplineError(f"--scheduler needs dask.distributed, which is not installed here; "
-                              f"{_DASK_HINT} (or pip install 'dask[distributed]')") from None
+        raise FairsplineError(
+            f"--scheduler needs dask.distributed, which is not installed here; "
+            f"{_DASK_HINT} (or pip install 'dask[distributed]')"
+        ) from None
     try:
         scheme, _ = parse_address(str(scheduler))
         host, port = get_address_host_port(str(scheduler))
     except (ValueError, TypeError) as e:
-        raise FairsplineError(f"--scheduler {scheduler}: not a Dask scheduler address ({_one_line(e)}); give "
-                              "one like tcp://127.0.0.1:8786") from None
+        raise FairsplineError(
+            f"--scheduler {scheduler}: not a Dask scheduler address ({_one_line(e)}); give "
+            "one like tcp://127.0.0.1:8786"
+        ) from None
     if scheme not in ("tcp", "tls", "ws", "wss"):
         return  # not a socket we can probe; the Client says what is wrong
     try:
         socket.create_connection((host, port), timeout=timeout).close()
     except OSError as e:
-        raise FairsplineError(f"cannot reach the Dask scheduler at {scheduler} ({e.strerror or _one_line(e)}); "
-                              "start one with `dask scheduler` and check the address") from None
+        raise FairsplineError(
+            f"cannot reach the Dask scheduler at {scheduler} ({e.strerror or _one_line(e)}); "
+            "start one with `dask scheduler` and check the address"
+        ) from None
 
 
 def _dask_client(scheduler):
     _check_scheduler(scheduler)
     import distributed
+
     try:
         client = distributed.Client(scheduler, timeout="20s", set_as_default=False)
     except (OSError, TimeoutError, ValueError) as e:
-        raise FairsplineError(f"cannot reach the Dask scheduler at {scheduler} ({_one_line(e)}); start one "
-                              "with `dask scheduler` and check the address") from None
+        raise FairsplineError(
+            f"cannot reach the Dask scheduler at {scheduler} ({_one_line(e)}); start one "
+            "with `dask scheduler` and check the address"
+        ) from None
     try:
         client.wait_for_workers(1, timeout=60)
     except (TimeoutError, OSError) as e:
         client.close()
-        raise FairsplineError(f"the Dask scheduler at {scheduler} has no workers ({_one_line(e)}); start some "
-                              f"with `dask worker {scheduler}`") from None
+        raise FairsplineError(
+            f"the Dask scheduler at {scheduler} has no workers ({_one_line(e)}); start some "
+            f"with `dask worker {scheduler}`"
+        ) from None
     return distributed, client
 
 
@@ -359,9 +421,14 @@ def _run_dask(tasks, scheduler, done):
                 rec = f.result()
             except distributed.KilledWorker as e:
                 last = getattr(getattr(e, "last_worker", None), "address", "")
-                rec = _record(t, "failed", f"every Dask worker that ran this scan died, also when it ran alone "
-                              f"(KilledWorker after {e.allowed_failures + 1} attempts, last on {last}); see the "
-                              f"worker logs", worker=str(last or ""))
+                rec = _record(
+                    t,
+                    "failed",
+                    f"every Dask worker that ran this scan died, also when it ran alone "
+                    f"(KilledWorker after {e.allowed_failures + 1} attempts, last on {last}); see the "
+                    f"worker logs",
+                    worker=str(last or ""),
+                )
             except Exception as e:
                 rec = _record(t, "failed", _one_line(e), worker="")
             reported.add(t["index"])
@@ -371,8 +438,10 @@ def _run_dask(tasks, scheduler, done):
         client.cancel(list(futures))
         raise
     except Exception as e:  # the cluster itself failed (lost scheduler, a scheduler without fairspline)
-        why = (f"the Dask cluster failed ({_one_line(e)}); fairspline must be importable on the scheduler "
-               "and every worker, and the scans reachable under the same paths")
+        why = (
+            f"the Dask cluster failed ({_one_line(e)}); fairspline must be importable on the scheduler "
+            "and every worker, and the scans reachable under the same paths"
+        )
         for t in tasks:
             if t["index"] not in reported:
                 done(_record(t, "failed", why, worker=""))
@@ -381,6 +450,7 @@ def _run_dask(tasks, scheduler, done):
 
 
 # ----------------------------------------------------------------------------- reports
+
 
 def _previous(outdir):
     try:
@@ -403,9 +473,16 @@ def _csv_value(k, v):
 def write_report(outdir, records, meta):
     """report.json (meta, summary, scans) and report.csv (REPORT_FIELDS), both atomically."""
     counts = collections.Counter(r["status"] for r in records)
-    data = dict(meta, summary={"scans": len(records), "ok": counts.get("ok", 0),
-                               "failed": counts.get("failed", 0), "skipped": counts.get("skipped", 0)},
-                scans=records)
+    data = dict(
+        meta,
+        summary={
+            "scans": len(records),
+            "ok": counts.get("ok", 0),
+            "failed": counts.get("failed", 0),
+            "skipped": counts.get("skipped", 0),
+        },
+        scans=records,
+    )
     with atomic_path(os.path.join(outdir, "report.json")) as tmp, open(tmp, "w") as fh:
         json.dump(jsonable(data), fh, indent=1, default=str)
     buf = _io.StringIO()
@@ -419,6 +496,7 @@ def write_report(outdir, records, meta):
 
 # ----------------------------------------------------------------------------- the API
 
+
 def _default_workers():
     try:
         return len(os.sched_getaffinity(0))
@@ -426,8 +504,19 @@ def _default_workers():
         return os.cpu_count() or 1
 
 
-def run(inputs, outdir, *, params=None, filter="surface", workers=None, scheduler=None, fmt=".ply",
-        spline=False, resume=True, progress=True):
+def run(
+    inputs,
+    outdir,
+    *,
+    params=None,
+    filter="surface",
+    workers=None,
+    scheduler=None,
+    fmt=".ply",
+    spline=False,
+    resume=True,
+    progress=True,
+):
     """Fit every scan in ``inputs`` (files, folders, globs); write one mesh per scan and the reports
     under ``outdir``; return the per-scan records (see the module docstring).
 
@@ -442,8 +531,10 @@ def run(inputs, outdir, *, params=None, filter="surface", workers=None, schedule
     params = dict(params or {})
     checked = filters.check_params(filt, params)  # usage errors before any work
     if checked.get("cad"):
-        raise FairsplineError("cad= names one file, and batch fits many scans; write CAD files per scan with "
-                              "fairspline surface SCAN --cad NAME.step, or fs.write_cad(path, sfit) in Python")
+        raise FairsplineError(
+            "cad= names one file, and batch fits many scans; write CAD files per scan with "
+            "fairspline surface SCAN --cad NAME.step, or fs.write_cad(path, sfit) in Python"
+        )
     fmt = fmt if str(fmt).startswith(".") else "." + str(fmt)
     if fmt.lower() not in MESH_FORMATS:
         raise FairsplineError(f"format {fmt!r}: use one of {', '.join(MESH_FORMATS)}")
@@ -465,9 +556,15 @@ def run(inputs, outdir, *, params=None, filter="surface", workers=None, schedule
     records = [None] * len(paths)
     todo = []
     for i, (p, n) in enumerate(zip(paths, names)):
-        task = {"index": i, "input": p, "output": os.path.join(outdir, n + fmt.lower()),
-                "spline": os.path.join(outdir, n + ".npz") if spline else None,
-                "filter": filt.name, "params": params, "local": not scheduler}
+        task = {
+            "index": i,
+            "input": p,
+            "output": os.path.join(outdir, n + fmt.lower()),
+            "spline": os.path.join(outdir, n + ".npz") if spline else None,
+            "filter": filt.name,
+            "params": params,
+            "local": not scheduler,
+        }
         if resume and _fresh(task["output"], p, task["spline"]):
             old = prev.get(os.path.realpath(p)) or {}
             rec = _record(task, "skipped", "", old.get("measures"), 0.0, old.get("worker", ""))
@@ -475,14 +572,20 @@ def run(inputs, outdir, *, params=None, filter="surface", workers=None, schedule
             records[i] = rec
         else:
             todo.append(task)
-    meta = {"fairspline_batch": 1, "filter": filt.name, "params": jsonable(checked),
-            "executor": scheduler or f"local:{workers or min(_default_workers(), max(1, len(todo)))} processes",
-            "outdir": os.path.abspath(outdir), "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+    meta = {
+        "fairspline_batch": 1,
+        "filter": filt.name,
+        "params": jsonable(checked),
+        "executor": scheduler or f"local:{workers or min(_default_workers(), max(1, len(todo)))} processes",
+        "outdir": os.path.abspath(outdir),
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }
 
     bar = None
     if progress:
         try:
             from tqdm import tqdm
+
             bar = tqdm(total=len(paths), unit="scan", file=sys.stderr, desc="fairspline batch", dynamic_ncols=True)
         except ImportError:
             bar = None
@@ -522,8 +625,9 @@ def run(inputs, outdir, *, params=None, filter="surface", workers=None, schedule
         interrupted = True
         for t in todo:
             if records[t["index"]] is None:
-                records[t["index"]] = _record(t, "failed", "interrupted (Ctrl-C) before this scan finished; "
-                                              "run again to resume")
+                records[t["index"]] = _record(
+                    t, "failed", "interrupted (Ctrl-C) before this scan finished; run again to resume"
+                )
         raise
     finally:
         if bar is not None:
@@ -557,32 +661,47 @@ def main_from_args(args, params, progress_quiet=False):
     int
         The exit code.
     """
-    records = run(args.inputs, args.output, params=params, filter=args.batch_filter, workers=args.workers,
-                  scheduler=args.scheduler, fmt=args.format, spline=args.spline, resume=args.resume,
-                  progress=not progress_quiet)
+    records = run(
+        args.inputs,
+        args.output,
+        params=params,
+        filter=args.batch_filter,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        fmt=args.format,
+        spline=args.spline,
+        resume=args.resume,
+        progress=not progress_quiet,
+    )
     counts = collections.Counter(r["status"] for r in records)
     for r in records:
         if r["status"] == "failed":
             err = r["error"] if r["error"].startswith(r["input"]) else f"{r['input']}: {r['error']}"
             print(f"fairspline: failed: {err}", file=sys.stderr)
     if not progress_quiet:
-        print(f"fairspline batch: {counts.get('ok', 0)} ok, {counts.get('failed', 0)} failed, "
-              f"{counts.get('skipped', 0)} skipped; report in {os.path.join(args.output, 'report.json')}")
+        print(
+            f"fairspline batch: {counts.get('ok', 0)} ok, {counts.get('failed', 0)} failed, "
+            f"{counts.get('skipped', 0)} skipped; report in {os.path.join(args.output, 'report.json')}"
+        )
     return 1 if counts.get("failed", 0) else 0
 
 
 # ----------------------------------------------------------------------------- benchmark
+
 
 def _bench_scan(path, seed, nu=160, nv=120):
     """A bumpy tilted sheet point cloud with a hole and dropouts (grid=plane), like sample_scans' sheet."""
     import numpy as np
 
     from ..io import write_mesh
+
     rng = np.random.default_rng(seed)
     i, j = np.meshgrid(np.arange(nu, dtype=float), np.arange(nv, dtype=float), indexing="ij")
-    z = (3.0 * np.exp(-((i - nu * 0.3) ** 2 + (j - nv * 0.4) ** 2) / (0.02 * nu * nv))
-         - 2.0 * np.exp(-((i - nu * 0.7) ** 2 + (j - nv * 0.6) ** 2) / (0.03 * nu * nv))
-         + 0.5 * np.sin(i / 7.0 + seed) * np.cos(j / 9.0))
+    z = (
+        3.0 * np.exp(-((i - nu * 0.3) ** 2 + (j - nv * 0.4) ** 2) / (0.02 * nu * nv))
+        - 2.0 * np.exp(-((i - nu * 0.7) ** 2 + (j - nv * 0.6) ** 2) / (0.03 * nu * nv))
+        + 0.5 * np.sin(i / 7.0 + seed) * np.cos(j / 9.0)
+    )
     pts = np.stack([i, j, z], -1) + rng.normal(0, 0.02, (nu, nv, 3)) * [0, 0, 1]
     mask = ((i - nu * 0.6) ** 2 + (j - nv * 0.3) ** 2 > 0.002 * nu * nv) & (rng.random((nu, nv)) > 0.03)
     write_mesh(path, pts[mask], None, overwrite=True)
@@ -617,4 +736,5 @@ def benchmark(n_scans=8, workers=(1, 2), *, size=(160, 120), params=None, folder
     finally:
         if own:
             import shutil
+
             shutil.rmtree(folder, ignore_errors=True)

@@ -25,6 +25,7 @@ Set ``FAIRSPLINE_DEBUG=1`` to also get the traceback on stderr.
 
 Like every door, it translates and computes nothing: the numbers come from the filter's runner.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -47,14 +48,17 @@ def progress(percent, text=""):
 
 # --- reading --------------------------------------------------------------------------------------
 
+
 def read_mesh(path):
     """Read ``path`` into the scan dict the runners take (:func:`fairspline.io.read_scan`: the PLY
     counts are checked and the VCG ``camera`` element of range maps is kept)."""
     from ..io import read_scan
+
     return read_scan(path)
 
 
 # --- writing --------------------------------------------------------------------------------------
+
 
 def write_ply(path, layer):
     """Write one output layer as a binary PLY that MeshLab reads (:func:`fairspline.io.write_mesh`).
@@ -64,6 +68,7 @@ def write_ply(path, layer):
     Returns ``(n, m, k)``.
     """
     from ..io import write_mesh
+
     try:
         v = np.asarray(layer["vertices"], dtype=np.float64).reshape(-1, 3)
     except (KeyError, ValueError, TypeError):
@@ -78,8 +83,16 @@ def write_ply(path, layer):
     quality = layer.get("vertex_quality")
     quality = np.zeros(n) if quality is None else quality
     try:
-        write_mesh(path, v, f, vertex_colors=colors, vertex_quality=quality, edges=e,
-                   attributes=layer.get("attributes"), overwrite=True)
+        write_mesh(
+            path,
+            v,
+            f,
+            vertex_colors=colors,
+            vertex_quality=quality,
+            edges=e,
+            attributes=layer.get("attributes"),
+            overwrite=True,
+        )
     except FairsplineError as exc:
         raise FairsplineError(f"layer {layer.get('name')!r}: {exc}") from None
     return n, len(f), len(e)
@@ -87,25 +100,35 @@ def write_ply(path, layer):
 
 # --- running --------------------------------------------------------------------------------------
 
+
 def run(name, input_path, output_path, params=None, report_path=None):
     """Run filter ``name`` on ``input_path``; write the layers and the report; return the report."""
     from ..app import jobs
+
     filt = filters.get(name)
     stem = os.path.splitext(output_path)[0]
     report_path = report_path or stem + ".json"
     # the plugin's temporary folder holds only what it asked for, so the outputs may replace anything
     # there; a CAD file the user named is the user's, and an existing one is refused as everywhere else
-    rep = jobs.run_file(filt, input_path, output_path, params=params or {}, report_path=report_path,
-                        overwrite=True, cad_overwrite=False,
-                        progress=lambda fraction, text: progress(100 * fraction, text))
+    rep = jobs.run_file(
+        filt,
+        input_path,
+        output_path,
+        params=params or {},
+        report_path=report_path,
+        overwrite=True,
+        cad_overwrite=False,
+        progress=lambda fraction, text: progress(100 * fraction, text),
+    )
     for text in rep["notices"]:
         print(f"notice: {text}", flush=True)
     return rep
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="python -m fairspline.doors.bridge",
-                                 description="Run one fairspline filter for the MeshLab plugin.")
+    ap = argparse.ArgumentParser(
+        prog="python -m fairspline.doors.bridge", description="Run one fairspline filter for the MeshLab plugin."
+    )
     ap.add_argument("filter", help="catalogue filter name (e.g. generate_fair_bspline_surface)")
     ap.add_argument("--input", required=True, help="input mesh (PLY)")
     ap.add_argument("--output", required=True, help="first output layer (PLY); more go beside it")

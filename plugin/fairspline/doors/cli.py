@@ -20,6 +20,7 @@ Exit codes: 0 success, 1 internal failure (or, for ``batch``, some scans failed)
 are written atomically and together, an input is never overwritten, and an existing output is replaced
 only with ``--overwrite``.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -45,6 +46,7 @@ class _UsageError(Exception):
 
 
 # ----------------------------------------------------------------------------- options from the catalogue
+
 
 def _int(text):
     """An integer option: '3' or '3.0', never a truncated '3.7'."""
@@ -82,19 +84,41 @@ def _add_param(group, p, choices=None, more=""):
     text = (p.help + more).replace("%", "%%")  # argparse treats '%' in help as a format character
     unit = f" [{p.unit}]".replace("%", "%%") if p.unit else ""
     if p.type == "path":  # an output file of the filter; a repeatable option when it takes several
-        group.add_argument(flag, dest=p.name, action="append" if p.multiple else "store", default=None,
-                           metavar="PATH", help=text + (" (repeatable)" if p.multiple else ""))
+        group.add_argument(
+            flag,
+            dest=p.name,
+            action="append" if p.multiple else "store",
+            default=None,
+            metavar="PATH",
+            help=text + (" (repeatable)" if p.multiple else ""),
+        )
     elif p.type == "bool":
-        group.add_argument(flag, dest=p.name, action=argparse.BooleanOptionalAction, default=None,
-                           help=f"{text} (default: {'on' if p.default else 'off'})")
+        group.add_argument(
+            flag,
+            dest=p.name,
+            action=argparse.BooleanOptionalAction,
+            default=None,
+            help=f"{text} (default: {'on' if p.default else 'off'})",
+        )
     elif p.type == "enum":
         choices = choices or p.choices
-        group.add_argument(flag, dest=p.name, choices=choices, default=None, metavar="{" + ",".join(choices) + "}",
-                           help=f"{text} (default: {p.default})")
+        group.add_argument(
+            flag,
+            dest=p.name,
+            choices=choices,
+            default=None,
+            metavar="{" + ",".join(choices) + "}",
+            help=f"{text} (default: {p.default})",
+        )
     else:
-        group.add_argument(flag, dest=p.name, default=None, metavar=p.type.upper(),
-                           type=_int if p.type == "int" else _float,
-                           help=f"{text}{unit} (default: {p.default}{_range(p)})")
+        group.add_argument(
+            flag,
+            dest=p.name,
+            default=None,
+            metavar=p.type.upper(),
+            type=_int if p.type == "int" else _float,
+            help=f"{text}{unit} (default: {p.default}{_range(p)})",
+        )
 
 
 def _add_catalogue_options(parser, filt, paths=True):
@@ -109,13 +133,19 @@ def _add_batch_options(parser):
     whichever --filter runs, with that filter's default."""
     _add_catalogue_options(parser, filters.SURFACE, paths=False)  # one output file for many scans makes no sense
     shared = [p for p in filters.CURVE.params if p.name in {q.name for q in filters.SURFACE.params}]
-    differ = [f"--{p.name.replace('_', '-')} {p.default if p.type != 'bool' else ('on' if p.default else 'off')}"
-              for p in shared if p.default != filters.SURFACE.param(p.name).default]
+    differ = [
+        f"--{p.name.replace('_', '-')} {p.default if p.type != 'bool' else ('on' if p.default else 'off')}"
+        for p in shared
+        if p.default != filters.SURFACE.param(p.name).default
+    ]
     group = parser.add_argument_group(
         f"{filters.CURVE.name} parameters (with --filter curve)",
-        "The surface options above that the curve filter shares (" + ", ".join(
-            "--" + p.name.replace("_", "-") for p in shared) + ") apply to it too; its defaults differ for "
-        + ", ".join(differ) + ".")
+        "The surface options above that the curve filter shares ("
+        + ", ".join("--" + p.name.replace("_", "-") for p in shared)
+        + ") apply to it too; its defaults differ for "
+        + ", ".join(differ)
+        + ".",
+    )
     for p in filters.CURVE.params:
         if p not in shared and p.type != "path":
             _add_param(group, p)
@@ -129,8 +159,10 @@ def _add_batch_options(parser):
     fill_shared = [p for p in filters.FILL.params if p.name in seen]
     group = parser.add_argument_group(
         f"{filters.FILL.name} parameters (with --filter fill)",
-        "The options above that the fill filter shares (" + ", ".join(
-            "--" + p.name.replace("_", "-") for p in fill_shared) + ") apply to it too, with its own defaults.")
+        "The options above that the fill filter shares ("
+        + ", ".join("--" + p.name.replace("_", "-") for p in fill_shared)
+        + ") apply to it too, with its own defaults.",
+    )
     for p in filters.FILL.params:
         if p.name not in seen and p.type != "path":
             _add_param(group, p)
@@ -143,14 +175,17 @@ def _params(args, filt):
     stray = sorted(given - own)
     if stray:  # only batch offers two filters' options
         flags = ", ".join("--" + n.replace("_", "-") for n in stray)
-        raise FairsplineError(f"{flags}: not an option of the {filt.short} filter; leave it out, or "
-                              f"choose the filter it belongs to with --filter")
+        raise FairsplineError(
+            f"{flags}: not an option of the {filt.short} filter; leave it out, or "
+            f"choose the filter it belongs to with --filter"
+        )
     return {n: getattr(args, n) for n in sorted(given & own)}
 
 
 def _common_outputs(parser, png=True):
-    parser.add_argument("-o", "--output", required=True, help="output mesh (.ply binary with colour and "
-                        "quality, .obj or .stl)")
+    parser.add_argument(
+        "-o", "--output", required=True, help="output mesh (.ply binary with colour and quality, .obj or .stl)"
+    )
     parser.add_argument("--report", help="write the report (parameters, layers, measures, notices) as JSON here")
     if png:
         parser.add_argument("--png", help="write a rendered PNG here")
@@ -161,13 +196,21 @@ def _global_options(parser, top):
     # before or after the sub-command; a sub-command's copy must not reset the value given before it
     default = {} if top else {"default": argparse.SUPPRESS}
     parser.add_argument("--debug", action="store_true", help="show tracebacks of failures", **default)
-    parser.add_argument("-q", "--quiet", action="store_true", help="print errors only: no progress bar, "
-                        "success line or notices", **default)
+    parser.add_argument(
+        "-q",
+        "--quiet",
+        action="store_true",
+        help="print errors only: no progress bar, success line or notices",
+        **default,
+    )
 
 
 def build_parser():
-    parser = _Parser(prog="fairspline", description="Fair B-spline surfaces and curves from scan grids, by "
-                     "insertion of additional data points (Vassilev).")
+    parser = _Parser(
+        prog="fairspline",
+        description="Fair B-spline surfaces and curves from scan grids, by "
+        "insertion of additional data points (Vassilev).",
+    )
     parser.add_argument("--version", action="version", version=f"fairspline {__version__}")
     _global_options(parser, top=True)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
@@ -177,37 +220,56 @@ def build_parser():
         p.add_argument("input", help=f"scan or mesh file ({', '.join(filters.SCAN_FORMATS)})")
         _common_outputs(p, png=short != "grid")
         if short == "surface":
-            p.add_argument("--spline", help="also save the spline itself (.npz: control points, knots, degree; "
-                           "fairspline.load_spline reads it)")
+            p.add_argument(
+                "--spline",
+                help="also save the spline itself (.npz: control points, knots, degree; "
+                "fairspline.load_spline reads it)",
+            )
         _global_options(p, top=False)
         _add_catalogue_options(p, filt)
         p.set_defaults(filter=filt)
-    d = sub.add_parser("demo", help="fit the real face scan shipped with pymeshlab",
-                       description="Runs the surface filter on pymeshlab's face000.ply range scan and writes "
-                       "fair.ply, render.png (raw scan beside the fair surface), curvature.png and report.json.")
+    d = sub.add_parser(
+        "demo",
+        help="fit the real face scan shipped with pymeshlab",
+        description="Runs the surface filter on pymeshlab's face000.ply range scan and writes "
+        "fair.ply, render.png (raw scan beside the fair surface), curvature.png and report.json.",
+    )
     d.add_argument("-o", "--output", default="demo-out", help="output folder (default: demo-out)")
     d.add_argument("--overwrite", action="store_true", help="replace existing output files")
     d.add_argument("--tolerance", default=0.5, type=_float, help="RMS tolerance [mm] (default: 0.5)")
     _global_options(d, top=False)
-    b = sub.add_parser("batch", help="fit many scans on local processes or a Dask cluster",
-                       description="Fits every scan in the inputs (files, folders, globs) and writes one mesh "
-                       "per scan plus report.json and report.csv under OUTDIR.")
+    b = sub.add_parser(
+        "batch",
+        help="fit many scans on local processes or a Dask cluster",
+        description="Fits every scan in the inputs (files, folders, globs) and writes one mesh "
+        "per scan plus report.json and report.csv under OUTDIR.",
+    )
     b.add_argument("inputs", nargs="+", help="files, folders or glob patterns")
     b.add_argument("-o", "--output", required=True, help="output folder")
     b.add_argument("--workers", type=_int, default=None, help="local worker processes (default: cores)")
     b.add_argument("--scheduler", help="dask.distributed scheduler address, e.g. tcp://127.0.0.1:8786")
-    b.add_argument("--filter", dest="batch_filter", choices=("surface", "curve", "fill"), default="surface",
-                   help="which filter to run (default: surface)")
+    b.add_argument(
+        "--filter",
+        dest="batch_filter",
+        choices=("surface", "curve", "fill"),
+        default="surface",
+        help="which filter to run (default: surface)",
+    )
     b.add_argument("--format", default=".ply", choices=filters.MESH_FORMATS, help="output mesh format")
     b.add_argument("--spline", action="store_true", help="also save each spline as .npz")
-    b.add_argument("--no-resume", dest="resume", action="store_false",
-                   help="redo scans whose output is newer than the input (default: skip them)")
+    b.add_argument(
+        "--no-resume",
+        dest="resume",
+        action="store_false",
+        help="redo scans whose output is newer than the input (default: skip them)",
+    )
     _global_options(b, top=False)
     _add_batch_options(b)
     return parser
 
 
 # ----------------------------------------------------------------------------- progress
+
 
 class _Progress:
     """A tqdm bar on stderr (on a terminal only) driven by the job's ``(fraction, text)`` callback.
@@ -224,8 +286,16 @@ class _Progress:
             from tqdm import tqdm
         except ImportError:  # the bar is optional
             return
-        self.bar = tqdm(total=100, unit="%", file=sys.stderr, leave=False, dynamic_ncols=True,
-                        bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed}", desc="starting", disable=None)
+        self.bar = tqdm(
+            total=100,
+            unit="%",
+            file=sys.stderr,
+            leave=False,
+            dynamic_ncols=True,
+            bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed}",
+            desc="starting",
+            disable=None,
+        )
         if self.bar.disable:
             self.bar = None
             return
@@ -255,6 +325,7 @@ class _Progress:
 
 # ----------------------------------------------------------------------------- success lines
 
+
 def _num(x, fmt=".3g"):
     return "n/a" if x is None else format(x, fmt)
 
@@ -266,17 +337,23 @@ def _summary(rep):
     if m.get("summary"):  # the fill filter and the surface filter's mode=fill: holes closed, not segments
         what = m["summary"]
     elif rep["filter"] == filters.CURVE.name:
-        what = (f"a curve of {m.get('segments')} segments through {m.get('points')} points ({m.get('source')}, "
-                f"{m.get('inserted')} inserted), {main['vertices']:,} vertices, rms {_num(m.get('rms_error'))}")
+        what = (
+            f"a curve of {m.get('segments')} segments through {m.get('points')} points ({m.get('source')}, "
+            f"{m.get('inserted')} inserted), {main['vertices']:,} vertices, rms {_num(m.get('rms_error'))}"
+        )
     elif rep["filter"] == filters.GRID.name:
         shape = m.get("grid_shape") or ["?", "?"]
-        what = (f"the {shape[0]} x {shape[1]} parameter grid ({m.get('grid_strategy')}): "
-                f"{m.get('measured_cells', 0):,} measured and {m.get('filled_samples', 0):,} filled cells, "
-                f"{main['vertices']:,} vertices")
+        what = (
+            f"the {shape[0]} x {shape[1]} parameter grid ({m.get('grid_strategy')}): "
+            f"{m.get('measured_cells', 0):,} measured and {m.get('filled_samples', 0):,} filled cells, "
+            f"{main['vertices']:,} vertices"
+        )
     else:
         seg = m.get("segments") or ["?", "?"]
-        what = (f"{main['vertices']:,} vertices, {main['faces']:,} faces, {seg[0]} x {seg[1]} segments, rms "
-                f"{_num(m.get('rms_error'))}")
+        what = (
+            f"{main['vertices']:,} vertices, {main['faces']:,} faces, {seg[0]} x {seg[1]} segments, rms "
+            f"{_num(m.get('rms_error'))}"
+        )
     extra = f"; layers also in {', '.join(x['file'] for x in layers[1:])}" if len(layers) > 1 else ""
     return f"wrote {rep['output']}: {what} in {secs:.2f} s{extra}"
 
@@ -289,27 +366,39 @@ def _notices(rep, quiet):
 
 # ----------------------------------------------------------------------------- main
 
+
 def _run(args):
     if args.command == "batch":
         from . import batch
+
         return batch.main_from_args(args, _params(args, filters.get(args.batch_filter)), progress_quiet=args.quiet)
     progress = _Progress(args.quiet)
     try:
         if args.command == "demo":
             rep = jobs.demo(args.output, args.tolerance, args.overwrite, progress)
         else:
-            rep = jobs.run_file(args.filter, args.input, args.output, params=_params(args, args.filter),
-                                report_path=args.report, png=getattr(args, "png", None),
-                                spline=getattr(args, "spline", None), overwrite=args.overwrite, progress=progress)
+            rep = jobs.run_file(
+                args.filter,
+                args.input,
+                args.output,
+                params=_params(args, args.filter),
+                report_path=args.report,
+                png=getattr(args, "png", None),
+                spline=getattr(args, "spline", None),
+                overwrite=args.overwrite,
+                progress=progress,
+            )
     finally:
         progress.close()
     _notices(rep, args.quiet)
     if not args.quiet:
         if args.command == "demo":
             m = rep["measures"]
-            print(f"wrote {args.output}/fair.ply ({m['vertices']:,} vertices, {m['segments'][0]} x {m['segments'][1]} "
-                  f"segments, rms {_num(m['rms_error'])}), render.png, curvature.png, report.json in "
-                  f"{rep['seconds']:.1f} s")
+            print(
+                f"wrote {args.output}/fair.ply ({m['vertices']:,} vertices, {m['segments'][0]} x {m['segments'][1]} "
+                f"segments, rms {_num(m['rms_error'])}), render.png, curvature.png, report.json in "
+                f"{rep['seconds']:.1f} s"
+            )
         else:
             print(_summary(rep))
     return 0
@@ -328,6 +417,7 @@ def main(argv=None):
     except (FairsplineError, _UsageError) as e:
         if debug:  # the traceback, and still the exit code of bad input
             import traceback
+
             traceback.print_exc()
         if isinstance(e, OutputExistsError):  # the command line's spelling of the remedy
             msg = f"{e.path}: already exists; pass --overwrite or choose another name"
@@ -341,8 +431,11 @@ def main(argv=None):
     except Exception as e:  # an internal failure: one line, the traceback with --debug
         if debug:
             raise
-        print(f"fairspline: internal error: {type(e).__name__}: {_one_line(e)} (run with --debug for the "
-              f"traceback, and please report it)", file=sys.stderr)
+        print(
+            f"fairspline: internal error: {type(e).__name__}: {_one_line(e)} (run with --debug for the "
+            f"traceback, and please report it)",
+            file=sys.stderr,
+        )
         return 1
 
 

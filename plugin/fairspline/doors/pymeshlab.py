@@ -31,6 +31,7 @@ refused; lengths in mesh units (``tolerance``, ``cell_size``) take a number, ``p
 ``FAIRSPLINE_PYMESHLAB_DOOR`` (``auto``, ``native`` or ``python``) chooses at import; :func:`install`
 switches later.  ``FAIRSPLINE_PYMESHLAB_PLUGIN`` names a plugin file other than the installed one.
 """
+
 from __future__ import annotations
 
 import ctypes
@@ -80,8 +81,10 @@ _state = {"door": None, "plugin": None, "lib": None, "reason": None, "warned": F
 
 # --- where the native plugin lives ------------------------------------------------------------------
 
+
 def _pymeshlab_version():
     from importlib.metadata import PackageNotFoundError, version
+
     try:
         return version("pymeshlab")
     except PackageNotFoundError:
@@ -136,9 +139,11 @@ def _load_native():
         return None
     path = plugin_path()
     if path is None:
-        return (f"the native plugin is not installed for pymeshlab {_pymeshlab_version()} "
-                f"(expected {os.path.join(plugin_install_dir(), PLUGIN_NAME)}; run `python -m fairspline.meshlab "
-                f"--install`)")
+        return (
+            f"the native plugin is not installed for pymeshlab {_pymeshlab_version()} "
+            f"(expected {os.path.join(plugin_install_dir(), PLUGIN_NAME)}; run `python -m fairspline.meshlab "
+            f"--install`)"
+        )
     if not os.path.isfile(path):
         return f"FAIRSPLINE_PYMESHLAB_PLUGIN={path} does not exist"
     try:
@@ -155,12 +160,14 @@ def _load_native():
     _state.update(plugin=path, lib=lib)
     # the plugin runs `python -m fairspline.doors.bridge`: this interpreter, this package
     os.environ.setdefault("FAIRSPLINE_PYTHON", sys.executable)
-    os.environ.setdefault("FAIRSPLINE_PYTHONPATH", os.path.dirname(os.path.dirname(os.path.dirname(
-        os.path.abspath(__file__)))))
+    os.environ.setdefault(
+        "FAIRSPLINE_PYTHONPATH", os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    )
     return None
 
 
 # --- parameters as pymeshlab types them ---------------------------------------------------------------
+
 
 def _fail(message):
     raise FairsplineMeshLabError(message)
@@ -197,7 +204,11 @@ def _typed(filt, p, value):
     if p.type == "enum":
         if isinstance(value, str) and value in p.choices:
             return value
-        if isinstance(value, numbers.Integral) and not isinstance(value, (bool, np.bool_)) and 0 <= value < len(p.choices):
+        if (
+            isinstance(value, numbers.Integral)
+            and not isinstance(value, (bool, np.bool_))
+            and 0 <= value < len(p.choices)
+        ):
             return p.choices[int(value)]
         _fail(f"{where} is {value!r}; choose one of {', '.join(repr(c) for c in p.choices)} (as written)")
     if p.type == "path":  # one file, as pymeshlab's save-file parameters take it; "" for none
@@ -230,6 +241,7 @@ def _diagonal(ms):
 
 
 # --- the two doors ---------------------------------------------------------------------------------
+
 
 def _after_failed_filter():
     """Undo what pymeshlab 2025.7.post1 leaves behind a filter that throws (its own filters too):
@@ -302,7 +314,7 @@ def _fill_marks(ms, out, n_faces, select):
             start += int(h["patch_faces"])
     for i in range(0, len(ranges), 50):  # muparser expressions of a bounded depth
         expr = "0" if i == 0 else "fq"
-        for a, b, k in reversed(ranges[i:i + 50]):
+        for a, b, k in reversed(ranges[i : i + 50]):
             expr = f"((fi >= {a} && fi < {b}) ? {k} : {expr})"
         ms.compute_scalar_by_function_per_face(q=expr)
     if select and ranges:
@@ -326,8 +338,15 @@ def scan_from_mesh(mesh):
     v = np.array(mesh.vertex_matrix(), dtype=np.float64)
     faces = np.array(mesh.face_matrix(), dtype=np.int64) if mesh.face_number() else None
     edges = np.array(mesh.edge_matrix(), dtype=np.int64) if mesh.edge_number() else None
-    return {"vertices": v, "faces": faces, "edges": edges, "camera": None, "shape": None, "heightfield": None,
-            "path": None}
+    return {
+        "vertices": v,
+        "faces": faces,
+        "edges": edges,
+        "camera": None,
+        "shape": None,
+        "heightfield": None,
+        "path": None,
+    }
 
 
 def layer_to_mesh(layer):
@@ -460,10 +479,17 @@ def _doc(filt):
         if p.unit == _LENGTH_UNIT:
             return "float, PureValue or PercentageValue"
         return {"bool": "bool", "int": "int", "float": "float", "enum": "str", "path": "str, a file name"}[p.type]
-    return (filt.info + "\n\nParameters (keyword-only):\n" +
-            "\n".join(f"    {p.name} ({kind(p)}, default {p.default!r}{', ' + p.unit if p.unit else ''}"
-                      f"{'; one of ' + ', '.join(p.choices) if p.choices else ''}): {p.help}" for p in filt.params) +
-            "\n\nReturns the measures as a dict, with layer_ids.")
+
+    return (
+        filt.info
+        + "\n\nParameters (keyword-only):\n"
+        + "\n".join(
+            f"    {p.name} ({kind(p)}, default {p.default!r}{', ' + p.unit if p.unit else ''}"
+            f"{'; one of ' + ', '.join(p.choices) if p.choices else ''}): {p.help}"
+            for p in filt.params
+        )
+        + "\n\nReturns the measures as a dict, with layer_ids."
+    )
 
 
 def install(door_name=None):

@@ -4,9 +4,24 @@
 A reader or a writer is one entry of :mod:`fairspline.io.registry`; the output policy (atomic writes,
 never onto an input) is :mod:`fairspline.io.output`.
 """
+
 from .output import OutputExistsError, atomic_path, check_output, jsonable, staged_outputs, write_json, write_mesh
 from .registry import MESH_FORMATS, READERS, SCAN_FORMATS, WRITERS, read_scan
 from .spline import load_spline, save_spline
 
-__all__ = ["read_scan", "write_mesh", "write_json", "jsonable", "save_spline", "load_spline", "check_output",
-           "atomic_path", "staged_outputs", "OutputExistsError", "SCAN_FORMATS", "MESH_FORMATS", "READERS", "WRITERS"]
+__all__ = [
+    "read_scan",
+    "write_mesh",
+    "write_json",
+    "jsonable",
+    "save_spline",
+    "load_spline",
+    "check_output",
+    "atomic_path",
+    "staged_outputs",
+    "OutputExistsError",
+    "SCAN_FORMATS",
+    "MESH_FORMATS",
+    "READERS",
+    "WRITERS",
+]

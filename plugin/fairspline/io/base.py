@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """What the readers and writers share: the exceptions a corrupt file raises, and the checks of meshes."""
+
 from __future__ import annotations
 
 import struct
@@ -12,8 +13,18 @@ from ..core.errors import FairsplineError
 
 # what a truncated or corrupt file makes the parsers raise: numpy, struct, zipfile (.npz) and the .npy
 # header's tokenizer raise these rather than ValueError
-_CORRUPT = (OSError, ValueError, EOFError, UnicodeDecodeError, struct.error, KeyError, IndexError,
-            zipfile.BadZipFile, tokenize.TokenError, SyntaxError)
+_CORRUPT = (
+    OSError,
+    ValueError,
+    EOFError,
+    UnicodeDecodeError,
+    struct.error,
+    KeyError,
+    IndexError,
+    zipfile.BadZipFile,
+    tokenize.TokenError,
+    SyntaxError,
+)
 
 
 def _err(path, what, todo):
@@ -31,12 +42,14 @@ def _check_mesh(path, v, faces, edges=None):
     if not np.isfinite(v).any(axis=1).any():
         raise _err(path, "holds only NaN vertex coordinates (no measured point)", "check the scan")
     if np.nanmax(np.abs(v)) > 1e30:
-        raise _err(path, "holds absurdly large coordinates (> 1e30), so its binary data is corrupt",
-                   "re-export the scan")
+        raise _err(
+            path, "holds absurdly large coordinates (> 1e30), so its binary data is corrupt", "re-export the scan"
+        )
     for name, a in (("faces", faces), ("edges", edges)):
         if a is not None and len(a) and (a.min() < 0 or a.max() >= n):
-            raise _err(path, f"{name} refer to vertices outside 0..{n - 1}, so the file is corrupt",
-                       "re-export the mesh")
+            raise _err(
+                path, f"{name} refer to vertices outside 0..{n - 1}, so the file is corrupt", "re-export the mesh"
+            )
 
 
 def _colors_u8(c, n, path):

@@ -29,6 +29,7 @@ written as they are, never scaled.  fairspline's version, the fit's tolerance an
 the STEP header's file description and name, the IGES start section and product name, and the 3dm
 application details, object names and user strings.
 """
+
 from __future__ import annotations
 
 import os
@@ -63,11 +64,22 @@ __all__ = [
 ]
 
 #: extension -> (format, library that writes it)
-CAD_FORMATS = {".step": ("STEP", "OCP"), ".stp": ("STEP", "OCP"), ".iges": ("IGES", "OCP"), ".igs": ("IGES", "OCP"),
-               ".3dm": ("3dm", "rhino3dm")}
+CAD_FORMATS = {
+    ".step": ("STEP", "OCP"),
+    ".stp": ("STEP", "OCP"),
+    ".iges": ("IGES", "OCP"),
+    ".igs": ("IGES", "OCP"),
+    ".3dm": ("3dm", "rhino3dm"),
+}
 #: unit name -> (OpenCASCADE / STEP / IGES name, rhino3dm UnitSystem name)
-CAD_UNITS = {"mm": ("MM", "Millimeters"), "cm": ("CM", "Centimeters"), "m": ("M", "Meters"),
-             "um": ("UM", "Microns"), "in": ("INCH", "Inches"), "ft": ("FT", "Feet")}
+CAD_UNITS = {
+    "mm": ("MM", "Millimeters"),
+    "cm": ("CM", "Centimeters"),
+    "m": ("M", "Meters"),
+    "um": ("UM", "Microns"),
+    "in": ("INCH", "Inches"),
+    "ft": ("FT", "Feet"),
+}
 _HINT = "pip install fairspline[cad]"
 _PACKAGES = {"OCP": "cadquery-ocp", "rhino3dm": "rhino3dm"}
 MIN_PIECE_CELLS = 16  # footprint pieces smaller than this get no face (the tessellation drops them too)
@@ -82,8 +94,9 @@ def _library(name, why):
         else:
             import rhino3dm as mod
     except ImportError as e:
-        raise FairsplineError(f"{why} needs {_PACKAGES[name]} ({name}), which is not installed ({e}); install "
-                              f"the CAD extra: {_HINT}") from None
+        raise FairsplineError(
+            f"{why} needs {_PACKAGES[name]} ({name}), which is not installed ({e}); install the CAD extra: {_HINT}"
+        ) from None
     return mod
 
 
@@ -118,6 +131,7 @@ def _units(units):
 
 
 # --- the trim: footprint -> fair closed curves in (u, v) ----------------------------------------------------
+
 
 def fair_closed_curve(points, *, tolerance, degree=3, smoothing=0.01):
     r"""A fair closed uniform B-spline curve near the closed polygon ``points`` (m, dim).
@@ -180,6 +194,7 @@ def fair_closed_curve(points, *, tolerance, degree=3, smoothing=0.01):
 
 def _wrap(B, L):
     import scipy.sparse as sp
+
     return sp.csr_matrix((B.data, (B.row, B.col % L)), shape=(B.shape[0], L))
 
 
@@ -209,11 +224,14 @@ def trim_loops(footprint, params, *, degree=3, min_cells=MIN_PIECE_CELLS, level=
     """
     import contourpy
     from scipy import ndimage
+
     fp = np.asarray(footprint, bool)
     pu, pv = (np.asarray(q, float) for q in params)
     if fp.ndim != 2 or fp.shape != (len(pu), len(pv)):
-        raise FairsplineError(f"footprint has shape {fp.shape} but the fit has {len(pu)} x {len(pv)} grid "
-                              "parameters; give one bool per grid cell")
+        raise FairsplineError(
+            f"footprint has shape {fp.shape} but the fit has {len(pu)} x {len(pv)} grid "
+            "parameters; give one bool per grid cell"
+        )
     lab, n = ndimage.label(fp)
     sizes = np.bincount(lab.ravel(), minlength=n + 1)
     du = float(np.median(np.diff(pu))) if len(pu) > 1 else 1.0
@@ -256,16 +274,29 @@ def trim_loops(footprint, params, *, degree=3, min_cells=MIN_PIECE_CELLS, level=
 
 # --- OpenCASCADE -------------------------------------------------------------------------------------------
 
+
 def _occ_array(kind):
     """OpenCASCADE's array classes: ``OCP.collections`` from OCCT 8, ``TColgp``/``TColStd`` before."""
     try:
         from OCP import collections as c
-        return {"pnt2": c.Array2_gp_Pnt, "pnt": c.Array1_gp_Pnt, "pnt2d": c.Array1_gp_Pnt2d,
-                "real": c.Array1_double, "int": c.Array1_int}[kind]
+
+        return {
+            "pnt2": c.Array2_gp_Pnt,
+            "pnt": c.Array1_gp_Pnt,
+            "pnt2d": c.Array1_gp_Pnt2d,
+            "real": c.Array1_double,
+            "int": c.Array1_int,
+        }[kind]
     except ImportError:
         from OCP import TColgp, TColStd
-        return {"pnt2": TColgp.TColgp_Array2OfPnt, "pnt": TColgp.TColgp_Array1OfPnt, "pnt2d": TColgp.TColgp_Array1OfPnt2d,
-                "real": TColStd.TColStd_Array1OfReal, "int": TColStd.TColStd_Array1OfInteger}[kind]
+
+        return {
+            "pnt2": TColgp.TColgp_Array2OfPnt,
+            "pnt": TColgp.TColgp_Array1OfPnt,
+            "pnt2d": TColgp.TColgp_Array1OfPnt2d,
+            "real": TColStd.TColStd_Array1OfReal,
+            "int": TColStd.TColStd_Array1OfInteger,
+        }[kind]
 
 
 def _occ_knots(segments, degree):
@@ -290,6 +321,7 @@ def surface_to_occ(surface):
     """
     from OCP.Geom import Geom_BSplineSurface
     from OCP.gp import gp_Pnt
+
     C = np.asarray(surface.coefficients, float)
     if C.ndim != 3 or C.shape[2] != 3:
         raise FairsplineError(f"a CAD surface needs 3-D control points, got shape {C.shape}")
@@ -332,12 +364,14 @@ def curve_to_occ(curve, dim=3):
     if dim == 2:
         from OCP.Geom2d import Geom2d_BSplineCurve
         from OCP.gp import gp_Pnt2d
+
         poles = _occ_array("pnt2d")(1, len(C))
         for i, q in enumerate(C):
             poles.SetValue(i + 1, gp_Pnt2d(*q))
         return Geom2d_BSplineCurve(poles, knots, mults, curve.degree, False)
     from OCP.Geom import Geom_BSplineCurve
     from OCP.gp import gp_Pnt
+
     poles = _occ_array("pnt")(1, len(C))
     for i, q in enumerate(C):
         poles.SetValue(i + 1, gp_Pnt(*q))
@@ -346,6 +380,7 @@ def curve_to_occ(curve, dim=3):
 
 def _valid(shape):
     from OCP.BRepCheck import BRepCheck_Analyzer
+
     return BRepCheck_Analyzer(shape).IsValid()
 
 
@@ -374,6 +409,7 @@ def trimmed_faces(surface, loops=None):
     from OCP.BRepLib import BRepLib
     from OCP.GeomAbs import GeomAbs_C2
     from OCP.TopoDS import TopoDS_Compound
+
     geom = surface_to_occ(surface)
     C = np.asarray(surface.coefficients).reshape(-1, surface.coefficients.shape[-1])
     size = max(float(np.linalg.norm(C.max(0) - C.min(0))), 1e-300)
@@ -388,8 +424,10 @@ def trimmed_faces(surface, loops=None):
                 pc = curve_to_occ(c, dim=2)
                 edge = BRepBuilderAPI_MakeEdge(pc, geom, *map(float, c.domain))
                 if not edge.IsDone():
-                    raise FairsplineError(f"face {k}: OpenCASCADE could not make an edge of a trim curve "
-                                          f"(error {edge.Error()}); this is a fairspline bug, please report it")
+                    raise FairsplineError(
+                        f"face {k}: OpenCASCADE could not make an edge of a trim curve "
+                        f"(error {edge.Error()}); this is a fairspline bug, please report it"
+                    )
                 w = BRepBuilderAPI_MakeWire(edge.Edge())
                 wires.append(w.Wire())
             mf = BRepBuilderAPI_MakeFace(geom, wires[0], True)
@@ -407,8 +445,10 @@ def trimmed_faces(surface, loops=None):
             faces.append(face)
     for k, f in enumerate(faces):
         if not _valid(f):
-            raise FairsplineError(f"face {k} of the trimmed surface fails OpenCASCADE's BRepCheck_Analyzer (its "
-                                  "trim curves touch or cross?); try a larger min_island or report it")
+            raise FairsplineError(
+                f"face {k} of the trimmed surface fails OpenCASCADE's BRepCheck_Analyzer (its "
+                "trim curves touch or cross?); try a larger min_island or report it"
+            )
     if len(faces) == 1:
         return faces[0]
     comp = TopoDS_Compound()
@@ -424,6 +464,7 @@ def _occ_bspline_curve_data(edge):
     from OCP.BRep import BRep_Tool
     from OCP.Geom import Geom_TrimmedCurve
     from OCP.GeomConvert import GeomConvert
+
     curve = BRep_Tool.Curve_s(edge, 0.0, 0.0)
     curve = curve[0] if isinstance(curve, tuple) else curve
     first, last = BRep_Tool.Range_s(edge)
@@ -452,6 +493,7 @@ def sub_shapes(shape, kind):
     from OCP import TopAbs
     from OCP.TopExp import TopExp_Explorer
     from OCP.TopoDS import TopoDS
+
     name = kind.capitalize()
     cast = getattr(TopoDS, name + "_s", None) or getattr(TopoDS, name)  # OCP 7 / OCP 8
     out = []
@@ -463,6 +505,7 @@ def sub_shapes(shape, kind):
 
 
 # --- writers --------------------------------------------------------------------------------------------
+
 
 def _describe(meta):
     """One line of metadata for the files' description fields."""
@@ -476,25 +519,34 @@ def _describe(meta):
 
 def _metadata(spline, kind, units, tolerance, rms_error, faces=None):
     from ..core import __version__
+
     segs = spline.segments
-    what = (f"fair B-spline {kind}, degree {spline.degree if kind == 'curve' else tuple(spline.degree)}, "
-            f"{segs if kind == 'curve' else ' x '.join(map(str, segs))} uniform segments")
+    what = (
+        f"fair B-spline {kind}, degree {spline.degree if kind == 'curve' else tuple(spline.degree)}, "
+        f"{segs if kind == 'curve' else ' x '.join(map(str, segs))} uniform segments"
+    )
     if faces is not None:
         what += f", trimmed to the scan's footprint ({faces} face{'s' if faces != 1 else ''})"
-    return {"fairspline": __version__, "what": what, "units": units,
-            "tolerance": None if tolerance is None else float(tolerance),
-            "rms_error": None if rms_error is None else float(rms_error)}
+    return {
+        "fairspline": __version__,
+        "what": what,
+        "units": units,
+        "tolerance": None if tolerance is None else float(tolerance),
+        "rms_error": None if rms_error is None else float(rms_error),
+    }
 
 
 def _quiet():
     """OpenCASCADE's translators print statistics on stdout; keep only failures."""
     from OCP.Message import Message, Message_Gravity
+
     for printer in Message.DefaultMessenger_s().Printers():
         printer.SetTraceLevel(Message_Gravity.Message_Fail)
 
 
 def _set_units(unit):
     from OCP.Interface import Interface_Static
+
     code = CAD_UNITS[unit][0]
     # coordinates are written as they are: the session's unit and the file's are the same
     for key in ("xstep.cascade.unit", "write.step.unit", "write.iges.unit"):
@@ -507,6 +559,7 @@ def _write_step(tmp, shape, meta, name):
     from OCP.Interface import Interface_Static
     from OCP.STEPControl import STEPControl_AsIs, STEPControl_Writer
     from OCP.TCollection import TCollection_HAsciiString
+
     _quiet()
     w = STEPControl_Writer()  # before the settings: making the first writer initialises them
     _set_units(meta["units"])
@@ -526,6 +579,7 @@ def _write_iges(tmp, shape, meta, name, final):
     from OCP.IGESControl import IGESControl_Writer
     from OCP.Interface import Interface_Static
     from OCP.TCollection import TCollection_HAsciiString
+
     _quiet()
     IGESControl_Writer()  # before the settings: making the first writer initialises them
     _set_units(meta["units"])
@@ -544,7 +598,7 @@ def _write_iges(tmp, shape, meta, name, final):
     w.Model().SetGlobalSection(gs)
     text = _describe(meta)
     for k in range(0, len(text), 72):  # the start section holds 72 columns a line
-        w.Model().AddStartLine(text[k:k + 72])
+        w.Model().AddStartLine(text[k : k + 72])
     if not w.Write(tmp):
         raise FairsplineError(f"{name}: OpenCASCADE could not write the IGES file")
 
@@ -552,6 +606,7 @@ def _write_iges(tmp, shape, meta, name, final):
 def _rhino_curve(points, flat_knots, degree, weights=None):
     """A rhino3dm NurbsCurve from poles and an OpenCASCADE-style flat knot vector (openNURBS drops its ends)."""
     import rhino3dm
+
     P = np.asarray(points, float)
     dim = P.shape[1]
     rational = weights is not None and not np.allclose(weights, 1.0)
@@ -594,6 +649,7 @@ def surface_to_rhino(surface):
     rhino3dm.NurbsSurface
     """
     import rhino3dm
+
     C = np.asarray(surface.coefficients, float)
     (Lu, Lv), (pu, pv) = surface.segments, surface.degree
     s = rhino3dm.NurbsSurface.Create(3, False, pu + 1, pv + 1, C.shape[0], C.shape[1])
@@ -608,6 +664,7 @@ def surface_to_rhino(surface):
 
 def _rhino_model(meta, name):
     import rhino3dm
+
     model = rhino3dm.File3dm()
     model.Settings.ModelUnitSystem = getattr(rhino3dm.UnitSystem, CAD_UNITS[meta["units"]][1])
     model.ApplicationName = f"fairspline {meta['fairspline']}"
@@ -617,6 +674,7 @@ def _rhino_model(meta, name):
 
 def _rhino_attributes(model, layer_name, name, meta, visible=True):
     import rhino3dm
+
     layer = rhino3dm.Layer()
     layer.Name = layer_name
     layer.Visible = visible
@@ -660,8 +718,19 @@ def _paths(paths):
     return [os.fspath(p) for p in paths]
 
 
-def write_surface_cad(paths, surface, *, footprint=None, parameters=None, units="mm", tolerance=None,
-                      rms_error=None, overwrite=False, input_paths=(), into=None):
+def write_surface_cad(
+    paths,
+    surface,
+    *,
+    footprint=None,
+    parameters=None,
+    units="mm",
+    tolerance=None,
+    rms_error=None,
+    overwrite=False,
+    input_paths=(),
+    into=None,
+):
     """Write a surface as a trimmed B-spline face: STEP, IGES or 3dm by each path's extension.
 
     Parameters
@@ -699,12 +768,14 @@ def write_surface_cad(paths, surface, *, footprint=None, parameters=None, units=
     loops = None if footprint is None else trim_loops(footprint, parameters, degree=max(surface.degree))
     shape = trimmed_faces(surface, loops)
     meta = _metadata(surface, "surface", units, tolerance, rms_error, None if loops is None else len(loops))
-    return _write_all(checked, into, shape, meta,
-                      lambda tmp, name: _write_3dm_surface(tmp, surface, loops, shape, meta, name))
+    return _write_all(
+        checked, into, shape, meta, lambda tmp, name: _write_3dm_surface(tmp, surface, loops, shape, meta, name)
+    )
 
 
-def write_curve_cad(paths, curve, *, units="mm", tolerance=None, rms_error=None, overwrite=False, input_paths=(),
-                    into=None):
+def write_curve_cad(
+    paths, curve, *, units="mm", tolerance=None, rms_error=None, overwrite=False, input_paths=(), into=None
+):
     """Write a curve as one B-spline edge (STEP, IGES) or ``NurbsCurve`` (3dm), by each path's extension.
 
     Parameters
@@ -724,6 +795,7 @@ def write_curve_cad(paths, curve, *, units="mm", tolerance=None, rms_error=None,
     units = _units(units)
     checked = [check_cad_output(p, overwrite=overwrite, input_paths=input_paths) for p in _paths(paths)]
     from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeEdge
+
     if not isinstance(curve, UniformBSpline):
         raise FairsplineError(f"write_curve_cad takes a UniformBSpline, not {type(curve).__name__}")
     _curve_points(curve, 3)
@@ -781,8 +853,13 @@ def write_cad(paths, fit, *, footprint=None, units="mm", tolerance=None, overwri
     tolerance = getattr(fit, "tolerance", None) if tolerance is None else tolerance
     kw = dict(units=units, tolerance=tolerance, rms_error=rms, overwrite=overwrite, input_paths=input_paths)
     if isinstance(spline, UniformBSplineSurface):
-        return write_surface_cad(paths, spline, footprint=footprint,
-                                 parameters=getattr(fit, "parameters", None) if footprint is not None else None, **kw)
+        return write_surface_cad(
+            paths,
+            spline,
+            footprint=footprint,
+            parameters=getattr(fit, "parameters", None) if footprint is not None else None,
+            **kw,
+        )
     if footprint is not None:
         raise FairsplineError("footprint trims a surface; a curve has none")
     return write_curve_cad(paths, spline, **kw)
@@ -813,6 +890,7 @@ def _write_one(tmp, path, ext, shape, meta, write_3dm):
 
 # --- readers (for tests and checks) ----------------------------------------------------------------------
 
+
 def occ_triangulation(shape, deflection):
     """OpenCASCADE's own tessellation of a shape's faces (``BRepMesh_IncrementalMesh``), for pictures and
     area checks.
@@ -831,6 +909,7 @@ def occ_triangulation(shape, deflection):
     from OCP.BRep import BRep_Tool
     from OCP.BRepMesh import BRepMesh_IncrementalMesh
     from OCP.TopLoc import TopLoc_Location
+
     BRepMesh_IncrementalMesh(shape, float(deflection), False, 0.5, True)
     verts, tris, base = [], [], 0
     for face in sub_shapes(shape, "face"):
@@ -839,7 +918,9 @@ def occ_triangulation(shape, deflection):
         if tri is None:
             continue
         trsf = loc.Transformation()
-        v = np.array([[q.X(), q.Y(), q.Z()] for q in (tri.Node(i).Transformed(trsf) for i in range(1, tri.NbNodes() + 1))])
+        v = np.array(
+            [[q.X(), q.Y(), q.Z()] for q in (tri.Node(i).Transformed(trsf) for i in range(1, tri.NbNodes() + 1))]
+        )
         t = np.array([tri.Triangle(i).Get() for i in range(1, tri.NbTriangles() + 1)], np.int64) - 1
         if face.Orientation().name.endswith("REVERSED"):
             t = t[:, ::-1]
@@ -875,17 +956,21 @@ def read_cad(path, *, units="mm"):
     _library(lib, f"{path}: reading {fmt}")
     if fmt == "3dm":
         import rhino3dm
+
         model = rhino3dm.File3dm.Read(path)
         if model is None:
             raise FairsplineError(f"{path}: rhino3dm could not read it")
         return model
     from OCP.IFSelect import IFSelect_RetDone
+
     _quiet()
     if fmt == "STEP":
         from OCP.STEPControl import STEPControl_Reader
+
         reader = STEPControl_Reader()
     else:
         from OCP.IGESControl import IGESControl_Reader
+
         reader = IGESControl_Reader()
     _set_units(_units(units))
     if reader.ReadFile(path) != IFSelect_RetDone:

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Height fields: ``.npy`` / ``.npz`` arrays (``z`` or ``heights``, optional ``spacing``, ``origin``,
 ``nodata``) and ESRI ASCII grids (``.asc``)."""
+
 from __future__ import annotations
 
 import re
@@ -13,8 +14,11 @@ from .base import _CORRUPT, _err
 def _heightfield(path, z, spacing=1.0, origin=(0.0, 0.0), nodata=None):
     z = np.asarray(z)
     if z.ndim != 2 or min(z.shape) < 2 or not np.issubdtype(z.dtype, np.number):
-        raise _err(path, f"height field must be a numeric 2-D array (ny, nx) of at least 2 x 2, got shape "
-                   f"{z.shape} ({z.dtype})", "save z as a 2-D array")
+        raise _err(
+            path,
+            f"height field must be a numeric 2-D array (ny, nx) of at least 2 x 2, got shape {z.shape} ({z.dtype})",
+            "save z as a 2-D array",
+        )
     z = z.astype(np.float64)
     sp = np.asarray(spacing, np.float64).reshape(-1)
     if sp.size == 1:
@@ -31,10 +35,16 @@ def _heightfield(path, z, spacing=1.0, origin=(0.0, 0.0), nodata=None):
     X, Y = np.meshgrid(og[0] + np.arange(nx) * sp[0], og[1] + np.arange(ny) * sp[1])
     v = np.stack([X, Y, np.where(valid, z, np.nan)], axis=-1).reshape(-1, 3)
     v[~valid.ravel()] = np.nan
-    return {"vertices": v, "valid": valid.ravel(),
-            "heightfield": {"z": np.where(valid, z, np.nan), "spacing": (float(sp[0]), float(sp[1])),
-                            "origin": (float(og[0]), float(og[1])),
-                            "nodata": None if nodata is None else float(nodata)}}
+    return {
+        "vertices": v,
+        "valid": valid.ravel(),
+        "heightfield": {
+            "z": np.where(valid, z, np.nan),
+            "spacing": (float(sp[0]), float(sp[1])),
+            "origin": (float(og[0]), float(og[1])),
+            "nodata": None if nodata is None else float(nodata),
+        },
+    }
 
 
 def _read_numpy(path, ext):
@@ -48,8 +58,12 @@ def _read_numpy(path, ext):
         keys = set(obj.files)
         zk = "z" if "z" in keys else ("heights" if "heights" in keys else None)
         if zk is None:
-            raise _err(path, f"holds arrays {sorted(keys)} but no height field: expected an array named 'z' or "
-                       "'heights' (optional: 'spacing', 'origin', 'nodata')", "save it with numpy.savez(path, z=...)")
+            raise _err(
+                path,
+                f"holds arrays {sorted(keys)} but no height field: expected an array named 'z' or "
+                "'heights' (optional: 'spacing', 'origin', 'nodata')",
+                "save it with numpy.savez(path, z=...)",
+            )
         try:
             z = obj[zk]
             spacing = obj["spacing"] if "spacing" in keys else 1.0
@@ -83,13 +97,19 @@ def _read_asc(path):
             y0 = float(hdr["yllcorner"]) + cs / 2
         nodata = float(hdr["nodata_value"]) if "nodata_value" in hdr else None
     except (KeyError, ValueError) as e:
-        raise _err(path, f"has a bad ESRI ASCII grid header ({type(e).__name__}: {e}); it needs ncols, nrows, "
-                   "xllcorner (or xllcenter), yllcorner (or yllcenter), cellsize and optionally NODATA_value",
-                   "fix the header") from None
+        raise _err(
+            path,
+            f"has a bad ESRI ASCII grid header ({type(e).__name__}: {e}); it needs ncols, nrows, "
+            "xllcorner (or xllcenter), yllcorner (or yllcenter), cellsize and optionally NODATA_value",
+            "fix the header",
+        ) from None
     vals = tok[i:]
     if ncols <= 0 or nrows <= 0 or len(vals) != ncols * nrows:
-        raise _err(path, f"header declares {nrows} rows x {ncols} columns = {ncols * nrows} values but the file "
-                   f"holds {len(vals)}", "check the header or re-export the grid")
+        raise _err(
+            path,
+            f"header declares {nrows} rows x {ncols} columns = {ncols * nrows} values but the file holds {len(vals)}",
+            "check the header or re-export the grid",
+        )
     z = np.array(vals, dtype=np.float64).reshape(nrows, ncols)[::-1]  # file rows run north to south
     out = _heightfield(path, z, cs, (x0, y0), nodata)
     out["asc_header"] = dict(hdr)

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """OBJ, STL and OFF: read through pymeshlab, with the counts checked against the file first (its
 loaders crash or read short on some corrupt files); OBJ and STL written here."""
+
 from __future__ import annotations
 
 import os
@@ -22,8 +23,11 @@ def _read_pymeshlab(path, ext):
             raise _err(path, f"is too short ({size} bytes) for a binary STL", "re-export it")
         n = struct.unpack("<I", head[80:84])[0]
         if size < 84 + 50 * n:
-            raise _err(path, f"is truncated: its header declares {n} triangles ({84 + 50 * n} bytes) but it "
-                       f"has {size} bytes", "re-export or re-copy it")
+            raise _err(
+                path,
+                f"is truncated: its header declares {n} triangles ({84 + 50 * n} bytes) but it has {size} bytes",
+                "re-export or re-copy it",
+            )
         expect_f = n
     if ext == ".off":
         tok = re.sub(rb"#[^\n]*", b"", head).split()
@@ -36,8 +40,12 @@ def _read_pymeshlab(path, ext):
         with open(path, "rb") as fh:
             ntok = len(re.sub(rb"#[^\n]*", b"", fh.read()).split())
         if ntok < 4 + 3 * expect_v + 4 * expect_f:
-            raise _err(path, f"is truncated: its header declares {expect_v} vertices and {expect_f} faces but "
-                       "the file holds fewer values", "re-export or re-copy it")
+            raise _err(
+                path,
+                f"is truncated: its header declares {expect_v} vertices and {expect_f} faces but "
+                "the file holds fewer values",
+                "re-export or re-copy it",
+            )
     if ext == ".obj" and b"\0" in head:
         raise _err(path, "holds binary data, not OBJ text", "check the file or its extension")
     if ext == ".obj":
@@ -48,8 +56,11 @@ def _read_pymeshlab(path, ext):
     try:
         ms.load_new_mesh(path)
     except Exception as e:  # pymeshlab raises its own exception types
-        raise _err(path, f"pymeshlab could not load it ({str(e).strip() or type(e).__name__})",
-                   "check that the file is complete and in the format its extension says") from None
+        raise _err(
+            path,
+            f"pymeshlab could not load it ({str(e).strip() or type(e).__name__})",
+            "check that the file is complete and in the format its extension says",
+        ) from None
     m = ms.current_mesh()
     v = np.asarray(m.vertex_matrix(), np.float64)
     f = np.asarray(m.face_matrix(), np.int64) if m.face_number() else None
@@ -75,8 +86,11 @@ def _check_obj(path):
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as e:
-        raise _err(path, f"holds bytes that are not text (at byte {e.start}), so it is not an OBJ file or it is "
-                   "corrupt", "re-export it") from None
+        raise _err(
+            path,
+            f"holds bytes that are not text (at byte {e.start}), so it is not an OBJ file or it is corrupt",
+            "re-export it",
+        ) from None
     counts = {"v": 0, "vt": 0, "vn": 0}
     refs = []
     for no, line in enumerate(text.splitlines(), 1):
@@ -108,8 +122,11 @@ def _check_obj(path):
     for no, kind, i in refs:
         n = counts[kind]
         if i == 0 or not -n <= i <= n:
-            raise _err(path, f"line {no} refers to {kind} {i} but the file has {n} {kind} lines, so it is "
-                       "truncated or corrupt", "re-export the mesh")
+            raise _err(
+                path,
+                f"line {no} refers to {kind} {i} but the file has {n} {kind} lines, so it is truncated or corrupt",
+                "re-export the mesh",
+            )
 
 
 def _write_obj(fh, v, f, col, q=None, attrs=None, e=None):

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The output policy: outputs are checked before any work, written atomically, never onto an input,
 and an existing file is replaced only when asked."""
+
 from __future__ import annotations
 
 import contextlib
@@ -16,8 +17,7 @@ from ..core.errors import FairsplineError
 from .base import _colors_u8
 from .registry import MESH_FORMATS, WRITERS
 
-__all__ = ["check_output", "atomic_path", "staged_outputs", "OutputExistsError", "jsonable", "write_json",
-           "write_mesh"]
+__all__ = ["check_output", "atomic_path", "staged_outputs", "OutputExistsError", "jsonable", "write_json", "write_mesh"]
 
 
 class OutputExistsError(FairsplineError):
@@ -55,8 +55,9 @@ def check_output(path, *, overwrite=False, input_paths=(), formats=MESH_FORMATS)
     path = os.fspath(path)
     ext = os.path.splitext(path)[1].lower()
     if formats and ext not in formats:
-        raise FairsplineError(f"{path}: cannot write {ext or '(no extension)'!r} files here; use one of "
-                              f"{', '.join(formats)}")
+        raise FairsplineError(
+            f"{path}: cannot write {ext or '(no extension)'!r} files here; use one of {', '.join(formats)}"
+        )
     for p in input_paths or ():
         p = os.fspath(p)
         same = False
@@ -65,8 +66,10 @@ def check_output(path, *, overwrite=False, input_paths=(), formats=MESH_FORMATS)
         except OSError:
             pass
         if same or os.path.realpath(p) == os.path.realpath(path):
-            raise FairsplineError(f"{path}: is the input scan {p} (or a link to it); refusing to overwrite the "
-                                  "input, choose another output name")
+            raise FairsplineError(
+                f"{path}: is the input scan {p} (or a link to it); refusing to overwrite the "
+                "input, choose another output name"
+            )
     if os.path.lexists(path) and not overwrite:
         raise OutputExistsError(path)
     if os.path.isdir(path):
@@ -103,11 +106,13 @@ def staged_outputs(paths):
             folder = os.path.dirname(path)
             try:
                 # hidden, and keeping the extension so writers that go by it (PNG, npz) still work
-                fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".tmp.",
-                                           suffix=os.path.splitext(path)[1], dir=folder)
+                fd, tmp = tempfile.mkstemp(
+                    prefix="." + os.path.basename(path) + ".tmp.", suffix=os.path.splitext(path)[1], dir=folder
+                )
             except OSError as e:
-                raise FairsplineError(f"{path}: cannot write in folder {folder} ({e.strerror}); choose a "
-                                      "writable folder") from None
+                raise FairsplineError(
+                    f"{path}: cannot write in folder {folder} ({e.strerror}); choose a writable folder"
+                ) from None
             os.close(fd)
             tmps.append(tmp)
         yield list(tmps)
@@ -121,8 +126,9 @@ def staged_outputs(paths):
                 for tmp, path in zip(tmps, paths):
                     os.replace(tmp, path)
         except OSError as e:
-            raise FairsplineError(f"{path}: writing failed ({e.strerror or e}); check the disk space and "
-                                  "permissions") from None
+            raise FairsplineError(
+                f"{path}: writing failed ({e.strerror or e}); check the disk space and permissions"
+            ) from None
     finally:
         for tmp in tmps:
             if os.path.exists(tmp):
@@ -218,14 +224,25 @@ def write_json(path, data, *, overwrite=False, input_paths=()):
         The path written.
     """
     import json
+
     path, _, _ = check_output(path, overwrite=overwrite, input_paths=input_paths, formats=(".json",))
     with atomic_path(path) as tmp, open(tmp, "w") as fh:
         json.dump(jsonable(data), fh, indent=1, default=str)
     return path
 
 
-def write_mesh(path, vertices, faces, *, vertex_colors=None, vertex_quality=None, attributes=None,
-               overwrite=False, input_paths=(), edges=None):
+def write_mesh(
+    path,
+    vertices,
+    faces,
+    *,
+    vertex_colors=None,
+    vertex_quality=None,
+    attributes=None,
+    overwrite=False,
+    input_paths=(),
+    edges=None,
+):
     """Write a triangle mesh as PLY (binary: colour, quality and ``attributes`` as float vertex
     properties), OBJ (vertex colours as ``v x y z r g b``) or STL, chosen by extension.
     ``edges`` (e, 2) are written as a PLY ``edge`` element or OBJ ``l`` lines (curves).
@@ -260,13 +277,15 @@ def write_mesh(path, vertices, faces, *, vertex_colors=None, vertex_quality=None
         raise FairsplineError(f"{path}: vertices must be a finite (n, 3) array, got shape {v.shape}")
     n = len(v)
     f = np.zeros((0, 3), np.int64) if faces is None else np.asarray(faces)
-    if f.size and (f.ndim != 2 or f.shape[1] != 3 or not np.issubdtype(f.dtype, np.integer)
-                   or f.min() < 0 or f.max() >= n):
+    if f.size and (
+        f.ndim != 2 or f.shape[1] != 3 or not np.issubdtype(f.dtype, np.integer) or f.min() < 0 or f.max() >= n
+    ):
         raise FairsplineError(f"{path}: faces must be (k, 3) integer indices into the {n} vertices")
     f = f.reshape(-1, 3).astype(np.int64)
     e = np.zeros((0, 2), np.int64) if edges is None else np.asarray(edges)
-    if e.size and (e.ndim != 2 or e.shape[1] != 2 or not np.issubdtype(e.dtype, np.integer)
-                   or e.min() < 0 or e.max() >= n):
+    if e.size and (
+        e.ndim != 2 or e.shape[1] != 2 or not np.issubdtype(e.dtype, np.integer) or e.min() < 0 or e.max() >= n
+    ):
         raise FairsplineError(f"{path}: edges must be (e, 2) integer indices into the {n} vertices")
     e = e.reshape(-1, 2).astype(np.int64)
     if e.size and ext == ".stl":

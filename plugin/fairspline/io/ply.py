@@ -2,6 +2,7 @@
 """PLY, ASCII and binary, parsed with numpy so that the header counts are checked, the VCG ``camera``
 element of range maps is read and edge elements are kept; polygons are fan-triangulated.  Written as
 binary PLY with colour, quality and extra float vertex properties."""
+
 from __future__ import annotations
 
 import re
@@ -10,18 +11,33 @@ import numpy as np
 
 from .base import _check_mesh, _err
 
-_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
-              "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
-              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
+_PLY_TYPES = {
+    "char": "i1",
+    "int8": "i1",
+    "uchar": "u1",
+    "uint8": "u1",
+    "short": "i2",
+    "int16": "i2",
+    "ushort": "u2",
+    "uint16": "u2",
+    "int": "i4",
+    "int32": "i4",
+    "uint": "u4",
+    "uint32": "u4",
+    "float": "f4",
+    "float32": "f4",
+    "double": "f8",
+    "float64": "f8",
+}
 
 
 def _ply_header(path, data):
     if not data.startswith(b"ply"):
         raise _err(path, "is not a PLY file (it does not start with 'ply')", "check the file or its extension")
-    m = re.search(rb"end_header[ \t]*\r?\n", data[:1 << 20])
+    m = re.search(rb"end_header[ \t]*\r?\n", data[: 1 << 20])
     if m is None:
         raise _err(path, "has no 'end_header' line, so its PLY header is truncated or corrupt", "re-export it")
-    lines = data[:m.start()].decode("ascii", errors="replace").splitlines()
+    lines = data[: m.start()].decode("ascii", errors="replace").splitlines()
     fmt, elements, info = None, [], {}
     for ln in lines[1:]:
         t = ln.split()
@@ -49,8 +65,7 @@ def _ply_header(path, data):
         else:
             raise _err(path, f"PLY header has an unknown line {ln!r}", "re-export it")
     if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
-        raise _err(path, f"PLY format {fmt!r} is not ascii, binary_little_endian or binary_big_endian",
-                   "re-export it")
+        raise _err(path, f"PLY format {fmt!r} is not ascii, binary_little_endian or binary_big_endian", "re-export it")
     return fmt, elements, m.end(), info
 
 
@@ -156,9 +171,12 @@ def _ply_binary(path, data, pos, elements, bo):
             dt = np.dtype([(p, bo + t) for p, t in fixed])
             need = count * dt.itemsize
             if have < need:
-                raise _err(path, f"is truncated: the header declares {count} {name} elements "
-                           f"({need} bytes) but only {max(have, 0) // max(dt.itemsize, 1)} are in the file",
-                           "re-export or re-copy it")
+                raise _err(
+                    path,
+                    f"is truncated: the header declares {count} {name} elements "
+                    f"({need} bytes) but only {max(have, 0) // max(dt.itemsize, 1)} are in the file",
+                    "re-export or re-copy it",
+                )
             arr = np.frombuffer(data, dt, count, pos)
             pos += need
             tables[name] = {p: arr[p] for p, _ in fixed}
@@ -201,20 +219,29 @@ def _ply_binary(path, data, pos, elements, bo):
                     if lt is None:
                         sz = np.dtype(t).itemsize
                         if pos + sz > len(data):
-                            raise _err(path, f"is truncated: the header declares {count} {name} elements "
-                                       "but the file ends early", "re-export or re-copy it")
+                            raise _err(
+                                path,
+                                f"is truncated: the header declares {count} {name} elements but the file ends early",
+                                "re-export or re-copy it",
+                            )
                         cols[p].append(np.frombuffer(data, bo + t, 1, pos)[0])
                         pos += sz
                     else:
                         lsz, sz = np.dtype(lt).itemsize, np.dtype(t).itemsize
                         if pos + lsz > len(data):
-                            raise _err(path, f"is truncated: the header declares {count} {name} elements "
-                                       "but the file ends early", "re-export or re-copy it")
+                            raise _err(
+                                path,
+                                f"is truncated: the header declares {count} {name} elements but the file ends early",
+                                "re-export or re-copy it",
+                            )
                         k = int(np.frombuffer(data, bo + lt, 1, pos)[0])
                         pos += lsz
                         if k < 0 or pos + k * sz > len(data):
-                            raise _err(path, f"is truncated or corrupt in its {name} element (a list of {k})",
-                                       "re-export or re-copy it")
+                            raise _err(
+                                path,
+                                f"is truncated or corrupt in its {name} element (a list of {k})",
+                                "re-export or re-copy it",
+                            )
                         cols[p].append(np.frombuffer(data, bo + t, k, pos))
                         pos += k * sz
             for p, _t, lt in props:
@@ -231,16 +258,22 @@ def _ply_ascii(path, body, elements):
     for el in elements:
         name, count, props = el["name"], el["count"], el["props"]
         if pos + count > len(lines):
-            raise _err(path, f"is truncated: the header declares {count} {name} elements but only "
-                       f"{len(lines) - pos} lines remain", "re-export or re-copy it")
-        rows = lines[pos:pos + count]
+            raise _err(
+                path,
+                f"is truncated: the header declares {count} {name} elements but only {len(lines) - pos} lines remain",
+                "re-export or re-copy it",
+            )
+        rows = lines[pos : pos + count]
         pos += count
         tab = {"_count": count}
         if all(lt is None for _, _, lt in props):
             vals = np.array(" ".join(rows).split(), dtype=np.float64) if count else np.zeros(0)
             if vals.size != count * len(props):
-                raise _err(path, f"has {name} lines with the wrong number of values (expected {len(props)} "
-                           "each)", "re-export it")
+                raise _err(
+                    path,
+                    f"has {name} lines with the wrong number of values (expected {len(props)} each)",
+                    "re-export it",
+                )
             vals = vals.reshape(count, len(props))
             for i, (p, _t, _) in enumerate(props):
                 tab[p] = vals[:, i]
@@ -255,8 +288,9 @@ def _ply_ascii(path, body, elements):
                         i += 1
                     else:
                         k = int(tok[i])
-                        cols[p].append(np.array(tok[i + 1:i + 1 + k], dtype=np.int64 if "i" in t or "u" in t
-                                                else np.float64))
+                        cols[p].append(
+                            np.array(tok[i + 1 : i + 1 + k], dtype=np.int64 if "i" in t or "u" in t else np.float64)
+                        )
                         if len(cols[p][-1]) != k:
                             raise _err(path, f"has a {name} line with a short list ({r!r})", "re-export it")
                         i += 1 + k
@@ -273,8 +307,15 @@ def _ply_ascii(path, body, elements):
 def _write_ply(fh, v, f, col, q, attrs, e=None):
     n = len(v)
     fields = [("x", "<f8"), ("y", "<f8"), ("z", "<f8")]
-    head = ["ply", "format binary_little_endian 1.0", "comment fairspline", f"element vertex {n}",
-            "property double x", "property double y", "property double z"]
+    head = [
+        "ply",
+        "format binary_little_endian 1.0",
+        "comment fairspline",
+        f"element vertex {n}",
+        "property double x",
+        "property double y",
+        "property double z",
+    ]
     if col is not None:
         fields += [("red", "u1"), ("green", "u1"), ("blue", "u1"), ("alpha", "u1")]
         head += [f"property uchar {c}" for c in ("red", "green", "blue", "alpha")]

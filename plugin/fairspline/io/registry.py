@@ -28,6 +28,7 @@ rows must match the body; the header's 4x4 transform is applied; (0, 0, 0) point
 :func:`write_mesh` writes PLY (binary, with colour, quality and extra float vertex properties), OBJ or
 STL, atomically, and refuses to overwrite its inputs.
 """
+
 from __future__ import annotations
 
 import os
@@ -41,10 +42,16 @@ from .base import _CORRUPT, _err
 __all__ = ["READERS", "WRITERS", "SCAN_FORMATS", "MESH_FORMATS", "read_scan"]
 
 #: extension -> reader(path) returning the scan dict (see :func:`read_scan`)
-READERS = {".ply": ply._read_ply, ".obj": lambda p: meshes._read_pymeshlab(p, ".obj"),
-           ".stl": lambda p: meshes._read_pymeshlab(p, ".stl"), ".off": lambda p: meshes._read_pymeshlab(p, ".off"),
-           ".ptx": ptx._read_ptx, ".npy": lambda p: heightfield._read_numpy(p, ".npy"),
-           ".npz": lambda p: heightfield._read_numpy(p, ".npz"), ".asc": heightfield._read_asc}
+READERS = {
+    ".ply": ply._read_ply,
+    ".obj": lambda p: meshes._read_pymeshlab(p, ".obj"),
+    ".stl": lambda p: meshes._read_pymeshlab(p, ".stl"),
+    ".off": lambda p: meshes._read_pymeshlab(p, ".off"),
+    ".ptx": ptx._read_ptx,
+    ".npy": lambda p: heightfield._read_numpy(p, ".npy"),
+    ".npz": lambda p: heightfield._read_numpy(p, ".npz"),
+    ".asc": heightfield._read_asc,
+}
 #: extension -> writer(fh, vertices, faces, colours, quality, attributes, edges)
 WRITERS = {".ply": ply._write_ply, ".obj": meshes._write_obj, ".stl": meshes._write_stl}
 SCAN_FORMATS = tuple(READERS)
@@ -73,8 +80,9 @@ def read_scan(path):
     if os.path.isdir(path):  # before the extension: a folder is not a file of an unknown format
         raise FairsplineError(f"{path}: is a folder, not a scan file; give a scan file inside it")
     if ext not in SCAN_FORMATS:
-        raise FairsplineError(f"{path}: unknown scan format {ext or '(no extension)'!r}; use one of "
-                              f"{', '.join(SCAN_FORMATS)}")
+        raise FairsplineError(
+            f"{path}: unknown scan format {ext or '(no extension)'!r}; use one of {', '.join(SCAN_FORMATS)}"
+        )
     if not os.path.exists(path):
         raise FairsplineError(f"{path}: no such file; check the path")
     try:
@@ -88,11 +96,17 @@ def read_scan(path):
     except FairsplineError:
         raise
     except _CORRUPT as e:
-        raise _err(path, f"could not be read as {ext[1:].upper()} ({type(e).__name__}: {e})",
-                   "check that the file is complete and in that format") from None
+        raise _err(
+            path,
+            f"could not be read as {ext[1:].upper()} ({type(e).__name__}: {e})",
+            "check that the file is complete and in that format",
+        ) from None
     except MemoryError:
-        raise _err(path, "declares more data than fits in memory, so its header is corrupt or the scan is too "
-                   "large", "check the file, or crop or subsample the scan") from None
+        raise _err(
+            path,
+            "declares more data than fits in memory, so its header is corrupt or the scan is too large",
+            "check the file, or crop or subsample the scan",
+        ) from None
     out.setdefault("faces", None)
     out.setdefault("edges", None)
     out.setdefault("camera", None)

@@ -5,6 +5,7 @@ Both come with the ``render`` extra (``pip install fairspline[render]``); :func:
 so before any work when it is missing.  Every PNG is written atomically (a temporary file in the same
 folder, then a rename).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -138,6 +139,7 @@ def plot_curve(path, points, fit, *, title="", samples=40):
     """
     require_backend(curve=True).use("Agg")
     import matplotlib.pyplot as plt
+
     pts = np.asarray(points, float)
     t = np.linspace(0.0, fit.segments, fit.segments * samples + 1)
     xy = fit.curve(t)

@@ -1,4 +1,5 @@
 """Where the real sample scans are: pymeshlab ships them in its package, so we reach them there."""
+
 from __future__ import annotations
 
 import os

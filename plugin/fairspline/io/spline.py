@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Spline files: a curve or surface (control points, knots, degree) as ``.npz``."""
+
 from __future__ import annotations
 
 import os
@@ -31,11 +32,18 @@ def save_spline(path, spline, *, overwrite=False, input_paths=()):
     """
     path, _, _ = check_output(path, overwrite=overwrite, input_paths=input_paths, formats=(".npz",))
     deg = np.atleast_1d(np.asarray(spline.degree))
-    knots = {f"knots_{k}": np.arange(-d, s + d + 1, dtype=float)
-             for k, (d, s) in enumerate(zip(deg, np.atleast_1d(spline.segments)))}
+    knots = {
+        f"knots_{k}": np.arange(-d, s + d + 1, dtype=float)
+        for k, (d, s) in enumerate(zip(deg, np.atleast_1d(spline.segments)))
+    }
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        np.savez(fh, coefficients=spline.coefficients, degree=deg,
-                 kind=np.array("surface" if deg.size == 2 else "curve"), **knots)
+        np.savez(
+            fh,
+            coefficients=spline.coefficients,
+            degree=deg,
+            kind=np.array("surface" if deg.size == 2 else "curve"),
+            **knots,
+        )
     return path
 
 
@@ -51,6 +59,7 @@ def load_spline(path):
     UniformBSpline or UniformBSplineSurface
     """
     from ..core.bspline import UniformBSpline, UniformBSplineSurface
+
     path = os.fspath(path)
     try:
         with np.load(path, allow_pickle=False) as z:
@@ -58,8 +67,10 @@ def load_spline(path):
     except FileNotFoundError:
         raise FairsplineError(f"{path}: no such file") from None
     except _CORRUPT as e:
-        raise FairsplineError(f"{path}: not a fairspline spline file ({e}); it needs arrays coefficients, "
-                              f"degree and kind, as written by save_spline / --spline") from None
+        raise FairsplineError(
+            f"{path}: not a fairspline spline file ({e}); it needs arrays coefficients, "
+            f"degree and kind, as written by save_spline / --spline"
+        ) from None
     if kind == "surface" and c.ndim == 3 and len(deg) == 2:
         return UniformBSplineSurface(c, tuple(deg))
     if kind == "curve" and c.ndim == 2 and len(deg) == 1:

@@ -51,6 +51,7 @@ Conventions
 * ``info["collisions"]`` counts vertices that landed in an already occupied cell (vertices minus
   occupied cells); colliding vertices are averaged.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -64,8 +65,15 @@ from .heightfield import grid_from_heightfield
 from .order import _grid_order
 from .plane import _grid_plane
 
-__all__ = ["ScanGrid", "grid_from_points", "grid_from_heightfield", "grid_from_scan", "footprint",
-           "STRATEGIES", "GRIDDERS"]
+__all__ = [
+    "ScanGrid",
+    "grid_from_points",
+    "grid_from_heightfield",
+    "grid_from_scan",
+    "footprint",
+    "STRATEGIES",
+    "GRIDDERS",
+]
 
 
 #: strategy -> the function that grids a scan with it, from the vertices, faces and the options of
@@ -79,8 +87,19 @@ GRIDDERS = {
 STRATEGIES = ("auto", *GRIDDERS)
 
 
-def grid_from_points(vertices, faces=None, *, strategy="auto", width=0, cell_size=0.0, camera=None,
-                     shape=None, axis=None, zero_is_missing=False, min_island=200):
+def grid_from_points(
+    vertices,
+    faces=None,
+    *,
+    strategy="auto",
+    width=0,
+    cell_size=0.0,
+    camera=None,
+    shape=None,
+    axis=None,
+    zero_is_missing=False,
+    min_island=200,
+):
     """Resample scan vertices on a rectangular parameter grid (the grid the surface fit needs).
 
     The paper's surfaces (section 3) start from data points on a rectangular grid with a common
@@ -127,8 +146,10 @@ def grid_from_points(vertices, faces=None, *, strategy="auto", width=0, cell_siz
     if strategy not in STRATEGIES:
         raise FairsplineError(f"unknown grid strategy {strategy!r}; choose one of {', '.join(STRATEGIES)}")
     if not np.all(np.isfinite(v)) and strategy != "order" and not (strategy == "auto" and (width or shape)):
-        raise FairsplineError("the scan has NaN or infinite vertex coordinates; only grid=order accepts "
-                              "missing (NaN) vertices; remove them or use grid=order with width")
+        raise FairsplineError(
+            "the scan has NaN or infinite vertex coordinates; only grid=order accepts "
+            "missing (NaN) vertices; remove them or use grid=order with width"
+        )
     f = _as_faces(faces, len(v))
     min_island = int(min_island)
     if strategy == "auto":
@@ -146,14 +167,24 @@ def grid_from_points(vertices, faces=None, *, strategy="auto", width=0, cell_siz
         auto = True
     else:
         auto = False
-    out = GRIDDERS[strategy](v, f, dict(camera=camera, width=width, shape=shape, cell_size=cell_size, axis=axis,
-                                        zero_is_missing=zero_is_missing, min_island=min_island))
+    out = GRIDDERS[strategy](
+        v,
+        f,
+        dict(
+            camera=camera,
+            width=width,
+            shape=shape,
+            cell_size=cell_size,
+            axis=axis,
+            zero_is_missing=zero_is_missing,
+            min_island=min_island,
+        ),
+    )
     out.info["auto"] = auto
     return out
 
 
-def grid_from_scan(scan, *, strategy="auto", width=0, cell_size=0.0, shape=None, axis=None,
-                   min_island=200):
+def grid_from_scan(scan, *, strategy="auto", width=0, cell_size=0.0, shape=None, axis=None, min_island=200):
     """Grid a scan dict from :func:`fairspline.io.read_scan`, using what the file told about itself.
 
     A height field (``.npy``, ``.npz``, ``.asc``) is already a grid; an organised scan's ``shape`` (PTX,
@@ -173,12 +204,21 @@ def grid_from_scan(scan, *, strategy="auto", width=0, cell_size=0.0, shape=None,
     """
     hf = scan.get("heightfield")
     if hf is not None and strategy in ("auto", "heightfield", "order"):
-        return grid_from_heightfield(hf["z"], hf.get("spacing", 1.0), hf.get("origin", (0.0, 0.0)),
-                                     hf.get("nodata"), min_island=min_island)
+        return grid_from_heightfield(
+            hf["z"], hf.get("spacing", 1.0), hf.get("origin", (0.0, 0.0)), hf.get("nodata"), min_island=min_island
+        )
     shp = shape if shape is not None else (scan.get("shape") if not width else None)
     if strategy == "auto" and shp is not None:
         strategy = "order"
-    return grid_from_points(scan["vertices"], scan.get("faces"), strategy=strategy, width=width,
-                            cell_size=cell_size, camera=scan.get("camera"), shape=shp if strategy == "order" else None,
-                            axis=axis, zero_is_missing=bool(scan.get("zero_is_missing", False)),
-                            min_island=min_island)
+    return grid_from_points(
+        scan["vertices"],
+        scan.get("faces"),
+        strategy=strategy,
+        width=width,
+        cell_size=cell_size,
+        camera=scan.get("camera"),
+        shape=shp if strategy == "order" else None,
+        axis=axis,
+        zero_is_missing=bool(scan.get("zero_is_missing", False)),
+        min_island=min_island,
+    )

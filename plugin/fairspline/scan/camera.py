@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """grid=camera: range maps whose vertices lie on a camera (pixel) lattice, from the camera or from the
 mesh's own edges (see :mod:`fairspline.scan`)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -25,8 +26,14 @@ def _camera_projection(v, camera):
         center = np.asarray(camera.get("center", (0.0, 0.0)), dtype=float).reshape(2)
     except (TypeError, ValueError):
         return None
-    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(rot)) and np.isfinite(focal) and focal > 0
-            and np.all(px > 0) and np.all(np.isfinite(center))):
+    if not (
+        np.all(np.isfinite(pos))
+        and np.all(np.isfinite(rot))
+        and np.isfinite(focal)
+        and focal > 0
+        and np.all(px > 0)
+        and np.all(np.isfinite(center))
+    ):
         return None
     if abs(abs(np.linalg.det(rot)) - 1) > 1e-3:
         return None
@@ -112,7 +119,8 @@ def _integrate_edges(n, edges, steps_int):
 
     Returns (idx (n,2) int, comp (n,) label).  Each connected piece is relative to its own root."""
     ncomp, comp = csgraph.connected_components(
-        csr_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n)), directed=False)
+        csr_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n)), directed=False
+    )
     roots = np.unique(comp, return_index=True)[1]
     m = len(edges)
     # Augmented graph: node n is a super-root joined to one root per piece (edge id m, step 0).
@@ -209,7 +217,8 @@ def _grid_camera(v, faces, camera, min_island):
             raise FairsplineError(
                 f"grid=camera needs the scan's faces or a usable camera to recover the pixel lattice, but "
                 f"{why} and the scan has no faces; use grid=plane (or grid=order with width for an "
-                "organised point list)")
+                "organised point list)"
+            )
         d = v - c
         q = np.stack([d @ axes3[0], d @ axes3[1]], axis=1)
         depth = d @ axes3[2]
@@ -225,14 +234,14 @@ def _grid_camera(v, faces, camera, min_island):
         edges = edges[edges[:, 1] < n]
     frame = _lattice_frame(q, edges)
     if frame is None:
-        raise FairsplineError("grid=camera: the mesh edges show no lattice directions (too few edges); "
-                              "use grid=plane")
+        raise FairsplineError("grid=camera: the mesh edges show no lattice directions (too few edges); use grid=plane")
     axes, steps, fit = frame[:3]
     info.update(lattice_step=tuple(float(s) for s in steps), lattice_edge_fraction=fit)
     if fit < 0.75:
         raise FairsplineError(
             f"grid=camera: only {100 * fit:.0f}% of the mesh edges are steps of a pixel lattice, so this is "
-            "not a range map; use grid=plane for a single-sheet scan or grid=cylinder for a 360 degree scan")
+            "not a range map; use grid=plane for a single-sheet scan or grid=cylinder for a 360 degree scan"
+        )
     frac = np.stack([q @ axes[0] / steps[0], q @ axes[1] / steps[1]], axis=1)
     # Both sources of the lattice end in the same pinhole model (:func:`_pinhole_lattice`) and the same
     # labelling rule (:func:`_canonical_axes`), so the cells do not depend on whether the camera came
@@ -261,8 +270,9 @@ def _grid_camera(v, faces, camera, min_island):
         if pin is None:  # separate pieces placed by a cubic map of (plane position, depth) fitted on it
             feats = _poly3(np.column_stack([q, depth]))
             frac = feats @ _lsq(feats[sel], local[sel].astype(float))
-            off = np.stack([_median_by_group(np.round(frac[:, j] - local[:, j]).astype(np.int64), comp)
-                            for j in range(2)], axis=1)
+            off = np.stack(
+                [_median_by_group(np.round(frac[:, j] - local[:, j]).astype(np.int64), comp) for j in range(2)], axis=1
+            )
             off[sel] = 0
             idx = local + off
     if pin is not None:
@@ -276,8 +286,11 @@ def _grid_camera(v, faces, camera, min_island):
     shape = idx.max(axis=0) + 1
     grid, occ, vc, coll = _bin(v, idx, shape)
     info["collisions"] = coll
-    info["spacing"] = float(np.median(np.linalg.norm(np.diff(grid, axis=1), axis=2)[
-        occ[:, 1:] & occ[:, :-1]])) if (occ[:, 1:] & occ[:, :-1]).any() else 0.0
+    info["spacing"] = (
+        float(np.median(np.linalg.norm(np.diff(grid, axis=1), axis=2)[occ[:, 1:] & occ[:, :-1]]))
+        if (occ[:, 1:] & occ[:, :-1]).any()
+        else 0.0
+    )
     if faces is not None:
         ref = _face_normal_sum(v, faces[:: max(1, len(faces) // 40000)]).sum(axis=0)
     else:

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """grid=cylinder: 360 degree scans binned by height along the axis and arc length (v wraps)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -10,7 +11,7 @@ from .grid import _MAX_CELLS, _bin, _finish, _layer_fraction, _nn_spacing, _pca,
 
 def _circle_fit(p):
     A = np.column_stack([2 * p, np.ones(len(p))])
-    sol, *_ = np.linalg.lstsq(A, (p ** 2).sum(axis=1), rcond=None)
+    sol, *_ = np.linalg.lstsq(A, (p**2).sum(axis=1), rcond=None)
     ctr = sol[:2]
     r2 = sol[2] + ctr @ ctr
     return ctr, (np.sqrt(r2) if r2 > 0 else np.nan)
@@ -50,17 +51,24 @@ def _grid_cylinder(v, faces, axis, cell_size, min_island):
     i -= i.min()
     shape = (int(i.max()) + 1, nang)
     if shape[0] * shape[1] > _MAX_CELLS:
-        raise FairsplineError(f"grid=cylinder: cell_size {cs:g} gives {shape[0]} x {shape[1]} cells; use a "
-                              "larger cell_size")
-    info = {"spacing": cs, "radius": R, "axis": tuple(float(x) for x in a),
-            "center": tuple(float(x) for x in c + ctr[0] * e1 + ctr[1] * e2), "angular_cells": nang}
+        raise FairsplineError(
+            f"grid=cylinder: cell_size {cs:g} gives {shape[0]} x {shape[1]} cells; use a larger cell_size"
+        )
+    info = {
+        "spacing": cs,
+        "radius": R,
+        "axis": tuple(float(x) for x in a),
+        "center": tuple(float(x) for x in c + ctr[0] * e1 + ctr[1] * e2),
+        "angular_cells": nang,
+    }
     layered = _layer_fraction(i * nang + j, rad, 4 * cs)
     info["layered_cells"] = layered
     if layered > 0.05:
         raise FairsplineError(
             f"grid=cylinder: {100 * layered:.0f}% of shared cells hold points more than 4 cells apart in radius: "
             "the scan has several layers around the axis (folds, overhangs, or a closed or branching shape); "
-            "clean or crop the scan to one sheet around its axis, or use grid=plane for a single sheet")
+            "clean or crop the scan to one sheet around its axis, or use grid=plane for a single sheet"
+        )
     cells = np.stack([i, j], axis=1)
     grid, occ, vc, coll = _bin(v, cells, shape)
     info["collisions"] = coll

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The footprint of a scan grid: the measured cells minus floating islands, plus holes and cracks."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -65,8 +66,7 @@ def footprint(mask, *, min_island=200, periodic=None):
     # cracks a few cells wide that open onto the exterior (scanner stripes): a morphological closing
     # with a radius-2 disc, on a padded copy so the grid border does not erode
     disc = np.add.outer(np.arange(-2, 3) ** 2, np.arange(-2, 3) ** 2) <= 4
-    closed = ndimage.binary_fill_holes(ndimage.binary_closing(np.pad(filled, 3), structure=disc)[3:-3, 3:-3]
-                                       | filled)
+    closed = ndimage.binary_fill_holes(ndimage.binary_closing(np.pad(filled, 3), structure=disc)[3:-3, 3:-3] | filled)
     info["cracks_filled"] += int((closed & ~filled).sum())
     filled = closed
     info.update(kept_cells=int(kept.sum()), footprint_cells=int(filled.sum()))

@@ -1,6 +1,7 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """The scan grid (:class:`ScanGrid`) and what every strategy shares: vertex checks, PCA frames,
 binning vertices into cells, orienting the grid and finishing it (islands, footprint, crop)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -119,8 +120,7 @@ def _bin(v, cells, shape, orient_ref=None, crop=True, periodic=None):
     """Average vertices into cells; returns grid, occupied mask, vertex_cell, collisions."""
     nu, nv = int(shape[0]), int(shape[1])
     if nu * nv > _MAX_CELLS:
-        raise FairsplineError(f"the grid would have {nu} x {nv} cells (more than {_MAX_CELLS}); "
-                              "use a larger cell_size")
+        raise FairsplineError(f"the grid would have {nu} x {nv} cells (more than {_MAX_CELLS}); use a larger cell_size")
     flat = cells[:, 0] * nv + cells[:, 1]
     cnt = np.bincount(flat, minlength=nu * nv)
     sums = np.stack([np.bincount(flat, weights=v[:, k], minlength=nu * nv) for k in range(3)], axis=1)
@@ -210,11 +210,14 @@ def _finish(v, grid, occupied, vertex_cell, strategy, info, min_island, crop=Tru
         vc[sel] -= (r0, c0)
         info["crop_offset"] = (int(r0), int(c0))
     info.update(
-        cells=int(kept.size), measured=int(kept.sum()),
+        cells=int(kept.size),
+        measured=int(kept.sum()),
         measured_fraction=float(kept.mean()) if kept.size else 0.0,
         vertices_dropped=int((vc[:, 0] < 0).sum()),
-        islands_dropped=finfo["islands_dropped"], island_cells_dropped=finfo["island_cells"],
-        holes_filled=finfo["holes_filled"], cracks_filled=finfo["cracks_filled"],
+        islands_dropped=finfo["islands_dropped"],
+        island_cells_dropped=finfo["island_cells"],
+        holes_filled=finfo["holes_filled"],
+        cracks_filled=finfo["cracks_filled"],
         footprint_cells=int(fp.sum()),
     )
     if periodic:

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Height fields and DEMs: a (ny, nx) array of heights as a grid oriented to +z."""
+
 from __future__ import annotations
 
 import numpy as np

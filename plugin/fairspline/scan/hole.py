@@ -12,6 +12,7 @@ The plane's normal is the best of three candidates — the area-weighted normal 
 rim's vector area and the least principal axis of the ring vertices — each refined to maximise the
 least cosine between ``n`` and a ring face's normal (a subgradient ascent on the cone of normals).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -221,9 +222,11 @@ def hole_grid(vertices, loop, ring_faces, ring_vertices, cell):
     origin, axes, min_cos = hole_frame(V, loop, F)
     if min_cos < MIN_COS:
         angle = np.degrees(np.arccos(np.clip(min_cos, -1, 1)))
-        raise OpenHole(f"not a height field over any local plane: the surface around it is a tube, a fold or a "
-                       f"wall (the best plane still meets a ring face at {angle:.0f} degrees; at most "
-                       f"{np.degrees(np.arccos(MIN_COS)):.0f} can be resampled)")
+        raise OpenHole(
+            f"not a height field over any local plane: the surface around it is a tube, a fold or a "
+            f"wall (the best plane still meets a ring face at {angle:.0f} degrees; at most "
+            f"{np.degrees(np.arccos(MIN_COS)):.0f} can be resampled)"
+        )
     local = (V - origin) @ axes.T
     xy, h = local[:, :2], local[:, 2]
     rim = xy[loop]
@@ -239,12 +242,16 @@ def hole_grid(vertices, loop, ring_faces, ring_vertices, cell):
     hi = xy[used].max(0) + cell
     shape = tuple(int(s) for s in np.ceil((hi - lo) / cell).astype(np.int64) + 1)
     if shape[0] * shape[1] > 4_000_000:
-        raise OpenHole(f"too large to resample: its grid would have {shape[0]} x {shape[1]} cells (give a smaller "
-                       "max_hole_size, or fewer rings)")
+        raise OpenHole(
+            f"too large to resample: its grid would have {shape[0]} x {shape[1]} cells (give a smaller "
+            "max_hole_size, or fewer rings)"
+        )
     heights, count = _rasterize(xy, h, F, lo, cell, shape)
     if (count > 1).any():
-        raise OpenHole(f"not a height field: the surface around the hole overlaps itself seen from its "
-                       f"plane ({int((count > 1).sum())} grid cells under two faces)")
+        raise OpenHole(
+            f"not a height field: the surface around the hole overlaps itself seen from its "
+            f"plane ({int((count > 1).sum())} grid cells under two faces)"
+        )
     I, J = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij")
     centres = lo + cell * np.stack([I.ravel(), J.ravel()], 1)
     inside = points_in_polygon(centres, rim).reshape(shape)
@@ -254,5 +261,6 @@ def hole_grid(vertices, loop, ring_faces, ring_vertices, cell):
     if not mask.any():
         raise OpenHole("no ring face around the hole could be sampled")
     heights[~mask] = np.nan
-    return HoleGrid(origin, axes, float(cell), (float(lo[0]), float(lo[1])), heights[..., None], mask, rim,
-                    float(min_cos), inside)
+    return HoleGrid(
+        origin, axes, float(cell), (float(lo[0]), float(lo[1])), heights[..., None], mask, rim, float(min_cos), inside
+    )

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """grid=order: organised scans (PTX, organised point clouds), vertex k is cell (k // width, k % width)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -18,15 +19,21 @@ def _grid_order(v, width, shape, zero_is_missing, min_island):
     else:
         cols = int(width)
         if cols <= 0:
-            raise FairsplineError("grid=order needs width (columns per row) or shape=(rows, cols); read the "
-                                  "file's header for it (PTX gives it) or use grid=plane")
+            raise FairsplineError(
+                "grid=order needs width (columns per row) or shape=(rows, cols); read the "
+                "file's header for it (PTX gives it) or use grid=plane"
+            )
         if n % cols:
-            raise FairsplineError(f"grid=order: {n} vertices do not split into rows of width {cols} "
-                                  f"({n} = {n // cols} x {cols} + {n % cols}); check width, or use grid=plane")
+            raise FairsplineError(
+                f"grid=order: {n} vertices do not split into rows of width {cols} "
+                f"({n} = {n // cols} x {cols} + {n % cols}); check width, or use grid=plane"
+            )
         rows = n // cols
     if rows <= 0 or cols <= 0 or rows * cols != n:
-        raise FairsplineError(f"grid=order: shape {rows} x {cols} = {rows * cols} cells but the scan has {n} "
-                              "vertices; check the header or width, or use grid=plane")
+        raise FairsplineError(
+            f"grid=order: shape {rows} x {cols} = {rows * cols} cells but the scan has {n} "
+            "vertices; check the header or width, or use grid=plane"
+        )
     grid = v.reshape(rows, cols, 3).copy()
     meas = np.all(np.isfinite(grid), axis=2)
     if zero_is_missing:

@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """grid=plane: unorganised single-sheet scans binned on their best-fit (PCA) plane."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -61,20 +62,23 @@ def _grid_plane(v, faces, camera, cell_size, min_island):
             raise FairsplineError(
                 f"grid=plane: {100 * back:.0f}% of the surface area faces away from the best-fit plane, so the "
                 "scan is closed or folds over itself and a planar grid would mix its sheets; use grid=cylinder "
-                "for a 360 degree scan, or clean/crop the scan to a single sheet")
+                "for a 360 degree scan, or clean/crop the scan to a single sheet"
+            )
     cells = np.stack([np.round(a / cs - ph[0]), np.round(b / cs - ph[1])], axis=1).astype(np.int64)
     cells -= cells.min(axis=0)
     shape = cells.max(axis=0) + 1
     if shape[0] * shape[1] > _MAX_CELLS:
-        raise FairsplineError(f"grid=plane: cell_size {cs:g} gives {shape[0]} x {shape[1]} cells; use a larger "
-                              "cell_size")
+        raise FairsplineError(
+            f"grid=plane: cell_size {cs:g} gives {shape[0]} x {shape[1]} cells; use a larger cell_size"
+        )
     layered = _layer_fraction(cells[:, 0] * shape[1] + cells[:, 1], h, 4 * cs)
     info["layered_cells"] = layered
     if layered > 0.05:
         raise FairsplineError(
             f"grid=plane: {100 * layered:.0f}% of shared cells hold points more than 4 cells apart along the "
             "normal: the point cloud has two sheets (closed or folded scan); use grid=cylinder for a 360 degree "
-            "scan, or clean/crop the scan to a single sheet")
+            "scan, or clean/crop the scan to a single sheet"
+        )
     grid, occ, vc, coll = _bin(v, cells, shape)
     info["collisions"] = coll
     return _finish(v, grid, occ, vc, "plane", info, min_island)
