@@ -360,7 +360,8 @@ def load(args):
         return json.loads(r.stdout)
     if args.pythonpath:
         print(
-            f"gen_catalogue: `{args.python} -m fairspline.app.catalogue` failed ({r.stderr.strip().splitlines()[-1:]}); "
+            f"gen_catalogue: `{args.python} -m fairspline.app.catalogue` failed "
+            f"({r.stderr.strip().splitlines()[-1:]}); "
             "reading app/catalogue.py directly",
             file=sys.stderr,
         )

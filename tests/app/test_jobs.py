@@ -45,13 +45,13 @@ def test_warnings_become_one_line_notices_and_warnings():
     notices, others = [], []
     with jobs._collect_warnings(notices, others):
         np.array([0.0, 1.0]) / np.array([0.0, 0.0])  # numpy: divide by zero and invalid value
-        warnings.warn("dropped 2 points\n  (repeated)", FairsplineWarning)
+        warnings.warn("dropped 2 points\n  (repeated)", FairsplineWarning, stacklevel=1)
         for _ in range(3):
-            warnings.warn("same again", FairsplineWarning)
+            warnings.warn("same again", FairsplineWarning, stacklevel=1)
     assert notices == ["dropped 2 points (repeated)", "same again (3 times)"]
     assert len(others) == 2 and all(w.startswith("RuntimeWarning: ") and "test_jobs.py:" in w for w in others)
     with jobs._collect_warnings(notices, others):  # a second stage repeating the first adds nothing
-        warnings.warn("same again", FairsplineWarning)
+        warnings.warn("same again", FairsplineWarning, stacklevel=1)
     assert len(notices) == 2
 
 

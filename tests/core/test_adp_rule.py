@@ -339,7 +339,7 @@ def test_masked_cells_are_never_read_and_holes_do_not_hide_sparse_rows():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         ru, rv = (P.grid_adp_counts(G, mask, "chord", axis) for axis in (0, 1))
-        for axis, r in ((0, ru), (1, rv)):
+        for axis in (0, 1):
             np.testing.assert_array_equal(
                 P.grid_adp_counts(G, mask, "chord", axis, rule="paper"), by_hand_grid(G, mask, "chord", axis)[0]
             )

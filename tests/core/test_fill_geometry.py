@@ -140,7 +140,7 @@ def _segments_meet_exact(p, q, r, s):
 def test_polygon_is_simple_matches_exact_brute_force():
     rng = np.random.default_rng(11)
     seen = Counter()
-    for trial in range(300):
+    for _ in range(300):
         n = int(rng.integers(3, 9))
         pts = [tuple(int(x) for x in rng.integers(0, 6, 2)) for _ in range(n)]
         simple = len(set(pts)) == n

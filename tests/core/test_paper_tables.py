@@ -229,7 +229,7 @@ def test_inflection_counts(capsys):
         # the reference curve gives the same count as the library (same curve to 1e-9)
         ref = R.fair_interpolate_curve(TABLES[name])
         t = np.linspace(0, ref["L"], 20001)
-        assert inflections_of(lambda x, o: R.evaluate(ref["V"], x, 3, o), t) == r["fairspline ADP a=1 b=1"]
+        assert inflections_of(lambda x, o, V=ref["V"]: R.evaluate(V, x, 3, o), t) == r["fairspline ADP a=1 b=1"]
         # true: fairing with ADP has fewer inflections than the plain (uniform) interpolant
         for lab in ("fairspline ADP a=1 b=1", "fairspline ADP a=1 b=0.2", "fairspline ADP a=0.2 b=1"):
             assert r[lab][0] < r["fairspline adp=False"][0]

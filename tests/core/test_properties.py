@@ -223,8 +223,8 @@ def test_bad_input_raises_fairspline_error():
         lambda: fs.interpolate_curve(P, alpha=-1.0),
         lambda: fs.interpolate_curve(P, parameterization="foo"),
         lambda: fs.interpolate_surface(np.zeros((5, 5))),
-        lambda: fs.interpolate_surface(np.random.rand(5, 5, 3), mask=np.ones((4, 5), bool)),
-        lambda: fs.interpolate_surface(np.random.rand(5, 5, 3), energy="foo"),
+        lambda: fs.interpolate_surface(np.random.default_rng(0).random((5, 5, 3)), mask=np.ones((4, 5), bool)),
+        lambda: fs.interpolate_surface(np.random.default_rng(0).random((5, 5, 3)), energy="foo"),
     ]
     for f in bad:
         with pytest.raises(fs.FairsplineError):

@@ -129,7 +129,7 @@ def test_trimmed_area_matches_the_mesh(written, ext):
 
 
 def test_trim_keeps_the_footprint_and_cuts_the_rest(written, face000_path):
-    """Footprint cells at least 2 cells inside are IN the STEP face read back; cells at least 2 cells outside are OUT."""
+    """Footprint cells 2+ cells inside are IN the STEP face read back; cells 2+ cells outside are OUT."""
     from scipy import ndimage
 
     from fairspline.app.pipeline import run_surface

@@ -136,7 +136,8 @@ if mode == "raise":
     raise RuntimeError("a Python error inside the engine")
 if mode == "garbage":
     with open(arg("--output"), "wb") as fh:
-        fh.write(b"ply\\nformat binary_little_endian 1.0\\nelement vertex 1000\\nproperty float x\\nend_header\\n" + os.urandom(64))
+        head = b"ply\\nformat binary_little_endian 1.0\\nelement vertex 1000\\nproperty float x\\nend_header\\n"
+        fh.write(head + os.urandom(64))
     with open(arg("--report"), "w") as fh:
         fh.write('{{"layers": [{{"name": "garbage", "file": "output.ply", "vert')
     print("garbage written", flush=True)

@@ -405,7 +405,7 @@ def run_file(
         writes.append((path, lambda tmp, draw=draw: draw(tmp, result, scan)))
     rep = None
     with staged_outputs([p for p, _ in writes] + cad_paths + ([report_path] if report_path else [])) as tmps:
-        for (path, write), tmp in zip(writes, tmps):
+        for (_, write), tmp in zip(writes, tmps):
             with _collect_warnings(result["notices"], result["warnings"]):
                 write(tmp)
         if cad_paths:  # all CAD files from one trimmed face

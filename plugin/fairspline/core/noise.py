@@ -3,8 +3,8 @@ r"""The noise level of a curve or a scan grid, from differences on its lattice (
 A k-th difference of neighbouring points, :math:`\Delta^k p_s = \sum_{r=0}^{k} (-1)^{k-r}\binom{k}{r}
 p_{s+r}`, turns independent noise of variance :math:`\sigma^2` into noise of variance
 :math:`\binom{2k}{k}\sigma^2` (:math:`6\sigma^2` for k = 2, :math:`20\sigma^2` for k = 3), while the
-underlying smooth shape contributes only :math:`h^k p^{(k)}` at spacing h.  Second differences keep the curvature at scan
-resolution (:math:`h^2\kappa` along the normal).  Here odd (third, by default) differences are taken and
+underlying smooth shape contributes only :math:`h^k p^{(k)}` at spacing h.  Second differences keep the curvature at
+scan resolution (:math:`h^2\kappa` along the normal).  Here odd (third, by default) differences are taken and
 projected onto the normal (a curve's normal space, a grid's surface normal) at the stencil's centre:
 
 * on a uniformly sampled circle, and on a sphere or cylinder sampled along great or small circles and

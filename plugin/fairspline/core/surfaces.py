@@ -436,7 +436,7 @@ def approximate_surface(
                 return (V, ss), (ss if r is None else r)
 
             try:
-                # filled cells lie close to the surface (they are smooth), so every cell's residual is the measured one's
+                # filled cells lie close to the surface (they are smooth): every cell's residual is the measured one's
                 guess = pg.guess_lambda(tol * tol * (count - 1))
                 lam, (V, ss), _ = solve_for_tolerance(
                     fit,

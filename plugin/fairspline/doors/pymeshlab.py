@@ -156,7 +156,8 @@ def _load_native():
         return f"{path} cannot be loaded ({str(exc).strip().splitlines()[-1] if str(exc).strip() else exc})"
     missing = [name for name in _OURS if name not in pymeshlab.filter_list()]
     if missing:
-        return f"{path} loaded but does not provide {', '.join(missing)} (rebuild it: python -m fairspline.meshlab --install)"
+        rebuild = "rebuild it: python -m fairspline.meshlab --install"
+        return f"{path} loaded but does not provide {', '.join(missing)} ({rebuild})"
     _state.update(plugin=path, lib=lib)
     # the plugin runs `python -m fairspline.doors.bridge`: this interpreter, this package
     os.environ.setdefault("FAIRSPLINE_PYTHON", sys.executable)
