@@ -4,7 +4,6 @@ generated sample scans (sample_scans/make_samples.py, written into a temporary f
 
 import importlib.util
 import os
-import sys
 
 import pytest
 
@@ -18,8 +17,6 @@ except ImportError:
     pass
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-if os.path.join(ROOT, "plugin") not in sys.path:
-    sys.path.insert(0, os.path.join(ROOT, "plugin"))
 
 
 def _pymeshlab_sample(*parts):

@@ -13,18 +13,10 @@ literally, and the masked-surface reference is a dense KKT solve.  Slow but obvi
 from __future__ import annotations
 
 import math
-import os
-import sys
 from functools import lru_cache
 
 import numpy as np
 import sympy as sp
-
-# Make `import fairspline` work from a plain checkout (package lives in plugin/).  This is path
-# plumbing only; nothing from the library is used in this module.
-_PLUGIN = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "plugin")
-if _PLUGIN not in sys.path:
-    sys.path.insert(0, _PLUGIN)
 
 TABLE1 = np.array([[0.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0], [0.0, 0.5, 6.5, 7.6, 6.5, 1.2, 0.62, 0.6, 0.6]]).T
 TABLE2 = np.array(

@@ -8,7 +8,6 @@ from collections import Counter
 
 import numpy as np
 import pytest
-import reference_dense  # noqa: F401  (puts plugin/ on sys.path for a plain checkout)
 from matplotlib.path import Path
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import shortest_path

@@ -405,3 +405,54 @@ def test_ctrl_c_keeps_finished_outputs_and_writes_the_report(tmp_path):
         if os.path.exists(r["output"]):  # a scan may be interrupted just after its mesh was written
             assert len(read_scan(r["output"])["vertices"]) > 1000
     assert not [f for f in os.listdir(out) if f.startswith(".")]  # no half-written files
+
+
+def _descendants(pid):
+    """Process ids below ``pid`` (the fork server and the pool's workers), from /proc."""
+    parents = {}
+    for d in os.listdir("/proc"):
+        try:
+            with open(f"/proc/{d}/stat") as fh:
+                parents[int(d)] = int(fh.read().rsplit(")", 1)[1].split()[1])
+        except (ValueError, OSError, IndexError):
+            pass
+    found, todo = [], [pid]
+    while todo:
+        top = todo.pop()
+        kids = [c for c, pp in parents.items() if pp == top]
+        found += kids
+        todo += kids
+    return found
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc to find the workers")
+def test_an_interrupted_worker_stops_the_batch_as_ctrl_c_does(tmp_path):
+    """SIGINT to the workers only (this process never sees it, as when it misses the terminal's): the
+    batch still stops, with exit 130 and the report, rather than going on with the other scans."""
+    import signal
+    import time
+
+    src = tmp_path / "scans"
+    src.mkdir()
+    for k in range(8):
+        batch._bench_scan(str(src / f"scan{k}.ply"), k, 200, 150)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "fairspline.doors.cli", "batch", str(src), "-o", str(out), "--workers", "2"]
+    p = subprocess.Popen(cmd, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 60 and not (
+        out.is_dir() and any(f.endswith(".ply") and not f.startswith(".") for f in os.listdir(out))
+    ):
+        time.sleep(0.05)
+    for c in _descendants(p.pid):  # idle workers and the fork server ignore it; a running fit stops
+        try:
+            os.kill(c, signal.SIGINT)
+        except ProcessLookupError:
+            pass
+    _, err = p.communicate(timeout=60)
+    data, recs = _report(str(out))
+    if not any(r["error"] == batch.INTERRUPTED for r in recs.values() if r["status"] == "failed"):
+        pytest.skip("no fit was running when the workers were signalled")  # both idle at that instant
+    assert p.returncode == 130, err
+    assert data["interrupted"] is True and len(recs) == 8
+    assert sum(r["status"] == "ok" for r in recs.values()) < 8

@@ -186,6 +186,9 @@ def _one_line(e):
     return f"{type(e).__name__}: {text}" if text else type(e).__name__
 
 
+INTERRUPTED = "interrupted (Ctrl-C) before this scan finished; run again to resume"
+
+
 def _record(task, status, error="", measures=None, seconds=0.0, worker=""):
     m = measures or {}
     if "inserted_rows" in m:
@@ -236,7 +239,7 @@ def _fit_one(task):
         return _record(
             task,
             "failed",
-            "interrupted (Ctrl-C) before this scan finished; run again to resume",
+            INTERRUPTED,
             seconds=time.perf_counter() - t0,
             worker=worker,
         )
@@ -309,9 +312,15 @@ def _run_local(tasks, workers, done):
             for f in finished:
                 t = inflight.pop(f)
                 try:
-                    done(f.result())
+                    rec = f.result()
                 except BrokenProcessPool:
                     broken.append(t)
+                    continue
+                done(rec)
+                if rec["error"] == INTERRUPTED:
+                    # a worker only sees SIGINT from a Ctrl-C to the whole foreground group; should this
+                    # process have missed its own (it can, while a worker is being started), stop as it would
+                    raise KeyboardInterrupt
             if not broken:
                 continue
             for f in list(inflight):  # the rest of the broken pool's scans fail at once too
@@ -625,9 +634,7 @@ def run(
         interrupted = True
         for t in todo:
             if records[t["index"]] is None:
-                records[t["index"]] = _record(
-                    t, "failed", "interrupted (Ctrl-C) before this scan finished; run again to resume"
-                )
+                records[t["index"]] = _record(t, "failed", INTERRUPTED)
         raise
     finally:
         if bar is not None:
