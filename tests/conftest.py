@@ -4,6 +4,7 @@ generated sample scans (sample_scans/make_samples.py, written into a temporary f
 
 import importlib.util
 import os
+import signal
 
 import pytest
 
@@ -17,6 +18,12 @@ except ImportError:
     pass
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+# A shell starts a background job (`bash scripts/test &`, nohup, some CI runners) with SIGINT ignored, and
+# every process it starts inherits that: the Ctrl-C tests would then test nothing a user meets.  Run as
+# from a terminal, where Ctrl-C reaches the command (children get the default action back at exec).
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def _pymeshlab_sample(*parts):

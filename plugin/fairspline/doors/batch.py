@@ -572,7 +572,9 @@ def run(
             "spline": os.path.join(outdir, n + ".npz") if spline else None,
             "filter": filt.name,
             "params": params,
-            "local": not scheduler,
+            # a local worker takes Ctrl-C as this process does: not if it was started with SIGINT
+            # ignored (a shell's background job, nohup)
+            "local": not scheduler and signal.getsignal(signal.SIGINT) != signal.SIG_IGN,
         }
         if resume and _fresh(task["output"], p, task["spline"]):
             old = prev.get(os.path.realpath(p)) or {}
