@@ -17,7 +17,7 @@ import scipy.sparse.linalg as spla
 from .bspline import UniformBSpline, check_degree, collocation, stiffness
 from .energies import check_weights
 from .errors import FairsplineError, FairsplineWarning
-from .parameterize import adp_counts, check_method, expand
+from .parameterize import _point_array, adp_counts, check_method, expand
 from .search import least_segments, tolerance_test
 from .smoothing import PenalizedCurve, periodic_wrap, solve_for_tolerance
 from .solvers import AxisSolver
@@ -91,23 +91,9 @@ def _number(x):
 
 
 def _check_points(points, minimum):
-    try:
-        p = np.asarray(points, dtype=float)
-    except (TypeError, ValueError):
-        raise FairsplineError("points must be an (m, dim) array of numbers") from None
-    if p.ndim == 1:
-        p = p[:, None]
-    if p.ndim != 2 or p.shape[1] < 1:
-        raise FairsplineError(f"points has shape {p.shape}; give an (m, dim) array, one point per row")
+    p = _point_array(points)
     if p.shape[0] == 0:
         raise FairsplineError(f"points is empty (shape {p.shape}); this fit needs at least {minimum} distinct points")
-    bad = ~np.isfinite(p).all(axis=1)
-    if bad.any():
-        i = int(np.flatnonzero(bad)[0])
-        raise FairsplineError(
-            f"point {i} is {p[i].tolist()}: coordinates must be finite; remove or repair "
-            f"the {int(bad.sum())} non-finite point(s)"
-        )
     # repeated consecutive points would give zero-length intervals; drop them (their parameter is the twin's)
     with np.errstate(over="ignore", invalid="ignore"):
         step = np.linalg.norm(np.diff(p, axis=0), axis=1)

@@ -43,6 +43,7 @@ from math import comb
 import numpy as np
 
 from .errors import FairsplineError
+from .parameterize import _point_array
 
 __all__ = ["MIN_SAMPLES", "REACH", "SAMPLES", "estimate_noise_curve", "estimate_noise_grid"]
 
@@ -109,17 +110,7 @@ def estimate_noise_curve(points, *, order=3):
     T. Gasser, L. Sroka and C. Jennen-Steinmetz, Biometrika 73 (1986) 625-633.
     """
     k = _check_order(order)
-    try:
-        p = np.asarray(points, dtype=float)
-    except (TypeError, ValueError):
-        raise FairsplineError("points must be an (m, dim) array of numbers") from None
-    if p.ndim == 1:
-        p = p[:, None]
-    if p.ndim != 2 or p.shape[1] < 1:
-        raise FairsplineError(f"points has shape {p.shape}; give an (m, dim) array, one point per row")
-    if not np.isfinite(p).all():
-        i = int(np.flatnonzero(~np.isfinite(p).all(axis=1))[0])
-        raise FairsplineError(f"point {i} is {p[i].tolist()}: coordinates must be finite")
+    p = _point_array(points)
     m, dim = p.shape
     w = REACH
     S = m - k - 2 * w  # stencils s = w .. m-1-k-w

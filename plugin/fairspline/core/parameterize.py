@@ -485,3 +485,24 @@ def expand(counts):
     counts = np.asarray(counts, np.int64)
     pos = np.concatenate([[0], np.cumsum(counts)])
     return pos, int(pos[-1]) + 1
+
+
+def _point_array(points):
+    """``points`` as a finite (m, dim) float array (a 1-D array is m points of dimension 1), else a
+    FairsplineError saying what is wrong.  How many points are enough is the caller's to say."""
+    try:
+        p = np.asarray(points, dtype=float)
+    except (TypeError, ValueError):
+        raise FairsplineError("points must be an (m, dim) array of numbers") from None
+    if p.ndim == 1:
+        p = p[:, None]
+    if p.ndim != 2 or p.shape[1] < 1:
+        raise FairsplineError(f"points has shape {p.shape}; give an (m, dim) array, one point per row")
+    bad = ~np.isfinite(p).all(axis=1)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise FairsplineError(
+            f"point {i} is {p[i].tolist()}: coordinates must be finite; remove or repair "
+            f"the {int(bad.sum())} non-finite point(s)"
+        )
+    return p
