@@ -627,6 +627,27 @@ def get(name):
     raise FairsplineError(f"unknown filter {name!r}; choose one of {', '.join(f.name for f in FILTERS)}")
 
 
+#: the checked parameters that the engine's fits take as they are (interpolate_* and approximate_*)
+FIT_OPTIONS = ("alpha", "beta", "parameterization", "adp", "energy", "degree")
+
+
+def fit_options(p):
+    """The engine's keyword arguments from a filter's checked parameters.
+
+    Parameters
+    ----------
+    p : dict
+        The parameters as :func:`check_params` returns them.
+
+    Returns
+    -------
+    dict
+        Those of :data:`FIT_OPTIONS` the filter has (the curve filter has no energy, the hole filler no
+        parameterization or adp), by name.
+    """
+    return {k: p[k] for k in FIT_OPTIONS if k in p}
+
+
 def check_params(filt, params):
     """Fill defaults and validate ``params`` for ``filt``, as every door does before any work.
 

@@ -144,9 +144,7 @@ def _patch(V, F, loop, adjacency, p, n_next):
     edge = float(np.median(np.linalg.norm(e, axis=2)))
     hg = hole_grid(V, loop, ring_faces, np.flatnonzero(dist > 0), CELL * edge)
     t1 = time.perf_counter()
-    fit = interpolate_surface(
-        hg.heights, mask=hg.mask, energy=p["energy"], alpha=p["alpha"], beta=p["beta"], adp=False, degree=p["degree"]
-    )
+    fit = interpolate_surface(hg.heights, mask=hg.mask, adp=False, **filters.fit_options(p))
     t2 = time.perf_counter()
     rim = hg.rim
     spacing = float(np.mean(np.linalg.norm(np.roll(rim, -1, axis=0) - rim, axis=1))) / p["resolution"]
@@ -383,14 +381,7 @@ def fill_scan(scan, sg, footprint, p, times, progress=None):
     lab, n_gaps = ndimage.label(gaps, structure=np.ones((3, 3), bool))
     values = np.full(mask.shape + (3,), np.nan)
     curv = {k: np.full(mask.shape, np.nan) for k in ("gaussian", "mean", "k1", "k2")}
-    kw = dict(
-        alpha=p["alpha"],
-        beta=p["beta"],
-        parameterization=p["parameterization"],
-        adp=p["adp"],
-        energy=p["energy"],
-        degree=p["degree"],
-    )
+    kw = filters.fit_options(p)
     largest = (0, 0)
     for k, sl in enumerate(ndimage.find_objects(lab)):
         _progress(progress, 0.1 + 0.6 * k / max(n_gaps, 1), f"gap {k + 1} of {n_gaps}")

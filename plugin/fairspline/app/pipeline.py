@@ -109,15 +109,7 @@ def run_surface(scan, progress=None, **params):
     times["grid"] = time.perf_counter() - t0
     if p["mode"] == "fill":  # the scan's own vertices and faces kept, only the footprint's gaps patched
         return fill_scan(scan, sg, fp, p, times, progress)
-    kw = dict(
-        mask=mask,
-        alpha=p["alpha"],
-        beta=p["beta"],
-        parameterization=p["parameterization"],
-        adp=p["adp"],
-        energy=p["energy"],
-        degree=p["degree"],
-    )
+    kw = dict(filters.fit_options(p), mask=mask)
     segments = None
     tolerance = p["tolerance"] or "auto"  # 0: the scan's noise (core.noise)
     if p["mode"] == "approximate" and (p["segments_u"] or p["segments_v"]):
@@ -454,9 +446,7 @@ def run_curve(scan, progress=None, **params):
     p = filters.check_params(filters.CURVE, params)
     t0 = time.perf_counter()
     pts, source, closed = polyline(scan, p["source"])
-    kw = dict(
-        alpha=p["alpha"], beta=p["beta"], parameterization=p["parameterization"], adp=p["adp"], degree=p["degree"]
-    )
+    kw = filters.fit_options(p)
     kw["closed"] = closed  # a loop (given with its first point repeated, which the engine drops) has no seam
     _progress(progress, 0.1, f"fitting a fair curve to {len(pts)} points")
     if p["mode"] == "interpolate":
