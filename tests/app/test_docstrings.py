@@ -18,8 +18,8 @@ CITES_THE_PAPER = {
     ("app/pipeline.py", "run_curve"),
     ("io/render.py", "plot_curve"),
     ("scan/__init__.py", "grid_from_points"),
-    ("app/fill.py", "run_fill"),
-    ("app/fill.py", "fill_scan"),
+    ("app/holes.py", "run_fill"),
+    ("app/holes.py", "fill_scan"),
 }
 
 

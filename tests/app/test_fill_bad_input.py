@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from fairspline import FairsplineError, FairsplineWarning
-from fairspline.app.fill import run_fill
+from fairspline.app.holes import run_fill
 from fairspline.app.pipeline import run_surface
 from fairspline.core.tessellate import grid_faces
 

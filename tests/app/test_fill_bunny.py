@@ -11,7 +11,7 @@ run on the same holed meshes, through real pymeshlab.
 import numpy as np
 import pytest
 
-from fairspline.app.fill import run_fill
+from fairspline.app.holes import run_fill
 from fairspline.core.meshtopo import mesh_topology
 
 SEEDS = (1, 3)

@@ -602,7 +602,7 @@ FILL = Filter(
         ),
         SURFACE.param("percentile"),
     ),
-    run=".fill:run_fill",
+    run=".holes:run_fill",
     command="fill",
 )
 

@@ -244,12 +244,12 @@ def solve_masked_grid(values, known, *, degree, alpha, beta, energy, rtol=1e-12,
     missing cells y of Z minimise :math:`E(V)`: :math:`H_{yy}\, y = -H_{yk}\, z_k` with
     :math:`H = (F_u \otimes F_v)^T K (F_u \otimes F_v)`, applied through the 1-D operators.  Conjugate
     gradients preconditioned by the same energy on the cell lattice
-    (:class:`~fairspline.core.fill.LatticeSolve`, natural boundaries), to which H is spectrally equivalent
+    (:class:`~fairspline.core.lattice_fill.LatticeSolve`, natural boundaries), to which H is spectrally equivalent
     whatever the holes' size and shape (condition 3 to 6 measured, holes at borders and corners
     included), converge in a few tens of steps, each linear in the grid.  With every cell known this is
     the separable interpolation exactly.
     """
-    from .fill import LatticeSolve, lattice_energy
+    from .lattice_fill import LatticeSolve, lattice_energy
 
     Nu, Nv = known.shape
     dim = values.shape[2]

@@ -15,7 +15,7 @@ rule, or ``"paper"``: the count of an interval is the maximum over all isoparame
   ``"paper"``, the product functional (16), which leaves any :math:`f(u) + g(v)` unpenalised, so a
   thin-plate term 1e-6 below it makes the minimiser unique.
 * **Approximation with missing cells** follows the paper's order: the missing data points are decided
-  by the energy first (:func:`~fairspline.core.fill.fill_missing`, the energy on the cell lattice), then
+  by the energy first (:func:`~fairspline.core.lattice_fill.fill_missing`, the energy on the cell lattice), then
   the completed grid is approximated, and ``rms_error`` counts the measured cells only.  A fill is thus
   bounded by its hole's rim at every tolerance, and a masked fit costs what a complete one does.
 * **Smoothing** (``smoothing``, :mod:`fairspline.core.smoothing`): with a tolerance, by default the fit
@@ -40,7 +40,7 @@ from .energies import (
     grid_energy_terms,
 )
 from .errors import FairsplineError
-from .fill import fill_missing
+from .lattice_fill import fill_missing
 from .parameterize import check_method, expand, grid_adp_counts
 from .search import least_segments, tolerance_test
 from .smoothing import PenalizedGrid, solve_for_tolerance
