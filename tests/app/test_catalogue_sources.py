@@ -9,9 +9,10 @@ import sys
 import numpy as np
 import pytest
 
-from fairspline import io, scan
+from fairspline import FairsplineError, io, scan
 from fairspline.app import catalogue, pipeline
 from fairspline.app.fields import CURVATURE_FIELDS
+from fairspline.core.acp import DOFS
 from fairspline.core.curves import SMOOTHING
 from fairspline.core.energies import ENERGIES
 from fairspline.core.parameterize import METHODS
@@ -24,6 +25,7 @@ SOURCES = [  # (filter, parameter, registry names, extra choices the catalogue a
     (catalogue.CURVE, "parameterization", METHODS, ()),
     (catalogue.SURFACE, "smoothing", SMOOTHING, ()),
     (catalogue.CURVE, "smoothing", SMOOTHING, ()),
+    (catalogue.CURVE, "dof", DOFS, ()),
     (catalogue.SURFACE, "energy", tuple(ENERGIES), ()),
     (catalogue.SURFACE, "curvature", tuple(CURVATURE_FIELDS), ("none",)),
 ]
@@ -51,8 +53,9 @@ def test_a_registry_entry_is_a_catalogue_choice():
     """Extend each registry in a fresh interpreter, import the catalogue: the new names are choices."""
     code = """
 import fairspline.scan as scan, fairspline.core.energies as en, fairspline.core.parameterize as pa
-import fairspline.app.fields as fi, fairspline.core.curves as cu
+import fairspline.app.fields as fi, fairspline.core.curves as cu, fairspline.core.acp as acp
 cu.SMOOTHING = cu.SMOOTHING + ("gcv",)
+acp.DOFS = acp.DOFS + ("knots",)
 scan.STRATEGIES = scan.STRATEGIES + ("sphere",)
 en.ENERGIES = tuple(en.ENERGIES) + ("membrane",)
 pa.METHODS = pa.METHODS + ("affine",)
@@ -63,6 +66,7 @@ assert "membrane" in c.SURFACE.param("energy").choices
 assert "affine" in c.SURFACE.param("parameterization").choices and "affine" in c.CURVE.param("parameterization").choices
 assert "shape_index" in c.SURFACE.param("curvature").choices
 assert "gcv" in c.SURFACE.param("smoothing").choices and "gcv" in c.CURVE.param("smoothing").choices
+assert "knots" in c.CURVE.param("dof").choices
 print("ok")
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
@@ -109,6 +113,18 @@ def test_every_parameterization_runs(sheet, method):
     assert out["measures"]["rms_error"] <= 0.05
     pts = np.c_[np.arange(8.0), np.sin(np.arange(8.0)), np.zeros(8)]
     assert pipeline.run_curve({"vertices": pts, "faces": None}, parameterization=method)["measures"]["rms_error"] < 1e-9
+
+
+@pytest.mark.parametrize("dof", DOFS)
+def test_every_dof_runs(dof):
+    pts = np.c_[np.arange(8.0), np.sin(np.arange(8.0)), np.zeros(8)]
+    m = pipeline.run_curve({"vertices": pts, "faces": None}, dof=dof)["measures"]
+    assert m["rms_error"] < 1e-9 and m["segments"] == (21 if dof == "acp" else 7)
+    with pytest.raises(FairsplineError, match="mode=interpolate"):
+        pipeline.run_curve({"vertices": pts, "faces": None}, dof="acp", mode="approximate", segments=4)
+    sub = next(a for a in cli.build_parser()._actions if a.dest == "command").choices
+    dof = next(a for a in sub["curve"]._actions if a.dest == "dof")
+    assert tuple(dof.choices) == catalogue.CURVE.param("dof").choices and dof.default in (None, "adp")
 
 
 def test_every_curvature_field_runs_with_its_sign(sheet):

@@ -510,3 +510,90 @@ def masked_interpolation_free_ends(grid, mask, K, *, alpha=(1.0, 1.0), beta=(1.0
     Tm, Tk = T[:, ~known], T[:, known]
     Z[~known] = -np.linalg.solve(Tm.T @ K @ Tm, Tm.T @ K @ Tk @ Z[known])
     return (T @ Z).reshape(nu + p - 1, nv + p - 1, 3), Tm
+
+
+# --------------------------------------------------------------------------------------------
+# Fair interpolation with additional control points (ACP, the paper's baseline of Table 3 and
+# Fig. 4b): any knot vector, the basis by the Cox-de Boor recursion, energy (1) by Gauss quadrature
+# --------------------------------------------------------------------------------------------
+def cox_de_boor(x, knots, p: int, d: int = 0) -> np.ndarray:
+    """Dense (len(x), len(knots) - p - 1) matrix of B_{j,p}^(d)(x) on the knot vector ``knots``.
+
+    Degree 0 is the indicator of [t_j, t_{j+1}) (the last non-empty interval of the domain closed on the
+    right); higher degrees by the recursion B_{j,k} = w_{j,k} B_{j,k-1} + (1 - w_{j+1,k}) B_{j+1,k-1},
+    derivatives by B'_{j,k} = k (B_{j,k-1} / (t_{j+k} - t_j) - B_{j+1,k-1} / (t_{j+k+1} - t_{j+1})),
+    with 0/0 = 0.
+    """
+    x = np.atleast_1d(np.asarray(x, dtype=float))
+    t = np.asarray(knots, dtype=float)
+
+    def ratio(a, b):
+        return np.divide(a, b, out=np.zeros(np.broadcast(a, b).shape), where=b != 0)
+
+    def basis(k, dd):
+        if k == 0:
+            B = ((t[None, :-1] <= x[:, None]) & (x[:, None] < t[None, 1:])).astype(float)
+            end = t[-p - 1]  # the domain's right end belongs to its last interval
+            last = np.flatnonzero(t[:-1] < end)[-1]
+            B[x == end, :] = 0.0
+            B[x == end, last] = 1.0
+            return B
+        prev = basis(k - 1, dd - 1 if dd else 0)
+        j = np.arange(t.size - k - 1)
+        if dd:
+            return k * (ratio(prev[:, j], t[j + k] - t[j]) - ratio(prev[:, j + 1], t[j + k + 1] - t[j + 1]))
+        left = ratio(x[:, None] - t[j], t[j + k] - t[j]) * prev[:, j]
+        right = ratio(t[j + k + 1] - x[:, None], t[j + k + 1] - t[j + 1]) * prev[:, j + 1]
+        return left + right
+
+    if d > p:
+        return np.zeros((x.size, t.size - p - 1))
+    return basis(p, d)
+
+
+def quadrature_energy_matrix(knots, p: int, alpha: float, beta: float) -> np.ndarray:
+    """K = int alpha B'B'^T + beta B''B''^T over the domain [t_p, t_{n}] (eq. 1, 5), by Gauss-Legendre
+    quadrature of p + 2 nodes on every knot interval (exact: the integrands are polynomials of degree
+    at most 2p - 2 there)."""
+    t = np.asarray(knots, dtype=float)
+    xg, wg = np.polynomial.legendre.leggauss(p + 2)
+    n = t.size - p - 1
+    K = np.zeros((n, n))
+    for a, b in zip(t[p:n], t[p + 1 : n + 1]):
+        if b <= a:
+            continue
+        x = 0.5 * (a + b) + 0.5 * (b - a) * xg
+        w = 0.5 * (b - a) * wg
+        for weight, d in ((alpha, 1), (beta, 2)):
+            if weight:
+                D = cox_de_boor(x, t, p, d)
+                K += weight * (D.T * w) @ D
+    return K
+
+
+def acp_knots(params, p: int = 3) -> np.ndarray:
+    """The knots of fair interpolation with ACP: the data parameters and two more knots at the thirds of
+    every data interval, extended by p knots at each end spaced like the end intervals' thirds."""
+    u = np.asarray(params, dtype=float)
+    h = np.diff(u)
+    inner = np.sort(np.r_[u, u[:-1] + h / 3, u[:-1] + 2 * h / 3])
+    lo = inner[0] - (h[0] / 3) * np.arange(p, 0, -1)
+    hi = inner[-1] + (h[-1] / 3) * np.arange(1, p + 1)
+    return np.r_[lo, inner, hi]
+
+
+def fair_interpolate_acp(points, params, *, alpha=1.0, beta=1.0, p=3):
+    """Dense KKT of  min sum_d V_d^T K V_d  subject to  B V = P  on :func:`acp_knots` of ``params``.
+
+    Stationarity of the Lagrangian V^T K V - 2 Lambda^T (B V - P) gives [[K, B^T], [B, 0]] [V; -Lambda]
+    = [0; P].  Returns dict(V, knots, K, energy).
+    """
+    P = np.asarray(points, dtype=float)
+    knots = acp_knots(params, p)
+    K = quadrature_energy_matrix(knots, p, alpha, beta)
+    B = cox_de_boor(params, knots, p)
+    n, m = K.shape[0], B.shape[0]
+    M = np.block([[K, B.T], [B, np.zeros((m, m))]])
+    sol = np.linalg.solve(M, np.vstack([np.zeros((n, P.shape[1])), P]))
+    V = sol[:n]
+    return dict(V=V, knots=knots, K=K, energy=float(np.einsum("id,ij,jd->", V, K, V)))

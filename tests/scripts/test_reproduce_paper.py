@@ -34,9 +34,20 @@ def test_help_is_help_and_creates_nothing(tmp_path):
 def test_figures_are_written(tmp_path):
     r = _run(str(tmp_path / "figs"), cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    for name in ("fig4_table1.png", "fig5_table2.png"):
+    for name in ("fig4_table1.png", "fig5_table2.png", "fig6_face_profile.png", "fig7_surface.png"):
         assert (tmp_path / "figs" / name).stat().st_size > 10000
-    assert r.stdout.count("inflections:") == 6
+    assert (tmp_path / "figs" / "fig8_face_surface.png").stat().st_size > 10000
+    assert r.stdout.count("inflections:") == 8  # Figs. 4 and 5: three curves each; Fig. 6: two
+    # Fig. 4 per data interval: the paper's finding for ACP -- y falls in interval 1 (data 0 to 0.5) and
+    # inflections in intervals 6 and 7 -- and ADP's curve without the one in interval 6
+    lines = [ln for ln in r.stdout.splitlines() if "inflections per interval:" in ln]
+    assert len(lines) == 3
+    acp = next(ln for ln in lines if "with ACP" in ln)
+    adp = next(ln for ln in lines if "with ADP" in ln)
+    per = lambda ln: [int(c) for c in ln.split("inflections per interval:")[1].split("in interval 1")[0].split()]
+    assert len(per(acp)) == 8 and per(acp)[5] >= 1 and per(acp)[6] >= 1 and "y falls: yes" in acp
+    assert per(adp)[5] == 0
+    assert r.stdout.count("|mean curvature|") == 4  # Figs. 7 and 8: two surfaces each
 
 
 def test_without_matplotlib_names_the_render_extra(tmp_path):

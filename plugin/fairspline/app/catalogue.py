@@ -13,6 +13,7 @@ entry there is a new choice in every door (``tests/app/test_catalogue_sources.py
 * ``grid``: :data:`fairspline.scan.STRATEGIES` (``auto`` and the gridders of :data:`fairspline.scan.GRIDDERS`);
 * ``parameterization``: :data:`fairspline.core.parameterize.METHODS`;
 * ``smoothing``: :data:`fairspline.core.curves.SMOOTHING`;
+* ``dof``: :data:`fairspline.core.acp.DOFS`;
 * ``energy``: :data:`fairspline.core.energies.ENERGIES`;
 * ``curvature``: :data:`fairspline.app.fields.CURVATURE_FIELDS` and ``none``;
 * the scan and mesh file formats (:data:`SCAN_FORMATS`, :data:`MESH_FORMATS`, for the doors' help and
@@ -27,6 +28,7 @@ import json
 import os
 from dataclasses import dataclass, field
 
+from ..core.acp import DOFS
 from ..core.curves import SMOOTHING
 from ..core.energies import ENERGIES
 from ..core.errors import FairsplineError
@@ -465,6 +467,16 @@ CURVE = Filter(
             "interpolate: through every point; approximate: least segments meeting the tolerance.",
             label="Mode",
             choices=("interpolate", "approximate"),
+        ),
+        Param(
+            "dof",
+            "enum",
+            "adp",
+            "Degrees of freedom of the energy, for mode=interpolate: adp (additional data points inserted "
+            "where the points are sparse, Vassilev's scheme) or acp (additional control points: three "
+            "segments per interval, every control point free; the paper's baseline).",
+            label="Degrees of freedom",
+            choices=_default_first(DOFS, "adp"),
         ),
     )
     + _fit_params(

@@ -450,7 +450,9 @@ def run_curve(scan, progress=None, **params):
     kw["closed"] = closed  # a loop (given with its first point repeated, which the engine drops) has no seam
     _progress(progress, 0.1, f"fitting a fair curve to {len(pts)} points")
     if p["mode"] == "interpolate":
-        fit = interpolate_curve(pts, **kw)
+        fit = interpolate_curve(pts, dof=p["dof"], **kw)
+    elif p["dof"] != "adp":
+        raise FairsplineError(f"dof={p['dof']!r} is for mode=interpolate; give mode=interpolate or dof=adp")
     elif p["segments"]:
         fit = approximate_curve(pts, segments=p["segments"], smoothing=p["smoothing"], **kw)
     else:  # tolerance 0: the points' noise (core.noise)

@@ -8,12 +8,13 @@ points are sparse (Fig. 2), and over the free end conditions of interpolation (e
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .acp import acp_layout, check_dof
 from .bspline import UniformBSpline, check_degree, collocation, stiffness
 from .energies import check_weights
 from .errors import FairsplineError, FairsplineWarning
@@ -266,8 +267,10 @@ def _closed_points(pts, owner, closed):
     return pts, owner
 
 
-def interpolate_curve(points, *, alpha=1.0, beta=1.0, parameterization="chord", adp=True, degree=3, closed=False):
-    r"""Fair B-spline interpolation with additional data points (paper eq. 6-11).
+def interpolate_curve(
+    points, *, alpha=1.0, beta=1.0, parameterization="chord", adp=True, degree=3, closed=False, dof="adp"
+):
+    r"""Fair B-spline interpolation with additional data points (paper eq. 6-11), or control points.
 
     The measured points sit at the joints of a uniform spline with unit knot spacing; ADP are inserted
     where the points are sparse (``parameterization`` measures the gaps, Fig. 2) and, with the end
@@ -290,11 +293,18 @@ def interpolate_curve(points, *, alpha=1.0, beta=1.0, parameterization="chord", 
     closed : bool
         A closed curve (a periodic uniform B-spline, no seam): the last point joins the first, and a
         first point repeated at the end is dropped.
+    dof : {"adp", "acp"}
+        The degrees of freedom of the energy.  ``"adp"``: the inserted data points and the end conditions,
+        as above.  ``"acp"``: additional control points, the paper's baseline
+        (:mod:`fairspline.core.acp`): two more unit knots in every data interval, so the data sit at
+        t = 0, 3, 6, ... on L = 3(m - 1) segments (3m closed) and every control point is free;
+        ``adp`` and ``parameterization`` (checked) place nothing there.
 
     Returns
     -------
     CurveFit
-        ``fit.curve(t)`` for t in ``fit.curve.domain`` = (0, L), L = m + r - 1 (m + r when closed).
+        ``fit.curve(t)`` for t in ``fit.curve.domain`` = (0, L), L = m + r - 1 (m + r when closed); with
+        ``dof="acp"``, L = 3(m - 1) (3m closed) and no inserted points.
 
     References
     ----------
@@ -306,7 +316,11 @@ def interpolate_curve(points, *, alpha=1.0, beta=1.0, parameterization="chord", 
     pts, owner = _closed_points(pts, owner, closed)
     if closed and pts.shape[0] < 3:
         raise FairsplineError(f"{pts.shape[0]} distinct point(s): a closed curve needs at least 3")
-    layout = _layout(pts, parameterization, check_adp(adp), closed)
+    rule = check_adp(adp)
+    if check_dof(dof) == "acp":  # the same system on fixed knots; its extra unknowns are control points
+        fit = _fit(pts, acp_layout(pts.shape[0], closed), "interpolate", None, alpha, beta, degree, owner, closed)
+        return replace(fit, inserted=np.zeros(0), inserted_points=np.zeros((0, pts.shape[1])))
+    layout = _layout(pts, parameterization, rule, closed)
     return _fit(pts, layout, "interpolate", None, alpha, beta, degree, owner, closed)
 
 
