@@ -170,6 +170,22 @@ def test_curve_on_an_edge_layer(door):
     assert abs(np.median(k) - 10 / 101) < 0.01
 
 
+def test_curve_with_additional_control_points(door):
+    """dof=acp through the door: three segments per interval, through every point; a bad combination
+    leaves the MeshSet as it was."""
+    t = np.linspace(0, 2 * np.pi, 25)
+    pts = np.c_[np.cos(t) * 10, np.sin(t) * 10, t]
+    edges = np.c_[np.arange(len(pts) - 1), np.arange(1, len(pts))]
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=pts, edge_matrix=edges.astype(np.int32)), "helix")
+    before = snapshot(ms)
+    with pytest.raises(FairsplineError, match="mode=interpolate"):
+        ms.generate_fair_bspline_curve(dof="acp", mode="approximate")
+    assert_unchanged(ms, before)
+    out = ms.generate_fair_bspline_curve(dof="acp")
+    assert out["segments"] == 3 * (len(pts) - 1) and out["inserted"] == 0 and out["rms_error"] < 1e-9
+
+
 def test_grid_layer(face):
     out = face.generate_scan_parameter_grid()
     assert out["grid_strategy"] == "camera" and out["measured_cells"] > 80000
