@@ -41,12 +41,15 @@ def test_figures_are_written(tmp_path):
     # Fig. 4 per data interval: the paper's finding for ACP -- y falls in interval 1 (data 0 to 0.5) and
     # inflections in intervals 6 and 7 -- and ADP's curve without the one in interval 6
     lines = [ln for ln in r.stdout.splitlines() if "inflections per interval:" in ln]
-    assert len(lines) == 3
+    assert len(lines) == 4  # the three curves and ACP on ADP's parameters
     acp = next(ln for ln in lines if "with ACP" in ln)
     adp = next(ln for ln in lines if "with ADP" in ln)
     per = lambda ln: [int(c) for c in ln.split("inflections per interval:")[1].split("in interval 1")[0].split()]
     assert len(per(acp)) == 8 and per(acp)[5] >= 1 and per(acp)[6] >= 1 and "y falls: yes" in acp
     assert per(adp)[5] == 0
+    # ACP's freedom on ADP's parameters loses both defects: the parameter spacing, not the freedom, makes them
+    hybrid = next(ln for ln in lines if "ADP's parameters" in ln)
+    assert "y falls: no" in hybrid and per(hybrid)[5] == 0
     assert r.stdout.count("|mean curvature|") == 4  # Figs. 7 and 8: two surfaces each
 
 
