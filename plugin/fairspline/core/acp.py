@@ -11,7 +11,9 @@ Knots.  The energy is evaluated on uniform knots of unit spacing, where the pape
 :math:`t_i = 3i`.  That is what the paper can mean: its eq. (4) holds only on uniform knots, and it
 says that any other knots would need the energy integrated numerically, which it avoids.  The
 parameterization (chord, centripetal) therefore plays no part here: the data are spaced uniformly
-by index, as in fair interpolation without ADP.
+by index, as in fair interpolation without ADP.  (Read the other way, data at unit spacing and knots
+at their thirds, the parameter s = t/3 turns eq. (1) into :math:`3\alpha E_1 + 27\beta E_2` on the
+unit knots: the same scheme with beta/alpha nine times larger, ``alpha=1, beta=9`` here.)
 
 The problem.  With :math:`K = \alpha K_1 + \beta K_2` assembled over all L segments (eq. 5) and
 :math:`B_K` the collocation rows of the data parameters,
