@@ -110,7 +110,8 @@ def test_closed_acp_interpolates_on_3m_segments():
 
 
 def test_acp_is_linear_in_the_points():
-    """The banded solve: 20,000 points (60,000 segments) in the time a dense KKT could not take."""
+    """The banded solve takes 20,000 points: 59,997 segments, where the dense KKT would be a matrix of
+    80,000^2 doubles (51 GB)."""
     rng = np.random.default_rng(1)
     P = np.cumsum(rng.normal(size=(20000, 2)), axis=0)
     fit = fs.interpolate_curve(P, dof="acp")
