@@ -64,3 +64,47 @@ def _colors_u8(c, n, path):
     if c.shape[1] == 3:
         c = np.c_[c, np.full(n, 255, np.uint8)]
     return c
+
+
+def _fan(counts, flat):
+    """Fan-triangulate polygons given as their sizes ``counts`` (k,) (each >= 3) and their vertex
+    indices one after another in ``flat``: polygon i with vertices p0..p(n-1) becomes the triangles
+    (p0, pj, pj+1), j = 1..n-2, in order.  Returns (sum(counts) - 2k, 3) int64."""
+    counts = np.asarray(counts, np.int64)
+    flat = np.asarray(flat, np.int64)
+    if len(counts) and counts.min() == counts.max() == 3:
+        return flat.reshape(-1, 3)
+    start = np.cumsum(counts) - counts
+    ntri = counts - 2
+    first = np.repeat(start, ntri)
+    j = np.arange(int(ntri.sum())) - np.repeat(np.cumsum(ntri) - ntri, ntri) + 1
+    return np.stack([flat[first], flat[first + j], flat[first + j + 1]], axis=1)
+
+
+def _check_indices(path, idx, n, what, where=None):
+    """Refuse vertex indices outside 0..n-1, naming the first bad one (``where(k)`` says where item k
+    of ``idx`` is in the file): checked before anything indexes with them."""
+    idx = np.asarray(idx)
+    bad = np.flatnonzero((idx < 0) | (idx >= n))
+    if len(bad):
+        k = int(bad[0])
+        at = f" ({where(k)})" if where is not None else ""
+        raise _err(
+            path,
+            f"{what} refer to vertex {int(idx[k])}{at} but the file has {n} vertices (0..{n - 1}), so it is "
+            "truncated or corrupt",
+            "re-export the mesh",
+        )
+
+
+def _check_finite(path, v, where=None):
+    """Refuse NaN or infinite coordinates in a mesh format that has no missing-sample convention."""
+    bad = np.flatnonzero(~np.isfinite(v).all(axis=1))
+    if len(bad):
+        k = int(bad[0])
+        at = where(k) if where is not None else f"vertex {k}"
+        raise _err(
+            path,
+            f"holds a non-finite coordinate (NaN or infinity) at {at}, so its data is corrupt",
+            "re-export the mesh",
+        )

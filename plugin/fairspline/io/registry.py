@@ -19,8 +19,9 @@ numpy arrays in and out, every user error a FairsplineError.
     path, format
 
 Formats: PLY (ASCII and binary, parsed here with numpy so that the header counts are checked, the
-camera element is read and edge elements kept; polygons are fan-triangulated), OBJ / STL / OFF
-(pymeshlab, with the counts checked against the file), PTX (parsed here: the header's columns and
+camera element is read and edge elements kept; polygons are fan-triangulated), OBJ, OFF and STL
+(ASCII and binary; parsed here, every count and index checked, so that no file reaches a native
+loader unchecked), PTX (parsed here: the header's columns and
 rows must match the body; the header's 4x4 transform is applied; (0, 0, 0) points are missing),
 ``.npy`` / ``.npz`` height fields (npz arrays ``z`` or ``heights``, optional ``spacing``, ``origin``,
 ``nodata``) and ESRI ASCII grids (``.asc``).
@@ -36,7 +37,7 @@ import os
 import numpy as np
 
 from ..core.errors import FairsplineError
-from . import heightfield, meshes, ply, ptx
+from . import heightfield, obj, off, ply, ptx, stl
 from .base import _CORRUPT, _err
 
 __all__ = ["READERS", "WRITERS", "SCAN_FORMATS", "MESH_FORMATS", "read_scan"]
@@ -44,16 +45,16 @@ __all__ = ["READERS", "WRITERS", "SCAN_FORMATS", "MESH_FORMATS", "read_scan"]
 #: extension -> reader(path) returning the scan dict (see :func:`read_scan`)
 READERS = {
     ".ply": ply._read_ply,
-    ".obj": lambda p: meshes._read_pymeshlab(p, ".obj"),
-    ".stl": lambda p: meshes._read_pymeshlab(p, ".stl"),
-    ".off": lambda p: meshes._read_pymeshlab(p, ".off"),
+    ".obj": obj._read_obj,
+    ".stl": stl._read_stl,
+    ".off": off._read_off,
     ".ptx": ptx._read_ptx,
     ".npy": lambda p: heightfield._read_numpy(p, ".npy"),
     ".npz": lambda p: heightfield._read_numpy(p, ".npz"),
     ".asc": heightfield._read_asc,
 }
 #: extension -> writer(fh, vertices, faces, colours, quality, attributes, edges)
-WRITERS = {".ply": ply._write_ply, ".obj": meshes._write_obj, ".stl": meshes._write_stl}
+WRITERS = {".ply": ply._write_ply, ".obj": obj._write_obj, ".stl": stl._write_stl}
 SCAN_FORMATS = tuple(READERS)
 MESH_FORMATS = tuple(WRITERS)
 

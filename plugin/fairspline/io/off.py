@@ -1,0 +1,121 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""OFF (Object File Format, ASCII): parsed here with numpy, every count and index checked, so that no
+native loader ever sees an unchecked file (pymeshlab's corrupts its heap on out-of-range indices).
+
+Accepted: the ``OFF``, ``COFF``, ``NOFF``, ``CNOFF``, ``STOFF`` (and such) keywords, the counts on the
+keyword's line or the next, ``#`` comments, per-vertex extras (normals, colours, texture coordinates)
+and per-face colours, which are ignored.  Polygons are fan-triangulated.  Refused: binary OFF, 4-D and
+n-D vertices, a face with fewer than 3 vertices or an index outside the vertices, and a file holding
+more or fewer lines than its header declares (one duplicated vertex line shifts the face block).
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+
+from .base import _check_finite, _check_indices, _check_mesh, _err, _fan
+
+_KEYWORD = re.compile(r"(ST)?C?N?(4)?(n)?OFF")
+_MAX_FACE_EXTRAS = 4  # a face's colour: an index, RGB or RGBA
+
+
+def _read_off(path):
+    with open(path, "rb") as fh:
+        raw = fh.read()
+    if b"\0" in raw:
+        raise _err(path, "holds binary data; only ASCII OFF is read", "convert it to ASCII OFF, PLY or OBJ")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise _err(
+            path, f"holds bytes that are not text (at byte {e.start}), so it is corrupt", "re-export it"
+        ) from None
+    lines = []  # (line number, tokens) of the lines that hold data
+    for no, line in enumerate(text.splitlines(), 1):
+        tok = line.split("#", 1)[0].split()
+        if tok:
+            lines.append((no, tok))
+    if not lines or not _KEYWORD.fullmatch(lines[0][1][0]):
+        raise _err(path, "is not an OFF file (no OFF keyword)", "check the file or its extension")
+    key = _KEYWORD.fullmatch(lines[0][1][0])
+    if key.group(2) or key.group(3):
+        raise _err(path, f"is {lines[0][1][0]}: vertices of other than 3 dimensions", "convert it to 3-D OFF")
+    head = lines[0][1][1:]
+    pos = 1
+    if head[:1] == ["BINARY"]:
+        raise _err(path, "is binary OFF; only ASCII OFF is read", "convert it to ASCII OFF, PLY or OBJ")
+    if not head:
+        if len(lines) < 2:
+            raise _err(path, "has no OFF counts line (vertices, faces, edges)", "re-export it")
+        head, pos = lines[1][1], 2
+    try:
+        if len(head) not in (2, 3):
+            raise ValueError
+        nv, nf = int(head[0]), int(head[1])
+        if nv < 0 or nf < 0 or (len(head) == 3 and int(head[2]) < 0):
+            raise ValueError
+    except ValueError:
+        raise _err(
+            path, f"has a bad OFF header {' '.join(head)!r} (expected vertex, face and edge counts)", "re-export it"
+        ) from None
+    body = lines[pos:]
+    if len(body) != nv + nf:
+        more = len(body) > nv + nf
+        raise _err(
+            path,
+            f"{'holds more' if more else 'is truncated: it holds fewer'} data lines ({len(body)}) than its header "
+            f"declares ({nv} vertices + {nf} faces)"
+            + (", so a line is duplicated or a count is wrong" if more else ""),
+            "re-export or re-copy it",
+        )
+    vert, face = body[:nv], body[nv:]
+    short = [no for no, tok in vert if len(tok) < 3]
+    if short:
+        raise _err(path, f"line {short[0]} is not an OFF vertex (x y z expected)", "re-export it")
+    try:
+        v = np.array([tok[:3] for _, tok in vert], dtype=np.float64).reshape(-1, 3)
+    except ValueError:
+        no = next(no for no, tok in vert if not _all_floats(tok[:3]))
+        raise _err(path, f"line {no} holds a vertex coordinate that is not a number", "re-export it") from None
+    _check_finite(path, v, lambda k: f"line {vert[k][0]}")
+    counts = np.zeros(nf, np.int64)
+    flat = []
+    for i, (no, tok) in enumerate(face):
+        try:
+            k = int(tok[0])
+            idx = [int(t) for t in tok[1 : 1 + k]]
+        except ValueError:
+            raise _err(path, f"line {no} is not an OFF face (a count and integer indices)", "re-export it") from None
+        if k < 3 or len(idx) < k or len(tok) - 1 - k > _MAX_FACE_EXTRAS:
+            raise _err(
+                path,
+                f"line {no} is not an OFF face of 3 or more vertices ({' '.join(tok)[:60]!r})",
+                "re-export it; a duplicated or missing vertex line shifts the faces",
+            )
+        counts[i] = k
+        flat.extend(idx)
+    faces = None
+    if nf:
+        try:
+            flat = np.array(flat, dtype=np.int64)
+        except OverflowError:  # beyond int64: out of range, whatever the vertex count
+            raise _err(
+                path, f"has a face index beyond 2**63 but {nv} vertices, so it is corrupt", "re-export it"
+            ) from None
+        starts = np.cumsum(counts) - counts
+        _check_indices(
+            path, flat, nv, "faces", lambda k: f"line {face[int(np.searchsorted(starts, k, 'right')) - 1][0]}"
+        )
+        faces = _fan(counts, flat)
+    _check_mesh(path, v, faces)
+    return {"vertices": v, "faces": faces}
+
+
+def _all_floats(tok):
+    try:
+        [float(t) for t in tok]
+    except ValueError:
+        return False
+    return True
