@@ -118,6 +118,21 @@ def _write_cad(filt, result, paths, inputs, overwrite, into=None):
 # ----------------------------------------------------------------------------- in memory
 
 
+@contextlib.contextmanager
+def _degenerate_is_bad_input():
+    """A singular or non-convergent linear system that a stage did not foresee comes from the data (points
+    that coincide or line up, a vertex far from the rest, a grid one cell wide): one line saying so."""
+    from numpy.linalg import LinAlgError
+
+    try:
+        yield
+    except LinAlgError as e:
+        raise FairsplineError(
+            f"the data is degenerate: a linear system of the fit is singular ({e}); check for coincident or "
+            "collinear points, a stray vertex far from the rest, or a grid only one cell wide"
+        ) from None
+
+
 def run_scan(filt, scan, params=None, *, progress=None, overwrite=False, input_paths=(), write_cad=True):
     """Run a catalogue filter on a scan dict: the in-memory unit of work of every door.
 
@@ -160,7 +175,7 @@ def run_scan(filt, scan, params=None, *, progress=None, overwrite=False, input_p
     cad_paths = _cad_paths(filt, checked, list(input_paths), overwrite)
     notices, others = [], []
     t0 = time.perf_counter()
-    with _collect_warnings(notices, others), _one_blas_thread():
+    with _collect_warnings(notices, others), _one_blas_thread(), _degenerate_is_bad_input():
         result = filt.runner()(scan, progress=progress, **checked)
     if not isinstance(result, dict) or not isinstance(result.get("layers"), (list, tuple)) or not result["layers"]:
         raise RuntimeError(f"{filt.run} returned {type(result).__name__}, not a dict with a non-empty 'layers' list")

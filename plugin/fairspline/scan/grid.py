@@ -50,7 +50,32 @@ def _as_vertices(vertices):
         raise FairsplineError(f"vertices must be an (n, 3) array, got shape {v.shape}; pass x, y, z per row")
     if len(v) == 0:
         raise FairsplineError("the scan has no vertices; check that the file holds points")
+    _check_range(v)
     return v
+
+
+#: the largest coordinate extent the fits can square and multiply in double precision with room to spare
+#: (sums of squares of n coordinates, products of the energy's matrices: about 1e308 / n)
+_MAX_EXTENT = 1e150
+
+
+def _check_range(v):
+    """Refuse coordinates whose extent the fits' squares would overflow (one clear line, before the work).
+
+    The stages centre the data and scale it by its extent where they form normal equations, so large
+    offsets are harmless; an extent beyond :data:`_MAX_EXTENT` is not (its squares overflow), nor one so
+    small against the offset that the coordinates no longer differ in double precision."""
+    if np.isinf(v).any():
+        raise FairsplineError("the scan holds infinite coordinates; remove them or re-export the scan")
+    ok = np.isfinite(v).all(axis=1)
+    if not ok.any():
+        return  # no measured vertex: the strategies say so in their own words
+    extent = float(np.max(v[ok].max(axis=0) - v[ok].min(axis=0)))
+    if not extent <= _MAX_EXTENT:
+        raise FairsplineError(
+            f"the coordinates span {extent:.3g} units, beyond what the fits can square in double precision "
+            f"({_MAX_EXTENT:.0e}); a vertex is corrupt or the units are wrong: remove it or rescale the scan"
+        )
 
 
 def _as_faces(faces, n):
@@ -156,7 +181,11 @@ def _canonical_axes(v, idx):
     """
     pick = np.linspace(0, len(idx) - 1, min(len(idx), 20000)).astype(np.int64)
     rel = (idx[pick] - idx[pick].mean(axis=0)).astype(np.float64)
-    A = np.linalg.solve(rel.T @ rel, rel.T @ (v[pick] - v[pick].mean(axis=0)))  # X ~ A^T [i, j] about the means
+    # about the means and in units of the data's extent, so that far-off or huge coordinates do not
+    # swamp the normal equations; least squares, so that a lattice one cell wide is not a singular matrix
+    x = v[pick] - v[pick].mean(axis=0)
+    x /= max(float(np.abs(x).max()), 1e-300)
+    A = np.linalg.lstsq(rel, x, rcond=None)[0]  # X ~ A^T [i, j]
     unit = A / np.maximum(np.linalg.norm(A, axis=1, keepdims=True), 1e-300)
     out = idx.copy()
     if abs(unit[1, 0]) > abs(unit[0, 0]):
