@@ -357,7 +357,7 @@ def run_file(
         Bad parameters, a bad or unreadable scan, or an output that may not be written; checked before
         the fit where possible.  No output is left half-written or without the others.
     """
-    from ..io import check_output, read_scan, save_spline, staged_outputs, write_json
+    from ..io import check_holds, check_output, read_scan, save_spline, staged_outputs, write_json
 
     filt = _filter(filt)
     t0 = time.perf_counter()
@@ -401,6 +401,8 @@ def run_file(
     paths = layer_paths(output, result["layers"])
     for path in paths[1:]:  # the extra layers' files too, before the first write
         check_output(path, overwrite=overwrite, input_paths=inputs)
+    for path, layer in zip(paths, result["layers"]):  # and what each format can hold (STL: triangles only)
+        check_holds(path, layer.get("faces"), layer.get("edges"))
     taken = {os.path.abspath(os.fspath(p)) for p, _ in wanted}
     for path in paths[1:]:
         if os.path.abspath(path) in taken:

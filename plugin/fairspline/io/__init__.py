@@ -5,7 +5,16 @@ A reader or a writer is one entry of :mod:`fairspline.io.registry`; the output p
 never onto an input) is :mod:`fairspline.io.output`.
 """
 
-from .output import OutputExistsError, atomic_path, check_output, jsonable, staged_outputs, write_json, write_mesh
+from .output import (
+    OutputExistsError,
+    atomic_path,
+    check_holds,
+    check_output,
+    jsonable,
+    staged_outputs,
+    write_json,
+    write_mesh,
+)
 from .registry import MESH_FORMATS, READERS, SCAN_FORMATS, WRITERS, read_scan
 from .spline import load_spline, save_spline
 
@@ -17,6 +26,7 @@ __all__ = [
     "save_spline",
     "load_spline",
     "check_output",
+    "check_holds",
     "atomic_path",
     "staged_outputs",
     "OutputExistsError",

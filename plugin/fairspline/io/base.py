@@ -3,16 +3,20 @@
 
 from __future__ import annotations
 
+import lzma
 import struct
 import tokenize
 import zipfile
+import zlib
 
 import numpy as np
 
 from ..core.errors import FairsplineError
 
-# what a truncated or corrupt file makes the parsers raise: numpy, struct, zipfile (.npz) and the .npy
-# header's tokenizer raise these rather than ValueError
+# what a truncated or corrupt file makes the parsers raise: numpy, struct, zipfile and zlib (.npz, a
+# damaged deflate stream), the .npy header's tokenizer and parser, and text decoding raise these rather
+# than ValueError (OSError covers gzip.BadGzipFile; RuntimeError and NotImplementedError are zipfile's
+# "encrypted" and "compression method" for a flipped flag bit)
 _CORRUPT = (
     OSError,
     ValueError,
@@ -21,9 +25,13 @@ _CORRUPT = (
     struct.error,
     KeyError,
     IndexError,
+    OverflowError,
     zipfile.BadZipFile,
+    zlib.error,
+    lzma.LZMAError,
     tokenize.TokenError,
     SyntaxError,
+    RuntimeError,
 )
 
 

@@ -11,8 +11,22 @@ import numpy as np
 from .base import _CORRUPT, _err
 
 
+def _real(path, name, a):
+    """``a`` as an array of real numbers; complex, text, structured and other dtypes refused by name
+    (numpy would drop an imaginary part with only a warning)."""
+    a = np.asarray(a)
+    if a.dtype.kind not in "biuf":
+        raise _err(
+            path,
+            f"holds {name} of dtype {a.dtype} ({'complex' if a.dtype.kind == 'c' else 'not real'} numbers)",
+            f"save {name} as real numbers (for complex data choose the part you mean: .real, .imag or abs())",
+        )
+    return a
+
+
 def _heightfield(path, z, spacing=1.0, origin=(0.0, 0.0), nodata=None):
-    z = np.asarray(z)
+    z = _real(path, "the height field", z)
+    spacing, origin = _real(path, "spacing", spacing), _real(path, "origin", origin)
     if z.ndim != 2 or min(z.shape) < 2 or not np.issubdtype(z.dtype, np.number):
         raise _err(
             path,
@@ -68,7 +82,7 @@ def _read_numpy(path, ext):
             z = obj[zk]
             spacing = obj["spacing"] if "spacing" in keys else 1.0
             origin = obj["origin"] if "origin" in keys else (0.0, 0.0)
-            nodata = float(np.asarray(obj["nodata"]).reshape(-1)[0]) if "nodata" in keys else None
+            nodata = float(_real(path, "nodata", obj["nodata"]).reshape(-1)[0]) if "nodata" in keys else None
         except (NotImplementedError, RuntimeError) as e:  # zipfile: a flipped flag bit reads as encrypted/patched
             raise _err(path, f"holds a damaged zip entry ({e})", "save it again with numpy.savez") from None
     return _heightfield(path, z, spacing, origin, nodata)

@@ -17,7 +17,16 @@ from ..core.errors import FairsplineError
 from .base import _colors_u8
 from .registry import MESH_FORMATS, WRITERS
 
-__all__ = ["check_output", "atomic_path", "staged_outputs", "OutputExistsError", "jsonable", "write_json", "write_mesh"]
+__all__ = [
+    "check_output",
+    "check_holds",
+    "atomic_path",
+    "staged_outputs",
+    "OutputExistsError",
+    "jsonable",
+    "write_json",
+    "write_mesh",
+]
 
 
 class OutputExistsError(FairsplineError):
@@ -231,6 +240,26 @@ def write_json(path, data, *, overwrite=False, input_paths=()):
     return path
 
 
+def check_holds(path, faces=None, edges=None):
+    """Refuse a mesh its format cannot hold: STL holds triangles only, so neither edges (a curve) nor
+    points alone.  Checked before anything is written, naming the file the user asked for.
+
+    Parameters
+    ----------
+    path : str or PathLike
+    faces, edges : array_like or None
+        The mesh's faces and edges (None or empty for none).
+    """
+    if os.path.splitext(os.fspath(path))[1].lower() != ".stl":
+        return
+    if edges is not None and np.size(edges):
+        raise FairsplineError(f"{os.fspath(path)}: STL cannot hold edges (a curve); write .ply or .obj")
+    if faces is None or not np.size(faces):
+        raise FairsplineError(
+            f"{os.fspath(path)}: STL holds only triangles and this result has none (only points); write .ply or .obj"
+        )
+
+
 def write_mesh(
     path,
     vertices,
@@ -272,7 +301,11 @@ def write_mesh(
         The path written.
     """
     path, ext, folder = check_output(path, overwrite=overwrite, input_paths=input_paths)
-    v = np.asarray(vertices, np.float64)
+    v = np.asarray(vertices)
+    for name, a in (("vertices", v), ("vertex_quality", vertex_quality)):
+        if a is not None and np.asarray(a).dtype.kind not in "biuf":  # complex would lose its imaginary part
+            raise FairsplineError(f"{path}: {name} must be real numbers, got dtype {np.asarray(a).dtype}")
+    v = v.astype(np.float64, copy=False)
     if v.ndim != 2 or v.shape[1] != 3 or not np.all(np.isfinite(v)):
         raise FairsplineError(f"{path}: vertices must be a finite (n, 3) array, got shape {v.shape}")
     n = len(v)
@@ -290,6 +323,10 @@ def write_mesh(
     e = e.reshape(-1, 2).astype(np.int64)
     if e.size and ext == ".stl":
         raise FairsplineError(f"{path}: STL cannot hold edges (a curve); write .ply or .obj")
+    if not f.size and ext == ".stl":
+        raise FairsplineError(
+            f"{path}: STL holds only triangles and this result has none (only points); write .ply or .obj"
+        )
     col = None if vertex_colors is None else _colors_u8(vertex_colors, n, path)
     q = None
     if vertex_quality is not None:

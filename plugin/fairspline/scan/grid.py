@@ -45,7 +45,10 @@ class ScanGrid:
 
 
 def _as_vertices(vertices):
-    v = np.asarray(vertices, dtype=np.float64)
+    v = np.asarray(vertices)
+    if v.dtype.kind not in "biuf":  # a complex array would lose its imaginary part with only a warning
+        raise FairsplineError(f"vertices must be real numbers, got dtype {v.dtype}; pass x, y, z as floats")
+    v = v.astype(np.float64, copy=False)
     if v.ndim != 2 or v.shape[1] != 3:
         raise FairsplineError(f"vertices must be an (n, 3) array, got shape {v.shape}; pass x, y, z per row")
     if len(v) == 0:
