@@ -56,6 +56,7 @@ __all__ = [
     "door",
     "install",
     "layer_to_mesh",
+    "load_scan",
     "plugin_install_dir",
     "plugin_path",
     "raw_apply_filter",
@@ -348,6 +349,50 @@ def scan_from_mesh(mesh):
         "heightfield": None,
         "path": None,
     }
+
+
+def load_scan(ms, path):
+    """Load a scan file into ``ms`` as a new current layer, through fairspline's readers, never
+    pymeshlab's: the file is parsed and checked (counts, indices, finite coordinates) in Python, and only
+    then handed over as arrays (``pymeshlab.Mesh(vertices, faces)``), so no corrupt file reaches native
+    code in this process.  Use it instead of ``ms.load_new_mesh`` for files nobody checked.
+
+    Parameters
+    ----------
+    ms : pymeshlab.MeshSet
+    path : str or PathLike
+        A scan in one of :data:`fairspline.io.SCAN_FORMATS` (its NaN rows, the missing samples of
+        organised scans, are left out, and the faces and edges renumbered).
+
+    Returns
+    -------
+    int
+        The new layer's id.
+
+    Raises
+    ------
+    FairsplineMeshLabError
+        The file cannot be read or is corrupt (one line naming it); ``ms`` is unchanged.
+    """
+    from ..io import read_scan
+
+    try:
+        scan = read_scan(path)
+    except FairsplineError as exc:
+        raise FairsplineMeshLabError(str(exc)) from None
+    keep = np.flatnonzero(scan["valid"])
+    new = np.full(len(scan["vertices"]), -1, np.int64)
+    new[keep] = np.arange(len(keep))
+    kw = {"vertex_matrix": np.ascontiguousarray(scan["vertices"][keep], np.float64)}
+    for key, width in (("faces", 3), ("edges", 2)):
+        a = scan.get(key)
+        if a is not None and len(a):
+            a = new[a]
+            a = a[(a >= 0).all(axis=1)]
+            if len(a):
+                kw["face_matrix" if key == "faces" else "edge_matrix"] = np.ascontiguousarray(a, np.int32)
+    ms.add_mesh(pymeshlab.Mesh(**kw), os.path.splitext(os.path.basename(os.fspath(path)))[0])
+    return ms.current_mesh_id()
 
 
 def layer_to_mesh(layer):

@@ -35,6 +35,10 @@ _CORRUPT = (
 )
 
 
+#: coordinates beyond this are corrupt data, not a scan (a flipped exponent bit), in every reader
+_ABSURD = 1e30
+
+
 def _err(path, what, todo):
     return FairsplineError(f"{path}: {what}; {todo}")
 
@@ -49,7 +53,7 @@ def _check_mesh(path, v, faces, edges=None):
         raise _err(path, "holds infinite vertex coordinates, so its data is corrupt", "re-export the scan")
     if not np.isfinite(v).any(axis=1).any():
         raise _err(path, "holds only NaN vertex coordinates (no measured point)", "check the scan")
-    if np.nanmax(np.abs(v)) > 1e30:
+    if np.nanmax(np.abs(v)) > _ABSURD:
         raise _err(
             path, "holds absurdly large coordinates (> 1e30), so its binary data is corrupt", "re-export the scan"
         )

@@ -8,7 +8,7 @@ import re
 
 import numpy as np
 
-from .base import _CORRUPT, _err
+from .base import _ABSURD, _CORRUPT, _err
 
 
 def _real(path, name, a):
@@ -45,6 +45,8 @@ def _heightfield(path, z, spacing=1.0, origin=(0.0, 0.0), nodata=None):
     valid = np.isfinite(z)
     if nodata is not None:
         valid &= z != float(nodata)
+    if valid.any() and np.abs(z[valid]).max() > _ABSURD:
+        raise _err(path, f"holds absurdly large heights (> {_ABSURD:.0e}), so its data is corrupt", "re-export it")
     ny, nx = z.shape
     X, Y = np.meshgrid(og[0] + np.arange(nx) * sp[0], og[1] + np.arange(ny) * sp[1])
     v = np.stack([X, Y, np.where(valid, z, np.nan)], axis=-1).reshape(-1, 3)

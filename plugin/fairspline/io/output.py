@@ -321,12 +321,9 @@ def write_mesh(
     ):
         raise FairsplineError(f"{path}: edges must be (e, 2) integer indices into the {n} vertices")
     e = e.reshape(-1, 2).astype(np.int64)
-    if e.size and ext == ".stl":
-        raise FairsplineError(f"{path}: STL cannot hold edges (a curve); write .ply or .obj")
-    if not f.size and ext == ".stl":
-        raise FairsplineError(
-            f"{path}: STL holds only triangles and this result has none (only points); write .ply or .obj"
-        )
+    check_holds(path, f, e)
+    if ext == ".stl" and len(v) and np.abs(v).max() > np.finfo(np.float32).max:
+        raise FairsplineError(f"{path}: coordinates beyond STL's single precision (3.4e38); write .ply or .obj")
     col = None if vertex_colors is None else _colors_u8(vertex_colors, n, path)
     q = None
     if vertex_quality is not None:
