@@ -7,7 +7,9 @@
 For users who write their own pipelines with pymeshlab filters around ours.  ``import
 fairspline.meshlab`` adds ``generate_fair_bspline_surface`` (and the other catalogue filters) to
 ``pymeshlab.MeshSet``; the filter adds the surface as a new current layer and returns a dict of
-measurements.  For many scans on several cores or a cluster, ``fairspline batch`` does the same
+measurements.  The scans are read by ``fairspline.meshlab.load_scan`` (parsed and checked in Python,
+handed to pymeshlab as arrays), so a corrupt file is one failed scan, not a crashed process.  For many
+scans on several cores or a cluster, ``fairspline batch`` does the same
 with a process pool or Dask, resume and a report.
 """
 
@@ -17,10 +19,10 @@ import sys
 
 import pymeshlab
 
-import fairspline.meshlab  # noqa: F401  (adds the fairspline filters to pymeshlab.MeshSet)
+import fairspline.meshlab  # adds the fairspline filters to pymeshlab.MeshSet
 from fairspline import FairsplineError
 
-SCANS = (".ply", ".obj", ".stl", ".off")
+SCANS = (".ply", ".obj", ".stl", ".off", ".ptx")
 
 
 def main(argv=None):
@@ -38,7 +40,7 @@ def main(argv=None):
             continue
         ms = pymeshlab.MeshSet()
         try:
-            ms.load_new_mesh(os.path.join(scans, name))
+            fairspline.meshlab.load_scan(ms, os.path.join(scans, name))  # not ms.load_new_mesh: files nobody checked
             # any pymeshlab clean-up first, e.g. ms.meshing_remove_duplicate_vertices()
             out = ms.generate_fair_bspline_surface(tolerance=args.tolerance, curvature="mean")
             ms.save_current_mesh(os.path.join(outdir, stem + "_fair.ply"))
