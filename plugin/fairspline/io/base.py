@@ -120,3 +120,27 @@ def _check_finite(path, v, where=None):
             f"holds a non-finite coordinate (NaN or infinity) at {at}, so its data is corrupt",
             "re-export the mesh",
         )
+
+
+def _text(path, raw, what, encoding="utf-8"):
+    """The text of a text format's file: NUL bytes (binary data) and undecodable bytes refused, naming
+    the format ``what`` and the first bad byte."""
+    if b"\0" in raw:
+        raise _err(path, f"holds binary data, not {what} text", "check the file or its extension")
+    try:
+        return raw.decode(encoding)
+    except UnicodeDecodeError as e:
+        raise _err(
+            path,
+            f"holds bytes that are not {encoding} text (at byte {e.start}), so it is not {what} or it is corrupt",
+            "re-export it",
+        ) from None
+
+
+def _floats(tokens):
+    """Whether every one of ``tokens`` reads as a number (to find the line a vectorised parse failed on)."""
+    try:
+        np.array(list(tokens), dtype=np.float64)
+    except ValueError:
+        return False
+    return True

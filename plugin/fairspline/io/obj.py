@@ -15,7 +15,7 @@ import re
 
 import numpy as np
 
-from .base import _check_finite, _check_mesh, _err, _fan
+from .base import _check_finite, _check_mesh, _err, _fan, _floats, _text
 
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 _MIN_TOKENS = {"v": 4, "vn": 4, "vt": 2, "vp": 2, "f": 4, "l": 3, "p": 2}
@@ -23,17 +23,7 @@ _MIN_TOKENS = {"v": 4, "vn": 4, "vt": 2, "vp": 2, "f": 4, "l": 3, "p": 2}
 
 def _read_obj(path):
     with open(path, "rb") as fh:
-        raw = fh.read()
-    if b"\0" in raw:
-        raise _err(path, "holds binary data, not OBJ text", "check the file or its extension")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise _err(
-            path,
-            f"holds bytes that are not text (at byte {e.start}), so it is not an OBJ file or it is corrupt",
-            "re-export it",
-        ) from None
+        text = _text(path, fh.read(), "OBJ")
     counts = {"v": 0, "vt": 0, "vn": 0}
     nums = {"v": ([], []), "vt": ([], []), "vn": ([], []), "vp": ([], [])}  # number strings, line numbers
     polys = {"f": ([], [], []), "l": ([], [], [])}  # sizes, (index string, vertices so far), line numbers
@@ -106,14 +96,6 @@ def _read_obj(path):
             out["edges"] = np.stack([flat[seg], flat[seg + 1]], axis=1)
     _check_mesh(path, v, out["faces"], out.get("edges"))
     return out
-
-
-def _floats(tok):
-    try:
-        np.array(list(tok), dtype=np.float64)
-    except ValueError:
-        return False
-    return True
 
 
 def _bad_line(path, no, line):

@@ -15,7 +15,7 @@ import re
 
 import numpy as np
 
-from .base import _check_finite, _check_indices, _check_mesh, _err, _fan
+from .base import _check_finite, _check_indices, _check_mesh, _err, _fan, _floats, _text
 
 _KEYWORD = re.compile(r"(ST)?C?N?(4)?(n)?OFF")
 _MAX_FACE_EXTRAS = 4  # a face's colour: an index, RGB or RGBA
@@ -23,15 +23,7 @@ _MAX_FACE_EXTRAS = 4  # a face's colour: an index, RGB or RGBA
 
 def _read_off(path):
     with open(path, "rb") as fh:
-        raw = fh.read()
-    if b"\0" in raw:
-        raise _err(path, "holds binary data; only ASCII OFF is read", "convert it to ASCII OFF, PLY or OBJ")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise _err(
-            path, f"holds bytes that are not text (at byte {e.start}), so it is corrupt", "re-export it"
-        ) from None
+        text = _text(path, fh.read(), "ASCII OFF")
     lines = []  # (line number, tokens) of the lines that hold data
     for no, line in enumerate(text.splitlines(), 1):
         tok = line.split("#", 1)[0].split()
@@ -77,7 +69,7 @@ def _read_off(path):
     try:
         v = np.array([tok[:3] for _, tok in vert], dtype=np.float64).reshape(-1, 3)
     except ValueError:
-        no = next(no for no, tok in vert if not _all_floats(tok[:3]))
+        no = next(no for no, tok in vert if not _floats(tok[:3]))
         raise _err(path, f"line {no} holds a vertex coordinate that is not a number", "re-export it") from None
     _check_finite(path, v, lambda k: f"line {vert[k][0]}")
     counts = np.zeros(nf, np.int64)
@@ -111,11 +103,3 @@ def _read_off(path):
         faces = _fan(counts, flat)
     _check_mesh(path, v, faces)
     return {"vertices": v, "faces": faces}
-
-
-def _all_floats(tok):
-    try:
-        [float(t) for t in tok]
-    except ValueError:
-        return False
-    return True

@@ -16,7 +16,7 @@ import struct
 
 import numpy as np
 
-from .base import _check_finite, _check_mesh, _err
+from .base import _check_finite, _check_mesh, _err, _floats, _text
 
 _RECORD = np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("a", "<u2")])
 _NUM = r"(\S+)"
@@ -62,12 +62,7 @@ def _read_stl(path):
 
 
 def _ascii(path, data):
-    try:
-        text = data.decode("ascii")
-    except UnicodeDecodeError as e:
-        raise _err(
-            path, f"holds bytes that are not ASCII (at byte {e.start}), so it is corrupt", "re-export it"
-        ) from None
+    text = _text(path, data, "ASCII STL", "ascii")
     found = _FACET.findall(text)
     declared = len(re.findall(r"\bfacet\b", text, re.IGNORECASE))
     if declared != len(found):
@@ -85,14 +80,6 @@ def _ascii(path, data):
         k = next(i for i, f in enumerate(found) if not _floats(f))
         raise _err(path, f"facet {k} holds a vertex coordinate that is not a number", "re-export it") from None
     return corners, lambda k: f"facet {k // 3}"
-
-
-def _floats(tok):
-    try:
-        [float(t) for t in tok]
-    except ValueError:
-        return False
-    return True
 
 
 def _unique_rows(a):
