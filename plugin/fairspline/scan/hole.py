@@ -240,12 +240,13 @@ def hole_grid(vertices, loop, ring_faces, ring_vertices, cell):
     used = np.unique(F)
     lo = xy[used].min(0) - cell
     hi = xy[used].max(0) + cell
-    shape = tuple(int(s) for s in np.ceil((hi - lo) / cell).astype(np.int64) + 1)
-    if shape[0] * shape[1] > 4_000_000:
+    cells = np.ceil((hi - lo) / cell) + 1  # in floats: a far-off vertex would overflow int64 into a negative size
+    if not np.all(np.isfinite(cells)) or cells[0] * cells[1] > 4_000_000:
         raise OpenHole(
-            f"too large to resample: its grid would have {shape[0]} x {shape[1]} cells (give a smaller "
+            f"too large to resample: its grid would have {cells[0]:.0f} x {cells[1]:.0f} cells (give a smaller "
             "max_hole_size, or fewer rings)"
         )
+    shape = (int(cells[0]), int(cells[1]))
     heights, count = _rasterize(xy, h, F, lo, cell, shape)
     if (count > 1).any():
         raise OpenHole(
