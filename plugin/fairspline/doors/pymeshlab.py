@@ -384,13 +384,13 @@ def load_scan(ms, path):
     new = np.full(len(scan["vertices"]), -1, np.int64)
     new[keep] = np.arange(len(keep))
     kw = {"vertex_matrix": np.ascontiguousarray(scan["vertices"][keep], np.float64)}
-    for key, width in (("faces", 3), ("edges", 2)):
+    for key, name in (("faces", "face_matrix"), ("edges", "edge_matrix")):
         a = scan.get(key)
         if a is not None and len(a):
             a = new[a]
-            a = a[(a >= 0).all(axis=1)]
+            a = a[(a >= 0).all(axis=1)]  # those touching a missing sample go with it
             if len(a):
-                kw["face_matrix" if key == "faces" else "edge_matrix"] = np.ascontiguousarray(a, np.int32)
+                kw[name] = np.ascontiguousarray(a, np.int32)
     ms.add_mesh(pymeshlab.Mesh(**kw), os.path.splitext(os.path.basename(os.fspath(path)))[0])
     return ms.current_mesh_id()
 
