@@ -404,7 +404,10 @@ def run_file(
     for path, draw in renders:
         writes.append((path, lambda tmp, draw=draw: draw(tmp, result, scan)))
     rep = None
-    with staged_outputs([p for p, _ in writes] + cad_paths + ([report_path] if report_path else [])) as tmps:
+    staged = [p for p, _ in writes] + cad_paths + ([report_path] if report_path else [])
+    again = [overwrite] * len(writes) + [cad_overwrite] * len(cad_paths) + [overwrite] * bool(report_path)
+    # without overwrite, a file another run wrote since the checks above is refused, not replaced
+    with staged_outputs(staged, overwrite=again) as tmps:
         for (_, write), tmp in zip(writes, tmps):
             with _collect_warnings(result["notices"], result["warnings"]):
                 write(tmp)

@@ -5,6 +5,7 @@ and an existing file is replaced only when asked."""
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import re
 import signal
@@ -81,7 +82,7 @@ def check_output(path, *, overwrite=False, input_paths=(), formats=MESH_FORMATS)
 
 
 @contextlib.contextmanager
-def staged_outputs(paths):
+def staged_outputs(paths, *, overwrite=True):
     """Yield one temporary path beside each of ``paths``; on success they all replace their targets at
     once, else they are all removed.
 
@@ -89,20 +90,40 @@ def staged_outputs(paths):
     not at all: every file is written first, then renamed, and a Ctrl-C that arrives during the renames
     is held until the last one is done.  A reader never sees a half-written file.
 
+    Without ``overwrite``, each rename refuses an existing target in the same step as it moves the file
+    (:func:`_place`): a second run that checked the name before this one wrote it fails here with
+    :class:`OutputExistsError`, and the outputs this set had already placed are taken back, instead of
+    one run silently replacing the other's files.
+
     Parameters
     ----------
     paths : sequence of str or PathLike
         The outputs, already checked (:func:`check_output`).
+    overwrite : bool or sequence of bool
+        Replace existing files (one flag for all, or one per path); where False, an output that
+        appeared since it was checked is an error.
 
     Yields
     ------
     list of str
         One hidden temporary file per output, in the same folder and with the same extension.
+
+    Raises
+    ------
+    FairsplineError
+        The disk is full ("no space left on the device writing PATH"), or a write or rename failed;
+        nothing of the set is left behind.
+    OutputExistsError
+        Without ``overwrite``: another process wrote an output meanwhile.
     """
-    paths = [os.path.abspath(os.fspath(p)) for p in paths]
+    shown = [os.fspath(p) for p in paths]
+    paths = [os.path.abspath(p) for p in shown]
+    replace = [bool(overwrite)] * len(paths) if np.ndim(overwrite) == 0 else [bool(o) for o in overwrite]
+    if len(replace) != len(paths):
+        raise ValueError(f"overwrite has {len(replace)} flags for {len(paths)} paths")
     tmps = []
     try:
-        for path in paths:
+        for path, name in zip(paths, shown):
             folder = os.path.dirname(path)
             try:
                 # hidden, and keeping the extension so writers that go by it (PNG, npz) still work
@@ -110,29 +131,128 @@ def staged_outputs(paths):
                     prefix="." + os.path.basename(path) + ".tmp.", suffix=os.path.splitext(path)[1], dir=folder
                 )
             except OSError as e:
+                _raise_if_full(e, name)
                 raise FairsplineError(
                     f"{path}: cannot write in folder {folder} ({e.strerror}); choose a writable folder"
                 ) from None
             os.close(fd)
             tmps.append(tmp)
-        yield list(tmps)
-        path = None
         try:
-            for tmp, path in zip(tmps, paths):  # noqa: B007 (path names the file in the error below)
+            yield list(tmps)
+        except OSError as e:  # a writer ran out of space: name the output it was writing
+            if e.errno in _FULL:
+                _raise_if_full(e, _being_written(tmps, shown))
+            raise
+        name = None
+        placed = []
+        try:
+            for tmp, name in zip(tmps, shown):  # noqa: B007 (name is the file in the error below)
                 with open(tmp, "rb+") as fh:
                     os.fsync(fh.fileno())
                 os.chmod(tmp, 0o644)
             with _sigint_held():
-                for tmp, path in zip(tmps, paths):
-                    os.replace(tmp, path)
+                for tmp, path, name, again in zip(tmps, paths, shown, replace):  # noqa: B007
+                    if again:
+                        os.replace(tmp, path)
+                    else:
+                        _place(tmp, path)
+                        placed.append(path)
+        except FileExistsError:
+            for path in placed:  # ours alone: they were new, so taking them back removes nobody's file
+                with contextlib.suppress(OSError):
+                    os.unlink(path)
+            raise OutputExistsError(name) from None
         except OSError as e:
+            _raise_if_full(e, name)
+            if e.errno in _FULL:  # our file is staged in an outer set, which names the user's file
+                raise
             raise FairsplineError(
-                f"{path}: writing failed ({e.strerror or e}); check the disk space and permissions"
+                f"{name}: writing failed ({e.strerror or e}); check the disk space and permissions"
             ) from None
     finally:
         for tmp in tmps:
             if os.path.exists(tmp):
                 os.unlink(tmp)
+
+
+_FULL = (errno.ENOSPC, errno.EDQUOT)
+_STAGED = re.compile(r"^\..+\.tmp\.[^.]+")  # the names mkstemp gives below
+
+
+def _raise_if_full(e, name):
+    """A full disk (or quota) in the words a user acts on, not the errno; left as it is when ``name``
+    is itself a staged temporary (a writer called inside :func:`staged_outputs`), so that the outer
+    level names the user's file."""
+    if e.errno in _FULL and not _STAGED.match(os.path.basename(name)):
+        what = "no space left on the device" if e.errno == errno.ENOSPC else "the disk quota is exceeded"
+        raise FairsplineError(f"{what} writing {name}; free some space or choose another folder") from None
+
+
+def _being_written(tmps, shown):
+    """The output whose temporary file was written last: the one a full disk stopped."""
+    times = []
+    for tmp, name in zip(tmps, shown):
+        with contextlib.suppress(OSError):
+            times.append((os.stat(tmp).st_mtime_ns, os.path.getsize(tmp), name))
+    return max(times)[2] if times else shown[0]
+
+
+def _renameat2():
+    """libc's ``renameat2`` (Linux 3.15+, glibc 2.28+), or None."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return None
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    fn.restype = ctypes.c_int
+    return fn
+
+
+_RENAMEAT2 = [] if os.name == "posix" else [None]
+_AT_FDCWD, _RENAME_NOREPLACE = -100, 1
+
+
+def _place(tmp, path):
+    """Move ``tmp`` to ``path`` unless ``path`` exists, as one step of the file system, so two runs
+    cannot both find the name free and then replace each other: ``renameat2(RENAME_NOREPLACE)`` where
+    the kernel and file system have it, else a hard link (which fails on an existing name) and unlink.
+
+    Raises
+    ------
+    FileExistsError
+        ``path`` exists.
+    """
+    if not _RENAMEAT2:
+        _RENAMEAT2.append(_renameat2())
+    fn = _RENAMEAT2[0]
+    if fn is not None:
+        import ctypes
+
+        if fn(_AT_FDCWD, os.fsencode(tmp), _AT_FDCWD, os.fsencode(path), _RENAME_NOREPLACE) == 0:
+            return
+        err = ctypes.get_errno()
+        if err == errno.EEXIST:
+            raise FileExistsError(err, os.strerror(err), path)
+        if err not in (errno.EINVAL, errno.ENOSYS, errno.ENOTSUP):  # a real failure, not a missing feature
+            raise OSError(err, os.strerror(err), path)
+    try:
+        os.link(tmp, path)  # fails with FileExistsError on an existing name
+    except FileExistsError:
+        raise
+    except OSError as e:
+        if e.errno not in (errno.EPERM, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EXDEV):
+            raise
+        # a file system without hard links (FAT, some network shares): the check and the rename are
+        # two steps there, the best it allows
+        if os.path.lexists(path):
+            raise FileExistsError(errno.EEXIST, os.strerror(errno.EEXIST), path) from None
+        os.replace(tmp, path)
+        return
+    os.unlink(tmp)
 
 
 @contextlib.contextmanager
@@ -160,7 +280,7 @@ def _sigint_held():
 
 
 @contextlib.contextmanager
-def atomic_path(path):
+def atomic_path(path, *, overwrite=True):
     """Yield a temporary path beside ``path``; on success it replaces ``path`` at once, else it is removed.
 
     So a reader never sees a half-written file, and an interrupted run leaves the old file (or none).
@@ -169,6 +289,9 @@ def atomic_path(path):
     ----------
     path : str or PathLike
         The file to write.
+    overwrite : bool
+        Replace an existing file; if False, one that appeared since it was checked is an error
+        (:func:`staged_outputs`).
 
     Yields
     ------
@@ -176,7 +299,7 @@ def atomic_path(path):
         A hidden temporary file in the same folder, with the same extension (writers that go by it,
         such as PNG, still work).
     """
-    with staged_outputs([path]) as (tmp,):
+    with staged_outputs([path], overwrite=overwrite) as (tmp,):
         yield tmp
 
 
@@ -226,7 +349,7 @@ def write_json(path, data, *, overwrite=False, input_paths=()):
     import json
 
     path, _, _ = check_output(path, overwrite=overwrite, input_paths=input_paths, formats=(".json",))
-    with atomic_path(path) as tmp, open(tmp, "w") as fh:
+    with atomic_path(path, overwrite=overwrite) as tmp, open(tmp, "w") as fh:
         json.dump(jsonable(data), fh, indent=1, default=str)
     return path
 
@@ -305,6 +428,6 @@ def write_mesh(
         if a.size != n:
             raise FairsplineError(f"{path}: attribute {name!r} has {a.size} values for {n} vertices")
         attrs[key] = a
-    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+    with atomic_path(path, overwrite=overwrite) as tmp, open(tmp, "wb") as fh:
         WRITERS[ext](fh, v, f, col, q, attrs, e)
     return path

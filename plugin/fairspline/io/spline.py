@@ -36,7 +36,7 @@ def save_spline(path, spline, *, overwrite=False, input_paths=()):
         f"knots_{k}": np.arange(-d, s + d + 1, dtype=float)
         for k, (d, s) in enumerate(zip(deg, np.atleast_1d(spline.segments)))
     }
-    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+    with atomic_path(path, overwrite=overwrite) as tmp, open(tmp, "wb") as fh:
         np.savez(
             fh,
             coefficients=spline.coefficients,
