@@ -52,7 +52,9 @@ class Param:
     numeric values (inclusive); ``choices`` lists enum values, the first being the default unless given.
     A ``path`` is an output file the filter writes besides its layers (default ``""``: none);
     ``formats`` lists the extensions it takes, and with ``multiple`` it takes several (a repeatable
-    option; checked to a tuple, ``()`` for none).
+    option; checked to a tuple, ``()`` for none).  ``words`` names values in words, as
+    ``(("auto", 0.0),)``: every door takes the word (``--tolerance auto``, ``tolerance="auto"``) for the
+    value.
     """
 
     name: str
@@ -66,6 +68,15 @@ class Param:
     maximum: float | None = None
     formats: tuple = ()
     multiple: bool = False
+    words: tuple = ()
+
+    def word(self, value):
+        """The value a word such as ``"auto"`` stands for, or None if ``value`` is not one of ``words``."""
+        if isinstance(value, str):
+            for w, v in self.words:
+                if value.strip().lower() == w:
+                    return v
+        return None
 
     def check(self, value, filter_name=""):
         """``value`` converted to this parameter's type, or a FairsplineError saying what is allowed.
@@ -103,6 +114,9 @@ class Param:
                 raise FairsplineError(f"{where} is {value!r}; choose one of {', '.join(self.choices)}")
             return v
         kind = int if self.type == "int" else float
+        named = self.word(value)
+        if named is not None:
+            return named
         try:
             if isinstance(value, bool):
                 raise TypeError
@@ -278,7 +292,16 @@ def _fit_params(
     adp_help="Insert additional data points where data is lacking (off: the plain fit, for comparison).",
 ):
     return (
-        Param("tolerance", "float", 0.0, tolerance_help, label="Tolerance", unit="mesh units", minimum=0.0),
+        Param(
+            "tolerance",
+            "float",
+            0.0,
+            tolerance_help,
+            label="Tolerance",
+            unit="mesh units",
+            minimum=0.0,
+            words=(("auto", 0.0),),
+        ),
         Param(
             "alpha",
             "float",
@@ -345,7 +368,7 @@ SURFACE = Filter(
         ),
     )
     + _fit_params(
-        "Bound on the RMS distance from measured samples to the surface (0: auto, the scan's "
+        "Bound on the RMS distance from measured samples to the surface (auto, or 0: the scan's "
         "noise estimated from lattice differences, reported as noise). Ignored when segments are given.",
         adp_default=False,
         alpha_default=0.01,
@@ -468,7 +491,7 @@ CURVE = Filter(
         ),
     )
     + _fit_params(
-        "Bound on the RMS distance from the points to the curve, for mode=approximate (0: auto, "
+        "Bound on the RMS distance from the points to the curve, for mode=approximate (auto, or 0: "
         "the points' noise estimated from their differences).",
         alpha_default=0.0,
     )

@@ -70,6 +70,23 @@ def _float(text):
         raise argparse.ArgumentTypeError(f"must be a number, not {text!r}") from None
 
 
+def _worded(p, kind):
+    """``kind``, also taking the parameter's words (``--tolerance auto``); the catalogue converts them."""
+    if not p.words:
+        return kind
+
+    def convert(text):
+        return text.strip().lower() if p.word(text) is not None else kind(text)
+
+    convert.__name__ = kind.__name__  # argparse names the type in its error
+    return convert
+
+
+def _default(p):
+    """The default as the help shows it: its word where it has one (``auto``)."""
+    return next((w for w, v in p.words if v == p.default), p.default)
+
+
 def _range(p):
     lo, hi = p.minimum, p.maximum
     if lo is not None and hi is not None:
@@ -116,8 +133,8 @@ def _add_param(group, p, choices=None, more=""):
             dest=p.name,
             default=None,
             metavar=p.type.upper(),
-            type=_int if p.type == "int" else _float,
-            help=f"{text}{unit} (default: {p.default}{_range(p)})",
+            type=_worded(p, _int if p.type == "int" else _float),
+            help=f"{text}{unit} (default: {_default(p)}{_range(p)})",
         )
 
 

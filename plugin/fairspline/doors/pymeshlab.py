@@ -216,12 +216,19 @@ def _typed(filt, p, value):
         if isinstance(value, (str, os.PathLike)):
             return os.fspath(value)
         _fail(f"{where} must be a file name (str), not {value!r}")
+    named = p.word(value)  # tolerance="auto", as in the other doors
+    if named is not None:
+        return ("pure", float(named)) if p.unit == _LENGTH_UNIT else float(named)
     if p.unit == _LENGTH_UNIT:
         got = _length(value)
         if got is None:
             _fail(f"{where} must be a number, pymeshlab.PureValue or pymeshlab.PercentageValue, not {value!r}")
+        if not np.isfinite(got[1]):
+            _fail(f"{where} must be a finite number, not {value!r}")
         return got
     if isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)):
+        if not np.isfinite(value):  # pymeshlab would pass NaN on as a missing value
+            _fail(f"{where} must be a finite number, not {value!r}")
         return float(value)
     _fail(f"{where} must be a number, not {value!r}")
 
