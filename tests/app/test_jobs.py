@@ -129,3 +129,34 @@ def test_progress_runs_forward_and_says_done_once(sheet, tmp_path):
     assert fractions == sorted(fractions) and fractions[0] == 0.0 and fractions[-1] == 1.0
     assert [t for _, t in seen].count("done") == 1 and seen[-1][1] == "done"
     assert any(t.startswith("fitting") for _, t in seen) and any(t.startswith("writing") for _, t in seen)
+
+
+def test_progress_moves_during_a_fine_tessellation_and_its_curvature(make_samples, tmp_path):
+    """A fine resolution (seconds on a real scan) reports block by block, not one frozen step, and the
+    blocks give the same mesh and curvature as one evaluation of the whole lattice."""
+    from fairspline.core.tessellate import tessellate
+
+    scan = io.read_scan(make_samples.make_sheet(str(tmp_path), nu=48, nv=32)["ply"])
+    seen = []
+    res = jobs.run_scan("surface", scan, {"resolution": 16}, progress=lambda f, text: seen.append((f, text)))
+    stages = [t for _, t in seen]
+    assert stages.index("tessellating") < stages.index("computing the curvature") < stages.index("colouring")
+    for stage in ("tessellating", "computing the curvature"):
+        steps = sorted({f for f, t in seen if t == stage})
+        assert len(steps) >= 3, (stage, steps)  # the bar moves within the stage
+    assert [f for f, _ in seen] == sorted(f for f, _ in seen)
+    fit, layer = res["fit"], res["layers"][0]
+    fp = np.ones([len(q) for q in fit.parameters], bool)
+    whole = tessellate(fit.surface, fit.parameters, fp, 16)
+    steps = []
+    blocks = tessellate(fit.surface, fit.parameters, fp, 16, progress=steps.append)
+    assert len(steps) > 1 and steps[-1] == 1.0
+    for k in ("vertices", "normals", "faces"):
+        np.testing.assert_array_equal(whole[k], blocks[k])
+    u, v = whole["lattice_params"]
+    ref, steps = fit.surface.curvature(u, v), []
+    blocks = pipeline._curvature(fit.surface, u, v, steps.append, block=5000)
+    assert len(steps) > 3 and steps[-1] == 1.0
+    for k in ref:
+        np.testing.assert_array_equal(ref[k], blocks[k])
+    assert len(layer["vertices"]) > 0.5 * len(whole["vertices"])

@@ -35,6 +35,17 @@ def _progress(cb, fraction, text):
         cb(float(fraction), text)
 
 
+def _curvature(surface, u, v, progress, block=2**16):
+    """``surface.curvature(u, v)`` in blocks of rows (the same numbers: a tensor-product grid's rows are
+    independent), calling ``progress(fraction)`` after each."""
+    rows = max(1, block // max(1, len(v)))
+    parts = []
+    for i in range(0, len(u), rows):
+        parts.append(surface.curvature(u[i : i + rows], v))
+        progress(min(1.0, (i + rows) / len(u)))
+    return {k: np.concatenate([c[k] for c in parts]) for k in parts[0]}
+
+
 def _check_segments(grid, mask, segments, p):
     """Refuse more segments than the grid (with its inserted rows and columns) determines, before the
     memory estimate: a huge request would otherwise read as a memory problem."""
@@ -143,15 +154,24 @@ def run_surface(scan, progress=None, **params):
     else:
         fit = approximate_surface(grid, tolerance=tolerance, max_segments=cap, smoothing=p["smoothing"], **kw)
     times["fit"] = time.perf_counter() - t1
-    _progress(progress, 0.75, "tessellating and colouring")
+    # the tessellation evaluates 3 derivative grids and the curvature 5 more: the bar moves in
+    # proportion, block by block, so a fine resolution (seconds) does not look frozen
+    _progress(progress, 0.75, "tessellating")
     t2 = time.perf_counter()
-    tess = tessellate(fit.surface, fit.parameters, fp, p["resolution"])
+    tess = tessellate(
+        fit.surface,
+        fit.parameters,
+        fp,
+        p["resolution"],
+        progress=lambda f: _progress(progress, 0.75 + 0.08 * f, "tessellating"),
+    )
     if tess["faces"].shape[0] == 0:
         raise FairsplineError(
             "the footprint gives no faces at this resolution; give a larger resolution or a smaller min_island"
         )
     u, v = tess["lattice_params"]
-    curv = fit.surface.curvature(u, v)
+    curv = _curvature(fit.surface, u, v, lambda f: _progress(progress, 0.83 + 0.13 * f, "computing the curvature"))
+    _progress(progress, 0.96, "colouring")
     keep = tess["keep"].ravel()
     fields = {k: curv[k].ravel()[keep] for k in ("gaussian", "mean", "k1", "k2")}
     times["tessellate"] = time.perf_counter() - t2

@@ -84,12 +84,14 @@ def _drop_fragments(faces, n, min_faces):
     return faces[size[piece] >= min_faces]
 
 
-def tessellate(surface, params, footprint, resolution=1.0, min_faces=32):
+def tessellate(surface, params, footprint, resolution=1.0, min_faces=32, progress=None):
     """Sample ``surface`` over ``footprint`` (nu, nv) bool of grid cells whose parameters are ``params``.
 
     Pieces of fewer than ``min_faces`` triangles (corner-touching fragments at the footprint's edge)
     are dropped.  Returns a dict: vertices (n, 3), faces (k, 3), normals (n, 3), u, v (n,) parameters, and
     ``lattice`` = (su, sv) fractional grid indices of the full lattice with ``keep`` its mask.
+    ``progress(fraction)``, if given, is called as the lattice is evaluated, block by block of rows
+    (a fine lattice takes seconds).
     """
     r = float(resolution)
     if not np.isfinite(r) or r <= 0:
@@ -107,8 +109,7 @@ def tessellate(surface, params, footprint, resolution=1.0, min_faces=32):
     iu = np.clip(np.rint(su).astype(int), 0, fp.shape[0] - 1)
     iv = np.clip(np.rint(sv).astype(int), 0, fp.shape[1] - 1)
     keep = _no_pinches(fp[np.ix_(iu, iv)])
-    P = surface(u, v)
-    N = surface.normal(u, v)
+    P, N = _sampled(surface, u, v, progress)
     faces = _drop_fragments(grid_faces(keep, P), keep.size, min_faces)
     # renumber to the vertices the faces use (a kept sample with no face around it is dropped)
     used = np.zeros(keep.size, bool)
@@ -128,6 +129,21 @@ def tessellate(surface, params, footprint, resolution=1.0, min_faces=32):
         "keep": keep,
         "lattice_params": (u, v),
     }
+
+
+def _sampled(surface, u, v, progress, block=2**16):
+    """``surface(u, v)`` and ``surface.normal(u, v)`` on the grid, in blocks of rows of about ``block``
+    samples, calling ``progress(fraction)`` after each block; row blocks of a tensor-product evaluation
+    give the same numbers as the whole grid."""
+    if progress is None:
+        return surface(u, v), surface.normal(u, v)
+    rows = max(1, block // max(1, len(v)))
+    P, N = [], []
+    for i in range(0, len(u), rows):
+        P.append(surface(u[i : i + rows], v))
+        N.append(surface.normal(u[i : i + rows], v))
+        progress(min(1.0, (i + rows) / len(u)))
+    return np.concatenate(P), np.concatenate(N)
 
 
 def boundary_loops(faces):
