@@ -285,7 +285,7 @@ def _render(filt, path, result):
     from ..io import render
 
     if filt is filters.CURVE:
-        render.plot_curve(path, result["points"], result["fit"])
+        render.plot_curve(path, result["points"], result["fit"], percentile=result["params"]["percentile"])
     else:
         render.render_meshes(path, [dict(result["layers"][0], title=f"fair B-spline, {_title(result)}")])
 

@@ -110,9 +110,14 @@ def render_meshes(path, meshes, *, window=None, view=None):
     return path
 
 
-def plot_curve(path, points, fit, *, title="", samples=40):
+def plot_curve(path, points, fit, *, title="", samples=40, percentile=0.0, markers=120):
     """The paper's figure style (its Fig. 4-7): the curve with its data (crosses) and inserted points
     (squares) above, its curvature along the parameter below (x and y of the points are drawn).
+
+    A long polyline would bury the curve under its markers, so at most ``markers`` of each kind are
+    drawn, evenly spread, and the legend says how many of how many.  With ``percentile`` p > 0 the
+    curvature axis spans the p-th to (100 - p)-th percentile of the curvature, so that one spike does
+    not flatten the rest; the axis label says so and gives the extremes left off.
 
     Parameters
     ----------
@@ -126,6 +131,10 @@ def plot_curve(path, points, fit, *, title="", samples=40):
         Default: the segments and the RMS error.
     samples : int
         Curve samples per segment.
+    percentile : float
+        Clip the curvature axis at this percentile and its complement (0: the whole range).
+    markers : int
+        Most data markers, and most inserted-point markers, drawn.
 
     Returns
     -------
@@ -137,6 +146,17 @@ def plot_curve(path, points, fit, *, title="", samples=40):
     T. I. Vassilev, Fair B-spline interpolation and approximation by insertion of additional data
     points, Fig. 4-7 (curve above, curvature below).
     """
+    import matplotlib.pyplot as plt
+
+    fig = _curve_figure(points, fit, title, samples, percentile, markers)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")
+    plt.close(fig)
+    return path
+
+
+def _curve_figure(points, fit, title, samples, percentile, markers):
+    """The matplotlib figure :func:`plot_curve` saves (its two axes: the curve, the curvature)."""
     require_backend(curve=True).use("Agg")
     import matplotlib.pyplot as plt
 
@@ -145,20 +165,40 @@ def plot_curve(path, points, fit, *, title="", samples=40):
     xy = fit.curve(t)
     kappa = fit.curve.curvature(t)["curvature"]
     fig, (a, b) = plt.subplots(2, 1, figsize=(7, 6), gridspec_kw={"height_ratios": [2, 1]})
-    a.plot(xy[:, 0], xy[:, 1], "k-", lw=1.2)
-    a.plot(pts[:, 0], pts[:, 1], "kx", ms=7, label="data")
+    a.plot(xy[:, 0], xy[:, 1], "-", color="tab:blue", lw=1.2, label="fair curve", zorder=3)
+    shown, label = _thinned(pts, markers, "data")
+    a.plot(shown[:, 0], shown[:, 1], "kx", ms=6 if len(shown) < len(pts) or len(pts) < 60 else 4, label=label)
     if len(fit.inserted):
-        q = fit.curve(fit.inserted)
-        a.plot(q[:, 0], q[:, 1], "ks", mfc="none", ms=7, label="inserted (ADP)")
+        q, label = _thinned(fit.curve(fit.inserted), markers, "inserted (ADP)")
+        a.plot(q[:, 0], q[:, 1], "s", color="tab:red", mfc="none", ms=6, label=label)
     a.set_aspect("equal", adjustable="datalim")
     a.legend(loc="best", fontsize=8)
     a.set_title(title or f"L = {fit.segments}, rms = {fit.rms_error:.3g}")
-    b.plot(t, kappa, "k-", lw=1)
+    b.plot(t, kappa, "k-", lw=0.6 if len(t) > 5000 else 1)
     b.axhline(0, color="grey", lw=0.5)
     b.set_xlabel("parameter u")
-    b.set_ylabel("curvature")
+    ylabel = "curvature"
+    finite = kappa[np.isfinite(kappa)]
+    if percentile > 0 and finite.size:
+        lo, hi = np.percentile(finite, [percentile, 100.0 - percentile])
+        if hi > lo and (finite.min() < lo or finite.max() > hi):
+            pad = 0.05 * (hi - lo)
+            b.set_ylim(lo - pad, hi + pad)
+            ylabel = "curvature (clipped)"
+            b.set_title(
+                f"curvature axis clipped to its {percentile:g}-{100 - percentile:g} percentiles; "
+                f"range {finite.min():.3g} .. {finite.max():.3g}",
+                fontsize=8,
+            )
+    b.set_ylabel(ylabel)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
-    plt.close(fig)
-    return path
+    return fig
+
+
+def _thinned(points, most, name):
+    """At most ``most`` of ``points``, evenly spread (the first and last kept), and their legend label."""
+    n = len(points)
+    if n <= most:
+        return points, name
+    keep = np.unique(np.round(np.linspace(0, n - 1, most)).astype(int))
+    return points[keep], f"{name}: {len(keep)} of {n} shown"
