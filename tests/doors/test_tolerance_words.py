@@ -55,15 +55,18 @@ def test_batch_and_the_job_runner_take_auto(tmp_path, sheet):
     assert (tmp_path / "j.ply").read_bytes() == (tmp_path / "b" / "sheet.ply").read_bytes()
 
 
-@pytest.fixture
-def python_door():
+@pytest.fixture(params=["python", "native"])
+def either_door(request):
     before = door.door()[0]
-    door.install("python")
-    yield
+    door.install(request.param)
+    if door.door()[0] != request.param:
+        door.install(before or "auto")
+        pytest.skip(f"the {request.param} door is not available here (the native plugin is not built)")
+    yield request.param
     door.install(before or "auto")
 
 
-def test_pymeshlab_door_takes_auto(sheet, python_door):
+def test_pymeshlab_door_takes_auto(sheet, either_door):
     ms = pymeshlab.MeshSet()
     ms.load_new_mesh(sheet)
     a = ms.generate_fair_bspline_surface(tolerance="auto")
@@ -74,7 +77,7 @@ def test_pymeshlab_door_takes_auto(sheet, python_door):
 
 
 @pytest.mark.parametrize("value", [float("nan"), float("inf"), pymeshlab.PureValue(float("nan"))])
-def test_pymeshlab_door_refuses_nan_in_the_cli_words(sheet, value):
+def test_pymeshlab_door_refuses_nan_in_the_cli_words(sheet, value, either_door):
     """The check comes before either door runs (the native one would pass NaN on as a missing value)."""
     ms = pymeshlab.MeshSet()
     ms.load_new_mesh(sheet)
