@@ -22,6 +22,7 @@
 #include <QProcess>
 #include <QProcessEnvironment>
 #include <QProgressDialog>
+#include <QStatusBar>
 #include <QTemporaryDir>
 #include <QThread>
 
@@ -290,8 +291,15 @@ public:
 				break;
 			}
 	}
-	~GuiWait() { delete dialog.data(); }
-	bool available() const { return mainWindow != nullptr; }
+	~GuiWait()
+	{
+		delete dialog.data();
+		// the host's callback left our last stage ("tessellating 63 %") in the status bar; after a
+		// Cancel or an error nothing else replaces it
+		if (auto *w = qobject_cast<QMainWindow *>(mainWindow.data()))
+			w->statusBar()->clearMessage();
+	}
+	bool available() const { return !mainWindow.isNull(); }
 
 	/** Shows the dialog once the run has lasted a moment, updates it and processes events. */
 	void tick(qint64 elapsedMs, int percent, const QString &text)
@@ -320,7 +328,7 @@ public:
 
 private:
 	QString title;
-	QWidget *mainWindow = nullptr;
+	QPointer<QWidget> mainWindow;
 	QPointer<QProgressDialog> dialog;
 };
 
