@@ -27,7 +27,11 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("scans", help="folder of scans")
     ap.add_argument("out", help="output folder")
-    ap.add_argument("--tolerance", type=float, default=0.0, help="RMS tolerance (0: 0.1%% of the diagonal)")
+    ap.add_argument(
+        "--tolerance",
+        default="auto",
+        help="RMS tolerance in mesh units (default: auto, chosen from the scan's estimated noise; 0 is the same)",
+    )
     args = ap.parse_args(argv)
     scans, outdir = os.path.abspath(args.scans), os.path.abspath(args.out)  # pymeshlab may chdir while loading
     os.makedirs(outdir, exist_ok=True)
@@ -40,7 +44,8 @@ def main(argv=None):
         try:
             ms.load_new_mesh(os.path.join(scans, name))
             # any pymeshlab clean-up first, e.g. ms.meshing_remove_duplicate_vertices()
-            out = ms.generate_fair_bspline_surface(tolerance=args.tolerance, curvature="mean")
+            tolerance = args.tolerance if args.tolerance == "auto" else float(args.tolerance)
+            out = ms.generate_fair_bspline_surface(tolerance=tolerance, curvature="mean")
             ms.save_current_mesh(os.path.join(outdir, stem + "_fair.ply"))
         except (FairsplineError, pymeshlab.PyMeshLabException) as e:
             failed += 1
