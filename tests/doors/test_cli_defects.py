@@ -300,6 +300,8 @@ def test_demo_writes_its_four_files_quietly(face000_path, tmp_path):
     rep = json.loads((d / "report.json").read_text())
     assert rep["input"] == face000_path and rep["layers"][0]["file"] == "fair.ply"
     assert rep["layers"][0]["vertices"] == len(io.read_scan(d / "fair.ply")["vertices"])
+    # a newcomer's first picture is the default fit: tolerance auto, the scan's estimated noise
+    assert rep["params"]["tolerance"] == 0.0 and rep["measures"]["noise"] > 0
 
 
 # ----------------------------------------------------------------------------- batch

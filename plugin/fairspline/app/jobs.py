@@ -431,7 +431,19 @@ def _title(result):
     seg = " x ".join(map(str, seg)) if isinstance(seg, (list, tuple)) else seg
     colours = f" (blue {rng[0]:.3g} .. red {rng[1]:.3g})" if rng else ""
     rms = m.get("rms_error")
-    return f"{m.get('curvature', '')} curvature{colours}\nsegments {seg}, rms {rms if rms is None else f'{rms:.3g}'}"
+    line = f"segments {seg}, rms {rms if rms is None else f'{rms:.3g}'}"
+    if m.get("tolerance") is not None:  # an approximation: the tolerance it met, and whether it was auto
+        asked = result.get("params", {}).get("tolerance")
+        line += f", tolerance {_tolerance(asked, m)}"
+    return f"{m.get('curvature', '')} curvature{colours}\n{line}"
+
+
+def _tolerance(asked, m):
+    """The tolerance as a title says it: the number asked, or ``auto`` (the default, chosen from the
+    scan's estimated noise) with that noise."""
+    if asked:
+        return f"{asked:.3g}"
+    return f"auto (noise {m['noise']:.3g})" if m.get("noise") is not None else "auto"
 
 
 # ----------------------------------------------------------------------------- the demo
@@ -446,7 +458,7 @@ def demo(outdir, tolerance, overwrite, progress=None):
         The folder for ``fair.ply``, ``render.png`` (raw scan beside the fair surface), ``curvature.png``
         and ``report.json``; made if missing (and removed again if the demo fails before writing).
     tolerance : float or str
-        The surface filter's RMS tolerance.
+        The surface filter's RMS tolerance (``"auto"`` or 0: the scan's estimated noise, its default).
     overwrite : bool
         Replace the files of an earlier demo.
     progress : callable, optional
@@ -461,7 +473,7 @@ def demo(outdir, tolerance, overwrite, progress=None):
     from ..io.sample_data import face000_path
 
     params = {"tolerance": tolerance, "curvature": "mean"}
-    filters.check_params(filters.SURFACE, params)  # before the folder is made
+    checked = filters.check_params(filters.SURFACE, params)  # before the folder is made
     outdir = os.fspath(outdir)
     if os.path.exists(outdir) and not os.path.isdir(outdir):
         raise FairsplineError(f"{outdir}: exists and is not a folder; give a folder for the demo's outputs")
@@ -474,6 +486,7 @@ def demo(outdir, tolerance, overwrite, progress=None):
 
     def side_by_side(tmp, result, scan):
         m, fair = result["measures"], result["layers"][0]
+        told = _tolerance(checked["tolerance"], m)
         render.render_meshes(
             tmp,
             [
@@ -481,7 +494,7 @@ def demo(outdir, tolerance, overwrite, progress=None):
                 dict(
                     vertices=fair["vertices"],
                     faces=fair["faces"],
-                    title=f"fair B-spline surface ({m['segments'][0]} x "
+                    title=f"fair B-spline surface, tolerance {told} ({m['segments'][0]} x "
                     f"{m['segments'][1]} segments, rms {m['rms_error']:.3g})",
                 ),
             ],

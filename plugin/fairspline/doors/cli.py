@@ -248,12 +248,19 @@ def build_parser():
     d = sub.add_parser(
         "demo",
         help="fit the real face scan shipped with pymeshlab",
-        description="Runs the surface filter on pymeshlab's face000.ply range scan and writes "
-        "fair.ply, render.png (raw scan beside the fair surface), curvature.png and report.json.",
+        description="Runs the surface filter on pymeshlab's face000.ply range scan, at its default "
+        "tolerance unless given, and writes fair.ply, render.png (raw scan beside the fair surface), "
+        "curvature.png and report.json.",
     )
     d.add_argument("-o", "--output", default="demo-out", help="output folder (default: demo-out)")
     d.add_argument("--overwrite", action="store_true", help="replace existing output files")
-    d.add_argument("--tolerance", default=0.5, type=_float, help="RMS tolerance [mm] (default: 0.5)")
+    tol = filters.SURFACE.param("tolerance")
+    d.add_argument(
+        "--tolerance",
+        default="auto",
+        type=_worded(tol, _float),
+        help="RMS tolerance [mm] (default: auto, chosen from the scan's estimated noise, as the surface filter's)",
+    )
     _global_options(d, top=False)
     b = sub.add_parser(
         "batch",
