@@ -38,8 +38,7 @@ def test_setup_cfg_extras_are_the_ones_the_code_names():
     assert not required & set(HEAVY), "heavy door-only dependencies must not be installed by default"
     with open(os.path.join(ROOT, "scripts", "setup-env")) as fh:  # the README's two commands get them all
         setup_env = fh.read()
-    for extra in ("test", "dask", *EXTRAS):
-        assert extra in setup_env.split("[")[-1].split("]")[0].split(","), extra
+    assert setup_env.split("[")[-1].split("]")[0] == "all"  # every extra (the union, checked below)
 
 
 def _cli(args, block=(), cwd=None):
@@ -89,3 +88,15 @@ def test_to_trimesh_and_to_pyvista_name_their_extras(monkeypatch):
         with pytest.raises(MissingExtraError, match=rf"pip install fairspline\[{extra}\]") as e:
             call()
         assert isinstance(e.value, ImportError) and isinstance(e.value, ValueError)
+
+
+def test_the_all_extra_is_the_union_of_the_others():
+    """setup-env, CI and the README install ``fairspline[all]``: it must hold every other extra."""
+    import configparser
+    import pathlib
+
+    cfg = configparser.ConfigParser()
+    cfg.read(pathlib.Path(__file__).resolve().parents[2] / "setup.cfg")
+    extras = {k: set(v.split()) for k, v in cfg["options.extras_require"].items()}
+    every = extras.pop("all")
+    assert every == set().union(*extras.values()), every ^ set().union(*extras.values())
