@@ -10,6 +10,7 @@
 #include <QApplication>
 #include <QCoreApplication>
 #include <QDir>
+#include <QDockWidget>
 #include <QElapsedTimer>
 #include <QFile>
 #include <QFileInfo>
@@ -17,12 +18,17 @@
 #include <QJsonDocument>
 #include <QJsonObject>
 #include <QJsonValue>
+#include <QLayout>
 #include <QMainWindow>
 #include <QPointer>
 #include <QProcess>
 #include <QProcessEnvironment>
 #include <QProgressDialog>
+#include <QScreen>
+#include <QScrollArea>
+#include <QScrollBar>
 #include <QStatusBar>
+#include <QTimer>
 #include <QTemporaryDir>
 #include <QThread>
 
@@ -117,9 +123,16 @@ QStringList choices(const cat::Param &p)
 	return values;
 }
 
-/** The dialog's (and FilterScript's) parameters; lengths range over the layer's bounding-box diagonal. */
+/** The dialog's (and FilterScript's) parameters; lengths range over the layer's bounding-box diagonal.
+ *  MeshLab 2025.07 folds the catalogue's advanced ones under its "show advanced parameters" button, so
+ *  the dialog fits a 1280 x 800 screen; 2020.09's dialog has no such button (see fitDialogToScreen). */
 void addParameters(const cat::Filter &f, RichParameterList &par, const MeshModel &m)
 {
+#if FAIRSPLINE_MESHLAB_API >= 2022
+#define FAIRSPLINE_ADVANCED , p.advanced
+#else
+#define FAIRSPLINE_ADVANCED
+#endif
 	const double diag = m.cm.bbox.IsNull() ? 0.0 : double(m.cm.bbox.Diag());
 	const double span = diag > 0 ? diag : 1.0;  // an empty layer still gets a usable percentage
 	for (int i = 0; i < f.nParams; ++i) {
@@ -128,22 +141,29 @@ void addParameters(const cat::Filter &f, RichParameterList &par, const MeshModel
 		const QString desc = QString::fromUtf8(p.description);
 		const QString tip = QString::fromUtf8(p.tooltip);
 		switch (p.type) {
-		case cat::P_BOOL: par.addParam(RichBool(name, p.defaultNumber != 0, desc, tip)); break;
-		case cat::P_INT: par.addParam(RichInt(name, int(p.defaultNumber), desc, tip)); break;
-		case cat::P_FLOAT: par.addParam(RichFloat(name, p.defaultNumber, desc, tip)); break;
-		case cat::P_ENUM: par.addParam(RichEnum(name, int(p.defaultNumber), choices(p), desc, tip)); break;
+		case cat::P_BOOL: par.addParam(RichBool(name, p.defaultNumber != 0, desc, tip FAIRSPLINE_ADVANCED)); break;
+		case cat::P_INT: par.addParam(RichInt(name, int(p.defaultNumber), desc, tip FAIRSPLINE_ADVANCED)); break;
+		case cat::P_FLOAT: par.addParam(RichFloat(name, p.defaultNumber, desc, tip FAIRSPLINE_ADVANCED)); break;
+		case cat::P_ENUM:
+			par.addParam(RichEnum(name, int(p.defaultNumber), choices(p), desc, tip FAIRSPLINE_ADVANCED));
+			break;
 #if FAIRSPLINE_MESHLAB_API >= 2022
-		case cat::P_LENGTH: par.addParam(RichPercentage(name, p.defaultNumber, 0, span, desc, tip)); break;
+		case cat::P_LENGTH:
+			par.addParam(RichPercentage(name, p.defaultNumber, 0, span, desc, tip FAIRSPLINE_ADVANCED));
+			break;
 #else
 		case cat::P_LENGTH: par.addParam(RichAbsPerc(name, p.defaultNumber, 0, span, desc, tip)); break;
 #endif
 #if FAIRSPLINE_MESHLAB_API >= 2022
-		case cat::P_PATH: par.addParam(RichFileSave(name, QString(), QString::fromUtf8(p.choices[0]), desc, tip)); break;
+		case cat::P_PATH:
+			par.addParam(RichFileSave(name, QString(), QString::fromUtf8(p.choices[0]), desc, tip FAIRSPLINE_ADVANCED));
+			break;
 #else
 		case cat::P_PATH: par.addParam(RichSaveFile(name, QString(), QString::fromUtf8(p.choices[0]), desc, tip)); break;
 #endif
 		}
 	}
+#undef FAIRSPLINE_ADVANCED
 }
 
 /** A MeshLab float (single precision in the dialog, FilterScripts and pymeshlab's conversion) as
@@ -830,10 +850,51 @@ MeshFilterInterface::FILTER_ARITY FilterFairsplinePlugin::filterArity(QAction *)
 int FilterFairsplinePlugin::getPreConditions(QAction *) const { return MeshModel::MM_NONE; }
 int FilterFairsplinePlugin::postCondition(QAction *) const { return MeshModel::MM_NONE; }
 
+/** MeshLab 2020.09's filter dialog (a floating dock) has no advanced parameters and grows with its
+ *  rows, past a 1280 x 800 screen.  Once it is shown (after initParameterSet returns), a dialog taller
+ *  than the screen gets its parameter rows in a scroll area and is fitted to the screen, so its title
+ *  bar and Default/Help/Close/Apply stay on it.  Nothing happens outside the GUI. */
+void fitDialogToScreen(const QString &title)
+{
+	QApplication *app = qobject_cast<QApplication *>(QCoreApplication::instance());
+	if (!app)
+		return;
+	QTimer::singleShot(0, app, [title]() {
+		for (QWidget *w : QApplication::topLevelWidgets()) {
+			auto *dock = qobject_cast<QDockWidget *>(w);
+			if (!dock || !dock->isVisible() || dock->windowTitle() != title || !dock->screen())
+				continue;
+			const QRect avail = dock->screen()->availableGeometry();
+			const int excess = dock->frameGeometry().height() - avail.height();
+			QWidget *frame = nullptr;
+			for (QWidget *c : dock->findChildren<QWidget *>())
+				if (c->inherits("RichParameterListFrame")) {
+					frame = c;
+					break;
+				}
+			if (excess <= 0 || !frame || !frame->parentWidget() || !frame->parentWidget()->layout())
+				return;
+			auto *scroll = new QScrollArea(frame->parentWidget());
+			scroll->setFrameShape(QFrame::NoFrame);
+			scroll->setWidgetResizable(true);
+			scroll->setHorizontalScrollBarPolicy(Qt::ScrollBarAlwaysOff);
+			frame->parentWidget()->layout()->replaceWidget(frame, scroll);
+			scroll->setWidget(frame);
+			const int bar = scroll->verticalScrollBar()->sizeHint().width();
+			dock->setMinimumHeight(0);
+			dock->resize(dock->width() + bar, dock->height() - excess);
+			dock->move(dock->x(), avail.top());
+			return;
+		}
+	});
+}
+
 void FilterFairsplinePlugin::initParameterSet(QAction *a, MeshModel &m, RichParameterList &par)
 {
-	if (const cat::Filter *f = catalogueFilter(ID(a)))
+	if (const cat::Filter *f = catalogueFilter(ID(a))) {
 		addParameters(*f, par, m);
+		fitDialogToScreen(QString::fromUtf8(f->menuName));
+	}
 }
 
 bool FilterFairsplinePlugin::applyFilter(QAction *action, MeshDocument &md, const RichParameterList &par,

@@ -186,6 +186,7 @@ def generate(catalogue) -> str:
         "  double defaultNumber;    // bool/int/float default; enum: index of the default choice",
         "  const char *const *choices; // enum: the choices; path: one, the file dialog's filter",
         "  int nChoices;",
+        "  bool advanced;           // folded away in the dialog (MeshLab 2025.07's advanced parameters)",
         "};",
         "",
         "struct Filter {",
@@ -230,7 +231,8 @@ def generate(catalogue) -> str:
             else:
                 d, ch, n = fmt_num(p["default"]), "nullptr", 0
             L.append(
-                f"  {{{c_str(p['name'])}, {t}, {c_str(description(p))},\n   {c_str(tooltip(p))},\n   {d}, {ch}, {n}}},"
+                f"  {{{c_str(p['name'])}, {t}, {c_str(description(p))},\n   {c_str(tooltip(p))},\n   {d}, {ch}, {n}, "
+                f"{'true' if p.get('advanced') else 'false'}}},"
             )
         L.append("};")
         L.append("")

@@ -171,6 +171,25 @@ class Filter:
     run: str  # "module:function" taking (mesh dict, **params) and returning a result dict
     outputs: tuple = field(default=("mesh",))
     command: str = ""  # the CLI sub-command (default: the name's last word)
+    #: the parameters a dialog shows up front; the others are advanced (MeshLab 2025.07 folds them
+    #: away under its "show advanced parameters" button), so a parameter added later starts there
+    #: and the dialog keeps fitting a small screen.  Empty: every parameter is up front.
+    basic: tuple = ()
+
+    def is_advanced(self, p):
+        """Whether the parameter ``p`` (a :class:`Param` or its name) is folded away in a dialog.
+
+        Parameters
+        ----------
+        p : Param or str
+
+        Returns
+        -------
+        bool
+        """
+        name = p if isinstance(p, str) else p.name
+        self.param(name)  # a KeyError for a parameter the filter does not have
+        return bool(self.basic) and name not in self.basic
 
     @property
     def short(self):
@@ -458,6 +477,7 @@ SURFACE = Filter(
     + _cad_params("the fair surface as a B-spline face trimmed to the scan's footprint"),
     run=".pipeline:run_surface",
     outputs=("mesh", "inserted", "control_net"),
+    basic=("grid", "mode", "tolerance", "resolution", "curvature", "cad"),
 )
 
 CURVE = Filter(
@@ -522,6 +542,7 @@ CURVE = Filter(
     + _cad_params("the fair curve as a B-spline curve"),
     run=".pipeline:run_curve",
     outputs=("curve",),
+    basic=("source", "mode", "tolerance", "samples", "cad"),
 )
 
 GRID = Filter(
@@ -627,6 +648,7 @@ FILL = Filter(
     ),
     run=".holes:run_fill",
     command="fill",
+    basic=("max_hole_edges", "max_hole_size", "rings", "resolution", "select_patch", "curvature"),
 )
 
 FILTERS = (SURFACE, CURVE, GRID, FILL)
@@ -724,6 +746,7 @@ def catalogue_json():
                         "maximum": p.maximum,
                         "formats": list(p.formats),
                         "multiple": p.multiple,
+                        "advanced": f.is_advanced(p),
                     }
                     for p in f.params
                 ],
