@@ -25,6 +25,7 @@ import dataclasses
 import importlib
 import json
 import os
+import string
 from dataclasses import dataclass, field
 
 from ..core.curves import SMOOTHING
@@ -159,6 +160,16 @@ class Param:
         return out[0] if out else ""
 
 
+class _Summary(string.Formatter):
+    """str.format for success lines: a missing or None value reads n/a, whatever its format."""
+
+    def get_value(self, key, args, kwargs):
+        return kwargs.get(key) if isinstance(key, str) else super().get_value(key, args, kwargs)
+
+    def format_field(self, value, spec):
+        return "n/a" if value is None else super().format_field(value, spec)
+
+
 @dataclass(frozen=True)
 class Filter:
     """One filter: pymeshlab verb ``name``, MeshLab menu entry and classes, info text, parameters."""
@@ -171,10 +182,45 @@ class Filter:
     run: str  # "module:function" taking (mesh dict, **params) and returning a result dict
     outputs: tuple = field(default=("mesh",))
     command: str = ""  # the CLI sub-command (default: the name's last word)
+    #: what the fit is, for the files beyond the layers: "surface" (a spline file, a CAD surface),
+    #: "curve" (a CAD curve) or "" (none)
+    spline: str = ""
+    #: the main layer is edges (a curve): no STL, whose files hold triangles only
+    edges: bool = False
+    #: the PNG a door draws: "mesh" (a render of the main layer), "curve" (the paper's curve plot), "" none
+    render: str = "mesh"
+    #: the CLI's success line after "wrote OUTPUT: " (:meth:`describe`); a measure ``summary`` overrides it
+    summary: str = "{vertices:,} vertices, {faces:,} faces"
+    #: the main layer's face quality marks the faces each hole's patch added (hole number + 1)
+    face_marks: bool = False
+    #: ``fairspline batch`` runs it
+    batch: bool = True
     #: the parameters a dialog shows up front; the others are advanced (MeshLab 2025.07 folds them
     #: away under its "show advanced parameters" button), so a parameter added later starts there
     #: and the dialog keeps fitting a small screen.  Empty: every parameter is up front.
     basic: tuple = ()
+
+    def describe(self, measures, layer):
+        """The success line's account of a result, from :attr:`summary` (or the measure ``summary``).
+
+        Parameters
+        ----------
+        measures : dict
+            The job's measures.
+        layer : dict
+            The main layer's entry of the report (``vertices``, ``faces``).
+
+        Returns
+        -------
+        str
+        """
+        if measures.get("summary"):  # the fill filter and mode=fill: holes closed, not segments
+            return measures["summary"]
+        fields = dict(measures, vertices=layer.get("vertices", 0), faces=layer.get("faces", 0))
+        for k in ("segments", "grid_shape"):  # "? x ?" where a result has no such numbers
+            if fields.get(k) is None:
+                fields[k] = ["?", "?"]
+        return _Summary().vformat(self.summary, (), fields)
 
     def is_advanced(self, p):
         """Whether the parameter ``p`` (a :class:`Param` or its name) is folded away in a dialog.
@@ -477,6 +523,8 @@ SURFACE = Filter(
     + _cad_params("the fair surface as a B-spline face trimmed to the scan's footprint"),
     run=".pipeline:run_surface",
     outputs=("mesh", "inserted", "control_net"),
+    spline="surface",
+    summary="{vertices:,} vertices, {faces:,} faces, {segments[0]} x {segments[1]} segments, rms {rms_error:.3g}",
     basic=("grid", "mode", "tolerance", "resolution", "curvature", "cad"),
 )
 
@@ -542,6 +590,11 @@ CURVE = Filter(
     + _cad_params("the fair curve as a B-spline curve"),
     run=".pipeline:run_curve",
     outputs=("curve",),
+    spline="curve",
+    edges=True,
+    render="curve",
+    summary="a curve of {segments} segments through {points} points ({source}, {inserted} inserted), "
+    "{vertices:,} vertices, rms {rms_error:.3g}",
     basic=("source", "mode", "tolerance", "samples", "cad"),
 )
 
@@ -558,6 +611,10 @@ GRID = Filter(
     params=_grid_params(),
     run=".pipeline:run_grid",
     outputs=("grid",),
+    render="",
+    batch=False,
+    summary="the {grid_shape[0]} x {grid_shape[1]} parameter grid ({grid_strategy}): {measured_cells:,} measured "
+    "and {filled_samples:,} filled cells, {vertices:,} vertices",
 )
 
 FILL = Filter(
@@ -648,6 +705,7 @@ FILL = Filter(
     ),
     run=".holes:run_fill",
     command="fill",
+    face_marks=True,
     basic=("max_hole_edges", "max_hole_size", "rings", "resolution", "select_patch", "curvature"),
 )
 

@@ -81,17 +81,22 @@ def _cad_paths(filt, checked, inputs, overwrite):
     """The ``cad`` files asked for, refused before any work (extension, existing file, input, missing
     library)."""
     paths = list(checked.get("cad") or ())
-    if paths and checked.get("mode") == "fill":
-        raise FairsplineError(
-            "mode=fill makes no one spline surface to write for CAD (it solves one window per "
-            "gap); drop cad or use mode=interpolate or approximate"
-        )
     if paths:
+        _one_spline(checked, "to write for CAD", "drop cad")
         from ..io.cad import check_cad_output
 
         for path in paths:
             check_cad_output(path, overwrite=overwrite, input_paths=inputs)
     return paths
+
+
+def _one_spline(checked, what, remedy):
+    """Refuse a request for the one spline the fit makes when ``mode=fill`` makes none."""
+    if checked.get("mode") == "fill":
+        raise FairsplineError(
+            f"mode=fill makes no one spline surface {what} (it solves one window per gap); {remedy} or use "
+            "mode=interpolate or approximate"
+        )
 
 
 def _write_cad(filt, result, paths, inputs, overwrite, into=None):
@@ -108,7 +113,7 @@ def _write_cad(filt, result, paths, inputs, overwrite, into=None):
         input_paths=inputs,
         into=into,
     )
-    if filt is filters.SURFACE:
+    if filt.spline == "surface":
         cad.write_surface_cad(paths, fit.surface, footprint=result.get("footprint"), parameters=fit.parameters, **kw)
     else:
         cad.write_curve_cad(paths, fit.curve, **kw)
@@ -284,7 +289,7 @@ def report(result, input_path, output, paths, seconds):
 def _render(filt, path, result):
     from ..io import render
 
-    if filt is filters.CURVE:
+    if filt.render == "curve":
         render.plot_curve(path, result["points"], result["fit"], percentile=result["params"]["percentile"])
     else:
         render.render_meshes(path, [dict(result["layers"][0], title=f"fair B-spline, {_title(result)}")])
@@ -348,13 +353,10 @@ def run_file(
     t0 = time.perf_counter()
     say = progress or (lambda fraction, text: None)
     checked = filters.check_params(filt, dict(params or {}))
-    if spline and filt is not filters.SURFACE:
+    if spline and filt.spline != "surface":
         raise FairsplineError(f"{filt.name} makes no spline surface to save; a spline file is for the surface filter")
-    if spline and checked.get("mode") == "fill":
-        raise FairsplineError(
-            "mode=fill makes no one spline surface to save (it solves one window per gap); drop "
-            "the spline file or use mode=interpolate"
-        )
+    if spline:
+        _one_spline(checked, "to save", "drop the spline file")
     inputs = [input_path]
     wanted = [(output, {})] + [
         (p, {"formats": f}) for p, f in ((report_path, (".json",)), (png, (".png",)), (spline, (".npz",))) if p
@@ -368,8 +370,8 @@ def run_file(
     if png or renders:  # and a missing render extra
         from ..io.render import require_backend
 
-        require_backend(curve=filt is filters.CURVE and not renders)
-    if filt is filters.CURVE and os.path.splitext(os.fspath(output))[1].lower() == ".stl":
+        require_backend(curve=filt.render == "curve" and not renders)
+    if filt.edges and os.path.splitext(os.fspath(output))[1].lower() == ".stl":
         raise FairsplineError(f"{output}: STL cannot hold a curve (edges); write .ply or .obj")
 
     say(0.0, f"reading {os.path.basename(os.fspath(input_path))}")

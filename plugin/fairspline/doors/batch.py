@@ -535,8 +535,9 @@ def run(
     the report is written for what finished and KeyboardInterrupt is re-raised.
     """
     filt = filters.get(filter)
-    if filt not in (filters.SURFACE, filters.CURVE, filters.FILL):
-        raise FairsplineError(f"batch runs the surface, curve or fill filter, not {filt.name}")
+    if not filt.batch:
+        runs = ", ".join(f.short for f in filters.FILTERS if f.batch)
+        raise FairsplineError(f"batch runs the {runs} filter, not {filt.name}")
     params = dict(params or {})
     checked = filters.check_params(filt, params)  # usage errors before any work
     if checked.get("cad"):
@@ -547,7 +548,7 @@ def run(
     fmt = fmt if str(fmt).startswith(".") else "." + str(fmt)
     if fmt.lower() not in MESH_FORMATS:
         raise FairsplineError(f"format {fmt!r}: use one of {', '.join(MESH_FORMATS)}")
-    if spline and filt is not filters.SURFACE:
+    if spline and filt.spline != "surface":
         raise FairsplineError(f"--spline saves surface splines; it is not available with the {filt.short} filter")
     if scheduler and workers is not None:
         raise FairsplineError("give --workers (local processes) or --scheduler (a Dask cluster), not both")

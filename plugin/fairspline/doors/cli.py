@@ -235,8 +235,8 @@ def build_parser():
         short = filt.short
         p = sub.add_parser(short, help=filt.menu_name, description=filt.info)
         p.add_argument("input", help=f"scan or mesh file ({', '.join(filters.SCAN_FORMATS)})")
-        _common_outputs(p, png=short != "grid")
-        if short == "surface":
+        _common_outputs(p, png=bool(filt.render))
+        if filt.spline == "surface":
             p.add_argument(
                 "--spline",
                 help="also save the spline itself (.npz: control points, knots, degree; "
@@ -355,31 +355,11 @@ def _num(x, fmt=".3g"):
 
 
 def _summary(rep):
-    """One line saying what the job wrote, worded for its filter."""
-    m, layers = rep["measures"], rep["layers"]
-    main, secs = layers[0], rep["seconds"]
-    if m.get("summary"):  # the fill filter and the surface filter's mode=fill: holes closed, not segments
-        what = m["summary"]
-    elif rep["filter"] == filters.CURVE.name:
-        what = (
-            f"a curve of {m.get('segments')} segments through {m.get('points')} points ({m.get('source')}, "
-            f"{m.get('inserted')} inserted), {main['vertices']:,} vertices, rms {_num(m.get('rms_error'))}"
-        )
-    elif rep["filter"] == filters.GRID.name:
-        shape = m.get("grid_shape") or ["?", "?"]
-        what = (
-            f"the {shape[0]} x {shape[1]} parameter grid ({m.get('grid_strategy')}): "
-            f"{m.get('measured_cells', 0):,} measured and {m.get('filled_samples', 0):,} filled cells, "
-            f"{main['vertices']:,} vertices"
-        )
-    else:
-        seg = m.get("segments") or ["?", "?"]
-        what = (
-            f"{main['vertices']:,} vertices, {main['faces']:,} faces, {seg[0]} x {seg[1]} segments, rms "
-            f"{_num(m.get('rms_error'))}"
-        )
+    """One line saying what the job wrote, worded for its filter (:meth:`Filter.describe`)."""
+    layers = rep["layers"]
+    what = filters.get(rep["filter"]).describe(rep["measures"], layers[0])
     extra = f"; layers also in {', '.join(x['file'] for x in layers[1:])}" if len(layers) > 1 else ""
-    return f"wrote {rep['output']}: {what} in {secs:.2f} s{extra}"
+    return f"wrote {rep['output']}: {what} in {rep['seconds']:.2f} s{extra}"
 
 
 def _notices(rep, quiet):

@@ -298,7 +298,7 @@ def _apply_native(ms, filt, kwargs):
     report = json.loads(_last_report())
     out = dict(report["measures"])
     out["layer_ids"] = [int(i) for i in report["layer_ids"]]
-    if filt is filters.FILL and out["layer_ids"]:
+    if filt.face_marks and out["layer_ids"]:
         try:
             _fill_marks(ms, out, n_faces, typed.get("select_patch", filt.param("select_patch").default))
         except BaseException:
