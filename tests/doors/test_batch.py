@@ -252,11 +252,6 @@ def test_scheduler_without_the_dask_extra(scans, tmp_path):
     assert not os.path.exists(out)
 
 
-def test_benchmark_returns_scans_per_minute():
-    figures = batch.benchmark(n_scans=2, workers=(1,), size=(40, 30))
-    assert set(figures) == {1} and figures[1] > 0
-
-
 # ----------------------------------------------------------------------------- a real Dask cluster
 
 

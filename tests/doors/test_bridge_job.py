@@ -14,11 +14,8 @@ from fairspline import io
 
 
 def bridge(*args):
-    env = dict(os.environ)
-    env.pop("FAIRSPLINE_BRIDGE_SELFTEST", None)
     return subprocess.run(
         [sys.executable, "-m", "fairspline.doors.bridge", *map(str, args)],
-        env=env,
         capture_output=True,
         text=True,
         timeout=300,

@@ -114,7 +114,7 @@ def test_method_and_apply_filter_are_the_same_filter(face, face000):
 
 def test_output_values_are_pymeshlabs_dict(face):
     """pymeshlab's own apply_filter, unwrapped: the plugin's measures as numbers and numpy arrays."""
-    from fairspline.doors.pymeshlab import raw_apply_filter
+    from fairspline.doors.pymeshlab import _raw_apply_filter as raw_apply_filter
 
     out = raw_apply_filter(face, "generate_scan_parameter_grid")
     assert isinstance(out["measured_cells"], int) and out["measured_cells"] > 80000

@@ -24,15 +24,10 @@ from ..scan import footprint as _footprint
 from ..scan import grid_from_scan
 from . import catalogue as filters
 from .fields import CURVATURE_FIELDS, curvature_field
-from .holes import fill_scan
+from .holes import _progress, fill_scan
 from .memory import _check_memory, _memory_error, _search_cap, check_tessellation, estimate_memory
 
 __all__ = ["run_surface", "run_curve", "run_grid", "curvature_field", "polyline", "walk_boundary_loops"]
-
-
-def _progress(cb, fraction, text):
-    if cb is not None:
-        cb(float(fraction), text)
 
 
 def _curvature(surface, u, v, progress, block=2**16):

@@ -10,9 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["robust_range", "colorize", "saturated_fraction", "SIGNED_FIELDS"]
+__all__ = ["robust_range", "colorize", "saturated_fraction"]
 
-SIGNED_FIELDS = ("mean", "gaussian", "k1", "k2", "curvature", "torsion")
 
 # (position, r, g, b): a blue-white-red diverging map and a dark-to-yellow sequential map
 _DIVERGING = np.array([[0.0, 0.23, 0.30, 0.75], [0.5, 0.87, 0.87, 0.87], [1.0, 0.71, 0.02, 0.15]])

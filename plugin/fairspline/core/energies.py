@@ -169,16 +169,5 @@ def grid_energy(V, terms):
     return total
 
 
-def kron_apply(terms, V, scale=1.0, out=None):
-    """:math:`\\sum w\\, M_u V M_v^T` for every coordinate of V (nu, nv, dim), without Kronecker products."""
-    nu, nv, dim = V.shape
-    out = np.zeros_like(V) if out is None else out
-    for w, Mu, Mv in terms:
-        T = (Mu @ V.reshape(nu, nv * dim)).reshape(nu, nv, dim)
-        T = (Mv @ T.transpose(1, 0, 2).reshape(nv, nu * dim)).reshape(nv, nu, dim).transpose(1, 0, 2)
-        out += (scale * w) * T
-    return out
-
-
 def _kron_energy(terms):
     return sum(w * sp.kron(Mu, Mv, format="csr") for w, Mu, Mv in terms)

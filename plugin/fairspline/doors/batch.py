@@ -52,15 +52,15 @@ import os
 import signal
 import socket
 import sys
-import tempfile
 import time
 import uuid
 
 from ..app import catalogue as filters
 from ..core.errors import FairsplineError
+from ..core.errors import one_line as _one_line
 from ..io import MESH_FORMATS, SCAN_FORMATS, atomic_path, jsonable
 
-__all__ = ["run", "collect_inputs", "output_names", "main_from_args", "benchmark", "REPORT_FIELDS"]
+__all__ = ["run", "collect_inputs", "output_names", "main_from_args", "REPORT_FIELDS"]
 
 REPORT_FIELDS = (
     "input",
@@ -177,13 +177,6 @@ def _where():
         except Exception:  # not inside a Dask worker
             pass
     return f"local:{os.getpid()}"
-
-
-def _one_line(e):
-    text = " ".join(str(e).split())
-    if isinstance(e, FairsplineError):
-        return text or type(e).__name__
-    return f"{type(e).__name__}: {text}" if text else type(e).__name__
 
 
 INTERRUPTED = "interrupted (Ctrl-C) before this scan finished; run again to resume"
@@ -694,57 +687,3 @@ def main_from_args(args, params, progress_quiet=False):
             f"{counts.get('skipped', 0)} skipped; report in {os.path.join(args.output, 'report.json')}"
         )
     return 1 if counts.get("failed", 0) else 0
-
-
-# ----------------------------------------------------------------------------- benchmark
-
-
-def _bench_scan(path, seed, nu=160, nv=120):
-    """A bumpy tilted sheet point cloud with a hole and dropouts (grid=plane), like sample_scans' sheet."""
-    import numpy as np
-
-    from ..io import write_mesh
-
-    rng = np.random.default_rng(seed)
-    i, j = np.meshgrid(np.arange(nu, dtype=float), np.arange(nv, dtype=float), indexing="ij")
-    z = (
-        3.0 * np.exp(-((i - nu * 0.3) ** 2 + (j - nv * 0.4) ** 2) / (0.02 * nu * nv))
-        - 2.0 * np.exp(-((i - nu * 0.7) ** 2 + (j - nv * 0.6) ** 2) / (0.03 * nu * nv))
-        + 0.5 * np.sin(i / 7.0 + seed) * np.cos(j / 9.0)
-    )
-    pts = np.stack([i, j, z], -1) + rng.normal(0, 0.02, (nu, nv, 3)) * [0, 0, 1]
-    mask = ((i - nu * 0.6) ** 2 + (j - nv * 0.3) ** 2 > 0.002 * nu * nv) & (rng.random((nu, nv)) > 0.03)
-    write_mesh(path, pts[mask], None, overwrite=True)
-    return path
-
-
-def benchmark(n_scans=8, workers=(1, 2), *, size=(160, 120), params=None, folder=None):
-    """Scans per minute of :func:`run` on ``n_scans`` generated scans, for each local worker count.
-
-    Wall-clock time of the whole batch, pool start-up included (what a user waits for).  Returns
-    ``{workers: scans_per_minute}``; the scans are ``size`` point clouds fitted with ``params``
-    (default: tolerance 0.05, curvature mean).
-    """
-    params = dict({"tolerance": 0.05}, **(params or {}))
-    own = folder is None
-    folder = folder or tempfile.mkdtemp(prefix="fairspline-bench-")
-    try:
-        src = os.path.join(folder, "scans")
-        os.makedirs(src, exist_ok=True)
-        paths = [_bench_scan(os.path.join(src, f"scan{k:03d}.ply"), k, *size) for k in range(n_scans)]
-        out = {}
-        for w in workers:
-            dst = os.path.join(folder, f"out{w}")
-            t0 = time.perf_counter()
-            recs = run(paths, dst, params=params, workers=w, resume=False, progress=False)
-            dt = time.perf_counter() - t0
-            bad = [r for r in recs if r["status"] != "ok"]
-            if bad:
-                raise FairsplineError(f"benchmark scan failed: {bad[0]['input']}: {bad[0]['error']}")
-            out[w] = 60.0 * n_scans / dt
-        return out
-    finally:
-        if own:
-            import shutil
-
-            shutil.rmtree(folder, ignore_errors=True)

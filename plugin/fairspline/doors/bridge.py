@@ -38,23 +38,12 @@ import numpy as np
 from ..app import catalogue as filters
 from ..core.errors import FairsplineError
 
-__all__ = ["main", "read_mesh", "write_ply", "run"]
+__all__ = ["main", "write_ply", "run"]
 
 
 def progress(percent, text=""):
     """One progress line for the plugin (relayed to MeshLab's progress bar)."""
     print(f"PROGRESS {max(0.0, min(100.0, float(percent))):.0f} {text}".rstrip(), flush=True)
-
-
-# --- reading --------------------------------------------------------------------------------------
-
-
-def read_mesh(path):
-    """Read ``path`` into the scan dict the runners take (:func:`fairspline.io.read_scan`: the PLY
-    counts are checked and the VCG ``camera`` element of range maps is kept)."""
-    from ..io import read_scan
-
-    return read_scan(path)
 
 
 # --- writing --------------------------------------------------------------------------------------

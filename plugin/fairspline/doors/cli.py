@@ -31,6 +31,7 @@ from .. import __version__
 from ..app import catalogue as filters
 from ..app import jobs
 from ..core.errors import FairsplineError
+from ..core.errors import one_line as _one_line
 from ..io import OutputExistsError
 
 __all__ = ["main", "build_parser"]
@@ -41,7 +42,7 @@ class _Parser(argparse.ArgumentParser):
         raise _UsageError(f"{self.prog}: {message} (see {self.prog} --help)")
 
 
-class _UsageError(Exception):
+class _UsageError(FairsplineError):
     pass
 
 
@@ -436,15 +437,10 @@ def main(argv=None):
         if debug:
             raise
         print(
-            f"fairspline: internal error: {type(e).__name__}: {_one_line(e)} (run with --debug for the "
-            f"traceback, and please report it)",
+            f"fairspline: internal error: {_one_line(e)} (run with --debug for the traceback, and please report it)",
             file=sys.stderr,
         )
         return 1
-
-
-def _one_line(e):
-    return " ".join(str(e).split())
 
 
 if __name__ == "__main__":

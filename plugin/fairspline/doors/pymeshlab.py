@@ -58,7 +58,6 @@ __all__ = [
     "layer_to_mesh",
     "plugin_install_dir",
     "plugin_path",
-    "raw_apply_filter",
     "scan_from_mesh",
 ]
 
@@ -67,7 +66,7 @@ _OURS = {f.name: f for f in filters.FILTERS}
 _LENGTH_UNIT = "mesh units"  # plugin/meshlab/gen_catalogue.py makes these RichAbsPerc (PercentageValue)
 #: pymeshlab's own ``MeshSet.apply_filter``, before :func:`install` wraps it: for our filters it takes
 #: pymeshlab's types only (lengths as PureValue/PercentageValue) and returns the numeric output values.
-raw_apply_filter = _raw_apply_filter = pymeshlab.MeshSet.apply_filter
+_raw_apply_filter = pymeshlab.MeshSet.apply_filter
 _raw_apply_filter_script = pymeshlab.MeshSet.apply_filter_script
 
 
