@@ -56,14 +56,6 @@ def results(sheet):
     return out
 
 
-def test_print_fill_ratios(results, capsys):
-    g = results["griddata cubic"]
-    with capsys.disabled():
-        print(f"\n  hole fill RMS over the disc (252 cells); griddata cubic = {g:.3e}")
-        for k, v in results.items():
-            print(f"    {k:34s} rms {v:.3e}   ratio to griddata {v / g:8.4f}")
-
-
 def test_best_energy_beats_griddata_cubic(results):
     g = results["griddata cubic"]
     best = min(v for k, v in results.items() if k != "griddata cubic")

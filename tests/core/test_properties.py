@@ -6,6 +6,9 @@ free unknowns, energies from the reference's own K); the least L meets the toler
 not; curves equal the dense reference for all degrees.
 """
 
+import re
+import warnings
+
 import numpy as np
 import pytest
 import reference_dense as R
@@ -135,36 +138,47 @@ def test_least_L_meets_tolerance_and_L_minus_1_does_not(seed, p, dim, pick):
     lo, hi = min(rms), max(rms)
     # below Ls[0] the fair approximation degenerates to a constant curve (the unknown points can
     # absorb every non-constant control mode, see the report); keep the tolerance under those
-    degenerate = [
-        fs.approximate_curve(P, segments=L, degree=p, adp="paper", alpha=1.0).rms_error for L in range(1, Ls[0])
-    ]
-    hi = min([hi] + [0.999 * e for e in degenerate])
-    assume(hi > lo)
-    tol = lo + pick * (hi - lo)
-    fit = fs.approximate_curve(
-        P, tolerance=tol, degree=p, smoothing="paper", adp="paper", alpha=1.0
-    )  # the paper's least L
-    L = fit.segments
-    assert fit.rms_error <= tol
-    scale = np.abs(P).max()
-    # within 50 times the backward-stable bound cond * eps * |V| (as in test_near_degenerate_accuracy)
-    ref = R.fair_approximate_curve(P, L, p=p)
-    bound = 50 * R.approx_condition(P, L, p=p) * np.finfo(float).eps * np.abs(ref["V"]).max()
-    if L + p == N:
-        # A is square: the fit interpolates every point, so rms is 0 in exact arithmetic; the dense
-        # reference (K_A = A^-T K A^-1) loses about 1e-6 here to conditioning, so compare to 0
-        assert fit.rms_error <= max(1e-6 * scale, bound) and rms[Ls.index(L)] <= max(1e-5 * scale, bound)
-    else:
-        assert fit.rms_error == pytest.approx(rms[Ls.index(L)], rel=1e-6, abs=max(1e-7 * scale, bound))
-    if L > 1:
-        prev = fs.approximate_curve(P, segments=L - 1, degree=p, adp="paper", alpha=1.0)
-        assert prev.rms_error > tol
-        if L - 1 in Ls:
-            # the dense reference is only as accurate as its conditioning allows (seed 198545170, p 5:
-            # cond 2.4e8, the reference off by 3e-6 where 50-digit arithmetic puts ours within 3e-9)
-            ref1 = R.fair_approximate_curve(P, L - 1, p=p)
-            bound1 = 50 * R.approx_condition(P, L - 1, p=p) * np.finfo(float).eps * np.abs(ref1["V"]).max()
-            assert prev.rms_error == pytest.approx(rms[Ls.index(L - 1)], rel=1e-6, abs=max(1e-7 * scale, bound1))
+    # the degenerate L below Ls[0] (and the search passing through them) warn that the fit is not
+    # unique: recorded and checked to come from those L only, not let through
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        degenerate = [
+            fs.approximate_curve(P, segments=L, degree=p, adp="paper", alpha=1.0).rms_error for L in range(1, Ls[0])
+        ]
+        hi = min([hi] + [0.999 * e for e in degenerate])
+        assume(hi > lo)
+        tol = lo + pick * (hi - lo)
+        fit = fs.approximate_curve(
+            P, tolerance=tol, degree=p, smoothing="paper", adp="paper", alpha=1.0
+        )  # the paper's least L
+        L = fit.segments
+        assert fit.rms_error <= tol
+        scale = np.abs(P).max()
+        # within 50 times the backward-stable bound cond * eps * |V| (as in test_near_degenerate_accuracy)
+        ref = R.fair_approximate_curve(P, L, p=p)
+        bound = 50 * R.approx_condition(P, L, p=p) * np.finfo(float).eps * np.abs(ref["V"]).max()
+        if L + p == N:
+            # A is square: the fit interpolates every point, so rms is 0 in exact arithmetic; the dense
+            # reference (K_A = A^-T K A^-1) loses about 1e-6 here to conditioning, so compare to 0
+            assert fit.rms_error <= max(1e-6 * scale, bound) and rms[Ls.index(L)] <= max(1e-5 * scale, bound)
+        else:
+            assert fit.rms_error == pytest.approx(rms[Ls.index(L)], rel=1e-6, abs=max(1e-7 * scale, bound))
+        if L > 1:
+            prev = fs.approximate_curve(P, segments=L - 1, degree=p, adp="paper", alpha=1.0)
+            assert prev.rms_error > tol
+            if L - 1 in Ls:
+                # the dense reference is only as accurate as its conditioning allows (seed 198545170, p 5:
+                # cond 2.4e8, the reference off by 3e-6 where 50-digit arithmetic puts ours within 3e-9)
+                ref1 = R.fair_approximate_curve(P, L - 1, p=p)
+                bound1 = 50 * R.approx_condition(P, L - 1, p=p) * np.finfo(float).eps * np.abs(ref1["V"]).max()
+                assert prev.rms_error == pytest.approx(rms[Ls.index(L - 1)], rel=1e-6, abs=max(1e-7 * scale, bound1))
+    for w in caught:
+        text = str(w.message)
+        assert issubclass(w.category, fs.FairsplineWarning) and "the fit is not unique" in text, text
+        k = int(re.search(r"against (\d+) control points", text).group(1))
+        assert r >= k - 1, text  # an ill-posed L: more unknown points than its control points absorb
+    if Ls[0] > 1:
+        assert caught  # the degenerate fits above did warn
 
 
 @SETTINGS

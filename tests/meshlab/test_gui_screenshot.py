@@ -16,6 +16,9 @@ from conftest import REPO, bridge_env, catalogue, missing, process_gone
 
 Image = pytest.importorskip("PIL.Image")
 
+#: each test starts a MeshLab GUI under Xvfb and waits for it: well over 20 s
+pytestmark = pytest.mark.slow
+
 # per version: the 3D view's region left free by the filter dialog (y0, y1, x0, x1), the layer dialog's
 # second row (the first added layer, highlighted when current)
 LAYOUT = {

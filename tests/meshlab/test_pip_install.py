@@ -8,7 +8,11 @@ import os
 import subprocess
 import sys
 
+import pytest
 from conftest import CACHE, REPO, missing
+
+#: builds a wheel and installs it into a fresh virtual environment: minutes
+pytestmark = pytest.mark.slow
 
 
 def _run(cmd, timeout, **env):
