@@ -123,6 +123,20 @@ def test_menu_dialog_and_apply(gui, face000, tmp_path):
     assert _red_pixels(_crop(after, view)) > 300
 
 
+def test_the_dialog_fits_a_1280x800_screen(gui, face000, tmp_path):
+    """The smallest common laptop screen: the whole surface dialog, title bar and Apply/Close included,
+    is on it (2025.07 folds the advanced parameters away; 2020.09 scrolls its rows if it must)."""
+    version, _ = gui
+    _, log = screenshots(gui, tmp_path, face000, FAIRSPLINE_SCREEN="1280x800")
+    x, y, w, h, sw, sh = map(
+        int,
+        re.search(r"filter dialog: x (-?\d+) y (-?\d+) width (\d+) height (\d+) on screen (\d+)x(\d+)", log).groups(),
+    )
+    assert (sw, sh) == (1280, 800)
+    assert x >= 0 and y >= 0 and x + w <= sw and y + h <= sh, (version, x, y, w, h)
+    assert h > 300  # the dialog itself, not a sliver of it
+
+
 def test_gui_stays_alive_and_cancel_stops_the_engine(gui, face000, tmp_path, fake_python):
     """A fake engine that never finishes: MeshLab keeps painting (the progress dialog's clock moves),
     Cancel stops the engine's process, MeshLab says so, and the scan is rendered exactly as before (no
