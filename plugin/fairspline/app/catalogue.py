@@ -72,7 +72,18 @@ class Param:
     words: tuple = ()
 
     def word(self, value):
-        """The value a word such as ``"auto"`` stands for, or None if ``value`` is not one of ``words``."""
+        """The value a word such as ``"auto"`` stands for.
+
+        Parameters
+        ----------
+        value : object
+            What a door was given.
+
+        Returns
+        -------
+        object or None
+            The value ``value`` names, or None if it is not one of ``words`` (case and spaces ignored).
+        """
         if isinstance(value, str):
             for w, v in self.words:
                 if value.strip().lower() == w:
@@ -375,7 +386,7 @@ def _fit_params(
             + (
                 " 0 by default for curves: in a smoothing fit stretching shortens the curve and adds inflections."
                 if alpha_default == 0.0
-                else " Small by default for surfaces: stretching makes filled holes sag (tests/core/test_holes.py)."
+                else " Small by default for surfaces: stretching makes filled holes sag (BENCHMARKS.md, Holes)."
                 if alpha_default != 1.0
                 else ""
             ),

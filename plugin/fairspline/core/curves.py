@@ -300,6 +300,21 @@ def interpolate_curve(points, *, alpha=1.0, beta=1.0, parameterization="chord", 
     ----------
     T. I. Vassilev, Fair B-spline interpolation and approximation by insertion of additional data points,
     eq. (6)-(11) and Fig. 2.
+
+    Examples
+    --------
+    Evenly spaced points get no additional ones; a gap (between x = 2 and x = 6) gets some, and the
+    curve still passes through every point:
+
+    >>> import numpy as np, fairspline as fs
+    >>> x = np.arange(10.0)
+    >>> fit = fs.interpolate_curve(np.c_[x, np.sin(x / 2)])
+    >>> fit.segments, len(fit.inserted)
+    (9, 0)
+    >>> pts = np.array([[0, 0], [1, 1], [2, 0], [6, 1], [7, 0.0]])
+    >>> fit = fs.interpolate_curve(pts, adp="paper")
+    >>> len(fit.inserted) > 0, bool(np.allclose(fit.curve(fit.parameters), pts))
+    (True, True)
     """
     alpha, beta, degree = _common(alpha, beta, parameterization, degree)
     pts, owner = _check_points(points, 2)
@@ -364,6 +379,17 @@ def approximate_curve(
     ----------
     T. I. Vassilev, eq. (12)-(15) and "Controlling the approximation error"; P. Dierckx, Curve and Surface
     Fitting with Splines (1993), for the smoothing criterion.
+
+    Examples
+    --------
+    >>> import numpy as np, fairspline as fs
+    >>> t = np.linspace(0, 2 * np.pi, 200)
+    >>> pts = np.c_[np.cos(t), np.sin(2 * t)] + np.random.default_rng(0).normal(0, 0.01, (200, 2))
+    >>> fit = fs.approximate_curve(pts, tolerance=0.02)
+    >>> bool(fit.rms_error <= 0.02), fit.tolerance
+    (True, 0.02)
+    >>> fs.approximate_curve(pts, segments=12).segments
+    12
     """
     alpha, beta, degree = _common(alpha, beta, parameterization, degree)
     smoothing = check_smoothing(smoothing)

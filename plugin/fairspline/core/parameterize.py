@@ -1,7 +1,7 @@
 r"""Parameterization and the choice of additional data points (paper, Fig. 2 and §3).
 
 The paper's rule (``rule="paper"``; paper, "Parameterization and choice of the additional data
-points", Fig. 2; DESIGN.md convention 2):
+points", Fig. 2):
 
 1. take the chord (or centripetal, or uniform) interval lengths :math:`\Delta u_i` (Fig. 2a);
 2. their average :math:`\Delta u = \sum_i \Delta u_i / (m - 1)`;
@@ -10,13 +10,13 @@ points", Fig. 2; DESIGN.md convention 2):
 4. every point, measured or inserted, then gets the next integer index (Fig. 2c), which is what
    the uniform unit-knot energy is evaluated on.
 
-For grids (paper §3, "Parameterization and choice of degrees of freedom", convention 6) the count
+For grids (paper §3, "Parameterization and choice of degrees of freedom") the count
 of an interval is the maximum over all isoparametric curves, each curve using its own average; only
 intervals between two measured cells are counted.
 
 The paper's rule reads noise as gaps: every interval that noise makes 1.5 times the average gets a
 point, and on a grid one depth jump anywhere inserts a whole row.  The robust rule (``rule="robust"``,
-the default; DESIGN.md convention 8, issue 11) keeps step 3's count but applies it only where an
+the default) keeps step 3's count but applies it only where an
 interval is a *gap*, judged against a robust scale of the intervals rather than their mean:
 
 * a curve's interval is a gap if its chord is an outlier, ``chord - median > c * 1.4826 MAD`` and

@@ -295,9 +295,57 @@ def interpolate_surface(
     (the robust rule), ``"paper"`` (the paper's rule) or False.
 
     The defaults (thin plate, alpha = 0.01) are the best of the fills measured on a noisy sheet and a real
-    DEM with holes (BENCHMARKS.md, tests/core/test_holes.py): the product functional leaves f(u) + g(v)
-    free and fills real terrain 2-5x worse, and stretching (alpha = 1) makes holes in smooth sheets sag.
-    The paper's own setting is ``energy="paper", alpha=1``.
+    DEM with holes (BENCHMARKS.md): the product functional leaves f(u) + g(v) free and fills real
+    terrain 2-5x worse, and stretching (alpha = 1) makes holes in smooth sheets sag.  The paper's own
+    setting is ``energy="paper", alpha=1``.
+
+    Parameters
+    ----------
+    grid : (nu, nv, 3) array_like
+        The scan grid; cells outside ``mask`` may hold anything (NaN too) and are not read.
+    mask : (nu, nv) bool array_like, optional
+        True where a cell is measured (default: every finite cell).
+    alpha, beta : float or (float, float)
+        Stretching and bending weights of the energy (paper eq. 1, 16), along u and v.
+    parameterization : {"chord", "centripetal", "uniform"}
+        How the measured rows and columns are spaced before the additional data points are counted.
+    adp : bool or "paper"
+        Insert additional rows and columns where data is lacking: True the robust rule, ``"paper"``
+        the paper's rule (its Fig. 2, per isoparametric curve, the maximum over the grid), False none.
+    energy : str
+        A name of :data:`fairspline.core.energies.ENERGIES`: ``"thin-plate"`` or ``"paper"``.
+    degree : int or (int, int)
+        The spline degree along u and v, 2 to 5.
+
+    Returns
+    -------
+    SurfaceFit
+        ``surface`` (evaluate on a grid: ``surface(u, v)``), ``parameters`` (u of each grid row, v of
+        each column), ``inserted``, ``segments`` (Lu, Lv), ``rms_error`` (0 up to rounding),
+        ``energy``, ``filled`` (the missing cells solved).
+
+    Raises
+    ------
+    FairsplineError
+        A grid that is not (nu, nv, 3), too few measured cells, or a bad parameter.
+
+    References
+    ----------
+    T. I. Vassilev, Fair B-spline interpolation and approximation by insertion of additional data
+    points, §3 (eq. 16-24).
+
+    Examples
+    --------
+    >>> import numpy as np, fairspline as fs
+    >>> u, v = np.meshgrid(np.arange(6.0), np.arange(5.0), indexing="ij")
+    >>> grid = np.dstack([u, v, np.sin(u / 2) * np.cos(v / 3)])
+    >>> mask = np.ones((6, 5), bool)
+    >>> mask[2, 2] = False  # a missing cell: an unknown the energy fills
+    >>> sfit = fs.interpolate_surface(grid, mask=mask)
+    >>> sfit.segments, sfit.filled
+    ((5, 4), 1)
+    >>> bool(np.allclose(sfit.surface(*sfit.parameters)[mask], grid[mask]))
+    True
     """
     g, m, a, b, d = _common(grid, mask, alpha, beta, parameterization, energy, degree, False)
     layout = _layout(g, m, parameterization, check_adp(adp))
@@ -345,6 +393,59 @@ def approximate_surface(
       least segments (as for ``"paper"``) meeting the tolerance.
 
     ``max_segments=(Lu, Lv)`` bounds the segments (by default the grid's resolution).
+
+    Parameters
+    ----------
+    grid : (nu, nv, 3) array_like
+        The scan grid; cells outside ``mask`` are not read.
+    mask : (nu, nv) bool array_like, optional
+        True where a cell is measured (default: every finite cell).
+    segments : int or (int, int), optional
+        The segments (Lu, Lv); exclusive with ``tolerance``.
+    tolerance : float or "auto", optional
+        The bound on ``rms_error`` over the measured cells (paper eq. 15); ``"auto"`` derives it from
+        the grid's estimated noise (``noise`` in the result).
+    alpha, beta : float or (float, float)
+        Stretching and bending weights of the energy (paper eq. 1, 16), along u and v.
+    parameterization : {"chord", "centripetal", "uniform"}
+    adp : bool or "paper"
+        As for :func:`interpolate_surface`.
+    energy : str
+        A name of :data:`fairspline.core.energies.ENERGIES`.
+    degree : int or (int, int)
+        2 to 5.
+    max_segments : (int, int), optional
+        The most segments the tolerance search may take.
+    smoothing : "auto", "paper" or float
+        As above.
+
+    Returns
+    -------
+    SurfaceFit
+        ``surface``, ``parameters``, ``inserted``, ``segments`` (Lu, Lv), ``rms_error``, ``energy``,
+        ``filled``, ``smoothing`` (the lambda used), ``tolerance`` (the one met) and ``noise``.
+
+    Raises
+    ------
+    FairsplineError
+        Neither or both of ``segments`` and ``tolerance``, more segments than the data determines, a
+        tolerance no fit meets, or a bad grid or parameter.
+
+    References
+    ----------
+    T. I. Vassilev, Fair B-spline interpolation and approximation by insertion of additional data
+    points, §3 (eq. 13-15 along each direction, 16-24 for the grid).
+
+    Examples
+    --------
+    >>> import numpy as np, fairspline as fs
+    >>> u, v = np.meshgrid(np.linspace(0, 1, 40), np.linspace(0, 1, 30), indexing="ij")
+    >>> z = np.sin(3 * u) * np.cos(2 * v) + np.random.default_rng(0).normal(0, 0.01, u.shape)
+    >>> sfit = fs.approximate_surface(np.dstack([u, v, z]), tolerance=0.02)
+    >>> bool(sfit.rms_error <= 0.02)
+    True
+    >>> fs.approximate_surface(np.dstack([u, v, z]), segments=(8, 6)).segments
+    (8, 6)
     """
     g, m, a, b, d = _common(grid, mask, alpha, beta, parameterization, energy, degree, True)
     smoothing = check_smoothing(smoothing)
