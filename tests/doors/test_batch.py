@@ -352,14 +352,16 @@ def test_pymeshlab_batch_example_script(scans, tmp_path):
     assert len(read_scan(str(tmp_path / "out" / "rangemap_fair.ply"))["vertices"]) > 100
 
 
-def test_ctrl_c_keeps_finished_outputs_and_writes_the_report(tmp_path):
+def test_ctrl_c_keeps_finished_outputs_and_writes_the_report(tmp_path, make_samples):
     import signal
     import time
 
     src = tmp_path / "scans"
     src.mkdir()
-    for k in range(8):
-        batch._bench_scan(str(src / f"scan{k}.ply"), k, 200, 150)
+    for k in range(8):  # scans that take a moment each
+        (tmp_path / f"gen{k}").mkdir()
+        make_samples.make_sheet(str(tmp_path / f"gen{k}"), seed=k, nu=200, nv=150)
+        os.replace(tmp_path / f"gen{k}" / "sheet.ply", src / f"scan{k}.ply")
     out = tmp_path / "out"
     p = subprocess.Popen(
         [
@@ -421,7 +423,7 @@ def _descendants(pid):
 
 
 @pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc to find the workers")
-def test_an_interrupted_worker_stops_the_batch_as_ctrl_c_does(tmp_path):
+def test_an_interrupted_worker_stops_the_batch_as_ctrl_c_does(tmp_path, make_samples):
     """SIGINT to the workers only (this process never sees it, as when it misses the terminal's): the
     batch still stops, with exit 130 and the report, rather than going on with the other scans."""
     import signal
@@ -429,8 +431,10 @@ def test_an_interrupted_worker_stops_the_batch_as_ctrl_c_does(tmp_path):
 
     src = tmp_path / "scans"
     src.mkdir()
-    for k in range(8):
-        batch._bench_scan(str(src / f"scan{k}.ply"), k, 200, 150)
+    for k in range(8):  # scans that take a moment each
+        (tmp_path / f"gen{k}").mkdir()
+        make_samples.make_sheet(str(tmp_path / f"gen{k}"), seed=k, nu=200, nv=150)
+        os.replace(tmp_path / f"gen{k}" / "sheet.ply", src / f"scan{k}.ply")
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "fairspline.doors.cli", "batch", str(src), "-o", str(out), "--workers", "2"]
     p = subprocess.Popen(cmd, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
