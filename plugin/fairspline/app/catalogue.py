@@ -26,6 +26,7 @@ import dataclasses
 import importlib
 import json
 import os
+import string
 from dataclasses import dataclass, field
 
 from ..core.acp import DOFS
@@ -54,7 +55,9 @@ class Param:
     numeric values (inclusive); ``choices`` lists enum values, the first being the default unless given.
     A ``path`` is an output file the filter writes besides its layers (default ``""``: none);
     ``formats`` lists the extensions it takes, and with ``multiple`` it takes several (a repeatable
-    option; checked to a tuple, ``()`` for none).
+    option; checked to a tuple, ``()`` for none).  ``words`` names values in words, as
+    ``(("auto", 0.0),)``: every door takes the word (``--tolerance auto``, ``tolerance="auto"``) for the
+    value.
     """
 
     name: str
@@ -68,6 +71,26 @@ class Param:
     maximum: float | None = None
     formats: tuple = ()
     multiple: bool = False
+    words: tuple = ()
+
+    def word(self, value):
+        """The value a word such as ``"auto"`` stands for.
+
+        Parameters
+        ----------
+        value : object
+            What a door was given.
+
+        Returns
+        -------
+        object or None
+            The value ``value`` names, or None if it is not one of ``words`` (case and spaces ignored).
+        """
+        if isinstance(value, str):
+            for w, v in self.words:
+                if value.strip().lower() == w:
+                    return v
+        return None
 
     def check(self, value, filter_name=""):
         """``value`` converted to this parameter's type, or a FairsplineError saying what is allowed.
@@ -105,6 +128,9 @@ class Param:
                 raise FairsplineError(f"{where} is {value!r}; choose one of {', '.join(self.choices)}")
             return v
         kind = int if self.type == "int" else float
+        named = self.word(value)
+        if named is not None:
+            return named
         try:
             if isinstance(value, bool):
                 raise TypeError
@@ -147,6 +173,16 @@ class Param:
         return out[0] if out else ""
 
 
+class _Summary(string.Formatter):
+    """str.format for success lines: a missing or None value reads n/a, whatever its format."""
+
+    def get_value(self, key, args, kwargs):
+        return kwargs.get(key) if isinstance(key, str) else super().get_value(key, args, kwargs)
+
+    def format_field(self, value, spec):
+        return "n/a" if value is None else super().format_field(value, spec)
+
+
 @dataclass(frozen=True)
 class Filter:
     """One filter: pymeshlab verb ``name``, MeshLab menu entry and classes, info text, parameters."""
@@ -159,6 +195,60 @@ class Filter:
     run: str  # "module:function" taking (mesh dict, **params) and returning a result dict
     outputs: tuple = field(default=("mesh",))
     command: str = ""  # the CLI sub-command (default: the name's last word)
+    #: what the fit is, for the files beyond the layers: "surface" (a spline file, a CAD surface),
+    #: "curve" (a CAD curve) or "" (none)
+    spline: str = ""
+    #: the main layer is edges (a curve): no STL, whose files hold triangles only
+    edges: bool = False
+    #: the PNG a door draws: "mesh" (a render of the main layer), "curve" (the paper's curve plot), "" none
+    render: str = "mesh"
+    #: the CLI's success line after "wrote OUTPUT: " (:meth:`describe`); a measure ``summary`` overrides it
+    summary: str = "{vertices:,} vertices, {faces:,} faces"
+    #: the main layer's face quality marks the faces each hole's patch added (hole number + 1)
+    face_marks: bool = False
+    #: ``fairspline batch`` runs it
+    batch: bool = True
+    #: the parameters a dialog shows up front; the others are advanced (MeshLab 2025.07 folds them
+    #: away under its "show advanced parameters" button), so a parameter added later starts there
+    #: and the dialog keeps fitting a small screen.  Empty: every parameter is up front.
+    basic: tuple = ()
+
+    def describe(self, measures, layer):
+        """The success line's account of a result, from :attr:`summary` (or the measure ``summary``).
+
+        Parameters
+        ----------
+        measures : dict
+            The job's measures.
+        layer : dict
+            The main layer's entry of the report (``vertices``, ``faces``).
+
+        Returns
+        -------
+        str
+        """
+        if measures.get("summary"):  # the fill filter and mode=fill: holes closed, not segments
+            return measures["summary"]
+        fields = dict(measures, vertices=layer.get("vertices", 0), faces=layer.get("faces", 0))
+        for k in ("segments", "grid_shape"):  # "? x ?" where a result has no such numbers
+            if fields.get(k) is None:
+                fields[k] = ["?", "?"]
+        return _Summary().vformat(self.summary, (), fields)
+
+    def is_advanced(self, p):
+        """Whether the parameter ``p`` (a :class:`Param` or its name) is folded away in a dialog.
+
+        Parameters
+        ----------
+        p : Param or str
+
+        Returns
+        -------
+        bool
+        """
+        name = p if isinstance(p, str) else p.name
+        self.param(name)  # a KeyError for a parameter the filter does not have
+        return bool(self.basic) and name not in self.basic
 
     @property
     def short(self):
@@ -280,7 +370,16 @@ def _fit_params(
     adp_help="Insert additional data points where data is lacking (off: the plain fit, for comparison).",
 ):
     return (
-        Param("tolerance", "float", 0.0, tolerance_help, label="Tolerance", unit="mesh units", minimum=0.0),
+        Param(
+            "tolerance",
+            "float",
+            0.0,
+            tolerance_help,
+            label="Tolerance",
+            unit="mesh units",
+            minimum=0.0,
+            words=(("auto", 0.0),),
+        ),
         Param(
             "alpha",
             "float",
@@ -289,7 +388,7 @@ def _fit_params(
             + (
                 " 0 by default for curves: in a smoothing fit stretching shortens the curve and adds inflections."
                 if alpha_default == 0.0
-                else " Small by default for surfaces: stretching makes filled holes sag (tests/core/test_holes.py)."
+                else " Small by default for surfaces: stretching makes filled holes sag (BENCHMARKS.md, Holes)."
                 if alpha_default != 1.0
                 else ""
             ),
@@ -347,7 +446,7 @@ SURFACE = Filter(
         ),
     )
     + _fit_params(
-        "Bound on the RMS distance from measured samples to the surface (0: auto, the scan's "
+        "Bound on the RMS distance from measured samples to the surface (auto, or 0: the scan's "
         "noise estimated from lattice differences, reported as noise). Ignored when segments are given.",
         adp_default=False,
         alpha_default=0.01,
@@ -437,6 +536,9 @@ SURFACE = Filter(
     + _cad_params("the fair surface as a B-spline face trimmed to the scan's footprint"),
     run=".pipeline:run_surface",
     outputs=("mesh", "inserted", "control_net"),
+    spline="surface",
+    summary="{vertices:,} vertices, {faces:,} faces, {segments[0]} x {segments[1]} segments, rms {rms_error:.3g}",
+    basic=("grid", "mode", "tolerance", "resolution", "curvature", "cad"),
 )
 
 CURVE = Filter(
@@ -480,7 +582,7 @@ CURVE = Filter(
         ),
     )
     + _fit_params(
-        "Bound on the RMS distance from the points to the curve, for mode=approximate (0: auto, "
+        "Bound on the RMS distance from the points to the curve, for mode=approximate (auto, or 0: "
         "the points' noise estimated from their differences).",
         alpha_default=0.0,
     )
@@ -511,6 +613,12 @@ CURVE = Filter(
     + _cad_params("the fair curve as a B-spline curve"),
     run=".pipeline:run_curve",
     outputs=("curve",),
+    spline="curve",
+    edges=True,
+    render="curve",
+    summary="a curve of {segments} segments through {points} points ({source}, {inserted} inserted), "
+    "{vertices:,} vertices, rms {rms_error:.3g}",
+    basic=("source", "mode", "tolerance", "samples", "cad"),
 )
 
 GRID = Filter(
@@ -526,6 +634,10 @@ GRID = Filter(
     params=_grid_params(),
     run=".pipeline:run_grid",
     outputs=("grid",),
+    render="",
+    batch=False,
+    summary="the {grid_shape[0]} x {grid_shape[1]} parameter grid ({grid_strategy}): {measured_cells:,} measured "
+    "and {filled_samples:,} filled cells, {vertices:,} vertices",
 )
 
 FILL = Filter(
@@ -616,6 +728,8 @@ FILL = Filter(
     ),
     run=".holes:run_fill",
     command="fill",
+    face_marks=True,
+    basic=("max_hole_edges", "max_hole_size", "rings", "resolution", "select_patch", "curvature"),
 )
 
 FILTERS = (SURFACE, CURVE, GRID, FILL)
@@ -713,6 +827,7 @@ def catalogue_json():
                         "maximum": p.maximum,
                         "formats": list(p.formats),
                         "multiple": p.multiple,
+                        "advanced": f.is_advanced(p),
                     }
                     for p in f.params
                 ],

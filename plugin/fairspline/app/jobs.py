@@ -81,17 +81,22 @@ def _cad_paths(filt, checked, inputs, overwrite):
     """The ``cad`` files asked for, refused before any work (extension, existing file, input, missing
     library)."""
     paths = list(checked.get("cad") or ())
-    if paths and checked.get("mode") == "fill":
-        raise FairsplineError(
-            "mode=fill makes no one spline surface to write for CAD (it solves one window per "
-            "gap); drop cad or use mode=interpolate or approximate"
-        )
     if paths:
+        _one_spline(checked, "to write for CAD", "drop cad")
         from ..io.cad import check_cad_output
 
         for path in paths:
             check_cad_output(path, overwrite=overwrite, input_paths=inputs)
     return paths
+
+
+def _one_spline(checked, what, remedy):
+    """Refuse a request for the one spline the fit makes when ``mode=fill`` makes none."""
+    if checked.get("mode") == "fill":
+        raise FairsplineError(
+            f"mode=fill makes no one spline surface {what} (it solves one window per gap); {remedy} or use "
+            "mode=interpolate or approximate"
+        )
 
 
 def _write_cad(filt, result, paths, inputs, overwrite, into=None):
@@ -108,7 +113,7 @@ def _write_cad(filt, result, paths, inputs, overwrite, into=None):
         input_paths=inputs,
         into=into,
     )
-    if filt is filters.SURFACE:
+    if filt.spline == "surface":
         cad.write_surface_cad(paths, fit.surface, footprint=result.get("footprint"), parameters=fit.parameters, **kw)
     else:
         cad.write_curve_cad(paths, fit.curve, **kw)
@@ -299,8 +304,8 @@ def report(result, input_path, output, paths, seconds):
 def _render(filt, path, result):
     from ..io import render
 
-    if filt is filters.CURVE:
-        render.plot_curve(path, result["points"], result["fit"])
+    if filt.render == "curve":
+        render.plot_curve(path, result["points"], result["fit"], percentile=result["params"]["percentile"])
     else:
         render.render_meshes(path, [dict(result["layers"][0], title=f"fair B-spline, {_title(result)}")])
 
@@ -363,13 +368,10 @@ def run_file(
     t0 = time.perf_counter()
     say = progress or (lambda fraction, text: None)
     checked = filters.check_params(filt, dict(params or {}))
-    if spline and filt is not filters.SURFACE:
+    if spline and filt.spline != "surface":
         raise FairsplineError(f"{filt.name} makes no spline surface to save; a spline file is for the surface filter")
-    if spline and checked.get("mode") == "fill":
-        raise FairsplineError(
-            "mode=fill makes no one spline surface to save (it solves one window per gap); drop "
-            "the spline file or use mode=interpolate"
-        )
+    if spline:
+        _one_spline(checked, "to save", "drop the spline file")
     inputs = [input_path]
     wanted = [(output, {})] + [
         (p, {"formats": f}) for p, f in ((report_path, (".json",)), (png, (".png",)), (spline, (".npz",))) if p
@@ -383,8 +385,8 @@ def run_file(
     if png or renders:  # and a missing render extra
         from ..io.render import require_backend
 
-        require_backend(curve=filt is filters.CURVE and not renders)
-    if filt is filters.CURVE and os.path.splitext(os.fspath(output))[1].lower() == ".stl":
+        require_backend(curve=filt.render == "curve" and not renders)
+    if filt.edges and os.path.splitext(os.fspath(output))[1].lower() == ".stl":
         raise FairsplineError(f"{output}: STL cannot hold a curve (edges); write .ply or .obj")
 
     say(0.0, f"reading {os.path.basename(os.fspath(input_path))}")
@@ -421,7 +423,10 @@ def run_file(
     for path, draw in renders:
         writes.append((path, lambda tmp, draw=draw: draw(tmp, result, scan)))
     rep = None
-    with staged_outputs([p for p, _ in writes] + cad_paths + ([report_path] if report_path else [])) as tmps:
+    staged = [p for p, _ in writes] + cad_paths + ([report_path] if report_path else [])
+    again = [overwrite] * len(writes) + [cad_overwrite] * len(cad_paths) + [overwrite] * bool(report_path)
+    # without overwrite, a file another run wrote since the checks above is refused, not replaced
+    with staged_outputs(staged, overwrite=again) as tmps:
         for (_, write), tmp in zip(writes, tmps):
             with _collect_warnings(result["notices"], result["warnings"]):
                 write(tmp)
@@ -445,7 +450,19 @@ def _title(result):
     seg = " x ".join(map(str, seg)) if isinstance(seg, (list, tuple)) else seg
     colours = f" (blue {rng[0]:.3g} .. red {rng[1]:.3g})" if rng else ""
     rms = m.get("rms_error")
-    return f"{m.get('curvature', '')} curvature{colours}\nsegments {seg}, rms {rms if rms is None else f'{rms:.3g}'}"
+    line = f"segments {seg}, rms {rms if rms is None else f'{rms:.3g}'}"
+    if m.get("tolerance") is not None:  # an approximation: the tolerance it met, and whether it was auto
+        asked = result.get("params", {}).get("tolerance")
+        line += f", tolerance {_tolerance(asked, m)}"
+    return f"{m.get('curvature', '')} curvature{colours}\n{line}"
+
+
+def _tolerance(asked, m):
+    """The tolerance as a title says it: the number asked, or ``auto`` (the default, chosen from the
+    scan's estimated noise) with that noise."""
+    if asked:
+        return f"{asked:.3g}"
+    return f"auto (noise {m['noise']:.3g})" if m.get("noise") is not None else "auto"
 
 
 # ----------------------------------------------------------------------------- the demo
@@ -460,7 +477,7 @@ def demo(outdir, tolerance, overwrite, progress=None):
         The folder for ``fair.ply``, ``render.png`` (raw scan beside the fair surface), ``curvature.png``
         and ``report.json``; made if missing (and removed again if the demo fails before writing).
     tolerance : float or str
-        The surface filter's RMS tolerance.
+        The surface filter's RMS tolerance (``"auto"`` or 0: the scan's estimated noise, its default).
     overwrite : bool
         Replace the files of an earlier demo.
     progress : callable, optional
@@ -475,7 +492,7 @@ def demo(outdir, tolerance, overwrite, progress=None):
     from ..io.sample_data import face000_path
 
     params = {"tolerance": tolerance, "curvature": "mean"}
-    filters.check_params(filters.SURFACE, params)  # before the folder is made
+    checked = filters.check_params(filters.SURFACE, params)  # before the folder is made
     outdir = os.fspath(outdir)
     if os.path.exists(outdir) and not os.path.isdir(outdir):
         raise FairsplineError(f"{outdir}: exists and is not a folder; give a folder for the demo's outputs")
@@ -488,6 +505,7 @@ def demo(outdir, tolerance, overwrite, progress=None):
 
     def side_by_side(tmp, result, scan):
         m, fair = result["measures"], result["layers"][0]
+        told = _tolerance(checked["tolerance"], m)
         render.render_meshes(
             tmp,
             [
@@ -495,7 +513,7 @@ def demo(outdir, tolerance, overwrite, progress=None):
                 dict(
                     vertices=fair["vertices"],
                     faces=fair["faces"],
-                    title=f"fair B-spline surface ({m['segments'][0]} x "
+                    title=f"fair B-spline surface, tolerance {told} ({m['segments'][0]} x "
                     f"{m['segments'][1]} segments, rms {m['rms_error']:.3g})",
                 ),
             ],

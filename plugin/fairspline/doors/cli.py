@@ -31,6 +31,7 @@ from .. import __version__
 from ..app import catalogue as filters
 from ..app import jobs
 from ..core.errors import FairsplineError
+from ..core.errors import one_line as _one_line
 from ..io import OutputExistsError
 
 __all__ = ["main", "build_parser"]
@@ -41,7 +42,7 @@ class _Parser(argparse.ArgumentParser):
         raise _UsageError(f"{self.prog}: {message} (see {self.prog} --help)")
 
 
-class _UsageError(Exception):
+class _UsageError(FairsplineError):
     pass
 
 
@@ -68,6 +69,23 @@ def _float(text):
         return float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"must be a number, not {text!r}") from None
+
+
+def _worded(p, kind):
+    """``kind``, also taking the parameter's words (``--tolerance auto``); the catalogue converts them."""
+    if not p.words:
+        return kind
+
+    def convert(text):
+        return text.strip().lower() if p.word(text) is not None else kind(text)
+
+    convert.__name__ = kind.__name__  # argparse names the type in its error
+    return convert
+
+
+def _default(p):
+    """The default as the help shows it: its word where it has one (``auto``)."""
+    return next((w for w, v in p.words if v == p.default), p.default)
 
 
 def _range(p):
@@ -116,8 +134,8 @@ def _add_param(group, p, choices=None, more=""):
             dest=p.name,
             default=None,
             metavar=p.type.upper(),
-            type=_int if p.type == "int" else _float,
-            help=f"{text}{unit} (default: {p.default}{_range(p)})",
+            type=_worded(p, _int if p.type == "int" else _float),
+            help=f"{text}{unit} (default: {_default(p)}{_range(p)})",
         )
 
 
@@ -218,8 +236,8 @@ def build_parser():
         short = filt.short
         p = sub.add_parser(short, help=filt.menu_name, description=filt.info)
         p.add_argument("input", help=f"scan or mesh file ({', '.join(filters.SCAN_FORMATS)})")
-        _common_outputs(p, png=short != "grid")
-        if short == "surface":
+        _common_outputs(p, png=bool(filt.render))
+        if filt.spline == "surface":
             p.add_argument(
                 "--spline",
                 help="also save the spline itself (.npz: control points, knots, degree; "
@@ -231,12 +249,19 @@ def build_parser():
     d = sub.add_parser(
         "demo",
         help="fit the real face scan shipped with pymeshlab",
-        description="Runs the surface filter on pymeshlab's face000.ply range scan and writes "
-        "fair.ply, render.png (raw scan beside the fair surface), curvature.png and report.json.",
+        description="Runs the surface filter on pymeshlab's face000.ply range scan, at its default "
+        "tolerance unless given, and writes fair.ply, render.png (raw scan beside the fair surface), "
+        "curvature.png and report.json.",
     )
     d.add_argument("-o", "--output", default="demo-out", help="output folder (default: demo-out)")
     d.add_argument("--overwrite", action="store_true", help="replace existing output files")
-    d.add_argument("--tolerance", default=0.5, type=_float, help="RMS tolerance [mm] (default: 0.5)")
+    tol = filters.SURFACE.param("tolerance")
+    d.add_argument(
+        "--tolerance",
+        default="auto",
+        type=_worded(tol, _float),
+        help="RMS tolerance [mm] (default: auto, chosen from the scan's estimated noise, as the surface filter's)",
+    )
     _global_options(d, top=False)
     b = sub.add_parser(
         "batch",
@@ -331,31 +356,11 @@ def _num(x, fmt=".3g"):
 
 
 def _summary(rep):
-    """One line saying what the job wrote, worded for its filter."""
-    m, layers = rep["measures"], rep["layers"]
-    main, secs = layers[0], rep["seconds"]
-    if m.get("summary"):  # the fill filter and the surface filter's mode=fill: holes closed, not segments
-        what = m["summary"]
-    elif rep["filter"] == filters.CURVE.name:
-        what = (
-            f"a curve of {m.get('segments')} segments through {m.get('points')} points ({m.get('source')}, "
-            f"{m.get('inserted')} inserted), {main['vertices']:,} vertices, rms {_num(m.get('rms_error'))}"
-        )
-    elif rep["filter"] == filters.GRID.name:
-        shape = m.get("grid_shape") or ["?", "?"]
-        what = (
-            f"the {shape[0]} x {shape[1]} parameter grid ({m.get('grid_strategy')}): "
-            f"{m.get('measured_cells', 0):,} measured and {m.get('filled_samples', 0):,} filled cells, "
-            f"{main['vertices']:,} vertices"
-        )
-    else:
-        seg = m.get("segments") or ["?", "?"]
-        what = (
-            f"{main['vertices']:,} vertices, {main['faces']:,} faces, {seg[0]} x {seg[1]} segments, rms "
-            f"{_num(m.get('rms_error'))}"
-        )
+    """One line saying what the job wrote, worded for its filter (:meth:`Filter.describe`)."""
+    layers = rep["layers"]
+    what = filters.get(rep["filter"]).describe(rep["measures"], layers[0])
     extra = f"; layers also in {', '.join(x['file'] for x in layers[1:])}" if len(layers) > 1 else ""
-    return f"wrote {rep['output']}: {what} in {secs:.2f} s{extra}"
+    return f"wrote {rep['output']}: {what} in {rep['seconds']:.2f} s{extra}"
 
 
 def _notices(rep, quiet):
@@ -432,15 +437,10 @@ def main(argv=None):
         if debug:
             raise
         print(
-            f"fairspline: internal error: {type(e).__name__}: {_one_line(e)} (run with --debug for the "
-            f"traceback, and please report it)",
+            f"fairspline: internal error: {_one_line(e)} (run with --debug for the traceback, and please report it)",
             file=sys.stderr,
         )
         return 1
-
-
-def _one_line(e):
-    return " ".join(str(e).split())
 
 
 if __name__ == "__main__":

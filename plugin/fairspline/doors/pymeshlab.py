@@ -59,7 +59,6 @@ __all__ = [
     "load_scan",
     "plugin_install_dir",
     "plugin_path",
-    "raw_apply_filter",
     "scan_from_mesh",
 ]
 
@@ -68,7 +67,7 @@ _OURS = {f.name: f for f in filters.FILTERS}
 _LENGTH_UNIT = "mesh units"  # plugin/meshlab/gen_catalogue.py makes these RichAbsPerc (PercentageValue)
 #: pymeshlab's own ``MeshSet.apply_filter``, before :func:`install` wraps it: for our filters it takes
 #: pymeshlab's types only (lengths as PureValue/PercentageValue) and returns the numeric output values.
-raw_apply_filter = _raw_apply_filter = pymeshlab.MeshSet.apply_filter
+_raw_apply_filter = pymeshlab.MeshSet.apply_filter
 _raw_apply_filter_script = pymeshlab.MeshSet.apply_filter_script
 
 
@@ -217,12 +216,19 @@ def _typed(filt, p, value):
         if isinstance(value, (str, os.PathLike)):
             return os.fspath(value)
         _fail(f"{where} must be a file name (str), not {value!r}")
+    named = p.word(value)  # tolerance="auto", as in the other doors
+    if named is not None:
+        return ("pure", float(named)) if p.unit == _LENGTH_UNIT else float(named)
     if p.unit == _LENGTH_UNIT:
         got = _length(value)
         if got is None:
             _fail(f"{where} must be a number, pymeshlab.PureValue or pymeshlab.PercentageValue, not {value!r}")
+        if not np.isfinite(got[1]):
+            _fail(f"{where} must be a finite number, not {value!r}")
         return got
     if isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_)):
+        if not np.isfinite(value):  # pymeshlab would pass NaN on as a missing value
+            _fail(f"{where} must be a finite number, not {value!r}")
         return float(value)
     _fail(f"{where} must be a number, not {value!r}")
 
@@ -292,7 +298,7 @@ def _apply_native(ms, filt, kwargs):
     report = json.loads(_last_report())
     out = dict(report["measures"])
     out["layer_ids"] = [int(i) for i in report["layer_ids"]]
-    if filt is filters.FILL and out["layer_ids"]:
+    if filt.face_marks and out["layer_ids"]:
         try:
             _fill_marks(ms, out, n_faces, typed.get("select_patch", filt.param("select_patch").default))
         except BaseException:
