@@ -6,8 +6,6 @@ matrices applied to stacks of arrays along either axis (:class:`SymBand`).
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.linalg import cho_solve_banded, cholesky_banded, lapack
 
 from .errors import FairsplineError
 
@@ -53,6 +51,8 @@ class _BandLU:
     """
 
     def __init__(self, key, entries):
+        from scipy.linalg import lapack
+
         size = key.size
         order = np.argsort(key, kind="stable")
         self.pos = pos = np.empty(size, np.intp)  # position of each unknown in the banded order
@@ -90,6 +90,8 @@ class _BandLU:
 
     def solve(self, offset, block, rows, start=0):
         """Rows [start, rows) of the solution whose right-hand side is ``block`` at rows offset.. and 0 elsewhere."""
+        from scipy.linalg import lapack
+
         b = np.zeros((self.shape[0], block.shape[1]), order="F")
         b[self.pos[offset : offset + block.shape[0]]] = block
         x, info = lapack.dgbtrs(self.lu, self.kl, self.ku, b, self.piv, overwrite_b=1)
@@ -98,6 +100,8 @@ class _BandLU:
 
 def _cholesky_bands(D, what):
     """Banded Cholesky factor of the SPD matrix with upper diagonals D (LAPACK pbtrf storage)."""
+    from scipy.linalg import cholesky_banded
+
     p = D.shape[0] - 1
     ab = np.zeros_like(D)
     for k in range(p + 1):  # upper storage: ab[p - k, j + k] = A[j, j + k]
@@ -112,6 +116,8 @@ def _cholesky_bands(D, what):
 
 
 def _cho_solve(c, b):
+    from scipy.linalg import cho_solve_banded
+
     return cho_solve_banded((c, False), np.ascontiguousarray(b, dtype=float), check_finite=False)
 
 
@@ -127,6 +133,8 @@ class SymBand:
 
     @classmethod
     def from_sparse(cls, M, k):
+        import scipy.sparse as sp
+
         M = sp.dia_matrix(M)
         D = np.zeros((k + 1, M.shape[0]))
         for off, row in zip(M.offsets, M.data):

@@ -23,7 +23,6 @@ from functools import lru_cache
 from math import comb, factorial
 
 import numpy as np
-import scipy.sparse as sp
 
 from .errors import FairsplineError
 from .extras import require
@@ -119,6 +118,8 @@ def stiffness_bands(segments, degree=3, deriv=2):
 
 def stiffness(segments, degree=3, deriv=2):
     r"""Global :math:`K_d = \int_0^L B^{(d)} B^{(d)T} dt` over L unit segments (sparse CSR, band 2p+1)."""
+    import scipy.sparse as sp
+
     D = stiffness_bands(segments, degree, deriv)
     p, n = D.shape[0] - 1, D.shape[1]
     diags = [D[abs(k), : n - abs(k)] for k in range(-p, p + 1)]
@@ -142,6 +143,8 @@ def _local(t, segments, degree, deriv):
 
 def collocation(t, segments, degree=3, deriv=0):
     """Sparse (len(t), L+p) matrix of :math:`B_j^{(deriv)}(t_i)`; t outside [0, L] extrapolates."""
+    import scipy.sparse as sp
+
     p = check_degree(degree)
     seg, vals = _local(t, segments, p, deriv)
     rows = np.repeat(np.arange(seg.size), p + 1)

@@ -11,8 +11,6 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from .bspline import UniformBSpline, check_degree, collocation, stiffness
 from .energies import check_weights
@@ -176,6 +174,9 @@ def _fit(points, layout, mode, segments, alpha, beta, degree, owner, closed=Fals
 def _closed_paper(known, mode, segments, degree, alpha, beta, points):
     """The paper's systems for a closed (periodic) curve: the same saddle points as :class:`AxisSolver`,
     on L periodic control points (cyclic bands, solved by a sparse LU)."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
     N, p = known.size, degree
     m, r = int(known.sum()), int((~known).sum())
     if mode == "interpolate":

@@ -14,7 +14,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from .bspline import stiffness
 from .errors import FairsplineError
@@ -137,6 +136,8 @@ def _terms(energy, S, alpha, beta, tie_break):
 
 def lattice_difference(n, d):
     """:math:`D_d^T D_d` for the d-th forward differences of n unit-spaced samples (sparse n x n)."""
+    import scipy.sparse as sp
+
     if d == 0:
         return sp.identity(n, format="csr")
     if n <= d:
@@ -181,4 +182,6 @@ def kron_apply(terms, V, scale=1.0, out=None):
 
 
 def _kron_energy(terms):
+    import scipy.sparse as sp
+
     return sum(w * sp.kron(Mu, Mv, format="csr") for w, Mu, Mv in terms)

@@ -25,9 +25,6 @@ segments and :math:`\lambda` together meet a tolerance in the spirit of FITPACK'
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg as sl
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from .banded import SymBand, _cho_solve, _cholesky_bands, _gram_bands, band_energy_apply, band_terms
 from .bspline import _local, collocation, stiffness, stiffness_bands
@@ -43,6 +40,8 @@ _LAM_MIN_REL = 1e-12
 def periodic_wrap(L, p):
     """(L + p, L) 0/1 matrix W mapping the L control points of a closed (periodic) curve to the L + p of the
     open uniform spline that equals it on [0, L]: open control j is periodic control j mod L."""
+    import scipy.sparse as sp
+
     j = np.arange(L + p)
     return sp.csr_matrix((np.ones(L + p), (j, j % L)), shape=(L + p, L))
 
@@ -86,6 +85,8 @@ class PenalizedCurve:
 
     def fit(self, lam):
         """Control points (L + p, dim), open form even when closed, and the residual sum of squares."""
+        import scipy.sparse.linalg as spla
+
         what = f"a penalised fit of {len(self.t)} points on {self.L} segments (lambda {lam:.3g})"
         if self.closed:
             M = (self.A + lam * self.K).tocsc()
@@ -119,6 +120,8 @@ class PenalizedGrid:
     """
 
     def __init__(self, t_u, t_v, values, segments, degree, terms, basis):
+        import scipy.linalg as sl
+
         (Lu, Lv), (pu, pv) = segments, degree
         Z = np.asarray(values, float)
         self.dim = Z.shape[2]

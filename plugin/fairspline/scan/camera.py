@@ -5,8 +5,6 @@ mesh's own edges (see :mod:`fairspline.scan`)."""
 from __future__ import annotations
 
 import numpy as np
-from scipy.sparse import csgraph, csr_matrix
-from scipy.spatial import cKDTree
 
 from ..core.errors import FairsplineError
 from .grid import _bin, _canonical_axes, _face_normal_sum, _finish, _orient, _pca, _phase, _unique_edges
@@ -118,6 +116,8 @@ def _integrate_edges(n, edges, steps_int):
     """Integer lattice index of every vertex by summing edge steps along a BFS tree.
 
     Returns (idx (n,2) int, comp (n,) label).  Each connected piece is relative to its own root."""
+    from scipy.sparse import csgraph, csr_matrix
+
     ncomp, comp = csgraph.connected_components(
         csr_matrix((np.ones(len(edges)), (edges[:, 0], edges[:, 1])), shape=(n, n)), directed=False
     )
@@ -204,6 +204,8 @@ def _median_by_group(values, groups):
 
 
 def _grid_camera(v, faces, camera, min_island):
+    from scipy.spatial import cKDTree
+
     n = len(v)
     info = {}
     proj = _camera_projection(v, camera) if camera is not None else None

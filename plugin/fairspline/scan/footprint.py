@@ -4,7 +4,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy import ndimage
 
 from ..core.errors import FairsplineError
 
@@ -39,6 +38,8 @@ def footprint(mask, *, min_island=200, periodic=None):
         ``islands_dropped``, ``island_cells``, ``cracks_filled``, ``holes_filled``, ``kept_cells``,
         ``footprint_cells``.
     """
+    from scipy import ndimage
+
     m = np.asarray(mask, dtype=bool)
     if m.ndim != 2:
         raise FairsplineError(f"mask must be 2-D (nu, nv), got shape {m.shape}")

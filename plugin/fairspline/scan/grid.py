@@ -7,7 +7,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..core.errors import FairsplineError
 from .footprint import footprint
@@ -90,6 +89,8 @@ def _face_normal_sum(v, faces):
 
 
 def _nn_spacing(points):
+    from scipy.spatial import cKDTree
+
     tree = cKDTree(points)
     d, _ = tree.query(points, k=2)
     d = d[:, 1]

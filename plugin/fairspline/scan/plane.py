@@ -4,13 +4,14 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..core.errors import FairsplineError
 from .grid import _MAX_CELLS, _bin, _face_normal_sum, _finish, _layer_fraction, _pca, _phase
 
 
 def _grid_plane(v, faces, camera, cell_size, min_island):
+    from scipy.spatial import cKDTree
+
     c, axes, _ = _pca(v)
     nrm = axes[2]
     fn = _face_normal_sum(v, faces)
