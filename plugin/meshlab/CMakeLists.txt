@@ -75,8 +75,10 @@ add_custom_command(
   DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/gen_catalogue.py" ${CATALOGUE_DEPS}
   COMMENT "Generating fairspline_catalogue.h from fairspline.app.catalogue")
 
-set(SOURCES filter_fairspline.cpp "${VCGLIB}/wrap/ply/plylib.cpp")
-set(HEADERS filter_fairspline.h "${CATALOGUE_H}")
+# the filters (filter_fairspline), the engine runners: in-process Python (fairspline_inprocess) or a
+# subprocess (fairspline_bridge), and the spellings that differ between MeshLab versions (fairspline_compat.h)
+set(SOURCES filter_fairspline.cpp fairspline_bridge.cpp fairspline_inprocess.cpp "${VCGLIB}/wrap/ply/plylib.cpp")
+set(HEADERS filter_fairspline.h fairspline_bridge.h fairspline_compat.h "${CATALOGUE_H}")
 
 add_library(filter_fairspline MODULE ${SOURCES} ${HEADERS})
 set(ML_INCLUDES "${MESHLAB_SRC}/src" "${MESHLAB_SRC}/src/common" "${VCGLIB}")
@@ -108,13 +110,13 @@ if(FAIRSPLINE_FLAVOUR STREQUAL "double")
     list(APPEND WHEEL_QT "${WHEEL_LIB}/libQt5${m}.so.5")
   endforeach()
   target_compile_options(filter_fairspline PRIVATE -fPIC)
-  target_link_libraries(filter_fairspline PRIVATE "${MESHLAB_COMMON_LIB}" ${WHEEL_QT} Eigen3::Eigen)
+  target_link_libraries(filter_fairspline PRIVATE "${MESHLAB_COMMON_LIB}" ${WHEEL_QT} Eigen3::Eigen ${CMAKE_DL_LIBS})
   target_link_options(filter_fairspline PRIVATE -Wl,--no-undefined)
   set_target_properties(filter_fairspline PROPERTIES BUILD_RPATH "${WHEEL_LIB}" INSTALL_RPATH "${WHEEL_LIB}"
                         SKIP_BUILD_RPATH FALSE BUILD_WITH_INSTALL_RPATH TRUE)
 else()
   target_link_libraries(filter_fairspline PRIVATE "${MESHLAB_COMMON_LIB}"
-    Qt5::Core Qt5::Gui Qt5::Widgets Qt5::OpenGL Qt5::Xml Eigen3::Eigen)
+    Qt5::Core Qt5::Gui Qt5::Widgets Qt5::OpenGL Qt5::Xml Eigen3::Eigen ${CMAKE_DL_LIBS})
   if(MESHLAB_API EQUAL 2020)
     target_link_libraries(filter_fairspline PRIVATE GLEW)
   endif()

@@ -18,9 +18,6 @@ nearest solved cell, which keeps the fill bounded and its cost proportional to t
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
-from scipy import ndimage
 
 from .energies import lattice_terms
 from .errors import FairsplineError
@@ -32,6 +29,8 @@ def lattice_energy(shape, energy, alpha, beta, rows=None):
     """The energy on an (nu, nv) cell lattice as a sparse matrix over the row-major cells: all of it, or only
     the given ``rows`` (flat cell indices), built from the stencils so that a fill of a few cells of a
     large grid never forms the whole lattice's matrix."""
+    import scipy.sparse as sp
+
     nu, nv = shape
     terms = lattice_terms(energy, shape, alpha, beta, tie_break=True)
     if rows is None:
@@ -73,6 +72,9 @@ class LatticeSolve:
     lattice's matrix or its rows at ``unknown`` (:func:`lattice_energy` with ``rows``)."""
 
     def __init__(self, A, unknown, what="the lattice fill"):
+        import scipy.sparse as sp
+        import scipy.sparse.linalg as spla
+
         self.unknown = np.asarray(unknown)
         self.A = A[self.unknown] if A.shape[0] != self.unknown.size else A
         Auu = self.A[:, self.unknown].tocsc()
@@ -103,6 +105,8 @@ def fill_missing(values, known, energy="thin-plate", alpha=(0.01, 0.01), beta=(1
     lattice ``coarse`` times coarser (interpolated back), a smooth, bounded continuation at a sixteenth
     of the cost.  None solves every cell on the full lattice.
     """
+    from scipy import ndimage
+
     known = np.asarray(known, bool)
     if known.all():
         return np.array(values, dtype=float)
@@ -126,6 +130,8 @@ def fill_missing(values, known, energy="thin-plate", alpha=(0.01, 0.01), beta=(1
 def _coarse_fill(values, known, energy, alpha, beta, c, at):
     """The lattice fill on blocks of c x c cells (a block is known if any of its cells is: their mean),
     interpolated back to the cells ``at`` = (rows, cols): (len(rows), dim)."""
+    from scipy import ndimage
+
     nu, nv, dim = values.shape
     cu, cv = -(-nu // c), -(-nv // c)
     pad = ((0, cu * c - nu), (0, cv * c - nv))

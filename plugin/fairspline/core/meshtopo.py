@@ -12,7 +12,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 __all__ = ["MeshTopology", "mesh_topology", "vertex_rings", "faces_within", "boundary_components"]
 
@@ -95,6 +94,8 @@ def mesh_topology(faces, n_vertices):
 
 
 def _adjacency(faces, n_vertices):
+    import scipy.sparse as sp
+
     h = _half_edges(faces)
     a = sp.coo_matrix((np.ones(len(h), bool), (h[:, 0], h[:, 1])), shape=(n_vertices, n_vertices)).tocsr()
     return (a + a.T).astype(bool).tocsr()
@@ -156,6 +157,7 @@ def boundary_components(faces, n_vertices):
     -------
     list of (m,) int arrays of vertex indices
     """
+    import scipy.sparse as sp
     from scipy.sparse.csgraph import connected_components
 
     h = _half_edges(faces)

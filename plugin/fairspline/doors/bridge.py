@@ -23,6 +23,10 @@ per notice (the plugin logs them); on failure one line ``ERROR <message>`` on st
 (2: bad input or parameters, 1: anything else).
 Set ``FAIRSPLINE_DEBUG=1`` to also get the traceback on stderr.
 
+Inside a process that already runs Python (pymeshlab), the plugin calls :func:`run_in_memory` in that
+interpreter instead, through the Python C API: the layer comes in as arrays and the result layers go back
+as arrays, the very values the PLY route writes and reads, so that the mesh is the same bit for bit.
+
 Like every door, it translates and computes nothing: the numbers come from the filter's runner.
 """
 
@@ -38,7 +42,7 @@ import numpy as np
 from ..app import catalogue as filters
 from ..core.errors import FairsplineError
 
-__all__ = ["main", "read_mesh", "write_ply", "run"]
+__all__ = ["main", "read_mesh", "write_ply", "run", "run_in_memory", "layer_buffers"]
 
 
 def progress(percent, text=""):
@@ -60,14 +64,9 @@ def read_mesh(path):
 # --- writing --------------------------------------------------------------------------------------
 
 
-def write_ply(path, layer):
-    """Write one output layer as a binary PLY that MeshLab reads (:func:`fairspline.io.write_mesh`).
-
-    ``layer`` has ``vertices`` (n, 3), optional ``faces`` (m, 3), ``edges`` (k, 2), ``vertex_colors``
-    (n, 4) or (n, 3) uint8 (white if absent), ``vertex_quality`` (n,) (0 if absent) and ``attributes``.
-    Returns ``(n, m, k)``.
-    """
-    from ..io import write_mesh
+def _layer_arrays(layer):
+    """A layer's arrays with the plugin's defaults (white, quality 0), checked as a PLY's would be."""
+    from ..io import mesh_arrays
 
     try:
         v = np.asarray(layer["vertices"], dtype=np.float64).reshape(-1, 3)
@@ -82,6 +81,19 @@ def write_ply(path, layer):
     colors = np.full((n, 4), 255, np.uint8) if colors is None else colors
     quality = layer.get("vertex_quality")
     quality = np.zeros(n) if quality is None else quality
+    return v, f, e, colors, quality, mesh_arrays
+
+
+def write_ply(path, layer):
+    """Write one output layer as a binary PLY that MeshLab reads (:func:`fairspline.io.write_mesh`).
+
+    ``layer`` has ``vertices`` (n, 3), optional ``faces`` (m, 3), ``edges`` (k, 2), ``vertex_colors``
+    (n, 4) or (n, 3) uint8 (white if absent), ``vertex_quality`` (n,) (0 if absent) and ``attributes``.
+    Returns ``(n, m, k)``.
+    """
+    from ..io import write_mesh
+
+    v, f, e, colors, quality, _ = _layer_arrays(layer)
     try:
         write_mesh(
             path,
@@ -95,7 +107,44 @@ def write_ply(path, layer):
         )
     except FairsplineError as exc:
         raise FairsplineError(f"layer {layer.get('name')!r}: {exc}") from None
-    return n, len(f), len(e)
+    return len(v), len(f), len(e)
+
+
+def layer_buffers(layer):
+    """One output layer as the buffers the plugin copies into a MeshLab layer: the values the PLY of
+    :func:`write_ply` holds, in its types (coordinates float64, indices int32, RGBA uint8, quality and
+    attributes float32), so that the layer is the same either way.
+
+    Parameters
+    ----------
+    layer : dict
+        A layer of the filter's result (as for :func:`write_ply`).
+
+    Returns
+    -------
+    tuple
+        ``(vertices, faces, edges, colors, quality, attribute names, attributes)``: bytes, the names
+        joined by newlines, the attributes' float32 values one after the other in that order.
+    """
+    v, f, e, colors, quality, mesh_arrays = _layer_arrays(layer)
+    name = f"layer {layer.get('name')!r}"
+    try:
+        v, f, e, col, q, attrs = mesh_arrays(
+            name, v, f, vertex_colors=colors, vertex_quality=quality, attributes=layer.get("attributes"), edges=e
+        )
+    except FairsplineError as exc:
+        raise FairsplineError(f"layer {layer.get('name')!r}: {exc}") from None
+    if f.size and f.max() > np.iinfo(np.int32).max:
+        raise FairsplineError(f"{name} has more vertices than a MeshLab layer can index")
+    return (
+        np.ascontiguousarray(v, "<f8").tobytes(),
+        np.ascontiguousarray(f, "<i4").tobytes(),
+        np.ascontiguousarray(e, "<i4").tobytes(),
+        np.ascontiguousarray(col, "u1").tobytes(),
+        np.ascontiguousarray(q, "<f4").tobytes(),
+        "\n".join(attrs),
+        b"".join(np.ascontiguousarray(a, "<f4").tobytes() for a in attrs.values()),
+    )
 
 
 # --- running --------------------------------------------------------------------------------------
@@ -123,6 +172,92 @@ def run(name, input_path, output_path, params=None, report_path=None):
     for text in rep["notices"]:
         print(f"notice: {text}", flush=True)
     return rep
+
+
+class _Cancelled(Exception):
+    pass
+
+
+def run_in_memory(name, params_json, vertices, faces, edges, camera, progress_address=0, context_address=0):
+    """Run filter ``name`` on a MeshLab layer handed over in memory: the plugin's in-process engine.
+
+    The plugin calls this through the Python C API, holding the GIL, when it runs inside a Python process
+    (pymeshlab).  The job is :func:`fairspline.app.jobs.run_scan`, as :func:`run` runs it through
+    :func:`fairspline.app.jobs.run_file`, on the scan :func:`fairspline.io.read_scan` would read from the
+    plugin's PLY (:func:`fairspline.io.vcg_layer_scan`); the layers go back as :func:`layer_buffers`.
+    Never raises: a failure is the report's ``error``.
+
+    Parameters
+    ----------
+    name : str
+        The catalogue filter.
+    params_json : str
+        ``{parameter: value}`` as JSON.
+    vertices, faces, edges, camera : bytes
+        The layer: float64 (n, 3), int32 (k, 3), int32 (e, 2), and VCG's 23 camera values as float64
+        (empty: no camera).
+    progress_address, context_address : int
+        A C function ``int progress(void *context, double percent, const char *text)`` (0: none); it
+        returns 0 to ask the run to stop.
+
+    Returns
+    -------
+    tuple of (str, list)
+        The report as JSON (``ok``; then ``layers`` with ``name``, ``vertices``, ``faces``, ``edges``,
+        and ``measures``, ``notices``, ``warnings``; or ``kind`` (``bad_input``, ``internal``,
+        ``cancelled``) and ``error``) and one :func:`layer_buffers` tuple per layer.
+    """
+    try:
+        import ctypes
+
+        from ..app import jobs
+        from ..io import vcg_layer_scan
+
+        say = None
+        if progress_address:
+            proto = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_char_p)
+            callback = proto(progress_address)
+
+            def say(fraction, text):
+                if not callback(context_address, 100.0 * fraction, str(text).encode("utf-8", "replace")):
+                    raise _Cancelled()
+
+        filt = filters.get(name)
+        params = json.loads(params_json)
+        if not isinstance(params, dict):
+            raise FairsplineError("the parameters are not a JSON object")
+        scan = vcg_layer_scan(
+            np.frombuffer(vertices, "<f8"),
+            np.frombuffer(faces, "<i4"),
+            np.frombuffer(edges, "<i4"),
+            np.frombuffer(camera, "<f8") if camera else None,
+        )
+        # the bridge's own policy: CAD files the user named are not replaced (run_file's cad_overwrite)
+        result = jobs.run_scan(filt, scan, params, progress=say, overwrite=False)
+        buffers = [layer_buffers(layer) for layer in result["layers"]]
+        report = {
+            "ok": True,
+            "layers": [
+                dict(name=str(layer.get("name") or f"layer {k}"), **jobs._layer_counts(layer))
+                for k, layer in enumerate(result["layers"])
+            ],
+            "measures": result["measures"],
+            "notices": list(result["notices"]),
+            "warnings": list(result["warnings"]),
+        }
+        return json.dumps(report, default=str), buffers
+    except _Cancelled:
+        return json.dumps({"ok": False, "kind": "cancelled", "error": "cancelled"}), []
+    except Exception as exc:  # noqa: BLE001 - every failure becomes the report's one line, as in main()
+        if os.environ.get("FAIRSPLINE_DEBUG"):
+            import traceback
+
+            traceback.print_exc()
+        bad_input = isinstance(exc, ValueError)
+        msg = str(exc).replace("\n", " ").strip() or type(exc).__name__
+        if not bad_input:
+            msg = f"{type(exc).__name__}: {msg}"
+        return json.dumps({"ok": False, "kind": "bad_input" if bad_input else "internal", "error": msg}), []
 
 
 def main(argv=None):

@@ -5,13 +5,25 @@ A reader or a writer is one entry of :mod:`fairspline.io.registry`; the output p
 never onto an input) is :mod:`fairspline.io.output`.
 """
 
-from .output import OutputExistsError, atomic_path, check_output, jsonable, staged_outputs, write_json, write_mesh
+from .output import (
+    OutputExistsError,
+    atomic_path,
+    check_output,
+    jsonable,
+    mesh_arrays,
+    staged_outputs,
+    write_json,
+    write_mesh,
+)
+from .ply import vcg_layer_scan
 from .registry import MESH_FORMATS, READERS, SCAN_FORMATS, WRITERS, read_scan
 from .spline import load_spline, save_spline
 
 __all__ = [
     "read_scan",
     "write_mesh",
+    "mesh_arrays",
+    "vcg_layer_scan",
     "write_json",
     "jsonable",
     "save_spline",

@@ -17,7 +17,16 @@ from ..core.errors import FairsplineError
 from .base import _colors_u8
 from .registry import MESH_FORMATS, WRITERS
 
-__all__ = ["check_output", "atomic_path", "staged_outputs", "OutputExistsError", "jsonable", "write_json", "write_mesh"]
+__all__ = [
+    "check_output",
+    "atomic_path",
+    "staged_outputs",
+    "OutputExistsError",
+    "jsonable",
+    "write_json",
+    "write_mesh",
+    "mesh_arrays",
+]
 
 
 class OutputExistsError(FairsplineError):
@@ -272,6 +281,41 @@ def write_mesh(
         The path written.
     """
     path, ext, folder = check_output(path, overwrite=overwrite, input_paths=input_paths)
+    v, f, e, col, q, attrs = mesh_arrays(
+        path,
+        vertices,
+        faces,
+        vertex_colors=vertex_colors,
+        vertex_quality=vertex_quality,
+        attributes=attributes,
+        edges=edges,
+    )
+    if e.size and ext == ".stl":
+        raise FairsplineError(f"{path}: STL cannot hold edges (a curve); write .ply or .obj")
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        WRITERS[ext](fh, v, f, col, q, attrs, e)
+    return path
+
+
+def mesh_arrays(path, vertices, faces, *, vertex_colors=None, vertex_quality=None, attributes=None, edges=None):
+    """The arrays :func:`write_mesh` writes, checked: what a mesh file of ``path`` would hold.
+
+    The MeshLab plugin's in-process engine hands these to MeshLab instead of a file, so that a layer is
+    the same there, value for value, as the PLY the CLI writes.
+
+    Parameters
+    ----------
+    path : str
+        Names the mesh in the messages.
+    vertices, faces, vertex_colors, vertex_quality, attributes, edges
+        As for :func:`write_mesh`.
+
+    Returns
+    -------
+    tuple
+        ``(v, f, e, colors, quality, attributes)``: float64 (n, 3), int64 (k, 3) and (e, 2), uint8 (n, 4)
+        RGBA or None, float64 (n,) or None, and a dict of float64 (n,) arrays by property name.
+    """
     v = np.asarray(vertices, np.float64)
     if v.ndim != 2 or v.shape[1] != 3 or not np.all(np.isfinite(v)):
         raise FairsplineError(f"{path}: vertices must be a finite (n, 3) array, got shape {v.shape}")
@@ -288,8 +332,6 @@ def write_mesh(
     ):
         raise FairsplineError(f"{path}: edges must be (e, 2) integer indices into the {n} vertices")
     e = e.reshape(-1, 2).astype(np.int64)
-    if e.size and ext == ".stl":
-        raise FairsplineError(f"{path}: STL cannot hold edges (a curve); write .ply or .obj")
     col = None if vertex_colors is None else _colors_u8(vertex_colors, n, path)
     q = None
     if vertex_quality is not None:
@@ -305,6 +347,4 @@ def write_mesh(
         if a.size != n:
             raise FairsplineError(f"{path}: attribute {name!r} has {a.size} values for {n} vertices")
         attrs[key] = a
-    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        WRITERS[ext](fh, v, f, col, q, attrs, e)
-    return path
+    return v, f, e, col, q, attrs

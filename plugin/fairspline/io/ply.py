@@ -346,3 +346,51 @@ def _write_ply(fh, v, f, col, q, attrs, e=None):
     fh.write(fa.tobytes())
     if e is not None and len(e):
         fh.write(np.ascontiguousarray(e, "<i4").tobytes())
+
+
+#: the VCG ``camera`` element's properties, in the order VCG's PLY exporter writes them
+VCG_CAMERA_FIELDS = (
+    "view_px view_py view_pz x_axisx x_axisy x_axisz y_axisx y_axisy y_axisz z_axisx z_axisy z_axisz "
+    "focal scalex scaley centerx centery viewportx viewporty k1 k2 k3 k4"
+).split()
+
+
+def vcg_layer_scan(vertices, faces=None, edges=None, camera=None, name="the MeshLab layer"):
+    """A MeshLab layer handed over in memory, as the scan dict :func:`fairspline.io.read_scan` makes of
+    the PLY that VCG's exporter writes of it: the same arrays, the same camera, the same checks.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array_like
+        The layer's vertex coordinates (its live vertices, in order).
+    faces, edges : (k, 3), (e, 2) int array_like, optional
+        Indices into ``vertices``.
+    camera : sequence of 23 float, optional
+        The layer's shot as VCG writes its ``camera`` element (:data:`VCG_CAMERA_FIELDS`), or None.
+    name : str
+        Names the layer in the messages.
+
+    Returns
+    -------
+    dict
+        ``vertices``, ``faces``, ``edges``, ``camera``, ``shape``, ``heightfield``, ``valid``, ``path``
+        (None) and ``format`` (``"ply"``).
+    """
+    v = np.asarray(vertices, np.float64).reshape(-1, 3)
+    f = None if faces is None or not np.size(faces) else np.asarray(faces, np.int64).reshape(-1, 3)
+    e = None if edges is None or not np.size(edges) else np.asarray(edges, np.int64).reshape(-1, 2)
+    out = {"vertices": v, "faces": f, "edges": e, "camera": None, "shape": None, "heightfield": None}
+    if camera is not None and np.size(camera):
+        values = np.asarray(camera, np.float64).reshape(-1)
+        if values.size != len(VCG_CAMERA_FIELDS):
+            raise _err(name, f"has a camera of {values.size} values, not {len(VCG_CAMERA_FIELDS)}", "re-export it")
+        table = {k: values[i : i + 1] for i, k in enumerate(VCG_CAMERA_FIELDS)}
+        table["_count"] = 1
+        out["camera"] = _vcg_camera(table)
+        out["shape"] = _organised_shape({}, table, len(v))
+    _check_mesh(name, v, f, e)
+    out["valid"] = np.all(np.isfinite(v), axis=1)
+    if not out["valid"].any():
+        raise _err(name, "holds no valid vertices", "check that the scan is not empty")
+    out["path"], out["format"] = None, "ply"
+    return out
