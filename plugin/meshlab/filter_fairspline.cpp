@@ -15,6 +15,7 @@
 #include <QJsonValue>
 
 #include <charconv>
+#include <climits>
 #include <cstdio>
 #include <ext/stdio_sync_filebuf.h>
 #include <iostream>
@@ -249,7 +250,44 @@ std::vector<int> runFilter(const cat::Filter *f, const QString &actionText, Mesh
 	return ids;
 }
 
-#if FAIRSPLINE_MESHLAB_API >= 2022
+
+}  // namespace
+
+extern "C" const char *fairspline_last_report()
+{
+	std::lock_guard<std::mutex> lock(lastReportMutex);
+	return lastReport.c_str();
+}
+
+
+FilterFairsplinePlugin::FilterFairsplinePlugin()
+{
+	for (int i = 0; i < cat::nFilters; ++i)
+		typeList.push_back(i);
+	for (auto tt : types())
+		actionList.push_back(new QAction(filterName(tt), this));
+}
+
+QString FilterFairsplinePlugin::pluginName() const { return "FilterFairspline"; }
+
+QString FilterFairsplinePlugin::filterName(fscompat::FilterId id) const
+{
+	const cat::Filter *f = catalogueFilter(id);
+	return f ? QString::fromUtf8(f->menuName) : QString();
+}
+
+QString FilterFairsplinePlugin::filterInfo(fscompat::FilterId id) const
+{
+	const cat::Filter *f = catalogueFilter(id);
+	if (!f)
+		return QString("Unknown filter");
+	return QString::fromUtf8(fscompat::DIALOG_SCROLLS ? f->info : f->dialogInfo);
+}
+
+#if FAIRSPLINE_MESHLAB_API >= 2022  // the filter interface of MeshLab 2022.02 and later, pymeshlab
+
+namespace {
+
 /** The measures as filter output values, the types pymeshlab turns into Python: numbers, bools,
  *  number lists (Eigen vectors -> numpy arrays), nested objects flattened as parent_child. Strings
  *  and nulls have no pymeshlab type; they are in the log and in fairspline_last_report(). */
@@ -282,17 +320,9 @@ void toOutputValues(const QJsonObject &o, const std::string &prefix, std::map<st
 		}
 	}
 }
-#endif
 
 }  // namespace
 
-extern "C" const char *fairspline_last_report()
-{
-	std::lock_guard<std::mutex> lock(lastReportMutex);
-	return lastReport.c_str();
-}
-
-#if FAIRSPLINE_MESHLAB_API >= 2022
 extern "C" void fairspline_restore_std_streams()
 {
 	static __gnu_cxx::stdio_sync_filebuf<char> out(stdout), err(stderr);  // what std::cout/cerr start with
@@ -301,33 +331,6 @@ extern "C" void fairspline_restore_std_streams()
 	std::cerr.rdbuf(&err);
 	qInstallMessageHandler(nullptr);
 }
-#endif
-
-FilterFairsplinePlugin::FilterFairsplinePlugin()
-{
-	for (int i = 0; i < cat::nFilters; ++i)
-		typeList.push_back(i);
-	for (auto tt : types())
-		actionList.push_back(new QAction(filterName(tt), this));
-}
-
-QString FilterFairsplinePlugin::pluginName() const { return "FilterFairspline"; }
-
-QString FilterFairsplinePlugin::filterName(fscompat::FilterId id) const
-{
-	const cat::Filter *f = catalogueFilter(id);
-	return f ? QString::fromUtf8(f->menuName) : QString();
-}
-
-QString FilterFairsplinePlugin::filterInfo(fscompat::FilterId id) const
-{
-	const cat::Filter *f = catalogueFilter(id);
-	if (!f)
-		return QString("Unknown filter");
-	return QString::fromUtf8(fscompat::DIALOG_SCROLLS ? f->info : f->dialogInfo);
-}
-
-#if FAIRSPLINE_MESHLAB_API >= 2022
 
 QString FilterFairsplinePlugin::pythonFilterName(ActionIDType id) const
 {

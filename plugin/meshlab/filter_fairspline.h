@@ -4,11 +4,11 @@
 *                                                                            *
 * The filters, their info texts and parameters are generated at build time   *
 * from the Python catalogue (fairspline.app.catalogue) into                  *
-* fairspline_catalogue.h. applyFilter writes the current layer to a          *
-* temporary PLY, runs                                                        *
+* fairspline_catalogue.h. applyFilter hands the current layer to the Python *
+* engine (fairspline_bridge.h: in pymeshlab's own interpreter, else as       *
 *   <python> -m fairspline.doors.bridge <filter> --input --output --params --report *
-* and imports the PLY layers it writes as new mesh layers. The input layer   *
-* is only read.                                                              *
+* on PLY files) and adds the layers it returns as new mesh layers. The input *
+* layer is only read.                                                        *
 *                                                                            *
 * One source, three flavours (scripts/install-meshlab-plugin builds each):   *
 *   2020.09  FAIRSPLINE_MESHLAB_API=2020, float: Debian's MeshLab 2020.09    *
@@ -21,19 +21,11 @@
 #ifndef FILTER_FAIRSPLINE_H
 #define FILTER_FAIRSPLINE_H
 
-#ifndef FAIRSPLINE_MESHLAB_API
-#define FAIRSPLINE_MESHLAB_API 2020
-#endif
+#include "fairspline_compat.h"  // FAIRSPLINE_MESHLAB_API and the MeshLab interface headers
 
 #include <QObject>
 #include <QString>
 #include <QStringList>
-
-#if FAIRSPLINE_MESHLAB_API >= 2022
-#include <common/plugins/interfaces/filter_plugin.h>
-#else
-#include <common/interfaces.h>
-#endif
 
 #if FAIRSPLINE_MESHLAB_API >= 2022
 

@@ -204,8 +204,6 @@ def _median_by_group(values, groups):
 
 
 def _grid_camera(v, faces, camera, min_island):
-    from scipy.spatial import cKDTree
-
     n = len(v)
     info = {}
     proj = _camera_projection(v, camera) if camera is not None else None
@@ -231,6 +229,8 @@ def _grid_camera(v, faces, camera, min_island):
     elif faces is not None:
         edges = _unique_edges(faces, n)
     else:  # camera without faces: nearest neighbours in the image give the lattice steps
+        from scipy.spatial import cKDTree  # here only: scipy.spatial is slow to import
+
         _, nb = cKDTree(q).query(q, k=5)
         edges = np.stack([np.repeat(np.arange(n), 4), nb[:, 1:].ravel()], axis=1)
         edges = edges[edges[:, 1] < n]
