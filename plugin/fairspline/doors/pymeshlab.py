@@ -13,8 +13,9 @@ Two ways in, the same filters and the same results:
   loaded with ``pymeshlab.load_plugin``.  The filters are then pymeshlab's own: in
   ``pymeshlab.filter_list()``, ``pymeshlab.print_filter_parameter_list(name)``,
   ``ms.apply_filter(name, ...)``, FilterScripts (``ms.load_filter_script`` + ``ms.apply_filter_script``)
-  and, through ``pymeshlab.bind_function``, ``ms.<name>(...)``.  The plugin runs
-  ``python -m fairspline.doors.bridge`` in this interpreter.
+  and, through ``pymeshlab.bind_function``, ``ms.<name>(...)``.  The plugin runs the engine in this
+  interpreter, the layers handed over in memory (:func:`fairspline.doors.bridge.run_in_memory`);
+  ``FAIRSPLINE_ENGINE=subprocess`` makes it run ``python -m fairspline.doors.bridge`` as MeshLab does.
 * **python** -- where the plugin is not built or cannot load, the same ``ms.<name>(...)`` and
   ``ms.apply_filter(name, ...)`` run the pipeline in this process; one :class:`FairsplineWarning` says why.
   FilterScripts and ``filter_list()`` need the native door.
@@ -159,7 +160,7 @@ def _load_native():
         rebuild = "rebuild it: python -m fairspline.meshlab --install"
         return f"{path} loaded but does not provide {', '.join(missing)} ({rebuild})"
     _state.update(plugin=path, lib=lib)
-    # the plugin runs `python -m fairspline.doors.bridge`: this interpreter, this package
+    # for the plugin's subprocess engine (FAIRSPLINE_ENGINE=subprocess): this interpreter, this package
     os.environ.setdefault("FAIRSPLINE_PYTHON", sys.executable)
     os.environ.setdefault(
         "FAIRSPLINE_PYTHONPATH", os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
