@@ -174,8 +174,8 @@ def run(name, input_path, output_path, params=None, report_path=None):
     return rep
 
 
-class _Cancelled(Exception):
-    pass
+class _Cancelled(BaseException):  # noqa: N818 - not an error: passes the pipeline's ``except Exception``
+    """The host's progress callback asked the run to stop."""
 
 
 def run_in_memory(name, params_json, vertices, faces, edges, camera, progress_address=0, context_address=0):
