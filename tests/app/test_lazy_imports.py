@@ -66,3 +66,20 @@ def test_public_api_from_the_package():
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
+
+
+def test_the_one_thread_blas_limit_reaches_scipys_blas():
+    """scipy loads on a fit's first need, so the job runner loads it before limiting BLAS to one thread
+    (threadpoolctl limits only the libraries already loaded): every BLAS the fits use is limited."""
+    code = (
+        "import json\nfrom threadpoolctl import threadpool_info\nfrom fairspline.app import jobs\n"
+        "blas = lambda: {i['filepath']: i['num_threads'] for i in threadpool_info() if i['user_api'] == 'blas'}\n"
+        "with jobs._one_blas_thread():\n    inside = blas()\n"
+        "import scipy.linalg, scipy.sparse.linalg\n"
+        "print(json.dumps([inside, sorted(blas())]))\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    inside, every = json.loads(r.stdout.strip().splitlines()[-1])
+    assert set(every) <= set(inside), (every, inside)
+    assert all(n == 1 for n in inside.values()), inside

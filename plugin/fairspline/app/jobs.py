@@ -68,8 +68,11 @@ def _one_blas_thread():
     session) gave meshes differing in the last bits; and the fits' products are of a size where a
     second thread costs more than it gains on a busy machine (face000 at tolerance 0.1: fit 1.4 s on one
     thread, 4.1 s on two, BENCHMARKS.md)."""
+    import scipy.linalg  # noqa: F401 - scipy's own BLAS, which the fits use, loaded before the limit
     from threadpoolctl import threadpool_limits
 
+    # threadpoolctl limits the BLAS libraries loaded when it is entered, and the numeric core imports
+    # scipy only when a fit first needs it
     return threadpool_limits(limits=1, user_api="blas")
 
 
