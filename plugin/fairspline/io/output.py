@@ -27,6 +27,7 @@ __all__ = [
     "jsonable",
     "write_json",
     "write_mesh",
+    "mesh_arrays",
 ]
 
 
@@ -424,6 +425,42 @@ def write_mesh(
         The path written.
     """
     path, ext, folder = check_output(path, overwrite=overwrite, input_paths=input_paths)
+    v, f, e, col, q, attrs = mesh_arrays(
+        path,
+        vertices,
+        faces,
+        vertex_colors=vertex_colors,
+        vertex_quality=vertex_quality,
+        attributes=attributes,
+        edges=edges,
+    )
+    check_holds(path, f, e)
+    if ext == ".stl" and len(v) and np.abs(v).max() > np.finfo(np.float32).max:
+        raise FairsplineError(f"{path}: coordinates beyond STL's single precision (3.4e38); write .ply or .obj")
+    with atomic_path(path, overwrite=overwrite) as tmp, open(tmp, "wb") as fh:
+        WRITERS[ext](fh, v, f, col, q, attrs, e)
+    return path
+
+
+def mesh_arrays(path, vertices, faces, *, vertex_colors=None, vertex_quality=None, attributes=None, edges=None):
+    """The arrays :func:`write_mesh` writes, checked: what a mesh file of ``path`` would hold.
+
+    The MeshLab plugin's in-process engine hands these to MeshLab instead of a file, so that a layer is
+    the same there, value for value, as the PLY the CLI writes.
+
+    Parameters
+    ----------
+    path : str
+        Names the mesh in the messages.
+    vertices, faces, vertex_colors, vertex_quality, attributes, edges
+        As for :func:`write_mesh`.
+
+    Returns
+    -------
+    tuple
+        ``(v, f, e, colors, quality, attributes)``: float64 (n, 3), int64 (k, 3) and (e, 2), uint8 (n, 4)
+        RGBA or None, float64 (n,) or None, and a dict of float64 (n,) arrays by property name.
+    """
     v = np.asarray(vertices)
     for name, a in (("vertices", v), ("vertex_quality", vertex_quality)):
         if a is not None and np.asarray(a).dtype.kind not in "biuf":  # complex would lose its imaginary part
@@ -444,9 +481,6 @@ def write_mesh(
     ):
         raise FairsplineError(f"{path}: edges must be (e, 2) integer indices into the {n} vertices")
     e = e.reshape(-1, 2).astype(np.int64)
-    check_holds(path, f, e)
-    if ext == ".stl" and len(v) and np.abs(v).max() > np.finfo(np.float32).max:
-        raise FairsplineError(f"{path}: coordinates beyond STL's single precision (3.4e38); write .ply or .obj")
     col = None if vertex_colors is None else _colors_u8(vertex_colors, n, path)
     q = None
     if vertex_quality is not None:
@@ -462,6 +496,4 @@ def write_mesh(
         if a.size != n:
             raise FairsplineError(f"{path}: attribute {name!r} has {a.size} values for {n} vertices")
         attrs[key] = a
-    with atomic_path(path, overwrite=overwrite) as tmp, open(tmp, "wb") as fh:
-        WRITERS[ext](fh, v, f, col, q, attrs, e)
-    return path
+    return v, f, e, col, q, attrs
