@@ -24,6 +24,10 @@ _MAX_FACE_EXTRAS = 4  # a face's colour: an index, RGB or RGBA
 def _read_off(path):
     with open(path, "rb") as fh:
         text = _text(path, fh.read(), "ASCII OFF")
+    fast = _regular(text)
+    if fast is not None:
+        _check_mesh(path, *fast)
+        return {"vertices": fast[0], "faces": fast[1]}
     lines = []  # (line number, tokens) of the lines that hold data
     for no, line in enumerate(text.splitlines(), 1):
         tok = line.split("#", 1)[0].split()
@@ -103,3 +107,37 @@ def _read_off(path):
         faces = _fan(counts, flat)
     _check_mesh(path, v, faces)
     return {"vertices": v, "faces": faces}
+
+
+_TRIANGLE = re.compile(r"(?:[ \t]*3[ \t]+\S+[ \t]+\S+[ \t]+\S+[ \t\r]*(?:\n|$))*")
+
+
+def _regular(text):
+    """The usual file at numpy's speed: an ``OFF``/``NOFF``/``COFF``... keyword, three counts, no
+    comments, vertex lines of one length (``x y z`` first) and ``3 i j k`` face lines, the counts right,
+    the values finite and the indices in range.  Anything else (None) goes through the line-by-line
+    parse, which accepts the rest and words what is wrong."""
+    if "#" in text:
+        return None
+    lines = [ln for ln in text.split("\n") if ln.strip()]
+    head = lines[0].split()
+    counts, pos = (lines[1].split(), 2) if len(head) == 1 and len(lines) > 1 else (head[1:], 1)
+    key = _KEYWORD.fullmatch(head[0])
+    if not key or key.group(2) or key.group(3) or len(counts) != 3 or not all(c.isdigit() for c in counts):
+        return None
+    nv, nf = int(counts[0]), int(counts[1])
+    if nv == 0 or len(lines) != pos + nv + nf:
+        return None
+    k = len(lines[pos].split())
+    vb, fb = "\n".join(lines[pos : pos + nv]), "\n".join(lines[pos + nv :])
+    row = re.compile(r"(?:[ \t]*\S+(?:[ \t]+\S+){%d}[ \t\r]*(?:\n|$))*" % (k - 1))
+    if k < 3 or not row.fullmatch(vb) or not _TRIANGLE.fullmatch(fb):
+        return None
+    try:
+        v = np.array(vb.split(), dtype=np.float64).reshape(nv, k)[:, :3].copy()
+        f = np.array(fb.split(), dtype=np.int64).reshape(nf, 4)[:, 1:].copy() if nf else None
+    except (ValueError, OverflowError):
+        return None
+    if not np.isfinite(v).all() or (f is not None and (f.min() < 0 or f.max() >= nv)):
+        return None
+    return v, f
