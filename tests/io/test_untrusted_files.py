@@ -239,3 +239,32 @@ def test_range_guard_and_degenerate_systems():
     with pytest.raises(FairsplineError, match="^the data is degenerate: .*Singular matrix"):
         with jobs._degenerate_is_bad_input():
             np.linalg.solve(np.ones((2, 2)), np.ones(2))  # a real singular system
+
+
+def test_whole_file_and_line_by_line_parses_agree(pymeshlab_files, tmp_path):
+    """OBJ and OFF read the usual file whole with numpy; one line outside that usual form (an ``o``
+    statement, a comment) sends the same data through the line-by-line parse: the same mesh."""
+    from fairspline.io import obj, off
+
+    for p in pymeshlab_files:
+        ext = os.path.splitext(p)[1]
+        if ext not in (".obj", ".off"):
+            continue
+        text = open(p).read()
+        mod = obj if ext == ".obj" else off
+        if mod._regular(text) is None:
+            continue
+        other = tmp_path / ("lines" + ext)
+        other.write_text(text.replace("\n", "\no object\n", 1) if ext == ".obj" else text + "# end\n")
+        assert mod._regular(other.read_text()) is None
+        a, b = io.read_scan(p), io.read_scan(other)
+        assert np.array_equal(a["vertices"], b["vertices"]) and np.array_equal(a["faces"], b["faces"]), p
+    rng = np.random.default_rng(3)
+    v, f = rng.random((50, 3)), rng.integers(0, 50, (40, 3))
+    text = "NOFF\n50 40 0\n" + "".join("%r %r %r 0 0 1\n" % tuple(map(float, r)) for r in v)
+    text += "".join("3 %d %d %d\n" % tuple(r) for r in f)
+    assert off._regular(text) is not None
+    for name, t in (("whole.off", text), ("lines.off", text + "# end\n")):
+        (tmp_path / name).write_text(t)
+        s = io.read_scan(tmp_path / name)
+        assert np.array_equal(s["vertices"], v) and np.array_equal(s["faces"], f), name

@@ -24,6 +24,10 @@ _MIN_TOKENS = {"v": 4, "vn": 4, "vt": 2, "vp": 2, "f": 4, "l": 3, "p": 2}
 def _read_obj(path):
     with open(path, "rb") as fh:
         text = _text(path, fh.read(), "OBJ")
+    fast = _regular(text)
+    if fast is not None:
+        _check_mesh(path, *fast)
+        return {"vertices": fast[0], "faces": fast[1]}
     counts = {"v": 0, "vt": 0, "vn": 0}
     nums = {"v": ([], []), "vt": ([], []), "vn": ([], []), "vp": ([], [])}  # number strings, line numbers
     polys = {"f": ([], [], []), "l": ([], [], [])}  # sizes, (index string, vertices so far), line numbers
@@ -96,6 +100,70 @@ def _read_obj(path):
             out["edges"] = np.stack([flat[seg], flat[seg + 1]], axis=1)
     _check_mesh(path, v, out["faces"], out.get("edges"))
     return out
+
+
+def _rows(lines, key, widths):
+    """The lines of ``key`` as a (n, k) array of their tokens if they all have the same k in ``widths``
+    (the key itself in column 0), else None."""
+    if not lines:
+        return np.zeros((0, 0), str)
+    tok = " ".join(lines).split()
+    k = len(tok) // len(lines)
+    if k not in widths or k * len(lines) != len(tok):
+        return None
+    rows = np.array(tok).reshape(len(lines), k)
+    return rows if (rows[:, 0] == key).all() else None  # "key" starts every row: no line of another length
+
+
+def _regular(text):
+    """The usual file at numpy's speed: only ``v`` (x y z, or with r g b), ``vn``, ``vt``, triangle
+    ``f`` (one form of references throughout: ``v``, ``v/t``, ``v//n`` or ``v/t/n``, positive) and
+    comment lines, all values numbers, all references in range.  Anything else (None) goes through the
+    line-by-line parse, which accepts the rest and words what is wrong."""
+    lines = text.split("\n")
+    by = {key: [ln for ln in lines if ln.startswith(key + " ")] for key in ("v", "vn", "vt", "f")}
+    rest = sum(1 for ln in lines if ln.startswith("#") or not ln.strip())
+    if rest + sum(len(x) for x in by.values()) != len(lines) or not by["v"]:
+        return None
+    v, vn, vt, f = (
+        _rows(by["v"], "v", (4, 7)),
+        _rows(by["vn"], "vn", (4,)),
+        _rows(by["vt"], "vt", (2, 3, 4)),
+        _rows(by["f"], "f", (4,)),
+    )
+    if v is None or vn is None or vt is None or f is None:
+        return None
+    try:
+        xyz = v[:, 1:4].astype(np.float64)
+        vn[:, 1:].astype(np.float64), vt[:, 1:].astype(np.float64)
+    except ValueError:
+        return None
+    if not np.isfinite(xyz).all():
+        return None
+    if not len(f):
+        return xyz, None
+    refs = f[:, 1:].ravel()
+    first = refs[0]
+    form = (first.count("/"), "//" in first)
+    slashes = np.char.count(refs, "/")
+    if (slashes != form[0]).any() or (form[1] and not np.char.find(refs, "//").min() >= 0):
+        return None
+    # every reference has the same slashes (checked above), so the numbers fall into columns
+    flat = " ".join(refs.tolist()).replace("//", "/").replace("/", " ").split()
+    if len(flat) % len(refs):
+        return None
+    try:
+        idx = np.array(flat, dtype=np.int64).reshape(len(refs), -1)
+    except (ValueError, OverflowError):
+        return None
+    kinds = {0: ["v"], 1: ["v", "vt"], 2: ["v", "vn"] if form[1] else ["v", "vt", "vn"]}[form[0]]
+    total = {"v": len(xyz), "vt": len(vt), "vn": len(vn)}
+    if idx.shape[1] != len(kinds):
+        return None
+    for col, kind in enumerate(kinds):
+        if idx[:, col].min() < 1 or idx[:, col].max() > total[kind]:
+            return None
+    return xyz, idx[:, 0].reshape(-1, 3) - 1
 
 
 def _bad_line(path, no, line):
