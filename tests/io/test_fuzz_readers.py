@@ -3,8 +3,8 @@
 (written by fairspline, and face000's header), PTX, NPZ/NPY, ASC and OBJ files: ``read_scan`` either
 returns a valid scan or raises FairsplineError — never another exception, never a crash.
 
-OBJ goes through pymeshlab, whose loader can abort the whole process on corrupt text; io checks the
-text first, and the OBJ case runs in a subprocess so that a regression shows as a failure, not a
+OBJ went through pymeshlab, whose loader can abort the whole process on corrupt text; io parses it
+itself now, and the OBJ case still runs in a subprocess so that a regression shows as a failure, not a
 dead test run.  Bounded: max_examples per format, well under 30 s in all.
 """
 
@@ -130,7 +130,7 @@ def _write(folder, name, data):
 
 
 def test_obj_fuzz_in_a_subprocess(tmp_path):
-    """pymeshlab aborted (heap corruption, SIGSEGV) on byte-flipped OBJ files before io checked the text."""
+    """pymeshlab aborted (heap corruption, SIGSEGV) on byte-flipped OBJ files before io parsed them itself."""
     rng = np.random.default_rng(1)
     io.write_mesh(
         tmp_path / "w.obj", rng.random((30, 3)), rng.integers(0, 30, (20, 3)), vertex_colors=rng.random((30, 3))
