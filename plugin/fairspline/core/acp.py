@@ -49,10 +49,24 @@ SUBDIVISION = 3
 
 
 def acp_layout(m, closed=False):
-    """(positions of the m data points on the unit knots, number of unit-spaced parameters N).
+    """Where the m data points sit on ACP's unit knots, and how many unit-spaced parameters there are.
 
     Open: data at :math:`0, 3, \\dots, 3(m - 1)`, N = 3(m - 1) + 1 parameters, L = N - 1 segments.
     Closed: data at :math:`0, 3, \\dots, 3(m - 1)` of N = 3m periodic parameters, L = 3m segments.
+
+    Parameters
+    ----------
+    m : int
+        Number of data points.
+    closed : bool
+        A periodic curve (the last interval joins the last point to the first).
+
+    Returns
+    -------
+    pos : (m,) intp ndarray
+        The data points' parameters.
+    n : int
+        Number of unit-spaced parameters N.
     """
     m = int(m)
     pos = SUBDIVISION * np.arange(m, dtype=np.intp)
@@ -60,7 +74,23 @@ def acp_layout(m, closed=False):
 
 
 def check_dof(dof):
-    """``"adp"`` or ``"acp"`` (any case), else a :class:`FairsplineError` naming both."""
+    """The degrees of freedom named by ``dof``, checked.
+
+    Parameters
+    ----------
+    dof : str
+        ``"adp"`` or ``"acp"``, in any case.
+
+    Returns
+    -------
+    str
+        ``"adp"`` or ``"acp"``.
+
+    Raises
+    ------
+    FairsplineError
+        For anything else, naming both choices.
+    """
     if isinstance(dof, str) and dof.strip().lower() in DOFS:
         return dof.strip().lower()
     raise FairsplineError(
