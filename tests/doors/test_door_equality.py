@@ -114,7 +114,7 @@ def test_every_door_gives_the_cli_mesh_bit_for_bit(meshes, door):
 
 def test_the_cli_mesh_is_the_camera_lattice(meshes):
     """The shared grid is face000's camera lattice (about 308 x 449 pixels, u along the image's x, which
-    is the world's +x: the rule of scan/grid.py::_canonical_axes), cropped to the kept cells."""
+    is the world's +x: the rule of scan/shared.py::_canonical_axes), cropped to the kept cells."""
     v, f, shape, seg = meshes["cli"]
     assert abs(shape[0] - 308) <= 3 and 400 <= shape[1] <= 452
     assert len(v) > 80000 and len(f) > 150000

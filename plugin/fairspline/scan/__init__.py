@@ -60,10 +60,10 @@ from ..core.errors import FairsplineError
 from .camera import _camera_projection, _grid_camera, _lattice_frame
 from .cylinder import _grid_cylinder
 from .footprint import footprint
-from .grid import ScanGrid, _as_faces, _as_vertices, _pca, _unique_edges
 from .heightfield import grid_from_heightfield
 from .order import _grid_order
 from .plane import _grid_plane
+from .shared import ScanGrid, _as_faces, _as_vertices, _pca, _unique_edges
 
 __all__ = [
     "ScanGrid",

@@ -9,7 +9,7 @@ from scipy.sparse import csgraph, csr_matrix
 from scipy.spatial import cKDTree
 
 from ..core.errors import FairsplineError
-from .grid import _bin, _canonical_axes, _face_normal_sum, _finish, _orient, _pca, _phase, _unique_edges
+from .shared import _bin, _canonical_axes, _face_normal_sum, _finish, _orient, _pca, _phase, _unique_edges
 
 
 def _camera_projection(v, camera):

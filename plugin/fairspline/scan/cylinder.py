@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.errors import FairsplineError
-from .grid import _MAX_CELLS, _bin, _finish, _layer_fraction, _nn_spacing, _pca, _phase
+from .shared import _MAX_CELLS, _bin, _finish, _layer_fraction, _nn_spacing, _pca, _phase
 
 
 def _circle_fit(p):

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.errors import FairsplineError
-from .grid import _finish
+from .shared import _finish
 
 __all__ = ["grid_from_heightfield"]
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.errors import FairsplineError
-from .grid import _finish
+from .shared import _finish
 
 
 def _grid_order(v, width, shape, zero_is_missing, min_island):

@@ -7,7 +7,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..core.errors import FairsplineError
-from .grid import _MAX_CELLS, _bin, _face_normal_sum, _finish, _layer_fraction, _pca, _phase
+from .shared import _MAX_CELLS, _bin, _face_normal_sum, _finish, _layer_fraction, _pca, _phase
 
 
 def _grid_plane(v, faces, camera, cell_size, min_island):
