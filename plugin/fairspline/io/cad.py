@@ -36,13 +36,10 @@ import os
 
 import numpy as np
 
-from ..core.bspline import (
-    UniformBSpline,
-    UniformBSplineSurface,
-    collocation,
-    local_stiffness,
-)
+from ..core.bspline import UniformBSpline, UniformBSplineSurface
 from ..core.errors import FairsplineError
+from ..core.triangulate import signed_area
+from ..core.trim import fair_closed_curve
 from .output import atomic_path, check_output
 
 __all__ = [
@@ -133,76 +130,6 @@ def _units(units):
 # --- the trim: footprint -> fair closed curves in (u, v) ----------------------------------------------------
 
 
-def fair_closed_curve(points, *, tolerance, degree=3, smoothing=0.01):
-    r"""A fair closed uniform B-spline curve near the closed polygon ``points`` (m, dim).
-
-    A trim bounds the largest deviation, not the RMS that the engine's ``approximate_curve(points,
-    closed=True, tolerance=...)`` bounds: two loops a cell apart must not cross.  So: L periodic
-    control points :math:`c` on unit knots minimise :math:`\|B c - P\|^2 + \lambda\, c^T K_2 c` (the
-    paper's bending energy, eq. 1 with :math:`\alpha = 0`, summed around the loop), the points at
-    chord-length parameters; :math:`\lambda` is ``smoothing`` times the points per segment, and L the
-    least of a doubling sequence whose largest deviation is at most ``tolerance``.
-
-    Parameters
-    ----------
-    points : (m, dim) array_like
-        The polygon, its first point optionally repeated at the end.
-    tolerance : float
-        The largest distance allowed from a point to the curve (at the point's parameter).
-    degree : int
-        The curve's degree.
-    smoothing : float
-        The bending weight per point and segment (see above).
-
-    Returns
-    -------
-    UniformBSpline
-        L segments, L + p coefficients of which the last p repeat the first p: closed, :math:`C^{p-1}`
-        at the seam, exactly as a closed curve of the engine would be.
-    """
-    P = np.asarray(points, float)
-    if np.allclose(P[0], P[-1]):
-        P = P[:-1]
-    m = len(P)
-    if m < 3:
-        raise FairsplineError(f"a closed curve needs at least 3 distinct points, got {m}")
-    step = np.linalg.norm(np.diff(np.vstack([P, P[:1]]), axis=0), axis=1)
-    keep = step > 1e-12 * max(float(np.abs(P).max()), 1e-300)
-    P, step = P[keep], step[keep]
-    m = len(P)
-    s = np.concatenate([[0.0], np.cumsum(step)[:-1]]) / step.sum()
-    p = int(degree)
-    K_loc = local_stiffness(p, 2)
-    L = max(4, min(m, int(np.ceil(m / 16))))
-    while True:
-        t = s * L
-        B = collocation(t, L, p).tocoo()
-        B = _wrap(B, L)  # periodic: coefficient j is control point j mod L
-        K = np.zeros((L, L))
-        idx = (np.arange(L)[:, None] + np.arange(p + 1)) % L
-        for seg in range(L):
-            K[np.ix_(idx[seg], idx[seg])] += K_loc
-        A = (B.T @ B).toarray()
-        lam = smoothing * m / L * np.trace(A) / max(np.trace(K), 1e-300)
-        c = np.linalg.solve(A + lam * K, B.T @ P)
-        dev = float(np.linalg.norm(B @ c - P, axis=1).max())
-        if dev <= tolerance or L >= m:
-            break
-        L = min(m, 2 * L)
-    return UniformBSpline(c[np.arange(L + p) % L], p)
-
-
-def _wrap(B, L):
-    import scipy.sparse as sp
-
-    return sp.csr_matrix((B.data, (B.row, B.col % L)), shape=(B.shape[0], L))
-
-
-def _signed_area(xy):
-    x, y = xy[:, 0], xy[:, 1]
-    return 0.5 * float(np.dot(x, np.roll(y, -1)) - np.dot(np.roll(x, -1), y))
-
-
 def trim_loops(footprint, params, *, degree=3, min_cells=MIN_PIECE_CELLS, level=0.5):
     """The trim curves of a footprint of grid cells, in the surface's (u, v).
 
@@ -254,10 +181,10 @@ def trim_loops(footprint, params, *, degree=3, min_cells=MIN_PIECE_CELLS, level=
                 loops.append(uv)
         if not loops:
             continue
-        loops.sort(key=lambda xy: -abs(_signed_area(xy)))
+        loops.sort(key=lambda xy: -abs(signed_area(xy)))
         curves = []
         for i, uv in enumerate(loops):
-            if (_signed_area(uv) > 0) != (i == 0):  # outer counter-clockwise, holes clockwise
+            if (signed_area(uv) > 0) != (i == 0):  # outer counter-clockwise, holes clockwise
                 uv = uv[::-1]
             # fit in cell units (u / du, v / dv), where the staircase is isotropic; scaling commutes with the spline
             c = fair_closed_curve(uv / [du, dv], tolerance=1.0, degree=degree)
