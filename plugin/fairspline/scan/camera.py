@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.errors import FairsplineError
-from .grid import _bin, _canonical_axes, _face_normal_sum, _finish, _orient, _pca, _phase, _unique_edges
+from .shared import _bin, _canonical_axes, _face_normal_sum, _finish, _orient, _pca, _phase, _unique_edges
 
 
 def _camera_projection(v, camera):
