@@ -14,7 +14,8 @@ def filled(face000_path):
     from fairspline import io
 
     scan = io.read_scan(face000_path)
-    return scan, run_surface(scan, mode="fill")
+    # one sheet, its every gap patched (the default trims at occlusion steps: test_fill_trims_at_steps)
+    return scan, run_surface(scan, mode="fill", steps="bridge")
 
 
 def test_measured_vertices_and_faces_are_kept_exactly(filled):
@@ -101,3 +102,14 @@ def test_patches_meet_the_scan_smoothly(filled):
     hi = np.nanmax(G.reshape(-1, 3), 0)
     grow = 0.02 * np.linalg.norm(hi - lo)
     assert np.all(new >= lo - grow) and np.all(new <= hi + grow)
+
+
+def test_fill_trims_at_steps(face000_path):
+    """The default fill leaves occlusion steps open, as the scan's own triangulation does: no face has
+    an edge over 10 times the median edge (the scan has none; bridged, the patches have hundreds)."""
+    from fairspline import io
+
+    layer = run_surface(io.read_scan(face000_path), mode="fill")["layers"][0]
+    v, f = layer["vertices"], layer["faces"]
+    e = np.stack([np.linalg.norm(v[f[:, a]] - v[f[:, b]], axis=1) for a, b in ((0, 1), (1, 2), (2, 0))], 1)
+    assert (e.max(1) > 10 * np.median(e)).sum() == 0

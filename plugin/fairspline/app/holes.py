@@ -330,7 +330,7 @@ def _fill_layer(V, F, new_v, new_f, new_id, curv, p):
     return layer
 
 
-def fill_scan(scan, sg, footprint, p, times, progress=None):
+def fill_scan(scan, sg, footprint, p, times, progress=None, cut=None):
     """The surface filter's ``mode="fill"``: the scan kept as it is, its holes and cracks patched.
 
     Every measured vertex (floating islands aside, which the grid drops) keeps its position and its
@@ -345,7 +345,8 @@ def fill_scan(scan, sg, footprint, p, times, progress=None):
     ----------
     scan : the scan dict.  sg : its :class:`~fairspline.scan.ScanGrid`.  footprint : (nu, nv) bool.
     p : the surface filter's checked parameters.  times : the timings so far (updated).
-    progress : optional callback (fraction, text).
+    progress : optional callback (fraction, text).  cut : (nu - 1, nv - 1) bool, grid quads across
+    occlusion steps (:func:`fairspline.scan.step_cuts`), which get no new triangles.
 
     References
     ----------
@@ -424,6 +425,9 @@ def fill_scan(scan, sg, footprint, p, times, progress=None):
     attach = np.zeros(mask.shape, bool)
     attach[cells[bare, 0], cells[bare, 1]] = True
     extra = lattice_fill(vertex_of_cell, cells, F, footprint & (vertex_of_cell >= 0), verts, attach=attach)
+    if cut is not None and len(extra):  # each new triangle lies in the quad of its lowest corner cell
+        lo = cells[extra].min(axis=1)
+        extra = extra[~cut[np.minimum(lo[:, 0], cut.shape[0] - 1), np.minimum(lo[:, 1], cut.shape[1] - 1)]]
     faces = np.concatenate([F, extra])
     bare[faces.ravel()] = False
     # a boundary piece none of whose cells touches the outside of the footprint is a hole left open

@@ -21,7 +21,7 @@ from ..core.parameterize import grid_adp_counts
 from ..core.surfaces import approximate_surface, interpolate_surface
 from ..core.tessellate import grid_faces, tessellate
 from ..scan import footprint as _footprint
-from ..scan import grid_from_scan
+from ..scan import grid_from_scan, step_cuts
 from . import catalogue as filters
 from .fields import CURVATURE_FIELDS, curvature_field
 from .holes import fill_scan
@@ -51,6 +51,15 @@ def _check_segments(grid, mask, segments, p):
             f"{hi[1]} segments of degree {p['degree']}; give fewer (0 = the least meeting "
             f"the tolerance)"
         )
+
+
+def _steps(sg, fp, p):
+    """The footprint minus the cells inside occlusion steps, the grid quads cut at them (None with
+    ``steps="bridge"``) and the counts for the report (:func:`fairspline.scan.step_cuts`)."""
+    if p["steps"] != "trim" or min(sg.mask.shape) < 2:
+        return fp, None, {"steps": 0, "step_quads": 0, "step_gap_cells": 0}
+    cut, gap, info = step_cuts(sg.grid, sg.mask)
+    return fp & ~gap, cut, info
 
 
 def _colour_layer(layer, field, values, percentile):
@@ -107,8 +116,9 @@ def run_surface(scan, progress=None, **params):
             f"at least 16 — check the grid strategy (grid=plane with a smaller cell_size?)"
         )
     times["grid"] = time.perf_counter() - t0
+    fp, cut, step_info = _steps(sg, fp, p)
     if p["mode"] == "fill":  # the scan's own vertices and faces kept, only the footprint's gaps patched
-        return fill_scan(scan, sg, fp, p, times, progress)
+        return fill_scan(scan, sg, fp, p, times, progress, cut=cut)
     kw = dict(filters.fit_options(p), mask=mask)
     segments = None
     tolerance = p["tolerance"] or "auto"  # 0: the scan's noise (core.noise)
@@ -145,7 +155,7 @@ def run_surface(scan, progress=None, **params):
     times["fit"] = time.perf_counter() - t1
     _progress(progress, 0.75, "tessellating and colouring")
     t2 = time.perf_counter()
-    tess = tessellate(fit.surface, fit.parameters, fp, p["resolution"])
+    tess = tessellate(fit.surface, fit.parameters, fp, p["resolution"], cut=cut)
     if tess["faces"].shape[0] == 0:
         raise FairsplineError(
             "the footprint gives no faces at this resolution; give a larger resolution or a smaller min_island"
@@ -196,6 +206,7 @@ def run_surface(scan, progress=None, **params):
         "measured_cells": int(mask.sum()),
         "footprint_cells": int(fp.sum()),
         "islands_dropped": int(sg.info.get("islands_dropped", 0)),
+        **step_info,
         "vertices": int(tess["vertices"].shape[0]),
         "faces": int(tess["faces"].shape[0]),
         "timings": times,
@@ -521,11 +532,12 @@ def run_grid(scan, progress=None, **params):
         scan, strategy=p["grid"], width=p["width"], cell_size=p["cell_size"], min_island=p["min_island"]
     )
     fp = sg.footprint if sg.footprint is not None else _footprint(sg.mask, min_island=p["min_island"])[0]
+    fp, cut, step_info = _steps(sg, fp, p)
     # unmeasured footprint cells get the position of the nearest measured cell, flagged by quality 0
     _, (ii, jj) = ndimage.distance_transform_edt(~sg.mask, return_indices=True)
     pos = sg.grid[ii, jj]
     keep = fp | sg.mask
-    faces = grid_faces(keep)
+    faces = grid_faces(keep, cut=cut)
     new = np.full(keep.size, -1, np.int64)
     flat = np.flatnonzero(keep.ravel())
     new[flat] = np.arange(flat.size)
@@ -545,6 +557,7 @@ def run_grid(scan, progress=None, **params):
         "footprint_cells": int(fp.sum()),
         "filled_samples": int((fp & ~sg.mask).sum()),
         "islands_dropped": int(sg.info.get("islands_dropped", 0)),
+        **step_info,
         "timings": {"total": time.perf_counter() - t0},
     }
     return {"layers": [layer], "measures": measures, "scan_grid": sg}

@@ -25,11 +25,14 @@ def lattice(params, resolution):
     return s, np.interp(s, np.arange(n), params)
 
 
-def grid_faces(keep, points=None):
-    """Triangles of a (nu, nv) lattice of vertices numbered row-major, over quads with 4 kept corners."""
+def grid_faces(keep, points=None, cut=None):
+    """Triangles of a (nu, nv) lattice of vertices numbered row-major, over quads with 4 kept corners
+    (and, with ``cut`` (nu - 1, nv - 1) bool, not cut)."""
     nu, nv = keep.shape
     idx = np.arange(nu * nv).reshape(nu, nv)
     q = keep[:-1, :-1] & keep[1:, :-1] & keep[:-1, 1:] & keep[1:, 1:]
+    if cut is not None:
+        q &= ~np.asarray(cut, bool)
     a, b, c, d = idx[:-1, :-1][q], idx[1:, :-1][q], idx[1:, 1:][q], idx[:-1, 1:][q]
     if points is not None:  # split along the shorter diagonal
         p = points.reshape(-1, points.shape[-1])
@@ -84,12 +87,15 @@ def _drop_fragments(faces, n, min_faces):
     return faces[size[piece] >= min_faces]
 
 
-def tessellate(surface, params, footprint, resolution=1.0, min_faces=32):
+def tessellate(surface, params, footprint, resolution=1.0, min_faces=32, cut=None):
     """Sample ``surface`` over ``footprint`` (nu, nv) bool of grid cells whose parameters are ``params``.
 
-    Pieces of fewer than ``min_faces`` triangles (corner-touching fragments at the footprint's edge)
-    are dropped.  Returns a dict: vertices (n, 3), faces (k, 3), normals (n, 3), u, v (n,) parameters, and
-    ``lattice`` = (su, sv) fractional grid indices of the full lattice with ``keep`` its mask.
+    ``cut`` (nu - 1, nv - 1) bool: grid quads (between cells i..i+1, j..j+1) not to output (occlusion
+    steps, :func:`fairspline.scan.step_cuts`); a lattice quad is cut when its centre lies in one, so
+    the trim falls within a cell of the step.  Pieces of fewer than ``min_faces`` triangles
+    (corner-touching fragments at the footprint's edge) are dropped.  Returns a dict: vertices (n, 3),
+    faces (k, 3), normals (n, 3), u, v (n,) parameters, and ``lattice`` = (su, sv) fractional grid
+    indices of the full lattice with ``keep`` its mask.
     """
     r = float(resolution)
     if not np.isfinite(r) or r <= 0:
@@ -107,9 +113,18 @@ def tessellate(surface, params, footprint, resolution=1.0, min_faces=32):
     iu = np.clip(np.rint(su).astype(int), 0, fp.shape[0] - 1)
     iv = np.clip(np.rint(sv).astype(int), 0, fp.shape[1] - 1)
     keep = _no_pinches(fp[np.ix_(iu, iv)])
+    cq = None
+    if cut is not None:
+        c = np.asarray(cut, bool)
+        if c.shape != (fp.shape[0] - 1, fp.shape[1] - 1):
+            want = (fp.shape[0] - 1, fp.shape[1] - 1)
+            raise FairsplineError(f"cut has shape {c.shape}; give one flag per grid quad, {want}")
+        qu = np.clip(np.floor((su[1:] + su[:-1]) / 2).astype(int), 0, c.shape[0] - 1)
+        qv = np.clip(np.floor((sv[1:] + sv[:-1]) / 2).astype(int), 0, c.shape[1] - 1)
+        cq = c[np.ix_(qu, qv)]
     P = surface(u, v)
     N = surface.normal(u, v)
-    faces = _drop_fragments(grid_faces(keep, P), keep.size, min_faces)
+    faces = _drop_fragments(grid_faces(keep, P, cq), keep.size, min_faces)
     # renumber to the vertices the faces use (a kept sample with no face around it is dropped)
     used = np.zeros(keep.size, bool)
     used[faces.ravel()] = True

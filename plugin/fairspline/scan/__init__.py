@@ -59,7 +59,7 @@ import numpy as np
 from ..core.errors import FairsplineError
 from .camera import _camera_projection, _grid_camera, _lattice_frame
 from .cylinder import _grid_cylinder
-from .footprint import footprint
+from .footprint import footprint, step_cuts
 from .grid import ScanGrid, _as_faces, _as_vertices, _pca, _unique_edges
 from .heightfield import grid_from_heightfield
 from .order import _grid_order
@@ -71,6 +71,7 @@ __all__ = [
     "grid_from_heightfield",
     "grid_from_scan",
     "footprint",
+    "step_cuts",
     "STRATEGIES",
     "GRIDDERS",
 ]

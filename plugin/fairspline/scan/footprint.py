@@ -1,5 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""The footprint of a scan grid: the measured cells minus floating islands, plus holes and cracks."""
+"""The footprint of a scan grid: the measured cells minus floating islands, plus holes and cracks, cut
+at occlusion steps."""
 
 from __future__ import annotations
 
@@ -8,7 +9,7 @@ from scipy import ndimage
 
 from ..core.errors import FairsplineError
 
-__all__ = ["footprint"]
+__all__ = ["footprint", "step_cuts", "STEP_RATIO", "STEP_GAP_RATIO", "STEP_NOISE"]
 
 
 def footprint(mask, *, min_island=200, periodic=None):
@@ -71,3 +72,120 @@ def footprint(mask, *, min_island=200, periodic=None):
     filled = closed
     info.update(kept_cells=int(kept.sum()), footprint_cells=int(filled.sum()))
     return filled, kept, info
+
+
+#: A jump between consecutive measured cells of a lattice line is an occlusion step when it exceeds this
+#: many local lattice spacings per lattice step (face000's own triangulation joins neighbours up to
+#: 5.5 median spacings apart and none further; a surface seen at a grazing angle has long spacings on
+#: both sides of the pair, so it is no step).
+STEP_RATIO = 6.0
+#: Spacings allowed per unmeasured cell between the pair: a hole in a smooth region spans about one
+#: spacing per cell (a little more where the surface curves, the chord being shorter than the arc),
+#: a shadow behind an occluding edge many more.
+STEP_GAP_RATIO = 2.0
+#: ... plus this many standard deviations of the scan's noise (so noise larger than the spacing makes no steps).
+STEP_NOISE = 6.0
+_STEP_WINDOW = 4  # half-width of the square of cells whose adjacent spacings give the local spacing
+
+
+def _line_steps(g, m, ratio, allowance):
+    """Step pairs along axis 0 of g (n, c, 3) with mask m (n, c): (line, a, b) index arrays of the
+    consecutive measured cells a < b of each line whose distance exceeds
+    ``(ratio + STEP_GAP_RATIO (b - a - 1)) h + allowance``, h the local spacing along axis 0: the median
+    of the spacings of adjacent measured pairs in the (2 _STEP_WINDOW + 1)^2 cells around (the
+    direction's median where there are none), the larger of its values at a and b."""
+    line, a = np.nonzero(m.T)  # sorted by line, then position
+    same = line[1:] == line[:-1]
+    a, b, line = a[:-1][same], a[1:][same], line[:-1][same]
+    if not len(a):
+        return line, a, b
+    d = np.linalg.norm(g[b, line] - g[a, line], axis=1)
+    adjacent = b - a == 1
+    h0 = float(np.median(d[adjacent])) if adjacent.any() else float(np.median(d / (b - a)))
+    spacing = np.full(m.shape, h0)
+    spacing[a[adjacent], line[adjacent]] = d[adjacent]
+    local = ndimage.median_filter(spacing, size=2 * _STEP_WINDOW + 1, mode="nearest")
+    h = np.maximum(local[a, line], local[b, line])
+    step = d > (ratio + STEP_GAP_RATIO * (b - a - 1)) * h + allowance
+    return line[step], a[step], b[step]
+
+
+def step_cuts(grid, mask, *, ratio=STEP_RATIO, noise=None):
+    r"""Where measured lattice neighbours jump in depth far beyond the sampling: occlusion steps.
+
+    Along every lattice line (both directions) each pair of consecutive measured cells :math:`a < b`
+    (adjacent, or across a run of unmeasured cells) is a step when
+
+    .. math:: |p_b - p_a| > (\text{ratio} + 2\,(b - a - 1))\,h + 6\sigma,
+
+    that is, more than ``ratio`` spacings (:data:`STEP_RATIO`) between neighbours and 2 more per
+    unmeasured cell between them (:data:`STEP_GAP_RATIO`: a hole in a smooth region spans about one
+    per cell, a shadow behind an occluding edge many), with h the local spacing along the line (the
+    median of the spacings of adjacent measured cells along that direction in the 9 x 9 cells around a
+    and around b, the larger of the two, so a step line or a fringe of mixed pixels does not raise it,
+    while a surface seen at a grazing angle, whose spacings are long all around, makes no step) and
+    :math:`\sigma` the scan's noise along the normal.  The surface is cut there, as a scanner's own
+    triangulation leaves such pairs unjoined:
+    the grid quads having an edge on a step's lattice segment are not output, and the unmeasured
+    cells strictly between a step's two cells leave the footprint.  Holes and cracks in a smooth
+    region, whose measured rims are as far apart as their lattice distance says, are not touched.
+
+    Parameters
+    ----------
+    grid : (nu, nv, 3) array_like
+        Grid points (read only where ``mask`` is True).
+    mask : (nu, nv) bool array_like
+        True = measured.
+    ratio : float
+        Spacings between measured neighbours beyond which a jump is a step (default :data:`STEP_RATIO`).
+    noise : float, optional
+        The noise's standard deviation (default: :func:`fairspline.core.noise.estimate_noise_grid`,
+        0 where it cannot be estimated).
+
+    Returns
+    -------
+    cut : (nu - 1, nv - 1) bool ndarray
+        Grid quads (cells i..i+1, j..j+1) that bridge a step.
+    gap : (nu, nv) bool ndarray
+        Unmeasured cells between the two cells of a step.
+    info : dict
+        ``steps`` (step pairs), ``step_quads`` (quads cut), ``step_gap_cells``.
+    """
+    g = np.asarray(grid, dtype=float)
+    m = np.asarray(mask, dtype=bool)
+    if g.ndim != 3 or g.shape[2] != 3 or m.shape != g.shape[:2]:
+        raise FairsplineError(f"grid {g.shape} and mask {m.shape}: give an (nu, nv, 3) grid and its (nu, nv) mask")
+    r = float(ratio)
+    if not np.isfinite(r) or r <= 1:
+        raise FairsplineError(f"ratio={ratio!r}: give a number of spacings > 1 (default {STEP_RATIO})")
+    nu, nv = m.shape
+    if noise is None:
+        from ..core.noise import estimate_noise_grid
+
+        try:
+            noise = estimate_noise_grid(g, m)
+        except FairsplineError:
+            noise = 0.0
+    allowance = STEP_NOISE * float(noise)
+    cut = np.zeros((max(nu - 1, 0), max(nv - 1, 0)), bool)
+    gap = np.zeros((nu, nv), bool)
+    count = 0
+    for ax in (0, 1):
+        ga, ma = np.moveaxis(g, ax, 0), np.moveaxis(m, ax, 0)
+        line, a, b = _line_steps(ga, ma, r, allowance)
+        count += len(a)
+        n = ma.shape[0]
+        seg = np.zeros((n + 1, ma.shape[1]), np.int64)  # lattice segments a..b-1 of each step
+        np.add.at(seg, (a, line), 1)
+        np.add.at(seg, (b, line), -1)
+        seg = np.cumsum(seg, axis=0)[: n - 1] > 0
+        inner = np.zeros((n + 1, ma.shape[1]), np.int64)  # cells a+1..b-1
+        np.add.at(inner, (a + 1, line), 1)
+        np.add.at(inner, (b, line), -1)
+        gap |= np.moveaxis(np.cumsum(inner, axis=0)[:n] > 0, 0, ax)
+        if ax == 0:  # seg (nu-1, nv): quad (i, j) has u-edges at columns j and j + 1
+            cut |= seg[:, :-1] | seg[:, 1:]
+        else:  # seg (nv-1, nu): quad (i, j) has v-edges at rows i and i + 1
+            cut |= (seg[:, :-1] | seg[:, 1:]).T
+    gap &= ~m
+    return cut, gap, {"steps": count, "step_quads": int(cut.sum()), "step_gap_cells": int(gap.sum())}

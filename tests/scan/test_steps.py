@@ -1,0 +1,93 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Occlusion steps are boundaries: a range map of two planes at different depths, with a known step."""
+
+import numpy as np
+import pytest
+
+from fairspline.app.pipeline import run_surface
+from fairspline.core.tessellate import boundary_loops
+from fairspline.scan import step_cuts
+
+NU, NV, STEP = 40, 30, 20  # rows 0..19 on the near plane, 20.. on the far one
+
+
+def planes(depth=20.0, gap=0, noise=0.0, seed=0):
+    """Two planes z = 0 (rows < STEP) and z = -depth (rows >= STEP + gap), unit spacing, gently tilted
+    so neither is a coordinate plane; rows STEP .. STEP + gap - 1 unmeasured (the occlusion shadow)."""
+    i, j = np.meshgrid(np.arange(NU, dtype=float), np.arange(NV, dtype=float), indexing="ij")
+    z = 0.05 * i + 0.03 * j - depth * (i >= STEP)
+    g = np.stack([i, j, z], -1) + np.random.default_rng(seed).normal(0, noise, (NU, NV, 3))
+    m = np.ones((NU, NV), bool)
+    m[STEP : STEP + gap] = False
+    g[~m] = np.nan
+    return g, m
+
+
+def quads_across(cut):
+    rows = np.flatnonzero(cut.any(axis=1))
+    return rows, cut[rows].all(axis=1)
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.05])
+def test_step_between_neighbours_cut_on_the_step(noise):
+    g, m = planes(noise=noise)
+    cut, gap, info = step_cuts(g, m)
+    rows, full = quads_across(cut)
+    # the quads between rows 19 and 20, every one of them, and nothing else: the trim is on the step
+    assert rows.tolist() == [STEP - 1] and full.all()
+    assert not gap.any() and info["steps"] == NV
+
+
+def test_shadow_between_steps_leaves_the_footprint():
+    g, m = planes(depth=20.0, gap=3)  # 20 spacings over 4 lattice steps: > 6 + 2 x 3
+    cut, gap, _ = step_cuts(g, m)
+    assert np.flatnonzero(cut.any(axis=1)).tolist() == list(range(STEP - 1, STEP + 3))
+    assert cut[STEP - 1 : STEP + 3].all()
+    assert (gap == ~m).all()  # exactly the shadow's cells
+
+
+@pytest.mark.parametrize("slope", [0.0, 4.0])
+def test_holes_in_a_smooth_region_are_not_steps(slope):
+    """A paraboloid (and one seen at a grazing angle: spacings 4x along u) with a disc hole: no cut."""
+    i, j = np.meshgrid(np.arange(NU, dtype=float), np.arange(NV, dtype=float), indexing="ij")
+    z = slope * i + ((i - 20) ** 2 + (j - 15) ** 2) / 60
+    g = np.stack([i, j, z], -1)
+    m = (i - 18) ** 2 + (j - 14) ** 2 > 25
+    g[~m] = np.nan
+    cut, gap, info = step_cuts(g, m)
+    assert not cut.any() and not gap.any() and info["steps"] == 0
+
+
+@pytest.mark.parametrize("gap", [0, 3])
+def test_surface_filter_trims_at_the_step_and_bridges_on_request(gap):
+    g, m = planes(gap=gap)
+    scan = {"vertices": np.where(m[..., None], g, np.nan).reshape(-1, 3), "faces": None}
+    kw = dict(grid="order", width=NV, min_island=0, segments_u=12, segments_v=9, curvature="none")
+    trim = run_surface(scan, **kw)
+    bridge = run_surface(scan, steps="bridge", **kw)
+    for out, sheets in ((trim, 2), (bridge, 1)):
+        lay = out["layers"][0]
+        v, f = lay["vertices"], lay["faces"]
+        x = v[f][..., 0].mean(1)  # x: the row of the range map; faces in the quads from row 19 to row 20 + gap
+        across = (x > STEP - 1) & (x < STEP + gap)
+        assert boundary_loops(f) == sheets
+        if sheets == 2:
+            assert not across.any()
+            # every quad on either side is there: the trim is within a cell of the step
+            assert len(f) == 2 * (NV - 1) * ((STEP - 1) + (NU - STEP - gap - 1))
+            assert out["measures"]["steps"] == NV
+        else:
+            # one sheet: the quads across the step (a shadow reaching the grid border is filled only
+            # as far as the footprint's crack closing goes)
+            assert across.sum() == 2 * (NV - 1) if gap == 0 else across.sum() > 2 * (NV - 1) * gap
+            assert out["measures"]["steps"] == 0
+
+
+def test_fill_mode_adds_no_triangle_across_the_step():
+    g, m = planes()
+    scan = {"vertices": g.reshape(-1, 3), "faces": None}
+    kw = dict(grid="order", width=NV, min_island=0, mode="fill", curvature="none")
+    for steps, expected in (("trim", 0), ("bridge", 2 * (NV - 1))):
+        f = run_surface(scan, steps=steps, **kw)["layers"][0]
+        x = f["vertices"][f["faces"]][..., 0].mean(1)
+        assert ((x > STEP - 1) & (x < STEP)).sum() == expected
