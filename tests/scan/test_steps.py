@@ -91,3 +91,14 @@ def test_fill_mode_adds_no_triangle_across_the_step():
         f = run_surface(scan, steps=steps, **kw)["layers"][0]
         x = f["vertices"][f["faces"]][..., 0].mean(1)
         assert ((x > STEP - 1) & (x < STEP)).sum() == expected
+
+
+def test_grid_filter_shows_the_cut():
+    from fairspline.app.pipeline import run_grid
+
+    g, m = planes()
+    scan = {"vertices": g.reshape(-1, 3), "faces": None}
+    for steps, expected in (("trim", 0), ("bridge", 2 * (NV - 1))):
+        lay = run_grid(scan, grid="order", width=NV, min_island=0, steps=steps)["layers"][0]
+        x = lay["vertices"][lay["faces"]][..., 0].mean(1)
+        assert ((x > STEP - 1) & (x < STEP)).sum() == expected
