@@ -102,3 +102,12 @@ def test_grid_filter_shows_the_cut():
         lay = run_grid(scan, grid="order", width=NV, min_island=0, steps=steps)["layers"][0]
         x = lay["vertices"][lay["faces"]][..., 0].mean(1)
         assert ((x > STEP - 1) & (x < STEP)).sum() == expected
+
+
+def test_height_fields_are_never_cut():
+    """A DEM samples its cliffs (z is a function of x, y): no occlusion, so no trim."""
+    g, _ = planes()
+    scan = {"vertices": None, "faces": None, "heightfield": {"z": g[..., 2].T, "spacing": 1.0}}
+    out = run_surface(scan, segments_u=12, segments_v=9, curvature="none")
+    assert out["measures"]["steps"] == 0
+    assert boundary_loops(out["layers"][0]["faces"]) == 1

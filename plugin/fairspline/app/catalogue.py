@@ -246,7 +246,7 @@ def _grid_params():
             "Occlusion steps, where measured lattice neighbours jump in depth far beyond the spacing "
             "(over 6 local spacings, 2 more per missing cell between them, plus 6 noise widths): trim "
             "cuts the surface there, as the scanner's own triangulation does; bridge keeps one sheet "
-            "across them (closes the shadows).",
+            "across them (closes the shadows). Height fields (DEMs) have no occlusion and are never cut.",
             label="Occlusion steps",
             choices=("trim", "bridge"),
         ),

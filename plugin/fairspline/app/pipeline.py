@@ -55,8 +55,9 @@ def _check_segments(grid, mask, segments, p):
 
 def _steps(sg, fp, p):
     """The footprint minus the cells inside occlusion steps, the grid quads cut at them (None with
-    ``steps="bridge"``) and the counts for the report (:func:`fairspline.scan.step_cuts`)."""
-    if p["steps"] != "trim" or min(sg.mask.shape) < 2:
+    ``steps="bridge"``, and for height fields: a DEM samples its cliffs, it has no occlusion) and the
+    counts for the report (:func:`fairspline.scan.step_cuts`)."""
+    if p["steps"] != "trim" or sg.strategy == "heightfield" or min(sg.mask.shape) < 2:
         return fp, None, {"steps": 0, "step_quads": 0, "step_gap_cells": 0}
     cut, gap, info = step_cuts(sg.grid, sg.mask)
     return fp & ~gap, cut, info
