@@ -32,7 +32,7 @@ def grid_faces(keep, points=None, cut=None):
     idx = np.arange(nu * nv).reshape(nu, nv)
     q = keep[:-1, :-1] & keep[1:, :-1] & keep[:-1, 1:] & keep[1:, 1:]
     if cut is not None:
-        q &= ~np.asarray(cut, bool)
+        q = _unpinch(q & ~np.asarray(cut, bool))
     a, b, c, d = idx[:-1, :-1][q], idx[1:, :-1][q], idx[1:, 1:][q], idx[:-1, 1:][q]
     if points is not None:  # split along the shorter diagonal
         p = points.reshape(-1, points.shape[-1])
@@ -42,6 +42,20 @@ def grid_faces(keep, points=None, cut=None):
     t1 = np.where(flip[:, None], np.stack([a, b, d], 1), np.stack([a, b, c], 1))
     t2 = np.where(flip[:, None], np.stack([b, c, d], 1), np.stack([a, c, d], 1))
     return np.concatenate([t1, t2])
+
+
+def _unpinch(q, rounds=8):
+    """Quads ``q`` minus one of every two that touch only at a corner (a bow-tie vertex, not a manifold);
+    a cut cannot be healed by adding quads, as :func:`_no_pinches` does, without bridging it again."""
+    q = q.copy()
+    for _ in range(rounds):
+        a = q[:-1, :-1] & q[1:, 1:] & ~q[1:, :-1] & ~q[:-1, 1:]
+        b = q[1:, :-1] & q[:-1, 1:] & ~q[:-1, :-1] & ~q[1:, 1:]
+        if not (a.any() or b.any()):
+            break
+        q[1:, 1:][a] = False
+        q[1:, :-1][b] = False
+    return q
 
 
 def _no_pinches(keep, rounds=8):
