@@ -111,3 +111,13 @@ def test_height_fields_are_never_cut():
     out = run_surface(scan, segments_u=12, segments_v=9, curvature="none")
     assert out["measures"]["steps"] == 0
     assert boundary_loops(out["layers"][0]["faces"]) == 1
+
+
+def test_bad_input_says_what_to_do():
+    from fairspline.core.errors import FairsplineError
+
+    g, m = planes()
+    with pytest.raises(FairsplineError, match="spacings > 1"):
+        step_cuts(g, m, ratio=1.0)
+    with pytest.raises(FairsplineError, match="mask"):
+        step_cuts(g, m[:-1])
