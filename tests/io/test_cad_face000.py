@@ -44,6 +44,10 @@ def written(face000_path, tmp_path_factory):
             d / "fair.ply",
             "--tolerance",
             "0.5",
+            # one sheet: the CAD trim follows the footprint's cells, which drop a shadow's cells but not
+            # a step between two measured neighbours, so the trimmed mesh has steps the face does not
+            "--steps",
+            "bridge",
             "--spline",
             d / "fair.npz",
             "--report",
@@ -134,7 +138,7 @@ def test_trim_keeps_the_footprint_and_cuts_the_rest(written, face000_path):
 
     from fairspline.app.pipeline import run_surface
 
-    r = run_surface(io.read_scan(face000_path), tolerance=0.5)
+    r = run_surface(io.read_scan(face000_path), tolerance=0.5, steps="bridge")
     assert r["fit"].segments == tuple(written["surface"].segments)
     fp, (pu, pv) = r["footprint"], r["fit"].parameters
     face = _only_face(cad.read_cad(written["paths"]["step"]))
