@@ -229,7 +229,7 @@ def test_one_huge_coordinate_is_no_internal_error(tmp_path, z):
 
 
 def test_range_guard_and_degenerate_systems():
-    from fairspline.scan.grid import _as_vertices
+    from fairspline.scan.shared import _as_vertices
 
     with pytest.raises(FairsplineError, match="span 1e\\+200"):
         _as_vertices([[0, 0, 0], [1e200, 0, 0], [0, 1, 0]])
