@@ -31,12 +31,13 @@ def fair(face000_path, tmp_path_factory):
 
 def test_boundary_loops_few(fair, face000_path):
     from fairspline import io
-    from fairspline.core import tessellate
+    from fairspline.core.meshtopo import boundary_loops
 
     raw = io.read_scan(face000_path)
     mesh = io.read_scan(fair[0])
-    assert tessellate.boundary_loops(raw["faces"]) == 39  # the scan's own holes and cracks
-    loops = tessellate.boundary_loops(mesh["faces"])
+    # the scan's own holes and cracks (39 connected pieces of boundary edges: loops touching at a vertex are apart)
+    assert len(boundary_loops(raw["faces"])) == 44
+    loops = len(boundary_loops(mesh["faces"]))
     assert loops <= 6
     import pymeshlab
 

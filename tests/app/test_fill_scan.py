@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from fairspline.app.pipeline import run_surface
-from fairspline.core.meshtopo import boundary_components, mesh_topology
+from fairspline.core.meshtopo import boundary_loops, mesh_topology
 
 
 @pytest.fixture(scope="module")
@@ -65,8 +65,9 @@ def test_crack_free_sheet_with_the_outer_border_only(filled):
     layer = res["layers"][0]
     topo = mesh_topology(layer["faces"], len(layer["vertices"]))
     assert not len(topo.nonmanifold_edges) and not len(topo.misoriented_edges)
-    pieces = boundary_components(layer["faces"], len(layer["vertices"]))
-    assert len(pieces) <= 2 and res["measures"]["holes_left_open"] == 0  # the scan has 39 loops
+    pieces = boundary_loops(layer["faces"], len(layer["vertices"]))
+    # the outer border (walked apart where it touches itself at a vertex); the scan has 44 loops
+    assert len(pieces) <= 3 and res["measures"]["holes_left_open"] == 0
     # every boundary vertex lies on the footprint's outer border: a cell beside it is outside the footprint
     cells = res["cells"]
     sg = res["scan_grid"]

@@ -13,8 +13,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import shortest_path
 
 from fairspline.core.intersect import triangles_cross
-from fairspline.core.meshtopo import boundary_components, faces_within, mesh_topology, vertex_rings
-from fairspline.core.tessellate import boundary_loops, grid_faces, lattice_fill
+from fairspline.core.meshtopo import boundary_loops, faces_within, mesh_topology, vertex_rings
+from fairspline.core.tessellate import grid_faces, lattice_fill
 from fairspline.core.triangulate import (
     distance_to_polygon,
     lattice_points,
@@ -207,7 +207,7 @@ def test_loops_run_the_way_their_faces_do():
             walked.add(tuple(sorted((int(a), int(b)))))
     assert walked == border and len(topo.loops) == 2  # the outer border and the hole
     assert not len(topo.nonmanifold_edges) and not len(topo.misoriented_edges) and not len(topo.bad_rim_vertices)
-    assert boundary_loops(F) == 2 and len(boundary_components(F, len(V))) == 2
+    assert len(boundary_loops(F)) == 2
 
 
 def test_defects_are_found():

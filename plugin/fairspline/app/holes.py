@@ -34,7 +34,7 @@ from ..core.curvature import surface_curvature
 from ..core.energies import check_weights
 from ..core.errors import FairsplineError, FairsplineWarning
 from ..core.intersect import triangles_cross
-from ..core.meshtopo import _adjacency, boundary_components, faces_within, mesh_topology, vertex_rings
+from ..core.meshtopo import _adjacency, boundary_loops, faces_within, mesh_topology, vertex_rings
 from ..core.surfaces import interpolate_surface
 from ..core.tessellate import lattice_fill
 from ..core.triangulate import lattice_points, triangulate_polygon
@@ -87,7 +87,7 @@ def _check_topology(topo):
         k = int(topo.bad_rim_vertices[0])
         raise FairsplineError(
             f"the mesh has {len(topo.bad_rim_vertices)} non-manifold rim vertex(es) (e.g. "
-            f"vertex {k}: more than one hole, or a flipped face, meets there), so the hole "
+            f"vertex {k}: more than one hole meets there, or a rim touches itself), so the hole "
             "rims are ambiguous; repair them first (pymeshlab: "
             "ms.meshing_repair_non_manifold_vertices(), ms.meshing_re_orient_faces_coherently())"
         )
@@ -428,7 +428,7 @@ def fill_scan(scan, sg, footprint, p, times, progress=None):
     bare[faces.ravel()] = False
     # a boundary piece none of whose cells touches the outside of the footprint is a hole left open
     outside = ndimage.binary_dilation(~np.pad(footprint, 1), structure=np.ones((3, 3), bool))[1:-1, 1:-1]
-    pieces = boundary_components(faces, len(verts))
+    pieces = boundary_loops(faces, len(verts))
     inner = [c for c in pieces if not outside[cells[c, 0], cells[c, 1]].any()]
     times["tessellate"] = time.perf_counter() - t1
     n_new = len(new_cells)
@@ -489,7 +489,7 @@ def fill_scan(scan, sg, footprint, p, times, progress=None):
         **colour,
         "summary": (
             f"kept {len(kept):,} measured vertices and filled {n_gaps} gaps ({n_new:,} cells, {len(extra):,} "
-            f"faces); {len(pieces)} boundary piece(s), {len(inner)} hole(s) left inside the footprint"
+            f"faces); {len(pieces)} boundary loop(s), {len(inner)} hole(s) left inside the footprint"
         ),
     }
     _progress(progress, 1.0, "done")

@@ -17,6 +17,7 @@ import numpy as np
 from ..core.colour import colorize, saturated_fraction
 from ..core.curves import approximate_curve, interpolate_curve
 from ..core.errors import FairsplineError
+from ..core.meshtopo import boundary_loops as walk_boundary_loops
 from ..core.parameterize import grid_adp_counts
 from ..core.surfaces import approximate_surface, interpolate_surface
 from ..core.tessellate import grid_faces, tessellate
@@ -333,85 +334,6 @@ def _chain(edges, n):
         raise FairsplineError("the edges do not form a polyline of two or more points")
     closed = not starts.size and len(best) > 2 and bool(np.all(deg[best] == 2)) and best[0] in adj[best[-1]]
     return np.array(best), closed
-
-
-def walk_boundary_loops(faces, n=None):
-    """Every boundary loop of a triangle mesh, as ordered vertex indices, walked through the faces.
-
-    A boundary edge belongs to one face.  From a loop's edge ``(a, b)`` the next one is found by turning
-    around ``b`` through the faces of its fan (across edges shared by two faces) until the fan ends in a
-    boundary edge ``(b, c)``.  So at a pinch vertex, where two loops (or a loop and itself) touch, the
-    walk stays in its own fan, which following vertex adjacency cannot tell apart; the faces'
-    orientation need not be consistent.
-
-    Parameters
-    ----------
-    faces : (k, 3) int array
-    n : int, optional
-        Number of vertices (default: ``faces.max() + 1``).
-
-    Returns
-    -------
-    list of (m_i,) int arrays
-        One per loop, without the first vertex repeated; in the faces' orientation where it is consistent.
-    """
-    f = np.asarray(faces, np.int64).reshape(-1, 3)
-    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0])]  # degenerate faces have no fan
-    if not len(f):
-        return []
-    n = int(f.max()) + 1 if n is None else int(n)
-    a = f.ravel()  # slot 3 i + s: the edge of face i from its corner s to corner s + 1
-    b = f[:, [1, 2, 0]].ravel()
-    key = np.minimum(a, b) * np.int64(n) + np.maximum(a, b)
-    order = np.argsort(key, kind="stable")
-    ks = key[order]
-    new = np.r_[True, ks[1:] != ks[:-1]]
-    eid = np.empty(len(ks), np.int64)
-    eid[order] = np.cumsum(new) - 1
-    count = np.bincount(eid)
-    mate = np.full(len(ks), -1, np.int64)  # the other face's slot of an edge shared by exactly two faces
-    pair = np.flatnonzero(~new)
-    pair = pair[count[eid[order[pair]]] == 2]
-    mate[order[pair]], mate[order[pair - 1]] = order[pair - 1], order[pair]
-    border = count[eid] == 1
-    used = np.zeros(len(ks), bool)
-    loops = []
-    for k0 in np.flatnonzero(border):
-        if used[k0]:
-            continue
-        used[k0] = True
-        loop, here, k = [int(a[k0])], int(b[k0]), k0
-        while True:
-            k = _next_border_slot(k, here, a, b, mate, border)
-            if k == k0:
-                break
-            if used[k]:  # a boundary edge reached twice: duplicated faces or a broken fan
-                raise FairsplineError(
-                    "the mesh's boundary could not be followed (a boundary edge is reached "
-                    "twice); remove duplicated faces and repair non-manifold edges first"
-                )
-            used[k] = True
-            loop.append(here)
-            here = int(b[k]) if a[k] == here else int(a[k])
-        loops.append(np.array(loop, np.int64))
-    return loops
-
-
-def _next_border_slot(k, v, a, b, mate, border):
-    """Turn around vertex ``v`` from slot ``k`` through its fan of faces to the next boundary slot."""
-    for _ in range(len(a)):
-        face = int(k) // 3
-        k = next(j for j in range(3 * face, 3 * face + 3) if j != k and v in (a[j], b[j]))
-        if border[k]:
-            return k
-        if mate[k] < 0:
-            raise FairsplineError(
-                "the boundary runs through a non-manifold edge (one shared by more than two "
-                "faces), so its loops are ambiguous; repair non-manifold edges first (MeshLab: "
-                "Cleaning and Repairing)"
-            )
-        k = mate[k]
-    raise FairsplineError("the mesh's boundary could not be followed; clean the mesh and try again")
 
 
 def run_curve(scan, progress=None, **params):

@@ -14,18 +14,22 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
-__all__ = ["MeshTopology", "mesh_topology", "vertex_rings", "faces_within", "boundary_components"]
+from .errors import FairsplineError
+
+__all__ = ["MeshTopology", "mesh_topology", "boundary_loops", "simple_loops", "vertex_rings", "faces_within"]
 
 
 @dataclass(frozen=True)
 class MeshTopology:
     """What hole filling needs to know about a mesh's edges.
 
-    loops : list of (m,) int arrays, each a boundary loop in the direction its faces run.
+    loops : list of (m,) int arrays, each a boundary loop in the direction its faces run, walked
+        through the faces' fans (:func:`boundary_loops`); empty where a non-manifold edge makes the
+        loops ambiguous.
     nonmanifold_edges : (e, 2) vertex pairs used by more than two faces.
     misoriented_edges : (e, 2) vertex pairs used twice in the same direction (flipped neighbours).
-    bad_rim_vertices : vertices with more than one boundary edge out (or in): pinched rims where two
-        holes touch, or rims through a flipped face; their loops are not walked.
+    bad_rim_vertices : pinch vertices, visited more than once by the loops: two holes touch there, or
+        one rim touches itself (:func:`simple_loops` splits it).
     """
 
     loops: list
@@ -38,6 +42,124 @@ def _half_edges(faces):
     f = np.asarray(faces, np.int64).reshape(-1, 3)
     h = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
     return h[h[:, 0] != h[:, 1]]  # degenerate faces' collapsed edges are no edges
+
+
+def boundary_loops(faces, n_vertices=None):
+    """Every boundary loop of a triangle mesh, as ordered vertex indices, walked through the faces.
+
+    A boundary edge belongs to one face.  From a loop's edge ``(a, b)`` the next one is found by turning
+    around ``b`` through the faces of its fan (across edges shared by two faces) until the fan ends in a
+    boundary edge ``(b, c)``.  So at a pinch vertex, where two loops (or a loop and itself) touch, the
+    walk stays in its own fan, which following vertex adjacency cannot tell apart; the faces'
+    orientation need not be consistent.  A loop through a pinch vertex of its own lists that vertex
+    once per visit (:func:`simple_loops` splits it).
+
+    Parameters
+    ----------
+    faces : (k, 3) int array
+    n_vertices : int, optional
+        Number of vertices (default: ``faces.max() + 1``).
+
+    Returns
+    -------
+    list of (m_i,) int arrays
+        One per loop, without the first vertex repeated; in the faces' orientation where it is
+        consistent (a loop runs each of its edges the way its face lists it).
+
+    Raises
+    ------
+    FairsplineError
+        Where the boundary runs through an edge shared by more than two faces, or a boundary edge is
+        reached twice (duplicated faces).
+    """
+    f = np.asarray(faces, np.int64).reshape(-1, 3)
+    f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 2] != f[:, 0])]  # degenerate faces have no fan
+    if not len(f):
+        return []
+    n = int(f.max()) + 1 if n_vertices is None else int(n_vertices)
+    a = f.ravel()  # slot 3 i + s: the edge of face i from its corner s to corner s + 1
+    b = f[:, [1, 2, 0]].ravel()
+    key = np.minimum(a, b) * np.int64(n) + np.maximum(a, b)
+    order = np.argsort(key, kind="stable")
+    ks = key[order]
+    new = np.r_[True, ks[1:] != ks[:-1]]
+    eid = np.empty(len(ks), np.int64)
+    eid[order] = np.cumsum(new) - 1
+    count = np.bincount(eid)
+    mate = np.full(len(ks), -1, np.int64)  # the other face's slot of an edge shared by exactly two faces
+    pair = np.flatnonzero(~new)
+    pair = pair[count[eid[order[pair]]] == 2]
+    mate[order[pair]], mate[order[pair - 1]] = order[pair - 1], order[pair]
+    border = count[eid] == 1
+    used = np.zeros(len(ks), bool)
+    loops = []
+    for k0 in np.flatnonzero(border):
+        if used[k0]:
+            continue
+        used[k0] = True
+        loop, here, k = [int(a[k0])], int(b[k0]), k0
+        while True:
+            k = _next_border_slot(k, here, a, b, mate, border)
+            if k == k0:
+                break
+            if used[k]:  # a boundary edge reached twice: duplicated faces or a broken fan
+                raise FairsplineError(
+                    "the mesh's boundary could not be followed (a boundary edge is reached "
+                    "twice); remove duplicated faces and repair non-manifold edges first"
+                )
+            used[k] = True
+            loop.append(here)
+            here = int(b[k]) if a[k] == here else int(a[k])
+        loops.append(np.array(loop, np.int64))
+    return loops
+
+
+def _next_border_slot(k, v, a, b, mate, border):
+    """Turn around vertex ``v`` from slot ``k`` through its fan of faces to the next boundary slot."""
+    for _ in range(len(a)):
+        face = int(k) // 3
+        k = next(j for j in range(3 * face, 3 * face + 3) if j != k and v in (a[j], b[j]))
+        if border[k]:
+            return k
+        if mate[k] < 0:
+            raise FairsplineError(
+                "the boundary runs through a non-manifold edge (one shared by more than two "
+                "faces), so its loops are ambiguous; repair non-manifold edges first (MeshLab: "
+                "Cleaning and Repairing)"
+            )
+        k = mate[k]
+    raise FairsplineError("the mesh's boundary could not be followed; clean the mesh and try again")
+
+
+def simple_loops(loop):
+    """A boundary loop split at the vertices it visits more than once into loops that visit each once.
+
+    A rim that touches itself at a vertex (a pinch) bounds two holes there; each piece is one of them.
+
+    Parameters
+    ----------
+    loop : (m,) int array, as :func:`boundary_loops` gives.
+
+    Returns
+    -------
+    list of (m_i,) int arrays, each without repeated vertices, in the loop's direction.
+    """
+    out, stack, where = [], [], {}
+    for v in (int(x) for x in loop):
+        if v in where:  # close the piece from v's last visit to here
+            i = where[v]
+            piece = stack[i:]
+            del stack[i + 1 :]
+            for w in piece[1:]:
+                where.pop(w, None)
+            if len(piece) >= 3:
+                out.append(np.array(piece, np.int64))
+            continue
+        where[v] = len(stack)
+        stack.append(v)
+    if len(stack) >= 3:
+        out.append(np.array(stack, np.int64))
+    return out
 
 
 def mesh_topology(faces, n_vertices):
@@ -56,41 +178,19 @@ def mesh_topology(faces, n_vertices):
     n = np.int64(n_vertices)
     und = np.sort(h, axis=1)
     key = und[:, 0] * n + und[:, 1]
-    uniq, inv, count = np.unique(key, return_inverse=True, return_counts=True)
+    uniq, count = np.unique(key, return_counts=True)
     nonmanifold = np.stack([uniq[count > 2] // n, uniq[count > 2] % n], 1)
     # an edge used twice must be used once each way
     dkey = h[:, 0] * n + h[:, 1]
     d_uniq, dcount = np.unique(dkey, return_counts=True)
     twice = d_uniq[dcount > 1]
     misoriented = np.stack([twice // n, twice % n], 1)
-    border = h[count[inv] == 1]
-    out_deg = np.bincount(border[:, 0], minlength=n_vertices)
-    in_deg = np.bincount(border[:, 1], minlength=n_vertices)
-    rim = np.flatnonzero((out_deg > 0) | (in_deg > 0))
-    bad = rim[(out_deg[rim] != 1) | (in_deg[rim] != 1)]
-    nxt = np.full(n_vertices, -1, np.int64)
-    ok = (out_deg[border[:, 0]] == 1) & (in_deg[border[:, 0]] == 1)
-    nxt[border[ok, 0]] = border[ok, 1]
-    badset = np.zeros(n_vertices, bool)
-    badset[bad] = True
-    seen = np.zeros(n_vertices, bool)
-    loops = []
-    for s in border[ok, 0]:
-        if seen[s]:
-            continue
-        loop = [s]
-        seen[s] = True
-        cur = nxt[s]
-        closed = True
-        while cur != s:
-            if cur < 0 or badset[cur] or seen[cur]:
-                closed = False
-                break
-            seen[cur] = True
-            loop.append(cur)
-            cur = nxt[cur]
-        if closed and len(loop) >= 3:
-            loops.append(np.array(loop, np.int64))
+    try:
+        loops = boundary_loops(faces, n_vertices)
+    except FairsplineError:  # through a non-manifold edge: the loops are ambiguous (nonmanifold_edges says so)
+        loops = []
+    visits = np.bincount(np.concatenate(loops), minlength=n_vertices) if loops else np.zeros(n_vertices, int)
+    bad = np.flatnonzero(visits > 1)
     return MeshTopology(loops, nonmanifold, misoriented, bad)
 
 
@@ -140,34 +240,3 @@ def faces_within(faces, dist):
     """
     f = np.asarray(faces, np.int64).reshape(-1, 3)
     return np.flatnonzero((dist[f] >= 0).all(axis=1))
-
-
-def boundary_components(faces, n_vertices):
-    """The boundary vertices of a mesh grouped by connected piece of boundary edges.
-
-    Unlike :class:`MeshTopology`'s loops, pieces that pinch (bow-tie vertices) are one piece each, as
-    :func:`fairspline.core.tessellate.boundary_loops` counts them.
-
-    Parameters
-    ----------
-    faces : (k, 3) int array.  n_vertices : int.
-
-    Returns
-    -------
-    list of (m,) int arrays of vertex indices
-    """
-    from scipy.sparse.csgraph import connected_components
-
-    h = _half_edges(faces)
-    und = np.sort(h, axis=1)
-    uniq, count = np.unique(und, axis=0, return_counts=True)
-    border = uniq[count == 1]
-    if not len(border):
-        return []
-    g = sp.coo_matrix((np.ones(len(border)), (border[:, 0], border[:, 1])), shape=(n_vertices, n_vertices))
-    _, lab = connected_components(g, directed=False)
-    nodes = np.unique(border)
-    order = np.argsort(lab[nodes], kind="stable")
-    nodes = nodes[order]
-    cuts = np.flatnonzero(np.diff(lab[nodes])) + 1
-    return np.split(nodes, cuts)

@@ -12,7 +12,7 @@ import numpy as np
 
 from .errors import FairsplineError
 
-__all__ = ["lattice", "tessellate", "grid_faces", "boundary_loops", "lattice_fill"]
+__all__ = ["lattice", "tessellate", "grid_faces", "lattice_fill"]
 
 MAX_VERTICES = 50_000_000
 
@@ -128,25 +128,6 @@ def tessellate(surface, params, footprint, resolution=1.0, min_faces=32):
         "keep": keep,
         "lattice_params": (u, v),
     }
-
-
-def boundary_loops(faces):
-    """Number of boundary loops of a triangle mesh (connected pieces of edges used by one face)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
-    f = np.asarray(faces, np.int64).reshape(-1, 3)
-    if not len(f):
-        return 0
-    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    uniq, count = np.unique(e, axis=0, return_counts=True)
-    border = uniq[count == 1]
-    if not len(border):
-        return 0
-    nodes, inv = np.unique(border, return_inverse=True)
-    inv = inv.reshape(-1, 2)
-    g = coo_matrix((np.ones(len(inv)), (inv[:, 0], inv[:, 1])), shape=(nodes.size, nodes.size))
-    return int(connected_components(g, directed=False)[0])
 
 
 def lattice_fill(vertex_of_cell, cells, faces, fill, points=None, attach=None):
