@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Bad input to the hole filler gets a clear error, or a clear note (issue 14): a mesh without holes,
-a point cloud, non-manifold rims, flipped faces, bad parameters, and the surface filter's mode=fill on
+a point cloud, non-manifold edges, flipped faces, bad parameters, and the surface filter's mode=fill on
 scans it cannot keep vertex for vertex."""
 
 import numpy as np
@@ -59,21 +59,6 @@ def test_a_non_manifold_edge_is_refused(bunny):
     with pytest.raises(FairsplineError) as e:
         run_fill({"vertices": V, "faces": np.r_[F[1:], F[:1], fin]})
     _clear(e, "non-manifold edge", "repair", "meshing_repair_non_manifold_edges")
-
-
-def test_a_pinched_rim_is_refused():
-    """Two holes touching at one vertex: their rims are ambiguous there."""
-    V, F = sheet()
-    n = 12
-    idx = np.arange(n * n).reshape(n, n)
-    # the quads' triangles around (4..5, 4..5) and (6..7, 6..7) go: the two holes share vertex (6, 6)
-    cells = V[F][:, :, :2].mean(1)
-    gone = ((cells[:, 0] > 4) & (cells[:, 0] < 6) & (cells[:, 1] > 4) & (cells[:, 1] < 6)) | (
-        (cells[:, 0] > 6) & (cells[:, 0] < 8) & (cells[:, 1] > 6) & (cells[:, 1] < 8)
-    )
-    with pytest.raises(FairsplineError) as e:
-        run_fill({"vertices": V, "faces": F[~gone]})
-    _clear(e, "non-manifold rim", f"vertex {idx[6, 6]}", "repair")
 
 
 def test_flipped_faces_are_refused():

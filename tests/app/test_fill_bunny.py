@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from fairspline.app.holes import run_fill
-from fairspline.core.meshtopo import mesh_topology
+from fairspline.core.meshtopo import boundary_loops, mesh_topology
 
 SEEDS = (1, 3)
 
@@ -104,16 +104,26 @@ def test_patches_follow_the_removed_surface(case):
     assert ours[1] < theirs[1]
 
 
-def test_tubular_holes_stay_open_with_the_reason(make_samples, bunny_path, tmp_path):
-    """A band cut around the bunny's ear: two holes whose surroundings are tubes."""
+def test_tubular_holes_are_closed_by_the_faired_triangulation(make_samples, bunny_path, tmp_path):
+    """A band cut around the bunny's ear: two holes whose surroundings are tubes, no height field over
+    any plane.  The spline patch is refused and says why; the faired triangulation closes both (caps:
+    no hole-by-hole filler can know that the truth is a band joining them), the mesh's vertices
+    unmoved and no boundary left; each cap stays within its rim's radius of the rim's centre rather
+    than running on along the tube."""
     e = make_samples.make_ear_band(str(tmp_path), bunny_path)
     res = run_fill({"vertices": e["vertices"], "faces": e["faces"]})
     m = res["measures"]
-    assert m["holes_found"] == 2 and m["holes_closed"] == 0 and m["holes_left_open"] == 2
-    for h in m["left_open"]:
-        assert "not a height field" in h["reason"] and "tube" in h["reason"]
+    assert m["holes_found"] == 2 and m["holes_closed"] == 2 and m["holes_left_open"] == 0
+    for h in m["holes"]:
+        assert h["method"] == "faired" and "not a height field" in h["spline_refused"]
     layer = res["layers"][0]
-    assert np.array_equal(layer["faces"], e["faces"]) and np.array_equal(layer["vertices"], e["vertices"])
+    assert np.array_equal(layer["vertices"][: len(e["vertices"])], e["vertices"])
+    assert not mesh_topology(layer["faces"], len(layer["vertices"])).loops
+    v = e["vertices"]
+    for k, loop in enumerate(boundary_loops(e["faces"], len(v))):
+        c = v[loop].mean(0)
+        cap = layer["vertices"][layer["attributes"]["fill_patch"] == m["holes"][k]["hole"] + 1]
+        assert len(cap) > 20 and np.linalg.norm(cap - c, axis=1).max() < np.linalg.norm(v[loop] - c, axis=1).max()
 
 
 def test_a_hole_in_a_sphere_is_capped_by_the_sphere():

@@ -33,8 +33,9 @@ from ..core.colour import colorize, saturated_fraction
 from ..core.curvature import surface_curvature
 from ..core.energies import check_weights
 from ..core.errors import FairsplineError, FairsplineWarning
+from ..core.hole_fairing import faired_patch, is_planar
 from ..core.intersect import triangles_cross
-from ..core.meshtopo import _adjacency, boundary_loops, faces_within, mesh_topology, vertex_rings
+from ..core.meshtopo import _adjacency, boundary_loops, faces_within, mesh_topology, simple_loops, vertex_rings
 from ..core.surfaces import interpolate_surface
 from ..core.tessellate import lattice_fill
 from ..core.triangulate import lattice_points, triangulate_polygon
@@ -42,7 +43,7 @@ from ..scan.hole import OpenHole, hole_grid
 from . import catalogue as filters
 from .fields import CURVATURE_FIELDS, curvature_field
 
-__all__ = ["run_fill", "fill_scan", "CELL", "SCAN_MARGIN"]
+__all__ = ["run_fill", "fill_scan", "fill_picture", "CELL", "SCAN_MARGIN"]
 
 #: the local grid's step relative to the median edge length of the rings (0.5 to 1 give the same fills
 #: within a few per cent on pymeshlab's bunny; coarser cells lose detail, finer ones cost more)
@@ -82,14 +83,6 @@ def _check_topology(topo):
             f"than two faces, e.g. vertices {a}-{b}), so its holes are not well defined; repair "
             "them first (pymeshlab: ms.meshing_repair_non_manifold_edges(); MeshLab: Filters > "
             "Cleaning and Repairing > Repair non Manifold Edges)"
-        )
-    if len(topo.bad_rim_vertices):
-        k = int(topo.bad_rim_vertices[0])
-        raise FairsplineError(
-            f"the mesh has {len(topo.bad_rim_vertices)} non-manifold rim vertex(es) (e.g. "
-            f"vertex {k}: more than one hole meets there, or a rim touches itself), so the hole "
-            "rims are ambiguous; repair them first (pymeshlab: "
-            "ms.meshing_repair_non_manifold_vertices(), ms.meshing_re_orient_faces_coherently())"
         )
     if len(topo.misoriented_edges):
         a, b = (int(x) for x in topo.misoriented_edges[0])
@@ -183,6 +176,67 @@ def _patch(V, F, loop, adjacency, p, n_next):
     return new, faces, curv, info
 
 
+def _close(V, F, loop, adjacency, p, n_next, diag):
+    """One hole closed: flat where the rim and its first ring are planar, else the fair spline patch,
+    else (where no height-field domain exists) the refined, faired triangulation."""
+    t0 = time.perf_counter()
+    ring1 = np.setdiff1d(np.concatenate([_nbrs(adjacency, v) for v in loop]), loop)
+    tol = 1e-10 * diag
+    if is_planar(V[loop], tol) and (not len(ring1) or is_planar(np.r_[V[loop], V[ring1]], tol)):
+        return _faired(V, F, loop, adjacency, p, n_next, 1, "flat", t0)
+    try:
+        nv, nf, c, info = _patch(V, F, loop, adjacency, p, n_next)
+    except OpenHole as e:
+        if "bounds the surface" in str(e) or "cut through" in str(e):  # an outer border, or no room: stays open
+            raise
+        # no height field over a plane (a fold, a bend within the rings, a coarse ring): triangulate and
+        # fair, continuing the curvature (order 3); where that patch would cut through the surface, a
+        # stiffer one (the thin plate, then the membrane through the rim) may not
+        for order in (3, 2, 1):
+            try:
+                return _faired(V, F, loop, adjacency, p, n_next, order, "faired", t0, why=str(e))
+            except OpenHole:
+                if order == 1:
+                    raise
+    info["method"] = "spline"
+    return nv, nf, c, info
+
+
+def _nbrs(adjacency, v):
+    return adjacency.indices[adjacency.indptr[v] : adjacency.indptr[v + 1]]
+
+
+def _faired(V, F, loop, adjacency, p, n_next, order, method, t0, why=None):
+    """The hole closed by :func:`fairspline.core.hole_fairing.faired_patch` (``order`` 1: a membrane
+    through the rim, for flat holes; 3: minimum variation of curvature, two rings fixed)."""
+    rim = V[loop]
+    edge = float(np.mean(np.linalg.norm(np.roll(rim, -1, axis=0) - rim, axis=1)))
+    near = faces_within(F, vertex_rings(F, len(V), loop, max(order, 2), adjacency))
+    # a flat hole is laid out in its plane; where the spline found no height field, the projection is
+    # squashed or folded, and the rim laid on a circle by arc length gave the closer patches (bunny, cow)
+    domain = "auto" if method == "flat" else "circle"
+    fp = faired_patch(V, loop, F[near], order=order, density=p["resolution"], domain=domain)
+    index = np.r_[np.asarray(loop, np.int64), n_next + np.arange(len(fp.points))]
+    faces = index[fp.faces]
+    local = np.r_[np.asarray(loop, np.int64), len(V) + np.arange(len(fp.points))][fp.faces]
+    _check_clear(V, F, near, np.concatenate([V, fp.points])[local])
+    nan = np.full(len(fp.points), np.nan)
+    curv = {k: nan for k in ("gaussian", "mean", "k1", "k2")}  # no spline: no curvature to colour
+    info = {
+        "method": method,
+        "fairing_order": order,
+        "rim_edges": int(len(loop)),
+        "rim_edge_length": edge,
+        "domain": fp.domain,
+        "patch_vertices": int(len(fp.points)),
+        "patch_faces": int(len(faces)),
+        "seconds": {"fair": time.perf_counter() - t0},
+    }
+    if why is not None:
+        info["spline_refused"] = why
+    return fp.points, faces, curv, info
+
+
 def _check_clear(V, F, ring_index, tris):
     """Refuse a patch that cuts through the mesh beyond its rings (a fold of the surface nearby, an
     ear hanging over the hole): it would make the mesh self-intersect."""
@@ -236,8 +290,10 @@ def run_fill(scan, progress=None, **params):
     holes, new_v, new_f, new_id, curv = [], [], [], [], []
     adjacency = _adjacency(F, len(V)) if topo.loops else None
     n_next = len(V)
-    for k, loop in enumerate(topo.loops):
-        _progress(progress, 0.05 + 0.9 * k / len(topo.loops), f"hole {k + 1} of {len(topo.loops)}")
+    # a rim that touches itself at a vertex bounds one hole on each side of the pinch
+    rims = [piece for loop in topo.loops for piece in simple_loops(loop)]
+    for k, loop in enumerate(rims):
+        _progress(progress, 0.05 + 0.9 * k / len(rims), f"hole {k + 1} of {len(rims)}")
         size = _diameter(V[loop])
         rec = {
             "hole": k,
@@ -256,8 +312,8 @@ def run_fill(scan, progress=None, **params):
         if reason is None:
             t1 = time.perf_counter()
             try:
-                nv, nf, c, info = _patch(V, F, loop, adjacency, p, n_next)
-            except FairsplineError as e:  # OpenHole, or what the engine says about this hole's grid
+                nv, nf, c, info = _close(V, F, loop, adjacency, p, n_next, diag)
+            except FairsplineError as e:  # what neither the spline patch nor the faired triangulation could do
                 reason = str(e)
             else:
                 rec.update(info, status="closed")
@@ -293,10 +349,65 @@ def run_fill(scan, progress=None, **params):
         measures["note"] = "the mesh has no holes (no boundary edges); the new layer is a copy of it"
         warnings.warn(measures["note"], FairsplineWarning, stacklevel=2)
     measures["summary"] = f"closed {len(closed)} of {len(holes)} hole(s) with {measures['patch_faces']} patch faces" + (
-        f", {len(left)} left open" if left else ""
+        f", {len(left)} left open (hole {left[0]['hole']}: {left[0]['reason']})" if left else ""
     )
+    measures["methods"] = {m: sum(h.get("method") == m for h in closed) for m in ("flat", "spline", "faired")}
     _progress(progress, 1.0, "done")
-    return {"layers": [layer], "measures": measures}
+    return {
+        "layers": [layer],
+        "measures": measures,
+        "open_rims": [V[r] for r, h in zip(rims, holes) if h["status"] == "open"],
+    }
+
+
+#: the fill picture's face colours: the mesh, and the patches by how they were made
+PICTURE_COLOURS = {
+    "mesh": (205, 205, 205, 255),
+    "spline": (245, 150, 60, 255),
+    "faired": (60, 160, 230, 255),
+    "flat": (90, 200, 120, 255),
+}
+
+
+def fill_picture(result):
+    """What the fill filter's PNG shows: the mesh grey, each patch coloured by how it was made (spline
+    orange, faired triangulation blue, flat green) and the rims of the holes left open in red.
+
+    Parameters
+    ----------
+    result : dict, as :func:`run_fill` returns it.
+
+    Returns
+    -------
+    dict for :func:`fairspline.io.render.render_meshes`, with ``view`` (its view direction: towards
+    the holes, or None) to pass on.
+    """
+    layer, m = result["layers"][0], result["measures"]
+    method = {h["hole"] + 1: h.get("method", "spline") for h in m["holes"] if h["status"] == "closed"}
+    hole = np.asarray(layer["face_quality"], np.int64)
+    col = np.tile(np.array(PICTURE_COLOURS["mesh"], np.uint8), (len(hole), 1))
+    for k, how in method.items():
+        col[hole == k] = PICTURE_COLOURS[how]
+    names = {"spline": "orange", "faired": "blue", "flat": "green"}
+    counts = ", ".join(f"{n} {how} ({names[how]})" for how, n in m.get("methods", {}).items() if n)
+    title = f"{m['summary']}\npatches: {counts or 'none'}" + (
+        f"; red: the {m['holes_left_open']} left open" if m["holes_left_open"] else ""
+    )
+    # look at the mesh from the side of its holes (closed and open), where there is one
+    V = np.asarray(layer["vertices"], float)
+    spots = [V[layer["faces"][hole == k]].mean((0, 1)) for k in method]
+    spots += [r.mean(0) for r in result.get("open_rims", ())]
+    centre = V[np.unique(layer["faces"])].mean(0)
+    toward = np.mean(spots, axis=0) - centre if spots else np.zeros(3)
+    far = np.linalg.norm(toward) > 1e-9 * np.ptp(V, axis=0).max()
+    return dict(
+        vertices=layer["vertices"],
+        faces=layer["faces"],
+        face_colors=col,
+        loops=result.get("open_rims", ()),
+        title=title,
+        view=-toward / np.linalg.norm(toward) if far else None,
+    )
 
 
 def _fill_layer(V, F, new_v, new_f, new_id, curv, p):

@@ -286,6 +286,11 @@ def _render(filt, path, result):
 
     if filt is filters.CURVE:
         render.plot_curve(path, result["points"], result["fit"])
+    elif filt is filters.FILL:
+        from .holes import fill_picture
+
+        picture = fill_picture(result)
+        render.render_meshes(path, [picture], view=picture.pop("view"))
     else:
         render.render_meshes(path, [dict(result["layers"][0], title=f"fair B-spline, {_title(result)}")])
 

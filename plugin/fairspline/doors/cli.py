@@ -16,7 +16,8 @@ piped or logged apart; the progress bar (on a terminal only), notices and errors
 (before or after the sub-command) leaves only the errors.
 
 Exit codes: 0 success, 1 internal failure (or, for ``batch``, some scans failed), 2 bad input or usage
-(one line on stderr; ``--debug`` adds the traceback and keeps the exit code), 130 interrupted.  Outputs
+(one line on stderr; ``--debug`` adds the traceback and keeps the exit code), 3 ``fill`` wrote its
+result but left some holes open (one line on stderr says how many and why), 130 interrupted.  Outputs
 are written atomically and together, an input is never overwritten, and an existing output is replaced
 only with ``--overwrite``.
 """
@@ -210,13 +211,23 @@ def build_parser():
         prog="fairspline",
         description="Fair B-spline surfaces and curves from scan grids, by "
         "insertion of additional data points (Vassilev).",
+        epilog="Exit codes: 0 success; 1 internal failure (batch: some scans failed); 2 bad input or "
+        "usage; 3 fill left some holes open (the result is written); 130 interrupted.",
     )
     parser.add_argument("--version", action="version", version=f"fairspline {__version__}")
     _global_options(parser, top=True)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for filt in filters.FILTERS:
         short = filt.short
-        p = sub.add_parser(short, help=filt.menu_name, description=filt.info)
+        p = sub.add_parser(
+            short,
+            help=filt.menu_name,
+            description=filt.info,
+            epilog="Exit codes: 0 every hole closed (or none found), 2 bad input, 3 the result is written but "
+            "some holes stay open (the report and one line on stderr say why)."
+            if short == "fill"
+            else None,
+        )
         p.add_argument("input", help=f"scan or mesh file ({', '.join(filters.SCAN_FORMATS)})")
         _common_outputs(p, png=short != "grid")
         if short == "surface":
@@ -401,6 +412,15 @@ def _run(args):
             )
         else:
             print(_summary(rep))
+    left = rep["measures"].get("left_open") if rep.get("filter") == filters.FILL.name else None
+    if left:  # the result is written; say what stayed open, even with -q
+        first = left[0]
+        print(
+            f"fairspline: {len(left)} hole(s) left open (hole {first['hole']}, {first['rim_edges']} rim edges: "
+            f"{first['reason']}); the report lists each",
+            file=sys.stderr,
+        )
+        return 3
     return 0
 
 

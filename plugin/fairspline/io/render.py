@@ -60,7 +60,8 @@ def render_meshes(path, meshes, *, window=None, view=None):
         The PNG, written atomically.
     meshes : list of dict
         ``vertices``, ``faces``, optional ``vertex_colors`` (n, 4) uint8 or ``face_colors`` (k, 4) uint8
-        (what a filter added, say), and ``title``.
+        (what a filter added, say), ``title``, and ``loops``: closed polylines ((m, 3) arrays) drawn
+        over the mesh as thick red lines (holes left open, say).
     window : (int, int), optional
         Pixels (default: 800 x 800 per mesh).
     view : (3,) array_like, optional
@@ -95,6 +96,11 @@ def render_meshes(path, meshes, *, window=None, view=None):
             plotter.add_mesh(poly, scalars="rgba", rgb=True, smooth_shading=True)
         else:
             plotter.add_mesh(poly, color="lightgrey", smooth_shading=True)
+        for loop in m.get("loops", ()):
+            pts = np.asarray(loop, float)
+            plotter.add_mesh(
+                pv.lines_from_points(np.r_[pts, pts[:1]]), color="red", line_width=6, render_lines_as_tubes=True
+            )
         if m.get("title"):
             plotter.add_text(m["title"], font_size=10)
         c = np.asarray(poly.center)

@@ -1,0 +1,184 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""Every hole closed: known surfaces recovered (sphere, cylinder), flat holes exact, a fold-over that
+forces the faired triangulation, pinched rims split hole by hole, and holes left open said so."""
+
+import subprocess
+import sys
+
+import numpy as np
+
+from fairspline.app.holes import run_fill
+from fairspline.core.hole_fairing import faired_patch
+from fairspline.core.meshtopo import boundary_loops, mesh_topology, simple_loops
+from fairspline.core.tessellate import grid_faces
+
+
+def _sphere(subdiv=4):
+    import pymeshlab
+
+    ms = pymeshlab.MeshSet()
+    ms.create_sphere(radius=1.0, subdiv=subdiv)
+    return ms.current_mesh().vertex_matrix(), ms.current_mesh().face_matrix().astype(np.int64)
+
+
+def _cap(V, F, axis, angle):
+    c = np.asarray(axis, float) / np.linalg.norm(axis)
+    cen = V[F].mean(1)
+    cen /= np.linalg.norm(cen, axis=1, keepdims=True)
+    return F[np.arccos(np.clip(cen @ c, -1, 1)) > angle]
+
+
+def _closed(layer):
+    """No boundary edge left, one orientation throughout."""
+    topo = mesh_topology(layer["faces"], len(layer["vertices"]))
+    return not topo.loops and not len(topo.misoriented_edges) and not len(topo.nonmanifold_edges)
+
+
+def test_faired_triangulation_recovers_a_sphere():
+    """The thin-plate fairing alone (no spline): a cap of 20 degrees of the unit sphere comes back
+    within 0.6 % of the radius; a flat cap would be 6 % off at its centre (1 - cos 20 deg)."""
+    V, F = _sphere(4)
+    F = _cap(V, F, [0.3, 0.5, 0.8], 0.35)
+    (loop,) = boundary_loops(F, len(V))
+    fp = faired_patch(V, loop, F, order=2)
+    r = np.linalg.norm(fp.points, axis=1)
+    assert len(fp.points) > 30 and np.abs(r - 1).max() < 0.006
+    assert (1 - r).max() < 0.006  # not flat: the centre is lifted to the sphere
+    # faces sized like the rim's edges: the patch's median edge within 30 % of the rim's
+    P = np.r_[V[loop], fp.points]
+    e = np.linalg.norm(P[fp.faces[:, [1, 2, 0]]] - P[fp.faces], axis=2).ravel()
+    rim = np.linalg.norm(np.roll(V[loop], -1, 0) - V[loop], axis=1)
+    assert abs(np.median(e) / np.median(rim) - 1) < 0.3
+
+
+def _cylinder(n_theta=48, n_z=30, height=3.0):
+    t = np.linspace(0, 2 * np.pi, n_theta, endpoint=False)
+    z = np.linspace(0, height, n_z)
+    T, Z = np.meshgrid(t, z, indexing="ij")
+    V = np.stack([np.cos(T), np.sin(T), Z], -1).reshape(-1, 3)
+    idx = np.arange(n_theta * n_z).reshape(n_theta, n_z)
+    nxt = np.roll(idx, -1, axis=0)  # wrap around the axis
+    a, b, c, d = idx[:, :-1], nxt[:, :-1], nxt[:, 1:], idx[:, 1:]
+    F = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    return V, F
+
+
+def test_a_hole_in_a_cylinder_comes_back_on_the_cylinder():
+    """Known surface: a hole of 0.6 radius in the side of the unit cylinder closes within 1 % of the
+    radius (a flat patch would be 4.5 % off: 1 - cos(0.3 rad)); the two open ends stay open."""
+    V, F = _cylinder()
+    cen = V[F].mean(1)
+    ang = np.arctan2(cen[:, 1], cen[:, 0])
+    F = F[np.hypot(ang, cen[:, 2] - 1.5) > 0.3]
+    res = run_fill({"vertices": V, "faces": F})
+    m = res["measures"]
+    holes = [h for h in m["holes"] if h["status"] == "closed"]
+    assert len(holes) == 1, m["summary"]
+    new = res["layers"][0]["vertices"][len(V) :]
+    r = np.hypot(new[:, 0], new[:, 1])
+    assert len(new) > 5 and np.abs(r - 1).max() < 0.01
+    assert np.array_equal(res["layers"][0]["vertices"][: len(V)], V)
+
+
+def test_a_planar_hole_is_closed_flat_exactly():
+    """A rim and a first ring in one (tilted) plane: the patch lies in it to rounding."""
+    n = 20
+    x = np.arange(n, dtype=float)
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    flat = np.stack([X, Y, np.zeros_like(X)], -1).reshape(-1, 3)
+    q, _ = np.linalg.qr(np.array([[0.6, 0.2, 0.3], [0.1, 0.9, -0.4], [0.5, -0.3, 0.8]]))
+    V = flat @ q.T + np.array([3.0, -2.0, 7.0])
+    F = grid_faces(np.ones((n, n), bool))
+    cells = flat[F][:, :, :2].mean(1)
+    F = F[np.hypot(cells[:, 0] - 9.3, cells[:, 1] - 9.6) > 3.2]
+    res = run_fill({"vertices": V, "faces": F})
+    m = res["measures"]
+    closed = [h for h in m["holes"] if h["status"] == "closed"]
+    assert len(closed) == 1 and closed[0]["method"] == "flat"
+    new = res["layers"][0]["vertices"][len(V) :]
+    normal = q[:, 2]
+    off = np.abs((new - V[0]) @ normal)
+    diag = np.linalg.norm(V.max(0) - V.min(0))
+    assert len(new) > 5 and off.max() <= 1e-12 * diag
+
+
+def test_a_fold_over_is_closed_by_the_faired_triangulation():
+    """A sheet bent into a hairpin (radius 1.2) with a hole on the bend: from no plane is the
+    neighbourhood a height field, so the spline patch is refused and the faired triangulation closes
+    it.  The hole spans 134 degrees of the bend; the thin plate stays within 17 % of the bend's radius
+    of the true surface, where a membrane through the rim alone (order 1) is 34 % off."""
+    R, n_s, n_y = 1.2, 100, 40
+    s = np.linspace(-12.0, 12.0 + np.pi * R, n_s)  # arc length: straight, half circle, straight back
+    y = np.linspace(0.0, 12.0, n_y)
+    S, Yg = np.meshgrid(s, y, indexing="ij")
+
+    def bend(s):
+        t = np.clip(s, 0.0, np.pi * R) / R
+        x = np.where(s < 0, s, np.where(s > np.pi * R, -(s - np.pi * R), R * np.sin(t)))
+        z = np.where(s < 0, 0.0, np.where(s > np.pi * R, 2 * R, R * (1 - np.cos(t))))
+        return x, z
+
+    x, z = bend(S)
+    V = np.stack([x, Yg, z], -1).reshape(-1, 3)
+    F = grid_faces(np.ones((n_s, n_y), bool))
+    param = np.stack([S, Yg], -1).reshape(-1, 2)[F].mean(1)
+    F = F[np.hypot(param[:, 0] - np.pi * R / 2, param[:, 1] - 6.0) > 1.4]
+    res = run_fill({"vertices": V, "faces": F})
+    m = res["measures"]
+    inner = [h for h in m["holes"] if h["rim_edges"] < 100]
+    assert len(inner) == 1 and inner[0]["status"] == "closed", m["summary"]
+    assert inner[0]["method"] == "faired" and "height field" in inner[0]["spline_refused"]
+    layer = res["layers"][0]
+    new = layer["vertices"][layer["attributes"]["fill_patch"] == inner[0]["hole"] + 1]
+    # distance to the bend's half-cylinder (axis along y through (0, R))
+    d = np.abs(np.hypot(new[:, 0], new[:, 2] - R) - R)
+    assert len(new) > 10 and d.max() < 0.17 * R
+    loop = [lp for lp in boundary_loops(F, len(V)) if len(lp) < 100][0]
+    membrane = faired_patch(V, loop, F, order=1).points
+    assert np.abs(np.hypot(membrane[:, 0], membrane[:, 2] - R) - R).max() > 2 * d.max()
+
+
+def test_a_pinched_rim_is_split_and_each_hole_closed():
+    """Two holes touching at one vertex: one walk around both; split there, each hole gets a patch."""
+    n = 12
+    x = np.arange(n, dtype=float)
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    V = np.stack([X, Y, 0.02 * X * Y], -1).reshape(-1, 3)
+    F = grid_faces(np.ones((n, n), bool))
+    idx = np.arange(n * n).reshape(n, n)
+    cells = V[F][:, :, :2].mean(1)
+    gone = ((cells[:, 0] > 4) & (cells[:, 0] < 6) & (cells[:, 1] > 4) & (cells[:, 1] < 6)) | (
+        (cells[:, 0] > 6) & (cells[:, 0] < 8) & (cells[:, 1] > 6) & (cells[:, 1] < 8)
+    )
+    F = F[~gone]
+    topo = mesh_topology(F, len(V))
+    assert idx[6, 6] in topo.bad_rim_vertices
+    inner = [lp for lp in topo.loops if len(lp) < 40]
+    assert len(inner) == 1 and list(inner[0]).count(idx[6, 6]) == 2  # the walk passes the pinch twice
+    pieces = simple_loops(inner[0])
+    assert sorted(len(p) for p in pieces) == [8, 8] and all(len(set(p)) == len(p) for p in pieces)
+    res = run_fill({"vertices": V, "faces": F})
+    m = res["measures"]
+    assert m["holes_found"] == 3 and m["holes_closed"] == 2  # the outer border stays open (too large)
+    layer = res["layers"][0]
+    assert [len(lp) for lp in boundary_loops(layer["faces"])] == [4 * (n - 1)]
+    new = layer["vertices"][len(V) :]
+    assert np.abs(new[:, 2] - 0.02 * new[:, 0] * new[:, 1]).max() < 0.002
+
+
+def test_holes_left_open_exit_3_with_the_reason(tmp_path):
+    """The CLI writes the result, says which hole stayed open and why, and exits 3."""
+    from fairspline.io import write_mesh
+
+    V, F = _sphere(3)
+    F = _cap(V, F, [0, 0, 1], 0.25)
+    F = _cap(V, F, [0, 0, -1], 0.25)
+    src, out = tmp_path / "holed.ply", tmp_path / "closed.ply"
+    write_mesh(str(src), V, F)
+    cmd = [sys.executable, "-m", "fairspline.doors.cli", "fill", str(src), "-o", str(out)]
+    r = subprocess.run(cmd + ["--max-hole-edges", "5"], capture_output=True, text=True)
+    assert r.returncode == 3, r.stderr
+    assert "2 hole(s) left open" in r.stderr and "max_hole_edges" in r.stderr and out.exists()
+    r = subprocess.run(cmd + ["--overwrite"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "closed 2 of 2" in r.stdout
