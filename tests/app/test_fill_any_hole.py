@@ -103,11 +103,11 @@ def test_a_planar_hole_is_closed_flat_exactly():
 
 
 def test_a_fold_over_is_closed_by_the_faired_triangulation():
-    """A sheet bent into a hairpin (radius 1.2) with a hole on the bend: from no plane is the
-    neighbourhood a height field, so the spline patch is refused and the faired triangulation closes
-    it.  The hole spans 134 degrees of the bend; the thin plate stays within 17 % of the bend's radius
-    of the true surface, where a membrane through the rim alone (order 1) is 34 % off."""
-    R, n_s, n_y = 1.2, 100, 40
+    """A sheet bent into a hairpin (radius 0.8) with a hole on the bend, 1.2 in radius: from no plane
+    is the neighbourhood a height field, even with one ring, so the spline patch is refused and the
+    faired triangulation closes it, within 5 % of the bend's radius of the true surface, where a
+    membrane through the rim alone (order 1) is more than twice as far off."""
+    R, n_s, n_y = 0.8, 120, 40
     s = np.linspace(-12.0, 12.0 + np.pi * R, n_s)  # arc length: straight, half circle, straight back
     y = np.linspace(0.0, 12.0, n_y)
     S, Yg = np.meshgrid(s, y, indexing="ij")
@@ -122,7 +122,7 @@ def test_a_fold_over_is_closed_by_the_faired_triangulation():
     V = np.stack([x, Yg, z], -1).reshape(-1, 3)
     F = grid_faces(np.ones((n_s, n_y), bool))
     param = np.stack([S, Yg], -1).reshape(-1, 2)[F].mean(1)
-    F = F[np.hypot(param[:, 0] - np.pi * R / 2, param[:, 1] - 6.0) > 1.4]
+    F = F[np.hypot(param[:, 0] - np.pi * R / 2, param[:, 1] - 6.0) > 1.2]
     res = run_fill({"vertices": V, "faces": F})
     m = res["measures"]
     inner = [h for h in m["holes"] if h["rim_edges"] < 100]
@@ -132,7 +132,7 @@ def test_a_fold_over_is_closed_by_the_faired_triangulation():
     new = layer["vertices"][layer["attributes"]["fill_patch"] == inner[0]["hole"] + 1]
     # distance to the bend's half-cylinder (axis along y through (0, R))
     d = np.abs(np.hypot(new[:, 0], new[:, 2] - R) - R)
-    assert len(new) > 10 and d.max() < 0.17 * R
+    assert len(new) > 10 and d.max() < 0.05 * R
     loop = [lp for lp in boundary_loops(F, len(V)) if len(lp) < 100][0]
     membrane = faired_patch(V, loop, F, order=1).points
     assert np.abs(np.hypot(membrane[:, 0], membrane[:, 2] - R) - R).max() > 2 * d.max()
@@ -182,3 +182,34 @@ def test_holes_left_open_exit_3_with_the_reason(tmp_path):
     r = subprocess.run(cmd + ["--overwrite"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "closed 2 of 2" in r.stdout
+
+
+def test_the_fill_picture_colours_patches_and_marks_open_holes(tmp_path):
+    """The PNG shows what was done: patch faces in their method's colour, the mesh grey, the rims left
+    open as red loops; rendered, both colours are there to see."""
+    from fairspline.app.holes import PICTURE_COLOURS, fill_picture
+    from fairspline.io.render import render_meshes
+
+    V, F = _sphere(3)
+    F = _cap(V, F, [0, 0, 1], 0.25)
+    F = _cap(V, F, [1, 0, 0], 0.5)  # the larger hole: more rim edges
+    res = run_fill({"vertices": V, "faces": F}, max_hole_edges=12)
+    m = res["measures"]
+    assert m["holes_closed"] == 1 and m["holes_left_open"] == 1
+    pic = fill_picture(res)
+    patch = res["layers"][0]["face_quality"] > 0
+    how = next(h["method"] for h in m["holes"] if h["status"] == "closed")
+    assert (pic["face_colors"][patch] == PICTURE_COLOURS[how]).all()
+    assert (pic["face_colors"][~patch] == PICTURE_COLOURS["mesh"]).all()
+    (rim,) = pic["loops"]
+    assert len(rim) == next(h["rim_edges"] for h in m["holes"] if h["status"] == "open")
+    assert "left open" in pic["title"] and pic["view"] is not None
+    png = tmp_path / "fill.png"
+    render_meshes(str(png), [pic], view=pic.pop("view"), window=(400, 400))
+    import matplotlib.image
+
+    img = (matplotlib.image.imread(str(png))[..., :3] * 255).astype(int)
+    red = (img[..., 0] > 180) & (img[..., 1] < 80) & (img[..., 2] < 80)
+    colour = np.array(PICTURE_COLOURS[how][:3])
+    near = (np.abs(img - colour).max(-1) < 70) & ~red
+    assert red.sum() > 20 and near.sum() > 20

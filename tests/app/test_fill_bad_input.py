@@ -102,8 +102,10 @@ def test_an_open_sheet_keeps_its_border_and_closes_its_hole():
     assert m["holes_closed"] == 0 and all("max_hole_edges" in h["reason"] for h in m["left_open"])
 
 
-def test_a_patch_through_other_surface_stays_open():
-    """A separate closed spike (a tetrahedron) standing up through the hole: the patch would cut it."""
+def test_a_patch_through_other_surface_is_said_to_cross():
+    """A separate closed spike (a tetrahedron) standing up through the hole: every patch would cut it.
+    The hole is closed all the same (by the membrane through the rim), and the hole's record and the
+    summary say that the patch crosses the surface."""
     V, F = sheet(30)
     cells = V[F][:, :, :2].mean(1)
     F = F[np.hypot(cells[:, 0] - 14.5, cells[:, 1] - 14.5) > 3.5]
@@ -112,11 +114,13 @@ def test_a_patch_through_other_surface_stays_open():
     V2 = np.r_[V, tet]
     F2 = np.r_[F, n + np.array([[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]])]
     m = run_fill({"vertices": V2, "faces": F2})["measures"]
-    assert m["holes_found"] == 2 and m["holes_closed"] == 0
+    assert m["holes_found"] == 2 and m["holes_closed"] == 1
     hole = min(m["holes"], key=lambda h: h["rim_edges"])
-    assert hole["status"] == "open" and "cut through" in hole["reason"]
-    m = run_fill({"vertices": V, "faces": F})["measures"]  # without the spike it closes
-    assert m["holes_closed"] == 1
+    assert hole["status"] == "closed" and hole["method"] == "faired" and hole["crosses_faces"] > 0
+    assert "cut through" in hole["spline_refused"] and "cut through the surface" in m["summary"]
+    assert m["holes_crossing"] == [hole["hole"]]
+    m = run_fill({"vertices": V, "faces": F})["measures"]  # without the spike the spline closes it, clear
+    assert m["holes_closed"] == 1 and not m["holes_crossing"] and m["methods"]["spline"] == 1
 
 
 def test_mode_fill_needs_one_vertex_per_cell(samples):

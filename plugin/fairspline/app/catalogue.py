@@ -526,9 +526,11 @@ FILL = Filter(
         "height field over a local plane; the cells inside the hole are unknown data points chosen to "
         "minimise a stretching-and-bending energy (Vassilev's fair interpolation), so the patch continues "
         "the surrounding surface smoothly. The patch is tessellated at the rim's edge length and stitched "
-        "to the rim vertices exactly. A hole whose surroundings are not a height field over any plane (a "
-        "tube, a fold, an outer border) or that is larger than the limits is left open, with the reason "
-        "in the results."
+        "to the rim vertices exactly. A flat hole is closed in its plane; where the surroundings are no "
+        "height field over any plane (a tube, a fold), a refined triangulation of the hole is faired "
+        "instead (Liepa's scheme). Rims that touch at a vertex are split and closed hole by hole. A hole "
+        "larger than the limits, or an open surface's outer border, is left open, with the reason in "
+        "the results."
     ),
     params=(
         Param(

@@ -184,29 +184,37 @@ def _close(V, F, loop, adjacency, p, n_next, diag):
     tol = 1e-10 * diag
     if is_planar(V[loop], tol) and (not len(ring1) or is_planar(np.r_[V[loop], V[ring1]], tol)):
         return _faired(V, F, loop, adjacency, p, n_next, 1, "flat", t0)
-    try:
-        nv, nf, c, info = _patch(V, F, loop, adjacency, p, n_next)
-    except OpenHole as e:
-        if "bounds the surface" in str(e) or "cut through" in str(e):  # an outer border, or no room: stays open
-            raise
-        # no height field over a plane (a fold, a bend within the rings, a coarse ring): triangulate and
-        # fair, continuing the curvature (order 3); where that patch would cut through the surface, a
-        # stiffer one (the thin plate, then the membrane through the rim) may not
-        for order in (3, 2, 1):
-            try:
-                return _faired(V, F, loop, adjacency, p, n_next, order, "faired", t0, why=str(e))
-            except OpenHole:
-                if order == 1:
-                    raise
-    info["method"] = "spline"
-    return nv, nf, c, info
+    # rings adapted to the hole: fewer where the given number reaches across a bend or a fold
+    for rings in range(int(p["rings"]), 0, -1):
+        try:
+            nv, nf, c, info = _patch(V, F, loop, adjacency, dict(p, rings=rings), n_next)
+        except OpenHole as e:
+            if "bounds the surface" in str(e) and rings == int(p["rings"]):  # an outer border: no hole
+                raise  # (with fewer rings, on a coarse mesh, the plane may only be tilted the wrong way)
+            why = str(e)
+            if "cut through" in str(e):  # fewer rings give the same patch; a faired one may pass
+                break
+        else:
+            info.update(method="spline", rings=rings)
+            return nv, nf, c, info
+    # no height field over a plane even with one ring (a fold, a tube, a coarse ring): triangulate and
+    # fair, continuing the curvature (order 3); where that patch would cut through the surface, a
+    # stiffer one (the thin plate, then the membrane through the rim) may not
+    for order in (3, 2, 1):
+        try:
+            return _faired(V, F, loop, adjacency, p, n_next, order, "faired", t0, why=why)
+        except OpenHole:
+            pass
+    # every patch would cut through the surface nearby (a coarse mesh, a spike through the hole): the
+    # membrane closes it all the same, and the hole's record and the summary say that it crosses
+    return _faired(V, F, loop, adjacency, p, n_next, 1, "faired", t0, why=why, check=False)
 
 
 def _nbrs(adjacency, v):
     return adjacency.indices[adjacency.indptr[v] : adjacency.indptr[v + 1]]
 
 
-def _faired(V, F, loop, adjacency, p, n_next, order, method, t0, why=None):
+def _faired(V, F, loop, adjacency, p, n_next, order, method, t0, why=None, check=True):
     """The hole closed by :func:`fairspline.core.hole_fairing.faired_patch` (``order`` 1: a membrane
     through the rim, for flat holes; 3: minimum variation of curvature, two rings fixed)."""
     rim = V[loop]
@@ -219,7 +227,7 @@ def _faired(V, F, loop, adjacency, p, n_next, order, method, t0, why=None):
     index = np.r_[np.asarray(loop, np.int64), n_next + np.arange(len(fp.points))]
     faces = index[fp.faces]
     local = np.r_[np.asarray(loop, np.int64), len(V) + np.arange(len(fp.points))][fp.faces]
-    _check_clear(V, F, near, np.concatenate([V, fp.points])[local])
+    crossing = _check_clear(V, F, near, np.concatenate([V, fp.points])[local], refuse=check)
     nan = np.full(len(fp.points), np.nan)
     curv = {k: nan for k in ("gaussian", "mean", "k1", "k2")}  # no spline: no curvature to colour
     info = {
@@ -234,24 +242,28 @@ def _faired(V, F, loop, adjacency, p, n_next, order, method, t0, why=None):
     }
     if why is not None:
         info["spline_refused"] = why
+    if crossing:
+        info["crosses_faces"] = crossing
     return fp.points, faces, curv, info
 
 
-def _check_clear(V, F, ring_index, tris):
+def _check_clear(V, F, ring_index, tris, refuse=True):
     """Refuse a patch that cuts through the mesh beyond its rings (a fold of the surface nearby, an
-    ear hanging over the hole): it would make the mesh self-intersect."""
+    ear hanging over the hole): it would make the mesh self-intersect.  With ``refuse=False``, return
+    how many patch faces cross."""
     lo, hi = tris.reshape(-1, 3).min(0), tris.reshape(-1, 3).max(0)
     T = V[F]
     near = np.all((T.min(1) <= hi) & (T.max(1) >= lo), axis=1)
     near[ring_index] = False
     if not near.any():
-        return
+        return 0
     hit = triangles_cross(tris, T[near])
-    if hit.any():
+    if hit.any() and refuse:
         raise OpenHole(
             f"the patch would cut through the surface beyond the rings ({int(hit.sum())} patch faces "
             "cross other faces of the mesh); give more rings or close it by hand"
         )
+    return int(hit.sum())
 
 
 def run_fill(scan, progress=None, **params):
@@ -352,6 +364,12 @@ def run_fill(scan, progress=None, **params):
         f", {len(left)} left open (hole {left[0]['hole']}: {left[0]['reason']})" if left else ""
     )
     measures["methods"] = {m: sum(h.get("method") == m for h in closed) for m in ("flat", "spline", "faired")}
+    crossing = [h["hole"] for h in closed if h.get("crosses_faces")]
+    measures["holes_crossing"] = crossing
+    if crossing:
+        measures["summary"] += (
+            f"; {len(crossing)} patch(es) cut through the surface nearby (hole {crossing[0]}: no patch avoids it)"
+        )
     _progress(progress, 1.0, "done")
     return {
         "layers": [layer],
