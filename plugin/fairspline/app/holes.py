@@ -184,22 +184,20 @@ def _close(V, F, loop, adjacency, p, n_next, diag):
     tol = 1e-10 * diag
     if is_planar(V[loop], tol) and (not len(ring1) or is_planar(np.r_[V[loop], V[ring1]], tol)):
         return _faired(V, F, loop, adjacency, p, n_next, 1, "flat", t0)
-    # rings adapted to the hole: fewer where the given number reaches across a bend or a fold
-    for rings in range(int(p["rings"]), 0, -1):
-        try:
-            nv, nf, c, info = _patch(V, F, loop, adjacency, dict(p, rings=rings), n_next)
-        except OpenHole as e:
-            if "bounds the surface" in str(e) and rings == int(p["rings"]):  # an outer border: no hole
-                raise  # (with fewer rings, on a coarse mesh, the plane may only be tilted the wrong way)
-            why = str(e)
-            if "cut through" in str(e):  # fewer rings give the same patch; a faired one may pass
-                break
-        else:
-            info.update(method="spline", rings=rings)
-            return nv, nf, c, info
-    # no height field over a plane even with one ring (a fold, a tube, a coarse ring): triangulate and
-    # fair, continuing the curvature (order 3); where that patch would cut through the surface, a
-    # stiffer one (the thin plate, then the membrane through the rim) may not
+    # the spline with the given rings (retrying with fewer, tried on the bench's bone holes, gave
+    # patches twice as far from the truth as the faired triangulation)
+    try:
+        nv, nf, c, info = _patch(V, F, loop, adjacency, p, n_next)
+    except OpenHole as e:
+        if "bounds the surface" in str(e):  # an open surface's outer border: no hole
+            raise
+        why = str(e)
+    else:
+        info.update(method="spline", rings=int(p["rings"]))
+        return nv, nf, c, info
+    # no height field over a plane (a fold, a tube, a coarse ring), or a spline patch through the
+    # surface: triangulate and fair, continuing the curvature (order 3); where that patch would cut
+    # through the surface, a stiffer one (the thin plate, then the membrane through the rim) may not
     for order in (3, 2, 1):
         try:
             return _faired(V, F, loop, adjacency, p, n_next, order, "faired", t0, why=why)
