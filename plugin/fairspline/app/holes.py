@@ -277,8 +277,11 @@ def run_fill(scan, progress=None, **params):
     -------
     dict with ``layers`` (one: the input's vertices unmoved and in order, then the patch vertices; its
     faces, then the patch faces) and ``measures``: holes_found, holes_closed, holes_left_open,
-    left_open (hole, rim_edges, size, reason for each), holes (per hole), patch_vertices, patch_faces,
-    vertices, faces, timings, and a note when the mesh has no holes.
+    left_open (hole, rim_edges, size, reason for each), holes (per hole, with the ``method`` that
+    closed it: flat, spline or faired), methods (how many each closed), holes_crossing (holes whose
+    patch cuts through the surface nearby: no patch avoided it), patch_vertices, patch_faces, vertices,
+    faces, timings, summary, and a note when the mesh has no holes; and ``open_rims`` (the rim points
+    of each hole left open, for the picture, :func:`fill_picture`).
 
     References
     ----------
