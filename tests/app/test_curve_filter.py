@@ -11,6 +11,7 @@ import pytest
 
 from fairspline import FairsplineError, io
 from fairspline.app import pipeline
+from fairspline.core import meshtopo
 
 
 def _cli(*args):
@@ -74,7 +75,7 @@ def test_face000_boundary_loop_follows_the_faces_at_pinch_vertices(face):
     assert len(pinches) == 6  # vertices shared by two boundary loops, the case the filter got wrong
     pts, source, closed = pipeline.polyline(face)
     assert source == "boundary" and closed and np.array_equal(pts[0], pts[-1])
-    loops = pipeline.walk_boundary_loops(faces, len(v))
+    loops = meshtopo.boundary_loops(faces, len(v))
     assert sum(len(lp) for lp in loops) == len(border)  # every boundary edge in exactly one loop
     lengths = [np.linalg.norm(np.diff(v[np.r_[lp, lp[:1]]], axis=0), axis=1).sum() for lp in loops]
     loop = loops[int(np.argmax(lengths))]
@@ -118,7 +119,7 @@ def test_pinched_quads_give_two_loops():
     # two unit squares (two triangles each) touching at vertex 2; the second is larger
     v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [3, 1, 0], [3, 3, 0], [1, 3, 0.0]])
     f = np.array([[0, 1, 2], [0, 2, 3], [2, 4, 5], [2, 5, 6]])
-    loops = pipeline.walk_boundary_loops(f, len(v))
+    loops = meshtopo.boundary_loops(f, len(v))
     assert sorted(sorted(lp.tolist()) for lp in loops) == [[0, 1, 2, 3], [2, 4, 5, 6]]
     pts, source, closed = pipeline.polyline({"vertices": v, "faces": f})
     assert source == "boundary" and closed

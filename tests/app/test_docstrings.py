@@ -84,7 +84,6 @@ NOT_YET = {
     "core/surfaces.py:SurfaceFit.to_pyvista",
     "core/surfaces.py:SurfaceFit.to_scipy",
     "core/surfaces.py:SurfaceFit.to_trimesh",
-    "core/tessellate.py:boundary_loops",
     "core/tessellate.py:grid_faces",
     "core/tessellate.py:lattice",
     "core/tessellate.py:tessellate",

@@ -31,22 +31,23 @@ def fair(face000_path, tmp_path_factory):
 
 def test_bridged_sheet_has_few_loops(face000_path, tmp_path):
     from fairspline import io
-    from fairspline.core import tessellate
+    from fairspline.core.meshtopo import boundary_loops
 
     out = tmp_path / "bridged.ply"
     r = run_cli("-q", "surface", face000_path, "-o", str(out), "--tolerance", str(TOL), "--steps", "bridge")
     assert r.returncode == 0, r.stderr
-    assert tessellate.boundary_loops(io.read_scan(out)["faces"]) <= 6
+    assert len(boundary_loops(io.read_scan(out)["faces"])) <= 6
 
 
 def test_boundary_loops_few(fair, face000_path):
     from fairspline import io
-    from fairspline.core import tessellate
+    from fairspline.core.meshtopo import boundary_loops
 
     raw = io.read_scan(face000_path)
     mesh = io.read_scan(fair[0])
-    assert tessellate.boundary_loops(raw["faces"]) == 39  # the scan's own holes and cracks
-    loops = tessellate.boundary_loops(mesh["faces"])
+    # the scan's own holes and cracks (44 loops: loops touching at a vertex are apart)
+    assert len(boundary_loops(raw["faces"])) == 44
+    loops = len(boundary_loops(mesh["faces"]))
     # the outer border and the openings at occlusion steps (shadows under the nose and chin, beside the
     # ears, above the band: the scan's own triangulation leaves them open too); holes and cracks filled
     assert loops <= 16

@@ -1,6 +1,6 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Bad input to the hole filler gets a clear error, or a clear note (issue 14): a mesh without holes,
-a point cloud, non-manifold rims, flipped faces, bad parameters, and the surface filter's mode=fill on
+a point cloud, non-manifold edges, flipped faces, bad parameters, and the surface filter's mode=fill on
 scans it cannot keep vertex for vertex."""
 
 import numpy as np
@@ -61,21 +61,6 @@ def test_a_non_manifold_edge_is_refused(bunny):
     _clear(e, "non-manifold edge", "repair", "meshing_repair_non_manifold_edges")
 
 
-def test_a_pinched_rim_is_refused():
-    """Two holes touching at one vertex: their rims are ambiguous there."""
-    V, F = sheet()
-    n = 12
-    idx = np.arange(n * n).reshape(n, n)
-    # the quads' triangles around (4..5, 4..5) and (6..7, 6..7) go: the two holes share vertex (6, 6)
-    cells = V[F][:, :, :2].mean(1)
-    gone = ((cells[:, 0] > 4) & (cells[:, 0] < 6) & (cells[:, 1] > 4) & (cells[:, 1] < 6)) | (
-        (cells[:, 0] > 6) & (cells[:, 0] < 8) & (cells[:, 1] > 6) & (cells[:, 1] < 8)
-    )
-    with pytest.raises(FairsplineError) as e:
-        run_fill({"vertices": V, "faces": F[~gone]})
-    _clear(e, "non-manifold rim", f"vertex {idx[6, 6]}", "repair")
-
-
 def test_flipped_faces_are_refused():
     V, F = sheet()
     cells = V[F][:, :, :2].mean(1)
@@ -117,8 +102,10 @@ def test_an_open_sheet_keeps_its_border_and_closes_its_hole():
     assert m["holes_closed"] == 0 and all("max_hole_edges" in h["reason"] for h in m["left_open"])
 
 
-def test_a_patch_through_other_surface_stays_open():
-    """A separate closed spike (a tetrahedron) standing up through the hole: the patch would cut it."""
+def test_a_patch_through_other_surface_is_said_to_cross():
+    """A separate closed spike (a tetrahedron) standing up through the hole: every patch would cut it.
+    The hole is closed all the same (by the membrane through the rim), and the hole's record and the
+    summary say that the patch crosses the surface."""
     V, F = sheet(30)
     cells = V[F][:, :, :2].mean(1)
     F = F[np.hypot(cells[:, 0] - 14.5, cells[:, 1] - 14.5) > 3.5]
@@ -127,11 +114,13 @@ def test_a_patch_through_other_surface_stays_open():
     V2 = np.r_[V, tet]
     F2 = np.r_[F, n + np.array([[0, 2, 1], [0, 1, 3], [1, 2, 3], [0, 3, 2]])]
     m = run_fill({"vertices": V2, "faces": F2})["measures"]
-    assert m["holes_found"] == 2 and m["holes_closed"] == 0
+    assert m["holes_found"] == 2 and m["holes_closed"] == 1
     hole = min(m["holes"], key=lambda h: h["rim_edges"])
-    assert hole["status"] == "open" and "cut through" in hole["reason"]
-    m = run_fill({"vertices": V, "faces": F})["measures"]  # without the spike it closes
-    assert m["holes_closed"] == 1
+    assert hole["status"] == "closed" and hole["method"] == "faired" and hole["crosses_faces"] > 0
+    assert "cut through" in hole["spline_refused"] and "cut through the surface" in m["summary"]
+    assert m["holes_crossing"] == [hole["hole"]]
+    m = run_fill({"vertices": V, "faces": F})["measures"]  # without the spike the spline closes it, clear
+    assert m["holes_closed"] == 1 and not m["holes_crossing"] and m["methods"]["spline"] == 1
 
 
 def test_mode_fill_needs_one_vertex_per_cell(samples):

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from fairspline.app.pipeline import run_surface
-from fairspline.core.tessellate import boundary_loops
+from fairspline.core.meshtopo import boundary_loops
 from fairspline.scan import step_cuts
 
 NU, NV, STEP = 40, 30, 20  # rows 0..19 on the near plane, 20.. on the far one
@@ -70,7 +70,7 @@ def test_surface_filter_trims_at_the_step_and_bridges_on_request(gap):
         v, f = lay["vertices"], lay["faces"]
         x = v[f][..., 0].mean(1)  # x: the row of the range map; faces in the quads from row 19 to row 20 + gap
         across = (x > STEP - 1) & (x < STEP + gap)
-        assert boundary_loops(f) == sheets
+        assert len(boundary_loops(f)) == sheets
         if sheets == 2:
             assert not across.any()
             # every quad on either side is there: the trim is within a cell of the step
@@ -110,7 +110,7 @@ def test_height_fields_are_never_cut():
     scan = {"vertices": None, "faces": None, "heightfield": {"z": g[..., 2].T, "spacing": 1.0}}
     out = run_surface(scan, segments_u=12, segments_v=9, curvature="none")
     assert out["measures"]["steps"] == 0
-    assert boundary_loops(out["layers"][0]["faces"]) == 1
+    assert len(boundary_loops(out["layers"][0]["faces"])) == 1
 
 
 def test_bad_input_says_what_to_do():

@@ -200,7 +200,8 @@ class Filter:
     spline: str = ""
     #: the main layer is edges (a curve): no STL, whose files hold triangles only
     edges: bool = False
-    #: the PNG a door draws: "mesh" (a render of the main layer), "curve" (the paper's curve plot), "" none
+    #: the PNG a door draws: "mesh" (a render of the main layer), "curve" (the paper's curve plot), "fill"
+    #: (the mesh with its patches coloured and the open holes marked), "" none
     render: str = "mesh"
     #: the CLI's success line after "wrote OUTPUT: " (:meth:`describe`); a measure ``summary`` overrides it
     summary: str = "{vertices:,} vertices, {faces:,} faces"
@@ -661,9 +662,11 @@ FILL = Filter(
         "height field over a local plane; the cells inside the hole are unknown data points chosen to "
         "minimise a stretching-and-bending energy (Vassilev's fair interpolation), so the patch continues "
         "the surrounding surface smoothly. The patch is tessellated at the rim's edge length and stitched "
-        "to the rim vertices exactly. A hole whose surroundings are not a height field over any plane (a "
-        "tube, a fold, an outer border) or that is larger than the limits is left open, with the reason "
-        "in the results."
+        "to the rim vertices exactly. A flat hole is closed in its plane; where the surroundings are no "
+        "height field over any plane (a tube, a fold), a refined triangulation of the hole is faired "
+        "instead (Liepa's scheme). Rims that touch at a vertex are split and closed hole by hole. A hole "
+        "larger than the limits, or an open surface's outer border, is left open, with the reason in "
+        "the results."
     ),
     params=(
         Param(
@@ -741,6 +744,7 @@ FILL = Filter(
     command="fill",
     face_marks=True,
     basic=("max_hole_edges", "max_hole_size", "rings", "resolution", "select_patch", "curvature"),
+    render="fill",
 )
 
 FILTERS = (SURFACE, CURVE, GRID, FILL)

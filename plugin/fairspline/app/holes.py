@@ -33,8 +33,9 @@ from ..core.colour import colorize, saturated_fraction
 from ..core.curvature import surface_curvature
 from ..core.energies import check_weights
 from ..core.errors import FairsplineError, FairsplineWarning
+from ..core.hole_fairing import faired_patch, is_planar
 from ..core.intersect import triangles_cross
-from ..core.meshtopo import _adjacency, boundary_components, faces_within, mesh_topology, vertex_rings
+from ..core.meshtopo import _adjacency, boundary_loops, faces_within, mesh_topology, simple_loops, vertex_rings
 from ..core.surfaces import interpolate_surface
 from ..core.tessellate import lattice_fill
 from ..core.triangulate import lattice_points, triangulate_polygon
@@ -42,7 +43,7 @@ from ..scan.hole import OpenHole, hole_grid
 from . import catalogue as filters
 from .fields import CURVATURE_FIELDS, curvature_field
 
-__all__ = ["run_fill", "fill_scan", "CELL", "SCAN_MARGIN"]
+__all__ = ["run_fill", "fill_scan", "fill_picture", "CELL", "SCAN_MARGIN"]
 
 #: the local grid's step relative to the median edge length of the rings (0.5 to 1 give the same fills
 #: within a few per cent on pymeshlab's bunny; coarser cells lose detail, finer ones cost more)
@@ -82,14 +83,6 @@ def _check_topology(topo):
             f"than two faces, e.g. vertices {a}-{b}), so its holes are not well defined; repair "
             "them first (pymeshlab: ms.meshing_repair_non_manifold_edges(); MeshLab: Filters > "
             "Cleaning and Repairing > Repair non Manifold Edges)"
-        )
-    if len(topo.bad_rim_vertices):
-        k = int(topo.bad_rim_vertices[0])
-        raise FairsplineError(
-            f"the mesh has {len(topo.bad_rim_vertices)} non-manifold rim vertex(es) (e.g. "
-            f"vertex {k}: more than one hole, or a flipped face, meets there), so the hole "
-            "rims are ambiguous; repair them first (pymeshlab: "
-            "ms.meshing_repair_non_manifold_vertices(), ms.meshing_re_orient_faces_coherently())"
         )
     if len(topo.misoriented_edges):
         a, b = (int(x) for x in topo.misoriented_edges[0])
@@ -183,21 +176,92 @@ def _patch(V, F, loop, adjacency, p, n_next):
     return new, faces, curv, info
 
 
-def _check_clear(V, F, ring_index, tris):
+def _close(V, F, loop, adjacency, p, n_next, diag):
+    """One hole closed: flat where the rim and its first ring are planar, else the fair spline patch,
+    else (where no height-field domain exists) the refined, faired triangulation."""
+    t0 = time.perf_counter()
+    ring1 = np.setdiff1d(np.concatenate([_nbrs(adjacency, v) for v in loop]), loop)
+    tol = 1e-10 * diag
+    if is_planar(V[loop], tol) and (not len(ring1) or is_planar(np.r_[V[loop], V[ring1]], tol)):
+        return _faired(V, F, loop, adjacency, p, n_next, 1, "flat", t0)
+    # the spline with the given rings (retrying with fewer, tried on the bench's bone holes, gave
+    # patches twice as far from the truth as the faired triangulation)
+    try:
+        nv, nf, c, info = _patch(V, F, loop, adjacency, p, n_next)
+    except OpenHole as e:
+        if "bounds the surface" in str(e):  # an open surface's outer border: no hole
+            raise
+        why = str(e)
+    else:
+        info.update(method="spline", rings=int(p["rings"]))
+        return nv, nf, c, info
+    # no height field over a plane (a fold, a tube, a coarse ring), or a spline patch through the
+    # surface: triangulate and fair, continuing the curvature (order 3); where that patch would cut
+    # through the surface, a stiffer one (the thin plate, then the membrane through the rim) may not
+    for order in (3, 2, 1):
+        try:
+            return _faired(V, F, loop, adjacency, p, n_next, order, "faired", t0, why=why)
+        except OpenHole:
+            pass
+    # every patch would cut through the surface nearby (a coarse mesh, a spike through the hole): the
+    # membrane closes it all the same, and the hole's record and the summary say that it crosses
+    return _faired(V, F, loop, adjacency, p, n_next, 1, "faired", t0, why=why, check=False)
+
+
+def _nbrs(adjacency, v):
+    return adjacency.indices[adjacency.indptr[v] : adjacency.indptr[v + 1]]
+
+
+def _faired(V, F, loop, adjacency, p, n_next, order, method, t0, why=None, check=True):
+    """The hole closed by :func:`fairspline.core.hole_fairing.faired_patch` (``order`` 1: a membrane
+    through the rim, for flat holes; 3: minimum variation of curvature, two rings fixed)."""
+    rim = V[loop]
+    edge = float(np.mean(np.linalg.norm(np.roll(rim, -1, axis=0) - rim, axis=1)))
+    near = faces_within(F, vertex_rings(F, len(V), loop, max(order, 2), adjacency))
+    # a flat hole is laid out in its plane; where the spline found no height field, the projection is
+    # squashed or folded, and the rim laid on a circle by arc length gave the closer patches (bunny, cow)
+    domain = "auto" if method == "flat" else "circle"
+    fp = faired_patch(V, loop, F[near], order=order, density=p["resolution"], domain=domain)
+    index = np.r_[np.asarray(loop, np.int64), n_next + np.arange(len(fp.points))]
+    faces = index[fp.faces]
+    local = np.r_[np.asarray(loop, np.int64), len(V) + np.arange(len(fp.points))][fp.faces]
+    crossing = _check_clear(V, F, near, np.concatenate([V, fp.points])[local], refuse=check)
+    nan = np.full(len(fp.points), np.nan)
+    curv = {k: nan for k in ("gaussian", "mean", "k1", "k2")}  # no spline: no curvature to colour
+    info = {
+        "method": method,
+        "fairing_order": order,
+        "rim_edges": int(len(loop)),
+        "rim_edge_length": edge,
+        "domain": fp.domain,
+        "patch_vertices": int(len(fp.points)),
+        "patch_faces": int(len(faces)),
+        "seconds": {"fair": time.perf_counter() - t0},
+    }
+    if why is not None:
+        info["spline_refused"] = why
+    if crossing:
+        info["crosses_faces"] = crossing
+    return fp.points, faces, curv, info
+
+
+def _check_clear(V, F, ring_index, tris, refuse=True):
     """Refuse a patch that cuts through the mesh beyond its rings (a fold of the surface nearby, an
-    ear hanging over the hole): it would make the mesh self-intersect."""
+    ear hanging over the hole): it would make the mesh self-intersect.  With ``refuse=False``, return
+    how many patch faces cross."""
     lo, hi = tris.reshape(-1, 3).min(0), tris.reshape(-1, 3).max(0)
     T = V[F]
     near = np.all((T.min(1) <= hi) & (T.max(1) >= lo), axis=1)
     near[ring_index] = False
     if not near.any():
-        return
+        return 0
     hit = triangles_cross(tris, T[near])
-    if hit.any():
+    if hit.any() and refuse:
         raise OpenHole(
             f"the patch would cut through the surface beyond the rings ({int(hit.sum())} patch faces "
             "cross other faces of the mesh); give more rings or close it by hand"
         )
+    return int(hit.sum())
 
 
 def run_fill(scan, progress=None, **params):
@@ -213,8 +277,11 @@ def run_fill(scan, progress=None, **params):
     -------
     dict with ``layers`` (one: the input's vertices unmoved and in order, then the patch vertices; its
     faces, then the patch faces) and ``measures``: holes_found, holes_closed, holes_left_open,
-    left_open (hole, rim_edges, size, reason for each), holes (per hole), patch_vertices, patch_faces,
-    vertices, faces, timings, and a note when the mesh has no holes.
+    left_open (hole, rim_edges, size, reason for each), holes (per hole, with the ``method`` that
+    closed it: flat, spline or faired), methods (how many each closed), holes_crossing (holes whose
+    patch cuts through the surface nearby: no patch avoided it), patch_vertices, patch_faces, vertices,
+    faces, timings, summary, and a note when the mesh has no holes; and ``open_rims`` (the rim points
+    of each hole left open, for the picture, :func:`fill_picture`).
 
     References
     ----------
@@ -236,8 +303,10 @@ def run_fill(scan, progress=None, **params):
     holes, new_v, new_f, new_id, curv = [], [], [], [], []
     adjacency = _adjacency(F, len(V)) if topo.loops else None
     n_next = len(V)
-    for k, loop in enumerate(topo.loops):
-        _progress(progress, 0.05 + 0.9 * k / len(topo.loops), f"hole {k + 1} of {len(topo.loops)}")
+    # a rim that touches itself at a vertex bounds one hole on each side of the pinch
+    rims = [piece for loop in topo.loops for piece in simple_loops(loop)]
+    for k, loop in enumerate(rims):
+        _progress(progress, 0.05 + 0.9 * k / len(rims), f"hole {k + 1} of {len(rims)}")
         size = _diameter(V[loop])
         rec = {
             "hole": k,
@@ -256,8 +325,8 @@ def run_fill(scan, progress=None, **params):
         if reason is None:
             t1 = time.perf_counter()
             try:
-                nv, nf, c, info = _patch(V, F, loop, adjacency, p, n_next)
-            except FairsplineError as e:  # OpenHole, or what the engine says about this hole's grid
+                nv, nf, c, info = _close(V, F, loop, adjacency, p, n_next, diag)
+            except FairsplineError as e:  # what neither the spline patch nor the faired triangulation could do
                 reason = str(e)
             else:
                 rec.update(info, status="closed")
@@ -293,10 +362,71 @@ def run_fill(scan, progress=None, **params):
         measures["note"] = "the mesh has no holes (no boundary edges); the new layer is a copy of it"
         warnings.warn(measures["note"], FairsplineWarning, stacklevel=2)
     measures["summary"] = f"closed {len(closed)} of {len(holes)} hole(s) with {measures['patch_faces']} patch faces" + (
-        f", {len(left)} left open" if left else ""
+        f", {len(left)} left open (hole {left[0]['hole']}: {left[0]['reason']})" if left else ""
     )
+    measures["methods"] = {m: sum(h.get("method") == m for h in closed) for m in ("flat", "spline", "faired")}
+    crossing = [h["hole"] for h in closed if h.get("crosses_faces")]
+    measures["holes_crossing"] = crossing
+    if crossing:
+        measures["summary"] += (
+            f"; {len(crossing)} patch(es) cut through the surface nearby (hole {crossing[0]}: no patch avoids it)"
+        )
     _progress(progress, 1.0, "done")
-    return {"layers": [layer], "measures": measures}
+    return {
+        "layers": [layer],
+        "measures": measures,
+        "open_rims": [V[r] for r, h in zip(rims, holes) if h["status"] == "open"],
+    }
+
+
+#: the fill picture's face colours: the mesh, and the patches by how they were made
+PICTURE_COLOURS = {
+    "mesh": (205, 205, 205, 255),
+    "spline": (245, 150, 60, 255),
+    "faired": (60, 160, 230, 255),
+    "flat": (90, 200, 120, 255),
+}
+
+
+def fill_picture(result):
+    """What the fill filter's PNG shows: the mesh grey, each patch coloured by how it was made (spline
+    orange, faired triangulation blue, flat green) and the rims of the holes left open in red.
+
+    Parameters
+    ----------
+    result : dict, as :func:`run_fill` returns it.
+
+    Returns
+    -------
+    dict for :func:`fairspline.io.render.render_meshes`, with ``view`` (its view direction: towards
+    the holes, or None) to pass on.
+    """
+    layer, m = result["layers"][0], result["measures"]
+    method = {h["hole"] + 1: h.get("method", "spline") for h in m["holes"] if h["status"] == "closed"}
+    hole = np.asarray(layer["face_quality"], np.int64)
+    col = np.tile(np.array(PICTURE_COLOURS["mesh"], np.uint8), (len(hole), 1))
+    for k, how in method.items():
+        col[hole == k] = PICTURE_COLOURS[how]
+    names = {"spline": "orange", "faired": "blue", "flat": "green"}
+    counts = ", ".join(f"{n} {how} ({names[how]})" for how, n in m.get("methods", {}).items() if n)
+    title = f"{m['summary']}\npatches: {counts or 'none'}" + (
+        f"; red: the {m['holes_left_open']} left open" if m["holes_left_open"] else ""
+    )
+    # look at the mesh from the side of its holes (closed and open), where there is one
+    V = np.asarray(layer["vertices"], float)
+    spots = [V[layer["faces"][hole == k]].mean((0, 1)) for k in method]
+    spots += [r.mean(0) for r in result.get("open_rims", ())]
+    centre = V[np.unique(layer["faces"])].mean(0)
+    toward = np.mean(spots, axis=0) - centre if spots else np.zeros(3)
+    far = np.linalg.norm(toward) > 1e-9 * np.ptp(V, axis=0).max()
+    return dict(
+        vertices=layer["vertices"],
+        faces=layer["faces"],
+        face_colors=col,
+        loops=result.get("open_rims", ()),
+        title=title,
+        view=-toward / np.linalg.norm(toward) if far else None,
+    )
 
 
 def _fill_layer(V, F, new_v, new_f, new_id, curv, p):
@@ -432,7 +562,7 @@ def fill_scan(scan, sg, footprint, p, times, progress=None, cut=None):
     bare[faces.ravel()] = False
     # a boundary piece none of whose cells touches the outside of the footprint is a hole left open
     outside = ndimage.binary_dilation(~np.pad(footprint, 1), structure=np.ones((3, 3), bool))[1:-1, 1:-1]
-    pieces = boundary_components(faces, len(verts))
+    pieces = boundary_loops(faces, len(verts))
     inner = [c for c in pieces if not outside[cells[c, 0], cells[c, 1]].any()]
     times["tessellate"] = time.perf_counter() - t1
     n_new = len(new_cells)
@@ -493,7 +623,7 @@ def fill_scan(scan, sg, footprint, p, times, progress=None, cut=None):
         **colour,
         "summary": (
             f"kept {len(kept):,} measured vertices and filled {n_gaps} gaps ({n_new:,} cells, {len(extra):,} "
-            f"faces); {len(pieces)} boundary piece(s), {len(inner)} hole(s) left inside the footprint"
+            f"faces); {len(pieces)} boundary loop(s), {len(inner)} hole(s) left inside the footprint"
         ),
     }
     _progress(progress, 1.0, "done")
