@@ -286,6 +286,7 @@ def interpolate_surface(
     adp=True,
     energy="thin-plate",
     degree=3,
+    local=True,
 ):
     r"""Fair tensor-product interpolation of a grid with additional rows/columns (paper eq. 18-24).
 
@@ -306,9 +307,38 @@ def interpolate_surface(
     if m.all():
         V, t_u, t_v, _ = _separable(g, layout, "interpolate", None, a, b, d)
     else:
-        Z, known = _extended(g, m, layout)
-        V = solve_masked_grid(Z, known, degree=d, alpha=a, beta=b, energy=energy)
+        V = _windowed(g, m, layout, d, a, b, energy) if local else None
+        if V is None:
+            Z, known = _extended(g, m, layout)
+            V = solve_masked_grid(Z, known, degree=d, alpha=a, beta=b, energy=energy)
     return _result(V, g, m, layout, t_u, t_v, "interpolate", d, a, b, energy)
+
+
+def _windowed(g, m, layout, degree, alpha, beta, energy):
+    """The masked interpolation with each hole solved in its own window of the measured grid
+    (:mod:`fairspline.core.hole_windows`), then the separable interpolation (eq. 24) of the completed grid
+    with the inserted rows and columns as its unknowns; None where the global solve is used: a window
+    crossed by an inserted row or column (it couples to the hole), or windows covering much of the grid.
+    An inserted line farther than the margin from every hole changes no fill beyond the windows' accuracy."""
+    from .hole_windows import hole_windows
+
+    windows = hole_windows(m)
+    if windows is None:
+        return None
+    (pos_u, _), (pos_v, _) = layout
+    for win, _ in windows:
+        for s, pos in zip(win, (pos_u, pos_v)):
+            if pos[s.stop - 1] - pos[s.start] != s.stop - 1 - s.start:
+                return None
+    filled = np.where(m[..., None], g, 0.0)
+    for win, cells in windows:
+        Vw = solve_masked_grid(g[win], m[win], degree=degree, alpha=alpha, beta=beta, energy=energy)
+        vals = UniformBSplineSurface(Vw, tuple(degree))(
+            np.arange(cells.shape[0], dtype=float), np.arange(cells.shape[1], dtype=float)
+        )
+        filled[win][cells] = vals[cells]
+    V, _, _, _ = _separable(filled, layout, "interpolate", None, alpha, beta, degree)
+    return V
 
 
 def approximate_surface(
