@@ -119,6 +119,18 @@ def stiffness_bands(segments, degree=3, deriv=2):
 
 def stiffness(segments, degree=3, deriv=2):
     r"""Global :math:`K_d = \int_0^L B^{(d)} B^{(d)T} dt` over L unit segments (sparse CSR, band 2p+1)."""
+    L, p, d = int(segments), check_degree(degree), int(deriv)
+    # small ones cached: building the band matrix (scipy's diags) costs a millisecond, a copy some
+    # microseconds, and hole fills ask for the same few sizes many times; large ones are built each time
+    return _stiffness_small(L, p, d).copy() if L <= 4096 else _stiffness(L, p, d)
+
+
+@lru_cache(maxsize=256)
+def _stiffness_small(segments, degree, deriv):
+    return _stiffness(segments, degree, deriv)
+
+
+def _stiffness(segments, degree, deriv):
     D = stiffness_bands(segments, degree, deriv)
     p, n = D.shape[0] - 1, D.shape[1]
     diags = [D[abs(k), : n - abs(k)] for k in range(-p, p + 1)]

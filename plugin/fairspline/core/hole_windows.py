@@ -49,7 +49,7 @@ def hole_windows(known, margin=WINDOW_MARGIN, max_share=_MAX_SHARE):
     lab, n = ndimage.label(grown)
     boxes = ndimage.find_objects(lab)
     area = sum((s[0].stop - s[0].start) * (s[1].stop - s[1].start) for s in boxes)
-    if area > max_share * missing.size:
+    if area >= max_share * missing.size:
         return None
     out = []
     for k, win in enumerate(boxes, start=1):
@@ -58,3 +58,74 @@ def hole_windows(known, margin=WINDOW_MARGIN, max_share=_MAX_SHARE):
             return None
         out.append((win, cells))
     return out
+
+
+#: the tensions ``alpha="auto"`` chooses from (beta as given): log-spaced over the range in which the best
+#: fill of real DEMs lies (matplotlib's topobathy: 1 to 10; jacksboro: 0.01 to 0.3; scripts/bench)
+AUTO_ALPHAS = (0.01, 0.1, 1.0, 10.0)
+#: measured cells next to each hole held out (predicted from beyond them) to choose alpha
+HOLDOUT_RING = 2
+
+
+def choose_alpha(grid, known, windows, degree, beta, candidates=AUTO_ALPHAS, ring=HOLDOUT_RING):
+    r"""The thin-plate tension alpha that best predicts the measured cells around the holes.
+
+    In every window, the ``ring`` measured cells next to its hole are held out: they and the hole are
+    the unknowns of the fair interpolation from the measured cells beyond them, and the squared error
+    at the held-out cells, summed over the windows, is compared across ``candidates``.  The hole's
+    surroundings thus decide how much tension the fill needs (rough terrain at the hole's scale: more;
+    smooth: less) instead of a constant.  With the energy split as :math:`H = \alpha H_1 + H_2` (stretching,
+    bending), each window costs two Hessians and one small Cholesky factorisation per candidate; the
+    interpolation operators F are those of the middle candidate (alpha enters F only through the free
+    end conditions at the window's edges, :math:`O(\rho^M)` away from the hole).
+
+    Returns
+    -------
+    float or None
+        The chosen alpha; None if no window could be held out (the caller keeps its default).
+    """
+    import scipy.linalg as sl
+    from scipy import ndimage
+
+    from .energies import grid_energy_terms
+    from .solvers import _DIRECT, InterpolationOperator
+
+    (pu, pv), (bu, bv) = degree, beta
+    mid = float(np.sqrt(candidates[0] * candidates[-1]))
+    sse = np.zeros(len(candidates))
+    used = False
+    for win, cells in windows:
+        Z, kn = grid[win], known[win]
+        grown = ndimage.binary_dilation(cells, iterations=ring)
+        held, k2 = grown & kn, kn & ~grown
+        unknown = np.flatnonzero(~k2.ravel())
+        Nu, Nv = kn.shape
+        if not held.any() or k2.sum() < 4 or unknown.size > _DIRECT or max(Nu, Nv) > 2048:
+            continue
+        Fu = InterpolationOperator(Nu, pu, mid, bu).F
+        Fv = InterpolationOperator(Nv, pv, mid, bv).F
+        Zc = np.moveaxis(np.where(k2[..., None], Z, 0.0), 2, 0)  # (dim, Nu, Nv), the unknowns at 0
+        i, j = np.divmod(unknown, Nv)
+        parts = []
+        for a, b in (((1.0, 1.0), (0.0, 0.0)), ((0.0, 0.0), (bu, bv))):  # stretching, bending
+            Huu = np.zeros((unknown.size, unknown.size))
+            r = 0.0
+            for w, Mu, Mv in grid_energy_terms("thin-plate", (Nu - 1, Nv - 1), degree, a, b):
+                Pu, Pv = Fu.T @ (Mu @ Fu), Fv.T @ (Mv @ Fv)
+                Huu += w * (Pu[np.ix_(i, i)] * Pv[np.ix_(j, j)])
+                r = r + w * (Pu @ Zc @ Pv).reshape(Zc.shape[0], -1)[:, unknown].T
+            parts.append((Huu, r))
+        (H1, r1), (H2, r2) = parts
+        at_held = held.ravel()[unknown]
+        truth = Z.reshape(-1, Z.shape[2])[unknown[at_held]]
+        for c, alpha in enumerate(candidates):
+            try:
+                y = sl.cho_solve(sl.cho_factor(alpha * H1 + H2, check_finite=False), -(alpha * r1 + r2))
+            except sl.LinAlgError:
+                sse[c] = np.inf
+                continue
+            sse[c] += float(np.sum((y[at_held] - truth) ** 2))
+        used = True
+    if not used:
+        return None
+    return float(candidates[int(np.argmin(sse))])

@@ -266,6 +266,12 @@ def solve_masked_grid(values, known, *, degree, alpha, beta, energy, rtol=1e-12,
     flat = Z.reshape(dim, -1)
     scale = 1.0 / max(sum(w * Mu.diagonal().mean() * Mv.diagonal().mean() for w, Mu, Mv in terms), 1e-300)
     b = -H(Z).reshape(dim, -1)[:, unknown].T * scale
+    if Fu.F is not None and Fv.F is not None and unknown.size <= _DIRECT:
+        x = _direct_masked(terms, Fu.F, Fv.F, unknown, Nv, b / scale)
+        if x is not None:
+            flat[:, unknown] = x.T
+            solve_masked_grid.iterations = 0
+            return np.ascontiguousarray(np.moveaxis(to_V(Z), 0, 2))
     # CG is invariant to the preconditioner's scale, so the lattice needs none
     pre = LatticeSolve(lattice_energy((Nu, Nv), energy, alpha, beta, rows=unknown), unknown, what)
     x = pre.solve(pre.rhs(flat.T))  # the lattice fill: close to the answer, so few steps remain
@@ -295,3 +301,26 @@ def solve_masked_grid(values, known, *, degree, alpha, beta, energy, rtol=1e-12,
     flat[:, unknown] = x.T
     solve_masked_grid.iterations = it
     return np.ascontiguousarray(np.moveaxis(to_V(Z), 0, 2))
+
+
+# unknown cells up to which a masked grid of small lines is solved directly (a dense Cholesky factorisation
+# of H_yy: 1500^3/3 flops, some 20 ms) rather than by conjugate gradients (a few tens of grid-wide products)
+_DIRECT = 1500
+
+
+def _direct_masked(terms, Fu, Fv, unknown, Nv, rhs):
+    r""":math:`H_{yy}^{-1}` rhs for :math:`H = \sum w\, (F_u^T M_u F_u) \otimes (F_v^T M_v F_v)` (the Hessian
+    of :func:`solve_masked_grid`: vec row-major, :math:`(A \otimes B)\,\mathrm{vec} Z = \mathrm{vec}(A Z B^T)`),
+    formed entry by entry at the unknown cells from the dense operators F; None if it is not definite."""
+    import scipy.linalg as sl
+
+    i, j = np.divmod(unknown, Nv)
+    Huu = np.zeros((unknown.size, unknown.size))
+    for w, Mu, Mv in terms:
+        Pu = Fu.T @ (Mu @ Fu)
+        Pv = Fv.T @ (Mv @ Fv)
+        Huu += w * (Pu[np.ix_(i, i)] * Pv[np.ix_(j, j)])
+    try:
+        return sl.cho_solve(sl.cho_factor(Huu, check_finite=False), rhs, check_finite=False)
+    except sl.LinAlgError:
+        return None

@@ -60,6 +60,8 @@ _FILL_REACH = 8
 # measured best between fidelity and fairness on face000 (BENCHMARKS.md: median distance 1.35x MeshLab's
 # clean-up, p99 dihedral 0.97x)
 AUTO_MEDIAN = 2.5
+# alpha="auto" where nothing is held out to choose it (a complete grid, holes solved globally): the default
+_AUTO_DEFAULT = 0.01
 # a smoothed fit takes this many times the least segments whose plain least-squares fit meets the tolerance:
 # room for lambda to fair the data (no pattern along the knot lines) at little cost (measured in BENCHMARKS.md)
 _RESOLVE = 1.5
@@ -81,6 +83,7 @@ class SurfaceFit:
     smoothing: float = 0.0  #: lambda of the penalised fit (0: the paper's formulation)
     tolerance: float | None = None  #: the tolerance met (the estimated noise for tolerance="auto")
     noise: float | None = None  #: the noise estimate, when tolerance="auto" asked for it
+    alpha: tuple | None = None  #: the (u, v) tension alpha="auto" chose (None when alpha was given)
 
     def to_scipy(self):
         return self.surface.to_scipy()
@@ -180,7 +183,7 @@ def _extended(grid, mask, layout):
     return Z, known
 
 
-def _result(V, grid, mask, layout, t_u, t_v, mode, degree, alpha, beta, energy, sums=None, **extra):
+def _result(V, grid, mask, layout, t_u, t_v, mode, degree, alpha, beta, energy, sums=None, chosen_alpha=None, **extra):
     (pos_u, _), (pos_v, _) = layout
     surface = UniformBSplineSurface(V, tuple(degree))
     segs = surface.segments
@@ -198,7 +201,17 @@ def _result(V, grid, mask, layout, t_u, t_v, mode, degree, alpha, beta, energy, 
     ins_u = np.setdiff1d(np.arange(t_u.size), pos_u)
     ins_v = np.setdiff1d(np.arange(t_v.size), pos_v)
     return SurfaceFit(
-        surface, (u, v), (t_u[ins_u], t_v[ins_v]), segs, rms, e, int((~mask).sum()), mode, energy, **extra
+        surface,
+        (u, v),
+        (t_u[ins_u], t_v[ins_v]),
+        segs,
+        rms,
+        e,
+        int((~mask).sum()),
+        mode,
+        energy,
+        alpha=chosen_alpha,
+        **extra,
     )
 
 
@@ -300,30 +313,41 @@ def interpolate_surface(
     free and fills real terrain 2-5x worse, and stretching (alpha = 1) makes holes in smooth sheets sag.
     The paper's own setting is ``energy="paper", alpha=1``.
     """
-    g, m, a, b, d = _common(grid, mask, alpha, beta, parameterization, energy, degree, False)
+    auto = isinstance(alpha, str) and alpha.strip().lower() == "auto"
+    if auto and energy != "thin-plate":
+        raise FairsplineError(
+            f"alpha='auto' chooses the thin-plate tension; give energy='thin-plate' or a number (energy={energy!r})"
+        )
+    g, m, a, b, d = _common(grid, mask, _AUTO_DEFAULT if auto else alpha, beta, parameterization, energy, degree, False)
     layout = _layout(g, m, parameterization, check_adp(adp))
     (pos_u, Nu), (pos_v, Nv) = layout
     t_u, t_v = np.arange(Nu, dtype=float), np.arange(Nv, dtype=float)
+    extra = {}
     if m.all():
         V, t_u, t_v, _ = _separable(g, layout, "interpolate", None, a, b, d)
     else:
-        V = _windowed(g, m, layout, d, a, b, energy) if local else None
+        from .hole_windows import choose_alpha, hole_windows
+
+        windows = hole_windows(m, max_share=np.inf) if local or auto else None
+        chosen = choose_alpha(g, m, windows, d, b) if auto else None
+        if chosen is not None:
+            a = extra["chosen_alpha"] = (chosen, chosen)
+        V = _windowed(g, m, layout, windows, d, a, b, energy) if local else None
         if V is None:
             Z, known = _extended(g, m, layout)
             V = solve_masked_grid(Z, known, degree=d, alpha=a, beta=b, energy=energy)
-    return _result(V, g, m, layout, t_u, t_v, "interpolate", d, a, b, energy)
+    return _result(V, g, m, layout, t_u, t_v, "interpolate", d, a, b, energy, **extra)
 
 
-def _windowed(g, m, layout, degree, alpha, beta, energy):
+def _windowed(g, m, layout, windows, degree, alpha, beta, energy):
     """The masked interpolation with each hole solved in its own window of the measured grid
-    (:mod:`fairspline.core.hole_windows`), then the separable interpolation (eq. 24) of the completed grid
-    with the inserted rows and columns as its unknowns; None where the global solve is used: a window
-    crossed by an inserted row or column (it couples to the hole), or windows covering much of the grid.
-    An inserted line farther than the margin from every hole changes no fill beyond the windows' accuracy."""
-    from .hole_windows import hole_windows
+    (:mod:`fairspline.core.hole_windows`), then the separable interpolation (eq. 24) of the completed grid,
+    the paper's pass 1 and 2 with the inserted rows and columns as their unknowns.  None where the global
+    solve is used: a window crossed by an inserted row or column (it couples to the hole), or windows
+    covering more cells than the grid (nothing saved)."""
+    from .hole_windows import _MAX_SHARE
 
-    windows = hole_windows(m)
-    if windows is None:
+    if windows is None or sum(c.size for _, c in windows) >= _MAX_SHARE * m.size:
         return None
     (pos_u, _), (pos_v, _) = layout
     for win, _ in windows:
