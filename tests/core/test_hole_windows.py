@@ -100,7 +100,12 @@ def test_auto_alpha_is_the_fill_at_the_chosen_alpha_and_prefers_tension_on_rough
     fit = fs.interpolate_surface(G, mask=mask, adp=False, alpha="auto")
     assert fit.alpha is not None and fit.alpha[0] in hw.AUTO_ALPHAS
     same = fs.interpolate_surface(G, mask=mask, adp=False, alpha=fit.alpha)
-    assert np.allclose(fit.surface.coefficients, same.surface.coefficients, rtol=0, atol=1e-9)
+    # the chooser's fill uses the interpolation operators of its middle candidate: the end conditions at
+    # the window's edges differ, which reaches the hole to the windows' own accuracy
+    span = float(np.ptp(G[..., 2][mask]))
+    W, S = (f.surface(*f.parameters)[..., 2] for f in (fit, same))
+    assert np.abs(W - S)[~mask].max() <= 0.35**hw.WINDOW_MARGIN * span
+    assert np.abs(W - S)[~mask].max() > 0 or fit.alpha[0] == np.sqrt(hw.AUTO_ALPHAS[0] * hw.AUTO_ALPHAS[-1])
     # smooth data (a quadratic) need no tension: the least alpha predicts the rim best
     I, J = G[..., 0], G[..., 1]
     Q = np.dstack([I, J, 0.01 * (I - 30) ** 2 + 0.02 * (J - 40) ** 2 + 0.005 * I * J])

@@ -68,32 +68,39 @@ HOLDOUT_RING = 2
 
 
 def choose_alpha(grid, known, windows, degree, beta, candidates=AUTO_ALPHAS, ring=HOLDOUT_RING):
-    r"""The thin-plate tension alpha that best predicts the measured cells around the holes.
+    r"""The thin-plate tension alpha that best predicts the measured cells around the holes, and the
+    windows' fills at that alpha.
 
     In every window, the ``ring`` measured cells next to its hole are held out: they and the hole are
     the unknowns of the fair interpolation from the measured cells beyond them, and the squared error
     at the held-out cells, summed over the windows, is compared across ``candidates``.  The hole's
     surroundings thus decide how much tension the fill needs (rough terrain at the hole's scale: more;
-    smooth: less) instead of a constant.  With the energy split as :math:`H = \alpha H_1 + H_2` (stretching,
-    bending), each window costs two Hessians and one small Cholesky factorisation per candidate; the
-    interpolation operators F are those of the middle candidate (alpha enters F only through the free
-    end conditions at the window's edges, :math:`O(\rho^M)` away from the hole).
+    smooth: less) instead of a constant.  With the energy split as :math:`H = \alpha H_1 + H_2`
+    (stretching, bending; :math:`H = (F_u \otimes F_v)^T K (F_u \otimes F_v)` as in
+    :func:`~fairspline.core.solvers.solve_masked_grid`), each window costs the two Hessians once and one
+    small Cholesky factorisation per candidate.  The interpolation operators F are those of the middle
+    candidate: alpha enters F only through the free end conditions at the window's edges, so the fill
+    differs from the window solve at the chosen alpha by :math:`O(\rho^M)`, as the window does from the
+    global solve.
 
     Returns
     -------
-    float or None
-        The chosen alpha; None if no window could be held out (the caller keeps its default).
+    (alpha, fills)
+        ``alpha`` the chosen value, None if no window could be held out (the caller keeps its default);
+        ``fills[k]`` the values (cells, dim) of window k's cells at that alpha, None where the window was
+        too large to be solved directly (the caller solves it).
     """
     import scipy.linalg as sl
     from scipy import ndimage
 
-    from .energies import grid_energy_terms
+    from .bspline import stiffness
+    from .energies import ENERGIES
     from .solvers import _DIRECT, InterpolationOperator
 
     (pu, pv), (bu, bv) = degree, beta
     mid = float(np.sqrt(candidates[0] * candidates[-1]))
     sse = np.zeros(len(candidates))
-    used = False
+    systems = []
     for win, cells in windows:
         Z, kn = grid[win], known[win]
         grown = ndimage.binary_dilation(cells, iterations=ring)
@@ -101,31 +108,55 @@ def choose_alpha(grid, known, windows, degree, beta, candidates=AUTO_ALPHAS, rin
         unknown = np.flatnonzero(~k2.ravel())
         Nu, Nv = kn.shape
         if not held.any() or k2.sum() < 4 or unknown.size > _DIRECT or max(Nu, Nv) > 2048:
+            systems.append(None)
             continue
         Fu = InterpolationOperator(Nu, pu, mid, bu).F
         Fv = InterpolationOperator(Nv, pv, mid, bv).F
-        Zc = np.moveaxis(np.where(k2[..., None], Z, 0.0), 2, 0)  # (dim, Nu, Nv), the unknowns at 0
+        # F^T S_d F: the 1-D factors of the terms' Hessians (Nu x Nu, Nv x Nv)
+        Ps = {
+            (axis, d): F.T @ (stiffness(N - 1, p, d) @ F)
+            for axis, (F, N, p) in enumerate(((Fu, Nu, pu), (Fv, Nv, pv)))
+            for d in (0, 1, 2)
+        }
         i, j = np.divmod(unknown, Nv)
+        Zc = np.moveaxis(np.where(k2[..., None], Z, 0.0), 2, 0)  # (dim, Nu, Nv), the unknowns at 0
+        fill = np.moveaxis(np.where(kn[..., None], Z, 0.0), 2, 0)  # the held-out ring known again
+        hole = np.flatnonzero(~kn.ravel())
         parts = []
         for a, b in (((1.0, 1.0), (0.0, 0.0)), ((0.0, 0.0), (bu, bv))):  # stretching, bending
             Huu = np.zeros((unknown.size, unknown.size))
-            r = 0.0
-            for w, Mu, Mv in grid_energy_terms("thin-plate", (Nu - 1, Nv - 1), degree, a, b):
-                Pu, Pv = Fu.T @ (Mu @ Fu), Fv.T @ (Mv @ Fv)
+            r = rh = 0.0
+            for w, Pu, Pv in ENERGIES["thin-plate"].terms(lambda axis, d, Ps=Ps: Ps[axis, d], a, b):
                 Huu += w * (Pu[np.ix_(i, i)] * Pv[np.ix_(j, j)])
                 r = r + w * (Pu @ Zc @ Pv).reshape(Zc.shape[0], -1)[:, unknown].T
-            parts.append((Huu, r))
-        (H1, r1), (H2, r2) = parts
+                rh = rh + w * (Pu @ fill @ Pv).reshape(Zc.shape[0], -1)[:, hole].T
+            parts.append((Huu, r, rh))
         at_held = held.ravel()[unknown]
         truth = Z.reshape(-1, Z.shape[2])[unknown[at_held]]
         for c, alpha in enumerate(candidates):
+            (H1, r1, _), (H2, r2, _) = parts
             try:
                 y = sl.cho_solve(sl.cho_factor(alpha * H1 + H2, check_finite=False), -(alpha * r1 + r2))
             except sl.LinAlgError:
                 sse[c] = np.inf
                 continue
             sse[c] += float(np.sum((y[at_held] - truth) ** 2))
-        used = True
-    if not used:
-        return None
-    return float(candidates[int(np.argmin(sse))])
+        sub = np.searchsorted(unknown, hole)  # the hole's cells among the held-out problem's unknowns
+        systems.append((parts, sub, np.flatnonzero(cells.ravel()[hole])))
+    if all(x is None for x in systems):
+        return None, [None] * len(windows)
+    best = float(candidates[int(np.argmin(sse))])
+    fills = []
+    for sysk in systems:
+        if sysk is None:
+            fills.append(None)
+            continue
+        ((H1, _, rh1), (H2, _, rh2)), sub, mine = sysk
+        H = best * H1[np.ix_(sub, sub)] + H2[np.ix_(sub, sub)]
+        try:
+            y = sl.cho_solve(sl.cho_factor(H, check_finite=False), -(best * rh1 + rh2))
+        except sl.LinAlgError:
+            fills.append(None)
+            continue
+        fills.append(y[mine])
+    return best, fills

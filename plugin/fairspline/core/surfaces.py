@@ -329,22 +329,23 @@ def interpolate_surface(
         from .hole_windows import choose_alpha, hole_windows
 
         windows = hole_windows(m, max_share=np.inf) if local or auto else None
-        chosen = choose_alpha(g, m, windows, d, b) if auto else None
+        chosen, fills = choose_alpha(g, m, windows, d, b) if auto else (None, None)
         if chosen is not None:
             a = extra["chosen_alpha"] = (chosen, chosen)
-        V = _windowed(g, m, layout, windows, d, a, b, energy) if local else None
+        V = _windowed(g, m, layout, windows, d, a, b, energy, fills) if local else None
         if V is None:
             Z, known = _extended(g, m, layout)
             V = solve_masked_grid(Z, known, degree=d, alpha=a, beta=b, energy=energy)
     return _result(V, g, m, layout, t_u, t_v, "interpolate", d, a, b, energy, **extra)
 
 
-def _windowed(g, m, layout, windows, degree, alpha, beta, energy):
+def _windowed(g, m, layout, windows, degree, alpha, beta, energy, fills=None):
     """The masked interpolation with each hole solved in its own window of the measured grid
     (:mod:`fairspline.core.hole_windows`), then the separable interpolation (eq. 24) of the completed grid,
     the paper's pass 1 and 2 with the inserted rows and columns as their unknowns.  None where the global
     solve is used: a window crossed by an inserted row or column (it couples to the hole), or windows
-    covering more cells than the grid (nothing saved)."""
+    covering more cells than the grid (nothing saved).  ``fills``: the windows' values already solved
+    (:func:`~fairspline.core.hole_windows.choose_alpha`), None where a window is to be solved here."""
     from .hole_windows import _MAX_SHARE
 
     if windows is None or sum(c.size for _, c in windows) >= _MAX_SHARE * m.size:
@@ -355,7 +356,10 @@ def _windowed(g, m, layout, windows, degree, alpha, beta, energy):
             if pos[s.stop - 1] - pos[s.start] != s.stop - 1 - s.start:
                 return None
     filled = np.where(m[..., None], g, 0.0)
-    for win, cells in windows:
+    for k, (win, cells) in enumerate(windows):
+        if fills is not None and fills[k] is not None:
+            filled[win][cells] = fills[k]
+            continue
         Vw = solve_masked_grid(g[win], m[win], degree=degree, alpha=alpha, beta=beta, energy=energy)
         vals = UniformBSplineSurface(Vw, tuple(degree))(
             np.arange(cells.shape[0], dtype=float), np.arange(cells.shape[1], dtype=float)
