@@ -117,9 +117,7 @@ def test_auto_alpha_is_the_fill_at_the_chosen_alpha_and_prefers_tension_on_rough
 
 @pytest.mark.skipif(
     not os.path.exists(
-        os.path.join(
-            os.path.dirname(__import__("matplotlib").__file__), "mpl-data", "sample_data", "topobathy.npz"
-        )
+        os.path.join(os.path.dirname(__import__("matplotlib").__file__), "mpl-data", "sample_data", "topobathy.npz")
     ),
     reason="matplotlib ships no topobathy.npz",
 )

@@ -219,13 +219,15 @@ def _closed_paper(known, mode, segments, degree, alpha, beta, points):
     return Vp[np.arange(L + p) % L], X, t, L, energy
 
 
-def _penalized(points, layout, L, lam, alpha, beta, degree, owner, closed, **extra):
-    """A penalised fit (:mod:`fairspline.core.smoothing`) on L segments: the curve and (ss)."""
+def _penalized(points, layout, L, lam, alpha, beta, degree, owner, closed, pc=None, **extra):
+    """A penalised fit (:mod:`fairspline.core.smoothing`) on L segments: the curve and (ss).  ``pc``: the
+    system of these points on L segments, when the caller has it."""
     pos, N = layout
     known = np.zeros(N, bool)
     known[pos] = True
     t = np.arange(N) * (L / (N if closed else N - 1))
-    pc = PenalizedCurve(t[pos], points, L, degree, alpha, beta, closed=closed)
+    if pc is None:
+        pc = PenalizedCurve(t[pos], points, L, degree, alpha, beta, closed=closed)
     V, _ = pc.fit(lam)
     X = UniformBSpline(V, degree, closed=closed)(t[~known]) if (~known).any() else np.zeros((0, points.shape[1]))
     return _finish(
@@ -430,8 +432,11 @@ def _smooth_to_tolerance(pts, layout, lo, hi, tol, tolerance, alpha, beta, degre
         if L == lo:
             break
         L = max(lo, -(-L // 2))
-    last = None
-    for L in reversed(sizes):  # coarse to fine
+    # the coarsest size within _RESOLVE of the tolerance: searched from fine to coarse, since the plain
+    # fit's RMS grows as the segments halve, so that a noise-level tolerance (the finest sizes) takes two
+    # or three fits instead of one per size
+    chosen = finest = None
+    for L in sizes:
         t = np.arange(N) * (L / (N if closed else N - 1))
         pc = PenalizedCurve(t[pos], pts, L, degree, alpha, beta, closed=closed)
         try:
@@ -439,9 +444,11 @@ def _smooth_to_tolerance(pts, layout, lo, hi, tol, tolerance, alpha, beta, degre
         except FairsplineError:
             continue
         rms = float(np.sqrt(ss / max(m - 1, 1)))
-        last = (L, pc, rms)
-        if rms <= _RESOLVE * tol:
+        finest = finest or (L, pc, rms)
+        if rms > _RESOLVE * tol:
             break
+        chosen = (L, pc, rms)
+    last = chosen or finest
     if last is None or last[2] > tol:
         raise FairsplineError(
             f"tolerance={tolerance!r} cannot be reached: even {hi} segments give an RMS "
@@ -449,7 +456,7 @@ def _smooth_to_tolerance(pts, layout, lo, hi, tol, tolerance, alpha, beta, degre
         )
     L, pc, _ = last
     lam, _, _ = solve_for_tolerance(pc.fit, tol, pc.scale, m)
-    return _penalized(pts, layout, L, lam, alpha, beta, degree, owner, closed, **extra)
+    return _penalized(pts, layout, L, lam, alpha, beta, degree, owner, closed, pc=pc, **extra)
 
 
 def _auto_tolerance(estimate, extent):

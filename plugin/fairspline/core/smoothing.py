@@ -56,6 +56,23 @@ def _band_matvec1(D, V):
     return out
 
 
+def _b_apply(seg, vals, V):
+    """B V for the collocation matrix given as segments and basis values (:func:`~fairspline.core.bspline._local`)."""
+    out = vals[:, :1] * V[seg]
+    for k in range(1, vals.shape[1]):
+        out += vals[:, k : k + 1] * V[seg + k]
+    return out
+
+
+def _bt_apply(seg, vals, P, n):
+    """B^T P (n, dim) for the collocation matrix given as segments and basis values."""
+    out = np.zeros((n, P.shape[1]))
+    for k in range(vals.shape[1]):
+        for d in range(P.shape[1]):
+            out[:, d] += np.bincount(seg + k, weights=vals[:, k] * P[:, d], minlength=n)
+    return out
+
+
 class PenalizedCurve:
     r"""The curve system :math:`(B^T B + \lambda K) V = B^T P` for points P (m, dim) at parameters t on L unit
     segments of degree p, :math:`K = \alpha K_1 + \beta K_2` (eq. 5); ``closed``: a periodic spline of L
@@ -70,19 +87,27 @@ class PenalizedCurve:
         if closed:
             W = periodic_wrap(L, p)
             B = (collocation(t, L, p) @ W).tocsr()
-            self.B = B
+            self._B = B
             self.A = (B.T @ B).tocsc()
             K = alpha * stiffness(L, p, 1) + beta * stiffness(L, p, 2)
             self.K = (W.T @ K @ W).tocsc()
             self.BtP = B.T @ P
             self.scale = float(self.A.diagonal().mean()) / max(float(self.K.diagonal().mean()), 1e-300)
         else:
-            seg, vals = _local(t, L, p, 0)
-            self.B = collocation(t, L, p).tocsr()
+            # B is kept as each point's segment and its p + 1 basis values: B V and B^T P are p + 1 products
+            # of point-length arrays, with no sparse matrix built per fit (the tolerance search builds many)
+            self._seg, self._vals = seg, vals = _local(t, L, p, 0)
             self.AD = _gram_bands(seg, vals, n)
             self.KD = alpha * stiffness_bands(L, p, 1) + beta * stiffness_bands(L, p, 2)
-            self.BtP = self.B.T @ P
+            self.BtP = _bt_apply(seg, vals, P, n)
             self.scale = float(self.AD[0].mean()) / max(float(self.KD[0].mean()), 1e-300)
+
+    @property
+    def B(self):
+        """The collocation matrix (sparse); for the open form built on request."""
+        if self.closed:
+            return self._B
+        return collocation(self.t, self.L, self.p).tocsr()
 
     def fit(self, lam):
         """Control points (L + p, dim), open form even when closed, and the residual sum of squares."""
@@ -95,10 +120,10 @@ class PenalizedCurve:
                 raise FairsplineError(f"{what}: the system is singular; give fewer segments or more points") from None
             Vp = lu.solve(np.ascontiguousarray(self.BtP))
             V = Vp[np.arange(self.L + self.p) % self.L]
-            res = self.points - self.B @ Vp
+            res = self.points - self._B @ Vp
         else:
             V = _cho_solve(_cholesky_bands(self.AD + lam * self.KD, what), self.BtP)
-            res = self.points - self.B @ V
+            res = self.points - _b_apply(self._seg, self._vals, V)
         return V, float(np.einsum("ij,ij->", res, res))
 
     def energy(self, V):
