@@ -122,12 +122,16 @@ def choose_alpha(grid, known, windows, degree, beta, candidates=AUTO_ALPHAS, rin
         Zc = np.moveaxis(np.where(k2[..., None], Z, 0.0), 2, 0)  # (dim, Nu, Nv), the unknowns at 0
         fill = np.moveaxis(np.where(kn[..., None], Z, 0.0), 2, 0)  # the held-out ring known again
         hole = np.flatnonzero(~kn.ravel())
+        # each factor's entries at the unknowns, gathered once (the terms share three factors per direction)
+        at = {id(M): M[np.ix_(ii, ii)] for ii, axis in ((i, 0), (j, 1)) for d in (0, 1, 2) for M in (Ps[axis, d],)}
         parts = []
         for a, b in (((1.0, 1.0), (0.0, 0.0)), ((0.0, 0.0), (bu, bv))):  # stretching, bending
             Huu = np.zeros((unknown.size, unknown.size))
             r = rh = 0.0
             for w, Pu, Pv in ENERGIES["thin-plate"].terms(lambda axis, d, Ps=Ps: Ps[axis, d], a, b):
-                Huu += w * (Pu[np.ix_(i, i)] * Pv[np.ix_(j, j)])
+                T = at[id(Pu)] * at[id(Pv)]
+                T *= w
+                Huu += T
                 r = r + w * (Pu @ Zc @ Pv).reshape(Zc.shape[0], -1)[:, unknown].T
                 rh = rh + w * (Pu @ fill @ Pv).reshape(Zc.shape[0], -1)[:, hole].T
             parts.append((Huu, r, rh))
