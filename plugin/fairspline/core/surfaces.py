@@ -312,6 +312,16 @@ def interpolate_surface(
     DEM with holes (BENCHMARKS.md, tests/core/test_holes.py): the product functional leaves f(u) + g(v)
     free and fills real terrain 2-5x worse, and stretching (alpha = 1) makes holes in smooth sheets sag.
     The paper's own setting is ``energy="paper", alpha=1``.
+
+    ``alpha="auto"`` (thin plate; for DEMs and other rough height fields): the tension is chosen from
+    :data:`~fairspline.core.hole_windows.AUTO_ALPHAS` by predicting the measured cells next to each hole
+    from beyond them (:func:`~fairspline.core.hole_windows.choose_alpha`), reported as ``fit.alpha``;
+    where there is nothing to hold out (a complete grid) it is 0.01.
+
+    ``local`` (default True): each hole is solved in its own window of the grid, 10 measured cells wider
+    (:mod:`fairspline.core.hole_windows`), which equals the global solve to :math:`O(0.27^{10})` of the
+    data's variation; the global solve is used where an inserted row or column crosses a window or the
+    windows would cover the grid, and always with ``local=False``.
     """
     auto = isinstance(alpha, str) and alpha.strip().lower() == "auto"
     if auto and energy != "thin-plate":
