@@ -60,6 +60,8 @@ _FILL_REACH = 8
 # measured best between fidelity and fairness on face000 (BENCHMARKS.md: median distance 1.35x MeshLab's
 # clean-up, p99 dihedral 0.97x)
 AUTO_MEDIAN = 2.5
+# alpha="auto" where nothing is held out to choose it (a complete grid, holes solved globally): the default
+_AUTO_DEFAULT = 0.01
 # a smoothed fit takes this many times the least segments whose plain least-squares fit meets the tolerance:
 # room for lambda to fair the data (no pattern along the knot lines) at little cost (measured in BENCHMARKS.md)
 _RESOLVE = 1.5
@@ -81,6 +83,7 @@ class SurfaceFit:
     smoothing: float = 0.0  #: lambda of the penalised fit (0: the paper's formulation)
     tolerance: float | None = None  #: the tolerance met (the estimated noise for tolerance="auto")
     noise: float | None = None  #: the noise estimate, when tolerance="auto" asked for it
+    alpha: tuple | None = None  #: the (u, v) tension alpha="auto" chose (None when alpha was given)
 
     def to_scipy(self):
         return self.surface.to_scipy()
@@ -180,7 +183,7 @@ def _extended(grid, mask, layout):
     return Z, known
 
 
-def _result(V, grid, mask, layout, t_u, t_v, mode, degree, alpha, beta, energy, sums=None, **extra):
+def _result(V, grid, mask, layout, t_u, t_v, mode, degree, alpha, beta, energy, sums=None, chosen_alpha=None, **extra):
     (pos_u, _), (pos_v, _) = layout
     surface = UniformBSplineSurface(V, tuple(degree))
     segs = surface.segments
@@ -198,7 +201,17 @@ def _result(V, grid, mask, layout, t_u, t_v, mode, degree, alpha, beta, energy, 
     ins_u = np.setdiff1d(np.arange(t_u.size), pos_u)
     ins_v = np.setdiff1d(np.arange(t_v.size), pos_v)
     return SurfaceFit(
-        surface, (u, v), (t_u[ins_u], t_v[ins_v]), segs, rms, e, int((~mask).sum()), mode, energy, **extra
+        surface,
+        (u, v),
+        (t_u[ins_u], t_v[ins_v]),
+        segs,
+        rms,
+        e,
+        int((~mask).sum()),
+        mode,
+        energy,
+        alpha=chosen_alpha,
+        **extra,
     )
 
 
@@ -286,6 +299,7 @@ def interpolate_surface(
     adp=True,
     energy="thin-plate",
     degree=3,
+    local=True,
 ):
     r"""Fair tensor-product interpolation of a grid with additional rows/columns (paper eq. 18-24).
 
@@ -299,6 +313,16 @@ def interpolate_surface(
     terrain 2-5x worse, and stretching (alpha = 1) makes holes in smooth sheets sag.  The paper's own
     setting is ``energy="paper", alpha=1``.
 
+    ``alpha="auto"`` (thin plate; for DEMs and other rough height fields): the tension is chosen from
+    :data:`~fairspline.core.hole_windows.AUTO_ALPHAS` by predicting the measured cells next to each hole
+    from beyond them (:func:`~fairspline.core.hole_windows.choose_alpha`), reported as ``fit.alpha``;
+    where there is nothing to hold out (a complete grid) it is 0.01.
+
+    ``local`` (default True): each hole is solved in its own window of the grid, 10 measured cells wider
+    (:mod:`fairspline.core.hole_windows`), which equals the global solve to :math:`O(0.27^{10})` of the
+    data's variation; the global solve is used where an inserted row or column crosses a window or the
+    windows would cover the grid, and always with ``local=False``.
+
     Parameters
     ----------
     grid : (nu, nv, 3) array_like
@@ -306,7 +330,8 @@ def interpolate_surface(
     mask : (nu, nv) bool array_like, optional
         True where a cell is measured (default: every finite cell).
     alpha, beta : float or (float, float)
-        Stretching and bending weights of the energy (paper eq. 1, 16), along u and v.
+        Stretching and bending weights of the energy (paper eq. 1, 16), along u and v; ``alpha`` may
+        be ``"auto"`` (thin plate only, see above).
     parameterization : {"chord", "centripetal", "uniform"}
         How the measured rows and columns are spaced before the additional data points are counted.
     adp : bool or "paper"
@@ -316,6 +341,8 @@ def interpolate_surface(
         A name of :data:`fairspline.core.energies.ENERGIES`: ``"thin-plate"`` or ``"paper"``.
     degree : int or (int, int)
         The spline degree along u and v, 2 to 5.
+    local : bool
+        Solve each hole in its own window where that equals the global solve (see above).
 
     Returns
     -------
@@ -347,16 +374,60 @@ def interpolate_surface(
     >>> bool(np.allclose(sfit.surface(*sfit.parameters)[mask], grid[mask]))
     True
     """
-    g, m, a, b, d = _common(grid, mask, alpha, beta, parameterization, energy, degree, False)
+    auto = isinstance(alpha, str) and alpha.strip().lower() == "auto"
+    if auto and energy != "thin-plate":
+        raise FairsplineError(
+            f"alpha='auto' chooses the thin-plate tension; give energy='thin-plate' or a number (energy={energy!r})"
+        )
+    g, m, a, b, d = _common(grid, mask, _AUTO_DEFAULT if auto else alpha, beta, parameterization, energy, degree, False)
     layout = _layout(g, m, parameterization, check_adp(adp))
     (pos_u, Nu), (pos_v, Nv) = layout
     t_u, t_v = np.arange(Nu, dtype=float), np.arange(Nv, dtype=float)
+    extra = {}
     if m.all():
         V, t_u, t_v, _ = _separable(g, layout, "interpolate", None, a, b, d)
     else:
-        Z, known = _extended(g, m, layout)
-        V = solve_masked_grid(Z, known, degree=d, alpha=a, beta=b, energy=energy)
-    return _result(V, g, m, layout, t_u, t_v, "interpolate", d, a, b, energy)
+        from .hole_windows import choose_alpha, hole_windows
+
+        windows = hole_windows(m, max_share=np.inf) if local or auto else None
+        chosen, fills = choose_alpha(g, m, windows, d, b) if auto else (None, None)
+        if chosen is not None:
+            a = extra["chosen_alpha"] = (chosen, chosen)
+        V = _windowed(g, m, layout, windows, d, a, b, energy, fills) if local else None
+        if V is None:
+            Z, known = _extended(g, m, layout)
+            V = solve_masked_grid(Z, known, degree=d, alpha=a, beta=b, energy=energy)
+    return _result(V, g, m, layout, t_u, t_v, "interpolate", d, a, b, energy, **extra)
+
+
+def _windowed(g, m, layout, windows, degree, alpha, beta, energy, fills=None):
+    """The masked interpolation with each hole solved in its own window of the measured grid
+    (:mod:`fairspline.core.hole_windows`), then the separable interpolation (eq. 24) of the completed grid,
+    the paper's pass 1 and 2 with the inserted rows and columns as their unknowns.  None where the global
+    solve is used: a window crossed by an inserted row or column (it couples to the hole), or windows
+    covering more cells than the grid (nothing saved).  ``fills``: the windows' values already solved
+    (:func:`~fairspline.core.hole_windows.choose_alpha`), None where a window is to be solved here."""
+    from .hole_windows import _MAX_SHARE
+
+    if windows is None or sum(c.size for _, c in windows) >= _MAX_SHARE * m.size:
+        return None
+    (pos_u, _), (pos_v, _) = layout
+    for win, _ in windows:
+        for s, pos in zip(win, (pos_u, pos_v)):
+            if pos[s.stop - 1] - pos[s.start] != s.stop - 1 - s.start:
+                return None
+    filled = np.where(m[..., None], g, 0.0)
+    for k, (win, cells) in enumerate(windows):
+        if fills is not None and fills[k] is not None:
+            filled[win][cells] = fills[k]
+            continue
+        Vw = solve_masked_grid(g[win], m[win], degree=degree, alpha=alpha, beta=beta, energy=energy)
+        vals = UniformBSplineSurface(Vw, tuple(degree))(
+            np.arange(cells.shape[0], dtype=float), np.arange(cells.shape[1], dtype=float)
+        )
+        filled[win][cells] = vals[cells]
+    V, _, _, _ = _separable(filled, layout, "interpolate", None, alpha, beta, degree)
+    return V
 
 
 def approximate_surface(
