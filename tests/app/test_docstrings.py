@@ -102,7 +102,7 @@ CITES_THE_PAPER = {
     ("app/pipeline.py", "run_surface"),
     ("app/pipeline.py", "run_curve"),
     ("io/render.py", "plot_curve"),
-    ("scan/__init__.py", "grid_from_points"),
+    ("scan/dispatch.py", "grid_from_points"),
     ("app/holes.py", "run_fill"),
     ("app/holes.py", "fill_scan"),
 }
