@@ -1,5 +1,5 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Heavy dependencies that only one door needs are extras: setup.cfg and core/extras.py agree, the
+"""Heavy dependencies that only one door needs are extras: setup.cfg and app/extras.py agree, the
 package runs without them, and a door that needs a missing one says which extra to install before it
 does any work.  A missing module is simulated the way Python itself sees one: ``sys.modules[name] =
 None`` in a fresh interpreter makes ``import name`` raise ImportError."""
@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 
-from fairspline.core.extras import EXTRAS, MissingExtraError
+from fairspline.app.extras import EXTRAS, MissingExtraError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 HEAVY = ("pyvista", "matplotlib", "trimesh", "tqdm")

@@ -24,8 +24,7 @@ from math import comb, factorial
 
 import numpy as np
 
-from .errors import FairsplineError
-from .extras import require
+from .errors import FairsplineError, require
 
 __all__ = [
     "basis_polynomials",

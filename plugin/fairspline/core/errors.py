@@ -1,4 +1,7 @@
-"""The project's exception and warning: every error a user can cause is a FairsplineError."""
+"""The project's exception and warning: every error a user can cause is a FairsplineError; a missing
+optional dependency is a :class:`MissingExtraError` that names the extra to install."""
+
+import importlib
 
 
 class FairsplineError(ValueError):
@@ -25,3 +28,32 @@ def one_line(e):
     if isinstance(e, FairsplineError):
         return text or type(e).__name__
     return f"{type(e).__name__}: {text}" if text else type(e).__name__
+
+
+class MissingExtraError(FairsplineError, ImportError):
+    """An optional dependency is not installed.  A FairsplineError (so the doors report it in one line
+    and the CLI exits 2) and an ImportError (so ``except ImportError`` catches it too)."""
+
+
+def require(module, extra, what):
+    """Import ``module`` and return it, or raise :class:`MissingExtraError` naming ``extra``.
+
+    Parameters
+    ----------
+    module : str
+        The module to import (e.g. ``"pyvista"``).
+    extra : str
+        The package extra that installs it, a key of :data:`fairspline.app.extras.EXTRAS`.
+    what : str
+        What needs it, for the message (e.g. ``"--png"``).
+
+    Returns
+    -------
+    module
+    """
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise MissingExtraError(
+            f"{what} needs {module}, which is not installed; install the {extra} extra: pip install fairspline[{extra}]"
+        ) from None

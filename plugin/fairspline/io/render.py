@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.extras import require
+from ..core.errors import require
 from .output import atomic_path
 
 __all__ = ["render_meshes", "plot_curve", "require_backend"]
@@ -18,7 +18,7 @@ __all__ = ["render_meshes", "plot_curve", "require_backend"]
 
 def require_backend(curve=False, what="--png"):
     """Import what the picture needs (matplotlib for a curve plot, pyvista for a mesh render) or raise
-    :class:`fairspline.core.extras.MissingExtraError` naming the ``render`` extra.
+    :class:`fairspline.core.errors.MissingExtraError` naming the ``render`` extra.
 
     Parameters
     ----------
