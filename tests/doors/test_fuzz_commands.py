@@ -5,7 +5,7 @@ every case that ever failed (tests/data/fuzz/), and the pymeshlab door on the cr
 
 Each case must exit 0 with an output that loads, or exit 2 with one line and nothing written; never a
 signal, exit 1, a timeout or a changed input (the script checks each and counts).  The long campaign
-is ``scripts/fuzz`` (README.md, "Untrusted files": its command and counts).
+is ``scripts/fuzz`` (docs/GUIDE.md, "Untrusted files": its command and counts).
 """
 
 import glob
