@@ -1,0 +1,167 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""scripts/bench: 8. dirty scans: face000 at the defaults, occlusion steps and scanner stripes."""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from .common import fmt_t, table
+from .face import _CLEANUP, _MESHLAB_SCRIPT, _POISSON, _timed_process, dihedral_p99, scan_to_surface
+
+
+# ------------------------------------------------------------------------------------------------
+# 8. dirty scans: face000 at the defaults, occlusion steps and scanner stripes
+# ------------------------------------------------------------------------------------------------
+def long_faces(v, f, k=10.0):
+    """Faces with an edge longer than k times the mesh's median edge (ramps bridging depth steps)."""
+    e = np.stack([np.linalg.norm(v[f[:, a]] - v[f[:, b]], axis=1) for a, b in ((0, 1), (1, 2), (2, 0))], 1)
+    return int((e.max(1) > k * np.median(e)).sum())
+
+
+def bench_dirty_face(ctx):
+    """face000 at the defaults (tolerance auto, steps trimmed) beside steps=bridge, MeshLab's clean-up and
+    screened Poisson depth 10, all on the same scan in one run."""
+    import pymeshlab
+    from scipy import ndimage
+
+    from fairspline.core.colour import colorize
+    from fairspline.core.meshtopo import boundary_loops as walk_loops
+    from fairspline.io import read_scan
+    from fairspline.io.sample_data import face000_path
+    from fairspline.scan import grid_from_scan, step_cuts
+
+    path = face000_path()
+    tmp = tempfile.mkdtemp(prefix="fsbench")
+    scan = read_scan(path)
+    sv = scan["vertices"]
+    # the scan's vertices within 3 cells of an occlusion step: where a bridged fit is pulled
+    sg = grid_from_scan(scan)
+    cut = step_cuts(sg.grid, sg.mask)[0]
+    at = np.zeros(sg.mask.shape, bool)
+    at[:-1, :-1] |= cut
+    at[1:, 1:] |= cut
+    near_cells = ndimage.binary_dilation(at, iterations=3)
+    vc = sg.vertex_cell
+    near = np.zeros(len(sv), bool)
+    ok = vc[:, 0] >= 0
+    near[ok] = near_cells[vc[ok, 0], vc[ok, 1]]
+    on_faces = np.zeros(len(sv), bool)
+    on_faces[scan["faces"].ravel()] = True
+    near &= on_faces  # mixed pixels that the scanner left without faces float in the shadow: no one's surface
+    rows, res, views = [], {}, []
+
+    def add(label, t, note, v, f, q):
+        d = scan_to_surface(sv, v, f)
+        dh = dihedral_p99(v, f)
+        lf = long_faces(v, f)
+        res[label] = dict(t=t, d=d, dh=dh, lf=lf)
+        rows.append(
+            (
+                label,
+                fmt_t(t),
+                f"{np.median(d):.4f}",
+                f"{np.percentile(d, 95):.4f}",
+                f"{np.percentile(d[near], 99):.3f}",
+                f"{dh[0]:.2f}",
+                f"{lf}",
+                f"{len(walk_loops(f))}",
+                f"{v.shape[0]:,} / {f.shape[0]:,}",
+                note,
+            )
+        )
+        views.append(dict(vertices=v, faces=f, vertex_colors=colorize(q, 2.0, True)[0], title=label))
+
+    for label, extra in (("fairspline, the defaults", []), ("fairspline, steps=bridge", ["--steps", "bridge"])):
+        out, rep = os.path.join(tmp, f"fair_{len(res)}.ply"), os.path.join(tmp, f"report_{len(res)}.json")
+        cmd = [sys.executable, "-m", "fairspline.doors.cli", "-q", "surface", path, "-o", out, "--report", rep]
+        t, _ = _timed_process([*cmd, "--overwrite", *extra], ctx.reps)
+        with open(rep) as fh:
+            meas = json.load(fh)
+        meas = meas.get("measures", meas)
+        m = read_scan(out)
+        note = (
+            f"segments {meas['segments']}, lambda {meas.get('smoothing', 0):.3g}, noise {meas['noise']:.4f}, "
+            f"{meas.get('steps', 0)} step pairs, {meas.get('step_quads', 0)} quads cut"
+        )
+        add(label, t, note, m["vertices"], m["faces"], np.asarray(m["vertex_properties"]["quality"], float))
+    for label, filt, reps in (
+        ("MeshLab close holes (<=100 edges) + Taubin", _CLEANUP, ctx.reps),
+        ("MeshLab screened Poisson (depth 10)", _POISSON.replace("depth=9", "depth=10"), 1),
+    )[: 1 if ctx.quick else 2]:
+        out = os.path.join(tmp, f"ml_{len(res)}.ply")
+        times = []
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            r = subprocess.run(
+                [sys.executable, "-c", _MESHLAB_SCRIPT.format(filters=filt), path, out], capture_output=True, text=True
+            )
+            times.append(time.perf_counter() - t0)
+            if r.returncode != 0:
+                raise RuntimeError(f"{label} failed: {r.stderr.strip()[-300:]}")
+        ms = pymeshlab.MeshSet()
+        ms.load_new_mesh(out)
+        mm = ms.current_mesh()
+        add(label, statistics.median(times), "", mm.vertex_matrix(), mm.face_matrix(), mm.vertex_scalar_array())
+    ours, ml = res["fairspline, the defaults"], res["MeshLab close holes (<=100 edges) + Taubin"]
+    raw_lf = long_faces(sv, scan["faces"])
+    ctx.target(
+        "face000 defaults: no more faces with an edge over 10x the median edge than the scan has",
+        ours["lf"] <= raw_lf,
+        f"{ours['lf']} (the scan {raw_lf}; steps=bridge {res['fairspline, steps=bridge']['lf']})",
+    )
+    med = np.median(ours["d"]) / np.median(ml["d"])
+    ctx.target(
+        "face000 defaults: median distance <= 1.2x MeshLab clean-up's, p99 dihedral <= 15.0 degrees",
+        med <= 1.2 and ours["dh"][0] <= 15.0,
+        f"median {med:.2f}x ({np.median(ours['d']):.4f} vs {np.median(ml['d']):.4f} mm), "
+        f"p99 dihedral {ours['dh'][0]:.2f} degrees",
+    )
+    sp = res.get("MeshLab screened Poisson (depth 10)")
+    if sp:
+        ctx.target(
+            "face000 defaults (moonshot): median distance and p99 dihedral better than screened Poisson depth 10, "
+            "at a fraction of its time",
+            np.median(ours["d"]) < np.median(sp["d"]) and ours["dh"][0] < sp["dh"][0] and ours["t"] < sp["t"],
+            f"median {np.median(ours['d']):.4f} vs {np.median(sp['d']):.4f} mm, p99 dihedral {ours['dh'][0]:.2f} "
+            f"vs {sp['dh'][0]:.2f}, time {fmt_t(ours['t'])} vs {fmt_t(sp['t'])}",
+        )
+    ctx.render(views, "dirty_face.png", window=(500 * len(views), 560))
+    ctx.section(
+        "Dirty scans",
+        [
+            "### face000 at the defaults: steps and stripes",
+            f"pymeshlab's face000.ply ({sv.shape[0]:,} vertices; its own triangulation has {raw_lf} faces with an "
+            "edge over 10x its median edge). Ours: `python -m fairspline.doors.cli surface face000.ply -o fair.ply` "
+            "(tolerance auto, steps trimmed) and with `--steps bridge`; MeshLab through pymeshlab; every one timed "
+            f"as a whole process (median of {ctx.reps}; Poisson once). Distances: every scan vertex to the result "
+            "(pymeshlab `get_hausdorff_distance`), mm; 'near steps': the scan vertices on the scan's own faces "
+            f"within 3 cells of an occlusion step ({int(near.sum()):,} of them), where a bridged fit is pulled. "
+            "Long faces: faces with an edge over 10x the mesh's "
+            "median edge.",
+            table(
+                (
+                    "Pipeline",
+                    "time (whole process)",
+                    "scan→result median",
+                    "p95",
+                    "p99 near steps",
+                    "p99 dihedral (°)",
+                    "long faces",
+                    "boundary loops",
+                    "vertices / faces",
+                    "notes",
+                ),
+                rows,
+            ),
+            "![face000 at the defaults: trimmed, bridged, MeshLab's clean-up, screened Poisson]"
+            "(docs/bench/dirty_face.png)",
+        ],
+    )
