@@ -316,6 +316,15 @@ def _fit_params(
             label="Smoothing",
             choices=_default_first(SMOOTHING, "auto"),
         ),
+        Param(
+            "robust",
+            "bool",
+            True,
+            "Reject samples the fit cannot explain within the noise (spikes, mixed pixels, outlier points): "
+            "they become unknowns filled by the energy, are counted in the report, and the input is never "
+            "changed. Applies to smoothed approximations; interpolation and smoothing=paper fit every sample.",
+            label="Robust (reject outliers)",
+        ),
     )
 
 
@@ -417,6 +426,13 @@ SURFACE = Filter(
             False,
             "Also add a point layer with the inserted data points.",
             label="Add inserted points layer",
+        ),
+        Param(
+            "rejected_layer",
+            "bool",
+            False,
+            "Also add a point layer with the samples the robust fit rejected (at their measured positions).",
+            label="Add rejected samples layer",
         ),
         Param(
             "control_net_layer", "bool", False, "Also add a layer with the control net.", label="Add control net layer"

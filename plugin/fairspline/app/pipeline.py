@@ -139,9 +139,11 @@ def run_surface(scan, progress=None, **params):
     if p["mode"] == "interpolate":
         fit = interpolate_surface(grid, **kw)
     elif segments is not None:
-        fit = approximate_surface(grid, segments=segments, smoothing=p["smoothing"], **kw)
+        fit = approximate_surface(grid, segments=segments, smoothing=p["smoothing"], robust=p["robust"], **kw)
     else:
-        fit = approximate_surface(grid, tolerance=tolerance, max_segments=cap, smoothing=p["smoothing"], **kw)
+        fit = approximate_surface(
+            grid, tolerance=tolerance, max_segments=cap, smoothing=p["smoothing"], robust=p["robust"], **kw
+        )
     times["fit"] = time.perf_counter() - t1
     _progress(progress, 0.75, "tessellating and colouring")
     t2 = time.perf_counter()
@@ -171,6 +173,9 @@ def run_surface(scan, progress=None, **params):
     layers = [layer]
     if p["inserted_layer"]:
         layers.append(_inserted_layer(fit, mask, fp))
+    rejected = np.zeros((0, 2), np.int64) if getattr(fit, "rejected", None) is None else fit.rejected
+    if p["rejected_layer"]:
+        layers.append({"name": "rejected_samples", "vertices": grid[rejected[:, 0], rejected[:, 1]], "faces": None})
     if p["control_net_layer"]:
         C = fit.surface.coefficients
         layers.append(
@@ -191,6 +196,7 @@ def run_surface(scan, progress=None, **params):
         "inserted_cols": int(len(fit.inserted[1])),
         "filled_samples": int((fp & ~mask).sum()),
         "unknown_cells": fit.filled,
+        "rejected_samples": int(rejected.shape[0]),
         "grid_shape": list(grid.shape[:2]),
         "grid_strategy": sg.strategy,
         "measured_cells": int(mask.sum()),
@@ -452,9 +458,11 @@ def run_curve(scan, progress=None, **params):
     if p["mode"] == "interpolate":
         fit = interpolate_curve(pts, **kw)
     elif p["segments"]:
-        fit = approximate_curve(pts, segments=p["segments"], smoothing=p["smoothing"], **kw)
+        fit = approximate_curve(pts, segments=p["segments"], smoothing=p["smoothing"], robust=p["robust"], **kw)
     else:  # tolerance 0: the points' noise (core.noise)
-        fit = approximate_curve(pts, tolerance=p["tolerance"] or "auto", smoothing=p["smoothing"], **kw)
+        fit = approximate_curve(
+            pts, tolerance=p["tolerance"] or "auto", smoothing=p["smoothing"], robust=p["robust"], **kw
+        )
     n = fit.segments * p["samples"]
     t = np.linspace(0.0, fit.segments, n, endpoint=False) if closed else np.linspace(0.0, fit.segments, n + 1)
     xyz = fit.curve(t)
@@ -482,6 +490,7 @@ def run_curve(scan, progress=None, **params):
         "smoothing": fit.smoothing,
         "points": int(len(pts) - closed),
         "inserted": int(len(fit.inserted)),
+        "rejected": 0 if getattr(fit, "rejected", None) is None else int(len(fit.rejected)),
         "source": source,
         "closed": closed,
         "curvature": field,

@@ -27,6 +27,10 @@ __all__ = ["CurveFit", "interpolate_curve", "approximate_curve"]
 # a smoothed fit takes the coarsest segments (halving from the points' resolution) whose plain least-squares
 # fit is within this share of the tolerance, leaving the rest to lambda
 _RESOLVE = 0.8
+# tolerance="auto" on a curve: the noise estimate plus this many of its standard errors (measured: 7.5 % over
+# 40 seeds of a 400-point curve, 1.5/sqrt(n) for n stencils), so that an estimate low by chance does not
+# make the fit follow the noise
+AUTO_MARGIN = 3.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -45,6 +49,8 @@ class CurveFit:
     tolerance: float | None = None  #: the tolerance met (the estimated noise for tolerance="auto")
     noise: float | None = None  #: the noise estimate, when tolerance="auto" asked for it
     closed: bool = False
+    #: indices of the input points the robust fit rejected as outliers (None: not robust)
+    rejected: np.ndarray | None = None
 
     def to_scipy(self):
         return self.curve.to_scipy()
@@ -322,6 +328,7 @@ def approximate_curve(
     degree=3,
     smoothing="auto",
     closed=False,
+    robust=True,
 ):
     r"""Fair B-spline approximation with additional data points (paper eq. 12-15), or penalised.
 
@@ -354,6 +361,12 @@ def approximate_curve(
         chosen to minimise the energy, and a tolerance gives the least L meeting it while L - 1 does not
         (a bisection followed by steps, as in the paper).  A number :math:`\lambda \ge 0`: the penalised
         fit with that weight, on ``segments`` or on the least segments meeting the tolerance.
+    robust : bool
+        True (default): points the fit cannot explain within the noise (outliers) are rejected and
+        become unknowns, left to the energy as inserted points are (:mod:`fairspline.core.robust`);
+        ``fit.rejected`` lists them and ``rms_error`` counts the kept points.  It applies to the
+        smoothed fits; the paper's formulation (``smoothing="paper"``, or ``segments`` with the default
+        smoothing) fits every point, as interpolation does.
 
     Returns
     -------
@@ -365,6 +378,27 @@ def approximate_curve(
     T. I. Vassilev, eq. (12)-(15) and "Controlling the approximation error"; P. Dierckx, Curve and Surface
     Fitting with Splines (1993), for the smoothing criterion.
     """
+    check = check_smoothing(smoothing)
+    kw = dict(
+        segments=segments,
+        tolerance=tolerance,
+        alpha=alpha,
+        beta=beta,
+        parameterization=parameterization,
+        adp=adp,
+        degree=degree,
+        smoothing=smoothing,
+        closed=closed,
+    )
+    if not robust or check == "paper" or (check == "auto" and segments is not None):
+        return _approximate_curve(points, **kw)
+    from .robust import robust_curve
+
+    return robust_curve(lambda q: _approximate_curve(q, **kw), _point_array(points), tolerance, closed)
+
+
+def _approximate_curve(points, *, segments, tolerance, alpha, beta, parameterization, adp, degree, smoothing, closed):
+    """:func:`approximate_curve` without the robust loop."""
     alpha, beta, degree = _common(alpha, beta, parameterization, degree)
     smoothing = check_smoothing(smoothing)
     pts, owner = _check_points(points, degree + 1)
@@ -391,8 +425,16 @@ def approximate_curve(
             from .noise import estimate_noise_curve
 
             # the estimate is per coordinate: the residual's RMS over the dim coordinates is sqrt(dim) times it
+            from .robust import floored_noise_curve
+
+            # the estimate is read with a margin of AUTO_MARGIN standard errors: the residual of a
+            # penalised fit is a knife edge at the noise (0.95 of it: up to 7 sign changes of curvature on
+            # a curve with 3; 1.0: 3), and a median-based estimate from n stencils errs by 1.5/sqrt(n)
+            margin = 1.0 + AUTO_MARGIN * 1.5 / np.sqrt(max(pts.shape[0] - 7, 1))
             noise, tol = _auto_tolerance(
-                lambda: np.sqrt(pts.shape[1]) * estimate_noise_curve(pts), float(np.linalg.norm(np.ptp(pts, axis=0)))
+                lambda: np.sqrt(pts.shape[1]) * floored_noise_curve(estimate_noise_curve, pts),
+                float(np.linalg.norm(np.ptp(pts, axis=0))),
+                margin,
             )
         else:
             tol = _check_tolerance(tolerance)
@@ -452,9 +494,10 @@ def _smooth_to_tolerance(pts, layout, lo, hi, tol, tolerance, alpha, beta, degre
     return _penalized(pts, layout, L, lam, alpha, beta, degree, owner, closed, **extra)
 
 
-def _auto_tolerance(estimate, extent):
-    """(noise, tolerance) for tolerance="auto": the estimated noise; where the data are too few to estimate
-    it, 0.1 % of the extent (the bounding-box diagonal) with a warning; never 0 (exact data)."""
+def _auto_tolerance(estimate, extent, margin=1.0):
+    """(noise, tolerance) for tolerance="auto": the estimated noise (times ``margin``); where the data are
+    too few to estimate it, 0.1 % of the extent (the bounding-box diagonal) with a warning; never 0
+    (exact data)."""
     try:
         noise = float(estimate())
     except FairsplineError as e:
@@ -464,7 +507,7 @@ def _auto_tolerance(estimate, extent):
             stacklevel=4,
         )
         return None, _check_tolerance(1e-3 * extent)
-    return noise, _check_tolerance(max(noise, 1e-12 * max(extent, 1e-300)))
+    return noise, _check_tolerance(max(margin * noise, 1e-12 * max(extent, 1e-300)))
 
 
 def _integral(x):

@@ -225,11 +225,12 @@ class PenalizedGrid:
             lo, hi = (mid, hi) if rise(np.exp(mid)) < need else (lo, mid)
         return float(np.exp(0.5 * (lo + hi)))
 
-    def masked_median(self, V, known):
-        """Median distance from the ``known`` cells to the surface, and the residual sum of squares there."""
+    def masked_median(self, V, known, judged=None):
+        """Median distance from the ``judged`` cells (default: the ``known`` ones) to the surface, and the
+        residual sum of squares over the ``known`` cells."""
         R = self.surface_values(np.ascontiguousarray(np.moveaxis(V, 2, 0))) - self.Zc
-        d2 = np.einsum("kij,kij->ij", R, R)[known]
-        return float(np.sqrt(np.median(d2))), float(d2.sum())
+        d2 = np.einsum("kij,kij->ij", R, R)
+        return float(np.sqrt(np.median(d2[known if judged is None else judged]))), float(d2[known].sum())
 
     def masked_rss(self, V, known):
         """Residual sum of squares over the ``known`` cells for control points V (nu, nv, dim)."""

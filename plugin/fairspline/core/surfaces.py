@@ -81,6 +81,8 @@ class SurfaceFit:
     smoothing: float = 0.0  #: lambda of the penalised fit (0: the paper's formulation)
     tolerance: float | None = None  #: the tolerance met (the estimated noise for tolerance="auto")
     noise: float | None = None  #: the noise estimate, when tolerance="auto" asked for it
+    #: (k, 2) row and column of the measured cells the robust fit rejected as outliers (None: not robust)
+    rejected: np.ndarray | None = None
 
     def to_scipy(self):
         return self.surface.to_scipy()
@@ -325,6 +327,7 @@ def approximate_surface(
     degree=3,
     max_segments=None,
     smoothing="auto",
+    robust=True,
 ):
     r"""Fair least-squares tensor-product approximation with additional data points.
 
@@ -345,7 +348,51 @@ def approximate_surface(
       least segments (as for ``"paper"``) meeting the tolerance.
 
     ``max_segments=(Lu, Lv)`` bounds the segments (by default the grid's resolution).
+
+    ``robust`` (default True): measured cells the fit cannot explain within the noise (spikes, mixed
+    pixels) are rejected and become unknowns that the energy fills, like missing cells
+    (:mod:`fairspline.core.robust`); ``fit.rejected`` lists them, ``rms_error`` counts the kept cells.
+    It applies to the smoothed fits; the paper's formulation (``smoothing="paper"``, or ``segments``
+    with the default smoothing) is the paper's fit of every measured cell, as is interpolation.
     """
+    check = check_smoothing(smoothing)
+    paper = check == "paper" or (check == "auto" and segments is not None)
+    kw = dict(
+        segments=segments,
+        tolerance=tolerance,
+        alpha=alpha,
+        beta=beta,
+        parameterization=parameterization,
+        adp=adp,
+        energy=energy,
+        degree=degree,
+        max_segments=max_segments,
+        smoothing=smoothing,
+    )
+    if not robust or paper:
+        return _approximate_surface(grid, mask=mask, **kw)
+    from .robust import robust_surface
+
+    g, m = _check_grid(grid, mask, 2)
+    return robust_surface(lambda mm: _approximate_surface(g, mask=mm, **kw), g, m, tolerance)
+
+
+def _approximate_surface(
+    grid,
+    *,
+    mask,
+    segments,
+    tolerance,
+    alpha,
+    beta,
+    parameterization,
+    adp,
+    energy,
+    degree,
+    max_segments,
+    smoothing,
+):
+    """:func:`approximate_surface` without the robust loop."""
     g, m, a, b, d = _common(grid, mask, alpha, beta, parameterization, energy, degree, True)
     smoothing = check_smoothing(smoothing)
     if (segments is None) == (tolerance is None):
@@ -369,8 +416,9 @@ def approximate_surface(
     if tolerance is not None:
         if isinstance(tolerance, str) and tolerance.strip().lower() == "auto":
             from .noise import estimate_noise_grid
+            from .robust import floored_noise_grid
 
-            noise, tol = _auto_tolerance(lambda: estimate_noise_grid(g, m), _extent(g, m))
+            noise, tol = _auto_tolerance(lambda: floored_noise_grid(estimate_noise_grid, g, m), _extent(g, m))
             if noise is not None:
                 median_target = AUTO_MEDIAN * 0.6745 * noise
         else:
@@ -430,7 +478,7 @@ def approximate_surface(
             def fit(lam):
                 V, ss = pg.fit(lam, rtol=1e-8, rss=known.all() and median is None)  # to 1e-8: enough to place lambda
                 if median is not None:
-                    med, r = pg.masked_median(V, known)
+                    med, r = pg.masked_median(V, known, judged)
                     return (V, r), med
                 r = rss(pg, V, t_u, t_v, ss)
                 return (V, ss), (ss if r is None else r)
@@ -455,6 +503,7 @@ def approximate_surface(
             return pg, V, t_u, t_v, lam, ss
 
         if median_target is not None:
+            judged = _not_planar(filled, known)
             # tolerance="auto": the fit whose median distance to the measured cells is AUTO_MEDIAN times the
             # noise's, found on half the resolution first for the RMS that then picks the segments
             half = (max(1, hi[0] // 2), max(1, hi[1] // 2))
@@ -479,6 +528,23 @@ def approximate_surface(
         return result(pg, V, t_u, t_v, smoothing, ss)
 
     return _least_segments_search(fixed, hi, full, tol, tolerance)
+
+
+def _not_planar(Z, known):
+    """The known cells that count in the median of tolerance="auto": all but those whose 3 x 3 neighbourhood is
+    exactly planar (every second difference 0, as on a quantised image's constant background), where any
+    fair fit is exact, so that a flat background half the grid wide cannot decide the median alone."""
+    if min(known.shape) < 3:
+        return known
+    tiny = 1e-12 * max(float(np.abs(Z[known]).max()), 1e-300)
+    flat = np.zeros(known.shape, bool)
+    c = (slice(1, -1), slice(1, -1))
+    du = np.abs(Z[2:, 1:-1] - 2 * Z[1:-1, 1:-1] + Z[:-2, 1:-1]).max(axis=2) <= tiny
+    dv = np.abs(Z[1:-1, 2:] - 2 * Z[1:-1, 1:-1] + Z[1:-1, :-2]).max(axis=2) <= tiny
+    around = known[2:, 1:-1] & known[:-2, 1:-1] & known[1:-1, 2:] & known[1:-1, :-2] & known[c]
+    flat[c] = du & dv & around
+    out = known & ~flat
+    return out if out.sum() >= 16 else known
 
 
 def _extent(g, m):

@@ -1,0 +1,611 @@
+r"""Robust fitting: samples the fit cannot explain within the noise are rejected and become unknowns.
+
+A spike of a range scan (a mixed pixel, a specular return) or an outlier point of a curve pulls a
+least-squares fit towards it: the fit bends to meet it, and a tolerance met in RMS lets the outliers
+choose the segments.  Here a sample whose distance to the fit exceeds :data:`REJECT` times the robust
+scale of the residuals is *rejected*: it is left out of the data term and treated as a missing sample,
+so that the energy decides the fit there -- the paper's additional data points, applied to bad data.
+This is iteratively reweighted least squares with 0/1 weights (a skipped estimator, the limit of
+Tukey's bisquare with a hard cut), on the same solves as the plain fit:
+
+1. **A robust first estimate**, so that a spike cannot pull the fit it is judged by: a Hampel
+   identifier (the sample against the median of its neighbours, projected onto the local normal, in
+   units of the larger of the noise and the neighbours' own spread about that median), on the grid's
+   lattice (the 8 neighbours) or along the curve (:data:`CURVE_WINDOW` each side).  Where neighbours
+   disagree among themselves (a depth step, a crease, a silhouette) the spread is large and nothing is
+   rejected: only samples out of line with consistent neighbours are.
+2. **The fit** with the suspects as unknowns (masked cells, or points left out of the curve's data).
+3. **The residual test**: :math:`|r_i| > c\,s` with :math:`s = \mathrm{median}_i |r_i| / 0.6745` over
+   the samples (the MAD about zero) and :math:`c` = :data:`REJECT`; on a grid :math:`r_i` is how far a
+   cell's residual stands out from its neighbours' (:func:`isolated_residuals`), judged where the
+   neighbours' residuals agree.  If the fit used no sample the test rejects, that is the fit (the
+   suspects it would explain stay unknowns: restoring them would cost a fit and change little);
+   otherwise step 2 is repeated with the test's set, what an earlier test rejected kept (at most
+   :data:`MAX_ROUNDS` fits for a curve, :data:`GRID_ROUNDS` for a grid, whose fits are costly).
+
+On Gaussian noise the test rejects a sample with probability :math:`P(|z| > c) \approx 2\cdot10^{-9}`
+for one normal component (:math:`c = 6`); a residual with d independent components has a larger median
+(1.18 sigma for two, 1.54 for three), which only lowers that rate.  The input is never changed:
+the fit reports the rejected samples.
+
+References
+----------
+F. R. Hampel, *The influence curve and its role in robust estimation*, JASA 69 (1974) 383-393.
+P. J. Huber and E. M. Ronchetti, *Robust Statistics*, 2nd ed., Wiley 2009, ch. 7 (M-estimators, IRLS).
+P. J. Rousseeuw and C. Croux, JASA 88 (1993) 1273-1283 (the MAD as a robust scale).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+from .errors import FairsplineError, FairsplineWarning
+
+__all__ = [
+    "REJECT",
+    "MAX_ROUNDS",
+    "GRID_ROUNDS",
+    "FAR",
+    "HAMPEL",
+    "CURVE_WINDOW",
+    "CURVE_HAMPEL",
+    "grid_suspects",
+    "curve_suspects",
+    "residual_outliers",
+    "rejection_loop",
+    "isolated_residuals",
+    "lattice_normals",
+    "notice_low_tolerance",
+    "floored_noise_grid",
+    "floored_noise_curve",
+    "robust_surface",
+    "robust_curve",
+    "quantisation_step",
+    "quantisation_floor",
+]
+
+#: A sample is rejected when its residual exceeds this many robust standard deviations of the residuals.
+REJECT = 6.0
+#: A first-estimate suspect: its normal deviation from the neighbours' median exceeds this many times the
+#: larger of the noise and the neighbours' own spread (loose: the residual test has the last word).
+HAMPEL = 8.0
+#: A cell is also a suspect when it is farther from its neighbours' median than this many times their own
+#: distances from that median (about the lattice spacing, on a smooth surface).
+FAR = 5.0
+#: The same for a curve's points, whose deviation is a whole vector (its median over d = 2 noisy
+#: coordinates is 1.18 sigma, so 5 scales are 8.7 sigma: a Gaussian point passes with probability 1 - 3e-17).
+CURVE_HAMPEL = 5.0
+#: Fits of a grid at most: 1, the first estimate decides.  On face000 with 386 spikes it finds every one (and 27
+#: of 85,849 cells on the clean scan); each further round found a few cells at the footprint's rim and cost a
+#: whole fit (4 rounds: 3x the time), against a target of 1.5x.
+GRID_ROUNDS = 1
+#: Fits at most (the first estimate's, then one per change of the rejected set).
+MAX_ROUNDS = 4
+#: Points on each side of a curve point that its first-estimate median is taken over.
+CURVE_WINDOW = 4
+# the MAD of a standard normal: median |z| = 0.6745
+_MAD = 0.6744897501960817
+
+
+def _nanmedian_stack(stack):
+    """Median along axis 0 ignoring NaN (NaN where all are): a sort, NaN last, and the middle of the finite
+    ones -- many times faster than ``np.nanmedian`` on a few values per cell."""
+    srt = np.sort(stack, axis=0)
+    count = np.isfinite(srt).sum(axis=0)
+    lo = np.maximum(count - 1, 0) // 2
+    hi = count // 2
+    a = np.take_along_axis(srt, lo[None], axis=0)[0]
+    b = np.take_along_axis(srt, np.minimum(hi, srt.shape[0] - 1)[None], axis=0)[0]
+    out = 0.5 * (a + b)
+    out[count == 0] = np.nan
+    return out
+
+
+def _neighbours(X, ring):
+    """The 3 x 3 neighbourhoods of a (nu, nv, ...) array padded with NaN: (8 or 9, nu, nv, ...)."""
+    nu, nv = X.shape[:2]
+    pad = ((1, 1), (1, 1)) + ((0, 0),) * (X.ndim - 2)
+    P = np.pad(X, pad, constant_values=np.nan)
+    return np.stack(
+        [P[1 + a : 1 + a + nu, 1 + b : 1 + b + nv] for a in (-1, 0, 1) for b in (-1, 0, 1) if a or b or not ring]
+    )
+
+
+def _tangent(M, axis):
+    """Central differences of M along ``axis``, one-sided where a side is missing (NaN)."""
+    P = np.pad(M, [(1, 1) if a == axis else (0, 0) for a in range(M.ndim)], constant_values=np.nan)
+    n = M.shape[axis]
+    nxt, prv = np.take(P, range(2, n + 2), axis=axis), np.take(P, range(0, n), axis=axis)
+    t = nxt - prv
+    t = np.where(np.isnan(t), nxt - M, t)
+    return np.where(np.isnan(t), M - prv, t)
+
+
+def grid_suspects(grid, mask, noise, looseness=1.0):
+    r"""Cells out of line with their 8 lattice neighbours (a Hampel identifier on the lattice).
+
+    For each measured cell p: the median :math:`\tilde q` of its measured neighbours :math:`q_k` (per
+    coordinate), the normal n of the lattice tangents of the 3 x 3 median grid M,
+    :math:`(M_{i+1,j} - M_{i-1,j}) \times (M_{i,j+1} - M_{i,j-1})` (one-sided at the rim; the medians
+    keep a spike, or two side by side, from tilting it), the deviation
+    :math:`d = |(p - \tilde q) \cdot n|` and the spread
+    :math:`s = \mathrm{median}_k |(q_k - \tilde q) \cdot n|`.  The cell is a suspect when
+    :math:`d > H \max(\sigma, s / 0.6745)`, H = :data:`HAMPEL`, judged where at least 6 neighbours are
+    measured; or, with at least 3, when :math:`|p - \tilde q|` exceeds :data:`FAR` times the median of
+    :math:`|q_k - \tilde q|` (about the lattice spacing; a step's height where the neighbourhood spans
+    one), which catches spikes on the rim and those along a grazing ray.  Run twice, the first round's
+    suspects left out of the second's neighbourhoods, so that a spike next to a spike is caught.
+
+    Parameters
+    ----------
+    grid : (nu, nv, 3) ndarray
+    mask : (nu, nv) bool ndarray
+        True where measured.
+    noise : float
+        The noise's standard deviation along the normal (:func:`~fairspline.core.noise.estimate_noise_grid`).
+    looseness : float
+        Divides both thresholds (2: the loose test that admits a cell to the residual test).
+
+    Returns
+    -------
+    (nu, nv) bool ndarray
+        True at the suspects (always measured cells).
+    """
+    g = np.asarray(grid, float)
+    m = np.asarray(mask, bool)
+    out = np.zeros(m.shape, bool)
+    if g.ndim != 3 or g.shape[2] != 3 or min(m.shape) < 3 or not noise > 0:
+        return out
+    for _ in range(2):
+        live = m & ~out
+        found = _grid_round(g, live, noise, HAMPEL / looseness, FAR / looseness) & live
+        if not (found & ~out).any():
+            break
+        out |= found
+    return out
+
+
+def _grid_round(g, m, noise, hampel, far_factor):
+    G = np.where(m[..., None], g, np.nan)
+    # the normal from the lattice tangents of the 3 x 3 median grid: neither a spike nor a pair of them
+    # tilts it, and it exists along the footprint's rim (one-sided tangents)
+    M = _nanmedian_stack(_neighbours(G, ring=False))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n = np.cross(_tangent(M, 0), _tangent(M, 1))
+        nn = np.linalg.norm(n, axis=-1)
+        n = n / nn[..., None]
+        nb = _neighbours(G, ring=True)
+        count = np.isfinite(nb[..., 0]).sum(axis=0)
+        med = _nanmedian_stack(nb)
+        dev = G - med
+        d = np.abs(np.einsum("ijk,ijk->ij", dev, n))
+        s = _nanmedian_stack(np.abs(np.einsum("aijk,ijk->aij", nb - med, n))) / _MAD
+        normal = (count >= 6) & (nn > 0) & (d > hampel * np.maximum(noise, s))
+        # anywhere (the rim too, where a one-sided median sits off a strongly curved surface, and at grazing
+        # angles, where a spike along the ray is nearly tangential): farther from the neighbours' median
+        # than FAR times their own distances from it (the lattice spacing, or a step's height)
+        spacing = _nanmedian_stack(np.sqrt(np.einsum("aijk,aijk->aij", nb - med, nb - med)))
+        far = (count >= 3) & (np.sqrt(np.einsum("ijk,ijk->ij", dev, dev)) > far_factor * np.maximum(spacing, noise))
+        return m & (normal | far)
+
+
+def curve_suspects(points, noise):
+    r"""Points out of line with their neighbours along the curve (a Hampel identifier).
+
+    For point i the neighbours are the :data:`CURVE_WINDOW` (w) points on each side (a window shifted
+    inwards near the ends); its deviation is :math:`D_i = |p_i - 	ilde q_i|`, :math:`	ilde q_i` their
+    median per coordinate.  The whole vector counts, not only its normal part: a point thrown along the
+    curve by several spacings is out of order, and a fit through it makes a hairpin.  The scale is the
+    median of D over the curve, / 0.6745, at least the noise; a point is a suspect when :math:`D_i`
+    exceeds :data:`CURVE_HAMPEL` scales.  The w points at either end are left to the residual test (a
+    window shifted inwards is biased there).  Run twice, the first round's suspects left out of the
+    second.
+
+    Parameters
+    ----------
+    points : (m, dim) ndarray
+    noise : float
+        The noise's per-coordinate standard deviation (:func:`~fairspline.core.noise.estimate_noise_curve`).
+
+    Returns
+    -------
+    (m,) bool ndarray
+    """
+    p = np.asarray(points, float)
+    m = p.shape[0]
+    w = CURVE_WINDOW
+    out = np.zeros(m, bool)
+    if m < 4 * w + 1 or not noise > 0:
+        return out
+    for _ in range(2):
+        found = _curve_round(p, ~out, noise, w)
+        if not (found & ~out).any():
+            break
+        out |= found
+    return out
+
+
+def _window(k, w):
+    """(2w, k) indices of the w neighbours on each side of each of k points (shifted inwards at the ends,
+    never the point itself)."""
+    centre = np.clip(np.arange(k), w, k - 1 - w)
+    offs = np.concatenate([np.arange(-w, 0), np.arange(1, w + 1)])
+    nbi = centre[None, :] + offs[:, None]
+    return np.where(nbi == np.arange(k)[None, :], centre[None, :], nbi)
+
+
+def _curve_round(p, live, noise, w):
+    idx = np.flatnonzero(live)
+    q = p[idx]
+    k = idx.size
+    out = np.zeros(p.shape[0], bool)
+    if k < 4 * w + 1:
+        return out
+    dev = q - np.median(q[_window(k, w)], axis=0)
+    D = np.sqrt(np.einsum("ij,ij->i", dev, dev))
+    D[:w] = D[k - w :] = 0.0  # a window shifted inwards is biased at the ends: the residual test judges them
+    scale = max(float(np.median(D[w : k - w])) / _MAD, noise)
+    out[idx[D > CURVE_HAMPEL * scale]] = True
+    return out
+
+
+def residual_outliers(distances, floor=0.0):
+    r"""Samples whose residual exceeds :data:`REJECT` robust standard deviations of all the residuals.
+
+    Parameters
+    ----------
+    distances : (k,) array_like
+        Distances of the samples (kept and rejected alike) to the fit.
+    floor : float
+        The least scale (the data's noise, or a share of its extent): residuals of a near-exact fit are
+        rounding, not outliers.
+
+    Returns
+    -------
+    rejected : (k,) bool ndarray
+    scale : float
+        :math:`s = \mathrm{median}|r| / 0.6745`.
+    """
+    r = np.asarray(distances, float)
+    if r.size == 0:
+        return np.zeros(0, bool), 0.0
+    s = max(float(np.median(r)) / _MAD, float(floor))
+    if not s > 0:  # an exact fit of most samples: only what is off it by more than rounding is an outlier
+        s = 1e-12 * max(float(np.max(r)), 1e-300)
+    return r > REJECT * s, s
+
+
+def isolated_residuals(residual, mask):
+    r"""How far each cell's residual vector stands out from its neighbours':
+    :math:`e = |r - \mathrm{median}_k r_k|` over the measured ones of its 8 lattice neighbours (|r| where
+    it has fewer than 3), and the neighbours' own spread :math:`\mathrm{median}_k |r_k - \mathrm{median}\,r|`.
+
+    A spike leaves a residual its neighbours do not share; detail the fit smooths away (a crease, a
+    fold, the scanner's stripes) and the fit's ramp across a depth step leave residuals that whole
+    neighbourhoods share, which this does not count as outliers.
+
+    Parameters
+    ----------
+    residual : (nu, nv, dim) ndarray
+        Data minus fit at every cell (unused where ``mask`` is False).
+    mask : (nu, nv) bool ndarray
+
+    Returns
+    -------
+    e, spread : (nu, nv) ndarray
+    """
+    R = np.where(mask[..., None], residual, np.nan)
+    nb = _neighbours(R, ring=True)
+    count = np.isfinite(nb[..., 0]).sum(axis=0)
+    med = _nanmedian_stack(nb)
+    med[count < 3] = 0.0
+    e = R - med
+    spread = _nanmedian_stack(np.sqrt(np.einsum("aijk,aijk->aij", nb - med, nb - med)))
+    spread[count < 3] = 0.0
+    return np.sqrt(np.einsum("ijk,ijk->ij", e, e)), spread
+
+
+def rejection_loop(fit, distances, first, sample_count, floor=0.0, limit=0.25, eligible=None, rounds=None, clear=1.0):
+    """The skipped-estimator iteration of this module's docstring.
+
+    Parameters
+    ----------
+    fit : callable
+        ``fit(rejected)`` -> a fit with the samples where ``rejected`` (bool, one per sample) is True
+        left out.
+    distances : callable
+        ``distances(result)`` -> (k,) distance of every sample to that fit, or (distances, eligible):
+        with the samples the test may reject at this fit.
+    first : (k,) bool ndarray
+        The first estimate's suspects.
+    sample_count : int
+        k.
+    floor : float
+        The least residual scale (:func:`residual_outliers`).
+    eligible : (k,) bool ndarray, optional
+        The samples the residual test may reject (all by default); the scale is taken over all.
+    rounds : int, optional
+        Fits at most (default :data:`MAX_ROUNDS`; 1: the first estimate decides).
+    clear : float
+        A refit is made only for a sample beyond ``clear`` times the threshold.
+    limit : float
+        The largest share of the samples that may be rejected: a test that would reject more is not
+        finding outliers but a model that does not fit (too few segments, a wrong tolerance), so the
+        previous set is kept.
+
+    Returns
+    -------
+    result, rejected : the last fit and the samples it left out.
+    """
+    rejected = np.asarray(first, bool).copy()
+    if rejected.sum() > limit * sample_count:
+        rejected[:] = False
+    result = fit(rejected)
+    seen = {rejected.tobytes()}
+    for _ in range((MAX_ROUNDS if rounds is None else rounds) - 1):
+        stat = distances(result)
+        stat, ok = stat if isinstance(stat, tuple) else (stat, eligible)
+        new, scale = residual_outliers(stat, floor)
+        if ok is not None:
+            new &= ok
+        # refit only when the fit used a sample it clearly cannot explain (``clear`` times the threshold): one
+        # near the threshold moves the fit by a fraction of the noise, and a refit costs a whole fit.
+        # Suspects the fit would explain (the first estimate is loose) stay out, for the same reason
+        used = new & ~rejected & (stat > clear * REJECT * scale)
+        if not used.any() or new.sum() > limit * sample_count or new.tobytes() in seen:
+            break
+        new |= rejected & ~first  # a sample rejected by a residual test stays rejected (no cycles)
+        rejected = new
+        seen.add(new.tobytes())
+        result = fit(rejected)
+    return result, rejected
+
+
+def quantisation_step(values, max_samples=200_000):
+    """The quantisation step of a set of numbers, or 0 when they are not quantised.
+
+    Values are quantised when they take few distinct values (at most a quarter of the samples) and
+    every gap between consecutive distinct values is a whole multiple (to 0.1 %) of the smallest.
+
+    Parameters
+    ----------
+    values : array_like
+        Finite numbers (one coordinate of the measured samples).
+    max_samples : int
+        Larger inputs are read at an even stride.
+
+    Returns
+    -------
+    float
+        The step q (> 0), or 0.0.
+    """
+    v = np.asarray(values, float).ravel()
+    if v.size > max_samples:
+        v = v[:: -(-v.size // max_samples)]
+    u = np.unique(v)
+    if u.size < 2 or u.size > v.size // 4:
+        return 0.0
+    d = np.diff(u)
+    q = float(d.min())
+    if not q > 0 or q <= 1e-12 * max(float(np.abs(u).max()), 1e-300):
+        return 0.0
+    ratio = d / q
+    if np.max(np.abs(ratio - np.round(ratio))) > 1e-3:
+        return 0.0
+    return q
+
+
+def quantisation_floor(samples, normals=None):
+    r"""The noise floor of quantised samples: :math:`\sigma_q = \sqrt{\sum_c q_c^2 \overline{n_c^2}} / \sqrt{12}`.
+
+    Rounding coordinate c to a step :math:`q_c` adds an error uniform on :math:`[-q_c/2, q_c/2]`, of
+    variance :math:`q_c^2/12`; along a unit normal n its share is :math:`n_c^2 q_c^2 / 12`.  A
+    difference-based estimate cannot see it where the values repeat exactly (a flat background: the
+    differences vanish), so ``tolerance="auto"`` never takes less than this.
+
+    Parameters
+    ----------
+    samples : (k, dim) array_like
+        The measured samples.
+    normals : (j, dim) array_like, optional
+        Unit normals at (some of) the samples; their mean squares weigh the coordinates.  Without them
+        each coordinate weighs 1/dim: the floor is then per coordinate, as a curve's noise estimate is.
+
+    Returns
+    -------
+    floor : float
+        :math:`\sigma_q` (0 when no coordinate is quantised).
+    steps : list of float
+        The step of each coordinate (0 where not quantised).
+    """
+    s = np.asarray(samples, float)
+    if s.ndim != 2 or s.shape[0] < 2:
+        raise FairsplineError(f"samples has shape {s.shape}; give a (k, dim) array of at least 2 samples")
+    steps = [quantisation_step(s[:, c]) for c in range(s.shape[1])]
+    if normals is None:
+        w = np.full(s.shape[1], 1.0 / s.shape[1])
+    else:
+        n = np.asarray(normals, float)
+        w = np.mean(n * n, axis=0) if n.size else np.ones(s.shape[1])
+    floor = float(np.sqrt(sum(wc * q * q for wc, q in zip(w, steps)) / 12.0))
+    return floor, steps
+
+
+def lattice_normals(grid, mask, max_samples=100_000):
+    """Unit normals :math:`(p_{i+1,j} - p_{i-1,j}) \\times (p_{i,j+1} - p_{i,j-1})` at measured cells whose
+    four lattice neighbours are measured (an even subsample of at most ``max_samples``), (j, 3)."""
+    g = np.asarray(grid, float)
+    m = np.asarray(mask, bool)
+    if min(m.shape) < 3:
+        return np.zeros((0, 3))
+    ok = m[1:-1, 1:-1] & m[2:, 1:-1] & m[:-2, 1:-1] & m[1:-1, 2:] & m[1:-1, :-2]
+    i, j = np.nonzero(ok)
+    if i.size > max_samples:
+        keep = slice(None, None, -(-i.size // max_samples))
+        i, j = i[keep], j[keep]
+    i, j = i + 1, j + 1
+    n = np.cross(g[i + 1, j] - g[i - 1, j], g[i, j + 1] - g[i, j - 1])
+    nn = np.linalg.norm(n, axis=1)
+    return n[nn > 0] / nn[nn > 0, None]
+
+
+def notice_low_tolerance(tol, noise, what):
+    """One notice when a tolerance the user gave is below the estimated noise."""
+    if noise is not None and noise > 0 and tol < noise:
+        warnings.warn(
+            f"tolerance {tol:.3g} is below the {what}'s estimated noise ({noise:.3g}): the fit will follow "
+            f"the noise (and any outliers); give tolerance='auto' or a larger tolerance for a fair fit",
+            FairsplineWarning,
+            stacklevel=4,
+        )
+
+
+def floored_noise_grid(estimate, grid, mask):
+    """The grid's noise for ``tolerance="auto"``: ``estimate(grid, mask)``, at least the quantisation floor
+    (:func:`quantisation_floor` with the lattice normals), with one notice when the floor decides."""
+    g, m = np.asarray(grid, float), np.asarray(mask, bool)
+    floor, steps = quantisation_floor(g[m], lattice_normals(g, m))
+    try:
+        sigma = float(estimate(g, m))
+    except FairsplineError:
+        if not floor > 0:
+            raise
+        sigma = 0.0
+    if floor > sigma:
+        _notice_floor(sigma, floor, steps)
+        return floor
+    return sigma
+
+
+def floored_noise_curve(estimate, points):
+    """A curve's per-coordinate noise for ``tolerance="auto"``: ``estimate(points)``, at least the
+    quantisation floor, with one notice when the floor decides."""
+    p = np.asarray(points, float)
+    floor, steps = quantisation_floor(p)
+    try:
+        sigma = float(estimate(p))
+    except FairsplineError:
+        if not floor > 0:
+            raise
+        sigma = 0.0
+    if floor > sigma:
+        _notice_floor(sigma, floor, steps)
+        return floor
+    return sigma
+
+
+def _notice_floor(sigma, floor, steps):
+    shown = ", ".join(f"{q:.3g}" for q in steps)
+    warnings.warn(
+        f"tolerance='auto': the values are quantised (steps {shown} per coordinate) and the lattice "
+        f"differences see noise {sigma:.3g} only; using the quantisation's noise {floor:.3g} "
+        f"(step / sqrt(12)) instead",
+        FairsplineWarning,
+        stacklevel=5,
+    )
+
+
+def _given_tolerance(tolerance):
+    """The tolerance as a number when the user gave one (None for "auto", None or a bad value, which the
+    fit itself reports)."""
+    if tolerance is None or isinstance(tolerance, str):
+        return None
+    try:
+        return float(tolerance)
+    except (TypeError, ValueError):
+        return None
+
+
+def robust_surface(fit, grid, mask, tolerance, rounds=None):
+    """The robust fit of a grid (this module's docstring): ``fit(mask)`` is the plain fit with the cells
+    where ``mask`` is False unknown; ``rounds`` fits at most (default :data:`GRID_ROUNDS`).  Returns that
+    fit, with ``rejected`` = (k, 2) rows and columns."""
+    import dataclasses
+
+    from .noise import estimate_noise_grid
+    from .solvers import _row_chunks
+
+    g, m = grid, mask
+    try:
+        noise = estimate_noise_grid(g, m)
+    except FairsplineError:
+        noise = 0.0
+    floor, _ = quantisation_floor(g[m], lattice_normals(g, m))
+    sigma = max(noise, floor)
+    given = _given_tolerance(tolerance)
+    if given is not None:
+        notice_low_tolerance(given, sigma, "grid")
+    pts = g[m]
+    extent = float(np.linalg.norm(pts.max(0) - pts.min(0))) or 1.0
+    del pts
+    cells = np.argwhere(m)
+    first = grid_suspects(g, m, sigma)[m]
+    # the residual test judges only cells out of line with their neighbours in the data too (the loose
+    # test): a real scan's fair fit leaves large residuals that whole regions share (a fold, hair, the
+    # ramp across a depth step: 1 % of face000's cells beyond 20 robust deviations), and those are not
+    # outliers
+    loose = grid_suspects(g, m, sigma, looseness=2.0)[m] if (rounds or GRID_ROUNDS) > 1 else None
+
+    def run(rej):
+        mm = m.copy()
+        mm[cells[rej, 0], cells[rej, 1]] = False
+        return fit(mm)
+
+    def distances(f):
+        u, v = f.parameters
+        res = np.full(g.shape, np.nan)
+        for rows in _row_chunks(m.shape):
+            res[rows] = g[rows] - f.surface(u[rows], v)
+        e, spread = isolated_residuals(res, m)
+        # judged only where the neighbours' residuals agree among themselves (a spike in a smooth residual)
+        return e[m], loose & (e[m] > REJECT * spread[m] / _MAD)
+
+    result, rej = rejection_loop(
+        run, distances, first, cells.shape[0], max(sigma, 1e-9 * extent), rounds=rounds or GRID_ROUNDS
+    )
+    return dataclasses.replace(result, rejected=cells[rej])
+
+
+def robust_curve(fit, points, tolerance, closed=False):
+    """The robust fit of a curve: ``fit(points)`` is the plain fit of a subset of the points (in order).
+    Returns that fit with ``parameters`` for every input point (a rejected point's interpolated by index
+    between its kept neighbours') and ``rejected`` = the indices of the rejected points."""
+    import dataclasses
+
+    from .noise import estimate_noise_curve
+
+    p = np.asarray(points, float)
+    k = p.shape[0]
+    try:
+        noise = estimate_noise_curve(p)
+    except FairsplineError:
+        noise = 0.0
+    floor, _ = quantisation_floor(p) if k >= 2 else (0.0, [])
+    sigma = max(noise, floor)
+    given = _given_tolerance(tolerance)
+    if given is not None:
+        notice_low_tolerance(given, np.sqrt(p.shape[1]) * sigma, "curve")
+    extent = float(np.linalg.norm(np.ptp(p, axis=0))) or 1.0
+    first = curve_suspects(p, sigma)
+    index = np.arange(k)
+
+    def params(f, rej):
+        keep = index[~rej]
+        t = np.asarray(f.parameters, float)
+        if not rej.any():
+            return t
+        return np.interp(index, keep, t)  # a rejected point's parameter between its kept neighbours'
+
+    def run(rej):
+        f = fit(p[~rej])
+        return f, params(f, rej)
+
+    def distances(ft):
+        f, t = ft
+        res = p - f.curve(t)
+        return np.sqrt(np.einsum("ij,ij->i", res, res))
+
+    (result, t), rej = rejection_loop(run, distances, first, k, max(sigma, 1e-9 * extent))
+    return dataclasses.replace(result, parameters=t, rejected=np.flatnonzero(rej))
