@@ -466,26 +466,20 @@ def floored_noise_grid(estimate, grid, mask):
     """The grid's noise for ``tolerance="auto"``: ``estimate(grid, mask)``, at least the quantisation floor
     (:func:`quantisation_floor` with the lattice normals), with one notice when the floor decides."""
     g, m = np.asarray(grid, float), np.asarray(mask, bool)
-    floor, steps = quantisation_floor(g[m], lattice_normals(g, m))
-    try:
-        sigma = float(estimate(g, m))
-    except FairsplineError:
-        if not floor > 0:
-            raise
-        sigma = 0.0
-    if floor > sigma:
-        _notice_floor(sigma, floor, steps)
-        return floor
-    return sigma
+    return _floored(lambda: estimate(g, m), *quantisation_floor(g[m], lattice_normals(g, m)))
 
 
 def floored_noise_curve(estimate, points):
     """A curve's per-coordinate noise for ``tolerance="auto"``: ``estimate(points)``, at least the
     quantisation floor, with one notice when the floor decides."""
     p = np.asarray(points, float)
-    floor, steps = quantisation_floor(p)
+    return _floored(lambda: estimate(p), *quantisation_floor(p))
+
+
+def _floored(estimate, floor, steps):
+    """max(estimate(), floor), the floor also standing in when the estimate fails, with the notice."""
     try:
-        sigma = float(estimate(p))
+        sigma = float(estimate())
     except FairsplineError:
         if not floor > 0:
             raise
@@ -503,7 +497,7 @@ def _notice_floor(sigma, floor, steps):
         f"differences see noise {sigma:.3g} only; using the quantisation's noise {floor:.3g} "
         f"(step / sqrt(12)) instead",
         FairsplineWarning,
-        stacklevel=5,
+        stacklevel=6,
     )
 
 
