@@ -200,7 +200,7 @@ def bench_dems(ctx):
         f"{curve_ratio:.1f}x",
     )
     ctx.section(
-        "8. Against the tools users pick instead\n\n### DEMs and curves",
+        "9. Against the tools users pick instead: DEMs and curves",
         [
             "DEMs: matplotlib's sample data (`topobathy.npz`: 2 arc-minute cells, topography and bathymetry; "
             "`jacksboro_fault_dem.npz`: USGS, 3 arc-second cells), at full resolution, rows and columns as the "

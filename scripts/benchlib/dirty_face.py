@@ -135,9 +135,8 @@ def bench_dirty_face(ctx):
         )
     ctx.render(views, "dirty_face.png", window=(500 * len(views), 560))
     ctx.section(
-        "Dirty scans",
+        "10. Dirty scans: face000 at the defaults, steps and stripes",
         [
-            "### face000 at the defaults: steps and stripes",
             f"pymeshlab's face000.ply ({sv.shape[0]:,} vertices; its own triangulation has {raw_lf} faces with an "
             "edge over 10x its median edge). Ours: `python -m fairspline.doors.cli surface face000.ply -o fair.ply` "
             "(tolerance auto, steps trimmed) and with `--steps bridge`; MeshLab through pymeshlab; every one timed "

@@ -190,9 +190,8 @@ def bench_doors(ctx):
     if "in-process" not in b:
         shutil.rmtree(tmp, ignore_errors=True)
         ctx.section(
-            "Against the tools users pick instead",
+            "8. Against the tools users pick instead: whole processes and doors",
             [
-                "### Whole processes and doors",
                 "The native plugin is not installed for this pymeshlab "
                 "(`scripts/install-meshlab-plugin --pymeshlab`): no door comparison.",
                 start_table,
@@ -215,9 +214,8 @@ def bench_doors(ctx):
     )
     shutil.rmtree(tmp, ignore_errors=True)
     ctx.section(
-        "Against the tools users pick instead",
+        "8. Against the tools users pick instead: whole processes and doors",
         [
-            "### Whole processes and doors",
             f"Load average at the start of this workload: {' / '.join(f'{x:.2f}' for x in os.getloadavg())} "
             "(`uptime`; other sessions share the machine). Every figure is a whole process started by "
             "`subprocess.run` unless it says otherwise, the peer measured in the same loop.",

@@ -637,7 +637,7 @@ def bench_fill(ctx):
             "nut.ply, holes in flat facets: exact to 1e-9 of the diagonal", e <= 1e-9, f"RMS {e:.1e} of the diagonal"
         )
     ctx.section(
-        "7. Closing holes in a mesh (issue 14)",
+        "7. Closing holes in a mesh",
         [
             "Data: pymeshlab's `bunny.obj` (closed, 28,088 vertices, bounding-box diagonal 1.0, median edge 0.0062). "
             "`sample_scans/make_samples.py:punch_holes` cuts 4 discs of faces of radius 5 % of the diagonal at "
