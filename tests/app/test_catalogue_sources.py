@@ -1,37 +1,65 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
-"""Every choice list of the filter catalogue comes from the registry that implements it: grid
-strategies (scan), parameterizations and energies (core), curvature fields (app/fields.py), file
-formats (io).  The lists match, every choice runs, and a registry entry added is a catalogue choice."""
+"""Every choice list of the filter catalogue is the registry that implements it: grid strategies
+(scan), parameterizations and energies (core), curvature fields (app/fields.py), file formats (io).
+The catalogue writes the names out (so that the doors' help imports no numpy); here they are checked
+name for name against the registries, every choice runs, and a registry entry added without its
+catalogue choice fails the check."""
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from fairspline import FairsplineError, io, scan
-from fairspline.app import catalogue, pipeline
+from fairspline.app import catalogue, fields, pipeline
 from fairspline.app.fields import CURVATURE_FIELDS
+from fairspline.core import acp, curves, energies, parameterize
 from fairspline.core.acp import DOFS
 from fairspline.core.curves import SMOOTHING
 from fairspline.core.energies import ENERGIES
 from fairspline.core.parameterize import METHODS
 from fairspline.doors import cli
 
-SOURCES = [  # (filter, parameter, registry names, extra choices the catalogue adds)
-    (catalogue.SURFACE, "grid", scan.STRATEGIES, ()),
-    (catalogue.GRID, "grid", scan.STRATEGIES, ()),
-    (catalogue.SURFACE, "parameterization", METHODS, ()),
-    (catalogue.CURVE, "parameterization", METHODS, ()),
-    (catalogue.SURFACE, "smoothing", SMOOTHING, ()),
-    (catalogue.CURVE, "smoothing", SMOOTHING, ()),
-    (catalogue.CURVE, "dof", DOFS, ()),
-    (catalogue.SURFACE, "energy", tuple(ENERGIES), ()),
-    (catalogue.SURFACE, "curvature", tuple(CURVATURE_FIELDS), ("none",)),
-]
+
+def sources():
+    """(filter, parameter, registry names, extra choices the catalogue adds), the registries read now."""
+    return [
+        (catalogue.SURFACE, "grid", scan.STRATEGIES, ()),
+        (catalogue.GRID, "grid", scan.STRATEGIES, ()),
+        (catalogue.SURFACE, "parameterization", parameterize.METHODS, ()),
+        (catalogue.CURVE, "parameterization", parameterize.METHODS, ()),
+        (catalogue.SURFACE, "smoothing", curves.SMOOTHING, ()),
+        (catalogue.CURVE, "smoothing", curves.SMOOTHING, ()),
+        (catalogue.CURVE, "dof", acp.DOFS, ()),
+        (catalogue.SURFACE, "energy", tuple(energies.ENERGIES), ()),
+        (catalogue.SURFACE, "curvature", tuple(fields.CURVATURE_FIELDS), ("none",)),
+    ]
 
 
-@pytest.mark.parametrize("filt, name, names, extra", SOURCES, ids=[f"{s[0].name}.{s[1]}" for s in SOURCES])
+def mismatches():
+    """The catalogue's lists that differ from their registries (by name, or by order for the written
+    lists, whose order is the registry's)."""
+    bad = [
+        f"{filt.name}.{name}"
+        for filt, name, names, extra in sources()
+        if set(filt.param(name).choices) != set(names) | set(extra)
+    ]
+    written = {
+        "STRATEGIES": scan.STRATEGIES,
+        "PARAMETERIZATIONS": parameterize.METHODS,
+        "SMOOTHING": curves.SMOOTHING,
+        "DOFS": acp.DOFS,
+        "ENERGIES": tuple(energies.ENERGIES),
+        "CURVATURE_FIELDS": tuple(fields.CURVATURE_FIELDS),
+        "SCAN_FORMATS": tuple(io.READERS),
+        "MESH_FORMATS": tuple(io.WRITERS),
+    }
+    return bad + [n for n, names in written.items() if getattr(catalogue, n) != tuple(names)]
+
+
+@pytest.mark.parametrize("filt, name, names, extra", sources(), ids=[f"{s[0].name}.{s[1]}" for s in sources()])
 def test_choices_are_the_registry(filt, name, names, extra):
     p = filt.param(name)
     assert set(p.choices) == set(names) | set(extra) and len(p.choices) == len(set(p.choices))
@@ -39,8 +67,13 @@ def test_choices_are_the_registry(filt, name, names, extra):
     assert scan.STRATEGIES == ("auto", *scan.GRIDDERS)
 
 
+def test_the_written_lists_are_the_registries():
+    assert mismatches() == []
+
+
 def test_formats_are_the_io_registry():
     assert catalogue.SCAN_FORMATS == tuple(io.READERS) and catalogue.MESH_FORMATS == tuple(io.WRITERS)
+    assert io.SCAN_FORMATS == catalogue.SCAN_FORMATS and io.MESH_FORMATS == catalogue.MESH_FORMATS
     parser = cli.build_parser()
     sub = next(a for a in parser._actions if a.dest == "command").choices
     fmt = next(a for a in sub["batch"]._actions if a.dest == "format")
@@ -49,24 +82,35 @@ def test_formats_are_the_io_registry():
     assert all(ext in help_text for ext in io.SCAN_FORMATS)
 
 
-def test_a_registry_entry_is_a_catalogue_choice():
-    """Extend each registry in a fresh interpreter, import the catalogue: the new names are choices."""
-    code = """
+def test_a_registry_entry_without_its_choice_fails_the_check():
+    """Extend each registry in a fresh interpreter: the check names that list, and only it."""
+    code = f"""
+import importlib.util
+spec = importlib.util.spec_from_file_location("sources", {str(Path(__file__))!r})
+t = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(t)
 import fairspline.scan as scan, fairspline.core.energies as en, fairspline.core.parameterize as pa
 import fairspline.app.fields as fi, fairspline.core.curves as cu, fairspline.core.acp as acp
-cu.SMOOTHING = cu.SMOOTHING + ("gcv",)
-acp.DOFS = acp.DOFS + ("knots",)
-scan.STRATEGIES = scan.STRATEGIES + ("sphere",)
-en.ENERGIES = tuple(en.ENERGIES) + ("membrane",)
-pa.METHODS = pa.METHODS + ("affine",)
-fi.CURVATURE_FIELDS = dict(fi.CURVATURE_FIELDS, shape_index=None)
-from fairspline.app import catalogue as c
-assert "sphere" in c.SURFACE.param("grid").choices and "sphere" in c.GRID.param("grid").choices
-assert "membrane" in c.SURFACE.param("energy").choices
-assert "affine" in c.SURFACE.param("parameterization").choices and "affine" in c.CURVE.param("parameterization").choices
-assert "shape_index" in c.SURFACE.param("curvature").choices
-assert "gcv" in c.SURFACE.param("smoothing").choices and "gcv" in c.CURVE.param("smoothing").choices
-assert "knots" in c.CURVE.param("dof").choices
+import fairspline.io as io
+from fairspline.app.catalogue import SURFACE, CURVE, GRID
+S, C, G = SURFACE.name, CURVE.name, GRID.name
+assert t.mismatches() == [], t.mismatches()
+cases = [
+    (cu, "SMOOTHING", cu.SMOOTHING + ("gcv",), [S + ".smoothing", C + ".smoothing", "SMOOTHING"]),
+    (acp, "DOFS", acp.DOFS + ("knots",), [C + ".dof", "DOFS"]),
+    (scan, "STRATEGIES", scan.STRATEGIES + ("sphere",), [S + ".grid", G + ".grid", "STRATEGIES"]),
+    (en, "ENERGIES", dict(en.ENERGIES, membrane=None), [S + ".energy", "ENERGIES"]),
+    (pa, "METHODS", pa.METHODS + ("affine",),
+     [S + ".parameterization", C + ".parameterization", "PARAMETERIZATIONS"]),
+    (fi, "CURVATURE_FIELDS", dict(fi.CURVATURE_FIELDS, shape_index=None), [S + ".curvature", "CURVATURE_FIELDS"]),
+    (io, "READERS", dict(io.READERS, **{{".xyz": None}}), ["SCAN_FORMATS"]),
+    (io, "WRITERS", dict(io.WRITERS, **{{".3mf": None}}), ["MESH_FORMATS"]),
+]
+for mod, name, extended, expected in cases:
+    old = getattr(mod, name)
+    setattr(mod, name, extended)
+    assert t.mismatches() == expected, (name, t.mismatches())
+    setattr(mod, name, old)
 print("ok")
 """
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)

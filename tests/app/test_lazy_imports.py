@@ -1,7 +1,8 @@
 # SPDX-License-Identifier: GPL-3.0-or-later
 """Start-up loads what it uses: ``import fairspline`` and ``fairspline --help`` do not import scipy's
-sparse, ndimage or spatial packages, numpy.f2py, pymeshlab or pyvista (checked in a fresh interpreter's
-``sys.modules``, not by timing), while the public API is still reached from ``import fairspline``."""
+sparse, ndimage or spatial packages, numpy.f2py, pymeshlab or pyvista, and the command line's parser
+and help import no numpy at all (checked in a fresh interpreter's ``sys.modules``, not by timing),
+while the public API is still reached from ``import fairspline``."""
 
 import json
 import subprocess
@@ -29,8 +30,8 @@ assert out.getvalue().startswith(("usage", "fairspline ")), out.getvalue()[:200]
 """
 
 
-def _loaded(body):
-    code = _PROBE.format(body=body, heavy=HEAVY)
+def _loaded(body, heavy=HEAVY):
+    code = _PROBE.format(body=body, heavy=heavy)
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     return json.loads(r.stdout.strip().splitlines()[-1])
@@ -43,6 +44,20 @@ def test_import_fairspline_loads_none_of_the_heavy_packages():
 @pytest.mark.parametrize("argv", [["--help"], ["surface", "--help"], ["fill", "--help"], ["--version"]])
 def test_cli_help_loads_none_of_the_heavy_packages(argv):
     assert _loaded(_HELP.format(argv=argv)) == []
+
+
+HELP_ARGV = [["--help"], ["surface", "--help"], ["curve", "--help"], ["fill", "--help"], ["batch", "--help"]]
+
+
+@pytest.mark.parametrize("argv", [*HELP_ARGV, ["--version"]])
+def test_cli_help_loads_no_numpy(argv):
+    """The parser's choice lists are the catalogue's written names, not the registries (which import numpy)."""
+    assert _loaded(_HELP.format(argv=argv), heavy=("numpy", "scipy")) == []
+
+
+def test_the_probe_sees_numpy():
+    """The numpy check can fail: reading a scan's format registry loads numpy."""
+    assert "numpy" in _loaded("import fairspline.io", heavy=("numpy",))
 
 
 def test_the_probe_sees_a_heavy_import():

@@ -7,8 +7,10 @@ Every door reads this module: the pymeshlab keywords (``fairspline.meshlab``), t
 Each :class:`Filter` names the function that runs it on plain arrays (``run``, a ``module:function``
 path resolved when the filter runs, since the pipeline imports this module).
 
-Choice lists are not written here: they are read from the registries that implement them, so a new
-entry there is a new choice in every door (``tests/app/test_catalogue_sources.py`` ties them):
+Choice lists are written here as plain names, so that the doors' option parsers and help import no
+numeric code (``fairspline --help`` loads no numpy); each is the registry that implements it, which
+``tests/app/test_catalogue_sources.py`` checks name for name, so a registry entry added without its
+choice here fails that test:
 
 * ``grid``: :data:`fairspline.scan.STRATEGIES` (``auto`` and the gridders of :data:`fairspline.scan.GRIDDERS`);
 * ``parameterization``: :data:`fairspline.core.parameterize.METHODS`;
@@ -29,14 +31,26 @@ import os
 import string
 from dataclasses import dataclass, field
 
-from ..core.acp import DOFS
-from ..core.curves import SMOOTHING
-from ..core.energies import ENERGIES
 from ..core.errors import FairsplineError
-from ..core.parameterize import METHODS as PARAMETERIZATIONS
-from ..io.registry import MESH_FORMATS, SCAN_FORMATS
-from ..scan import STRATEGIES
-from .fields import CURVATURE_FIELDS
+
+# The registries' names, in their order (tests/app/test_catalogue_sources.py checks each against its
+# registry); not imported from them, as the registries import numpy and the doors' help needs none.
+#: fairspline.scan.STRATEGIES
+STRATEGIES = ("auto", "camera", "order", "plane", "cylinder")
+#: fairspline.core.parameterize.METHODS
+PARAMETERIZATIONS = ("chord", "centripetal", "uniform")
+#: fairspline.core.curves.SMOOTHING
+SMOOTHING = ("auto", "paper")
+#: fairspline.core.acp.DOFS
+DOFS = ("adp", "acp")
+#: the keys of fairspline.core.energies.ENERGIES
+ENERGIES = ("thin-plate", "paper")
+#: the keys of fairspline.app.fields.CURVATURE_FIELDS
+CURVATURE_FIELDS = ("mean", "gaussian", "k1", "k2", "rms", "abs")
+#: fairspline.io.SCAN_FORMATS (the keys of fairspline.io.READERS)
+SCAN_FORMATS = (".ply", ".obj", ".stl", ".off", ".ptx", ".npy", ".npz", ".asc")
+#: fairspline.io.MESH_FORMATS (the keys of fairspline.io.WRITERS)
+MESH_FORMATS = (".ply", ".obj", ".stl")
 
 __all__ = ["Param", "Filter", "FILTERS", "get", "catalogue_json", "check_params", "SCAN_FORMATS", "MESH_FORMATS"]
 

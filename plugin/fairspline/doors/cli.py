@@ -33,7 +33,6 @@ from ..app import catalogue as filters
 from ..app import jobs
 from ..core.errors import FairsplineError
 from ..core.errors import one_line as _one_line
-from ..io import OutputExistsError
 
 __all__ = ["main", "build_parser"]
 
@@ -444,6 +443,8 @@ def main(argv=None):
             import traceback
 
             traceback.print_exc()
+        from ..io import OutputExistsError  # here, not at the top: the parser and help need no numpy
+
         if isinstance(e, OutputExistsError):  # the command line's spelling of the remedy
             msg = f"{e.path}: already exists; pass --overwrite or choose another name"
         else:
