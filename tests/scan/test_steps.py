@@ -121,3 +121,45 @@ def test_bad_input_says_what_to_do():
         step_cuts(g, m, ratio=1.0)
     with pytest.raises(FairsplineError, match="mask"):
         step_cuts(g, m[:-1])
+
+
+def _steps_by_full_median(g, m, ratio, allowance):
+    """The step rule with the local spacing from scipy's median filter over the whole lattice."""
+    from scipy import ndimage
+
+    line, a = np.nonzero(m.T)
+    same = line[1:] == line[:-1]
+    a, b, line = a[:-1][same], a[1:][same], line[:-1][same]
+    d = np.linalg.norm(g[b, line] - g[a, line], axis=1)
+    adjacent = b - a == 1
+    spacing = np.full(m.shape, float(np.median(d[adjacent])))
+    spacing[a[adjacent], line[adjacent]] = d[adjacent]
+    local = ndimage.median_filter(spacing, size=9, mode="nearest")
+    h = np.maximum(local[a, line], local[b, line])
+    step = d > (ratio + 2.0 * (b - a - 1)) * h + allowance
+    return line[step], a[step], b[step]
+
+
+def test_medians_at_the_candidates_are_the_full_filters(face000_path):
+    """The local spacing taken only where a pair could be a step gives the steps of the full median filter
+    (face000's real lattice, planted planes with a shadow, and pure noise, which takes the full filter)."""
+    from fairspline import io, scan
+    from fairspline.scan.footprint import _line_steps
+
+    face = scan.grid_from_scan(io.read_scan(face000_path))
+    rng = np.random.default_rng(3)
+    cases = [
+        (face.grid, face.mask),
+        planes(gap=3, noise=0.01),
+        (rng.normal(size=(30, 40, 3)), rng.random((30, 40)) > 0.3),
+    ]
+    found = 0
+    for g, m in cases:
+        for ax in (0, 1):
+            ga, ma = np.moveaxis(np.asarray(g, float), ax, 0), np.moveaxis(m, ax, 0)
+            for allowance in (0.0, 0.05):
+                got = _line_steps(ga, ma, 6.0, allowance)
+                want = _steps_by_full_median(ga, ma, 6.0, allowance)
+                assert all(np.array_equal(x, y) for x, y in zip(got, want)), (ga.shape, ax, allowance)
+                found += len(want[0])
+    assert found > 1000  # the cases have steps to find

@@ -315,7 +315,8 @@ class _Progress:
     def __init__(self, quiet):
         self.bar = None
         self._stop = threading.Event()
-        if quiet:
+        # tqdm draws nothing off a terminal (disable=None below); not importing it there saves its start-up
+        if quiet or not (hasattr(sys.stderr, "isatty") and sys.stderr.isatty()):
             return
         try:
             from tqdm import tqdm

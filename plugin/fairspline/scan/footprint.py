@@ -107,10 +107,34 @@ def _line_steps(g, m, ratio, allowance):
     h0 = float(np.median(d[adjacent])) if adjacent.any() else float(np.median(d / (b - a)))
     spacing = np.full(m.shape, h0)
     spacing[a[adjacent], line[adjacent]] = d[adjacent]
-    local = ndimage.median_filter(spacing, size=2 * _STEP_WINDOW + 1, mode="nearest")
-    h = np.maximum(local[a, line], local[b, line])
-    step = d > (ratio + STEP_GAP_RATIO * (b - a - 1)) * h + allowance
+    size = 2 * _STEP_WINDOW + 1
+    reach = ratio + STEP_GAP_RATIO * (b - a - 1)
+    # a window's median is at least its minimum, so a pair within reach of the minima is no step: only
+    # the few others need the medians, taken at their own cells (the same order statistic as
+    # median_filter's, so the same steps), not over the whole lattice
+    low = ndimage.minimum_filter(spacing, size=size, mode="nearest")
+    maybe = np.flatnonzero(d > reach * np.maximum(low[a, line], low[b, line]) + allowance)
+    if len(maybe) > m.size // 16:  # many candidates (a very noisy scan): one filter over the lattice
+        local = ndimage.median_filter(spacing, size=size, mode="nearest")
+        h = np.maximum(local[a, line], local[b, line])
+    else:
+        h = np.maximum(_window_median(spacing, a[maybe], line[maybe]), _window_median(spacing, b[maybe], line[maybe]))
+        a, b, line, d, reach = a[maybe], b[maybe], line[maybe], d[maybe], reach[maybe]
+    step = d > reach * h + allowance
     return line[step], a[step], b[step]
+
+
+def _window_median(x, i, j):
+    """The median of x over the (2 _STEP_WINDOW + 1)^2 cells around each (i, j), indices clipped at the
+    border: ``ndimage.median_filter(x, size, mode="nearest")[i, j]``."""
+    if not len(i):
+        return np.zeros(0)
+    off = np.arange(-_STEP_WINDOW, _STEP_WINDOW + 1)
+    rows = np.clip(i[:, None] + off, 0, x.shape[0] - 1)
+    cols = np.clip(j[:, None] + off, 0, x.shape[1] - 1)
+    w = x[rows[:, :, None], cols[:, None, :]].reshape(len(i), -1)
+    k = w.shape[1] // 2
+    return np.partition(w, k, axis=1)[:, k]
 
 
 def step_cuts(grid, mask, *, ratio=STEP_RATIO, noise=None):
