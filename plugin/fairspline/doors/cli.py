@@ -33,7 +33,6 @@ from ..app import catalogue as filters
 from ..app import jobs
 from ..core.errors import FairsplineError
 from ..core.errors import one_line as _one_line
-from ..io import OutputExistsError
 
 __all__ = ["main", "build_parser"]
 
@@ -316,7 +315,8 @@ class _Progress:
     def __init__(self, quiet):
         self.bar = None
         self._stop = threading.Event()
-        if quiet:
+        # tqdm draws nothing off a terminal (disable=None below); not importing it there saves its start-up
+        if quiet or not (hasattr(sys.stderr, "isatty") and sys.stderr.isatty()):
             return
         try:
             from tqdm import tqdm
@@ -444,6 +444,8 @@ def main(argv=None):
             import traceback
 
             traceback.print_exc()
+        from ..io import OutputExistsError  # here, not at the top: the parser and help need no numpy
+
         if isinstance(e, OutputExistsError):  # the command line's spelling of the remedy
             msg = f"{e.path}: already exists; pass --overwrite or choose another name"
         else:
