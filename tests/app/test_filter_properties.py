@@ -35,7 +35,7 @@ def test_properties_of_the_entries():
         "surface": "mesh",
         "curve": "curve",
         "grid": "",
-        "fill": "mesh",
+        "fill": "fill",
     }
     assert [f.short for f in filters.FILTERS if f.face_marks] == ["fill"]
     assert [f.short for f in filters.FILTERS if not f.batch] == ["grid"]

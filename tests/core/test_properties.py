@@ -176,7 +176,12 @@ def test_least_L_meets_tolerance_and_L_minus_1_does_not(seed, p, dim, pick):
         text = str(w.message)
         assert issubclass(w.category, fs.FairsplineWarning) and "the fit is not unique" in text, text
         k = int(re.search(r"against (\d+) control points", text).group(1))
-        assert r >= k - 1, text  # an ill-posed L: more unknown points than its control points absorb
+        if r < k - 1:
+            # the other source of the warning: the KKT's banded LU met a pivot at rounding level. That is
+            # an X not unique, or (seed 312807093, p 5, L 7: a false alarm, the dense eq. (11) solves) an
+            # ill-conditioned one; the dense reference must then be ill-conditioned too (cond 2.5e8 there,
+            # at most 3e7 at the well-posed L of that seed)
+            assert R.approx_condition(P, k - p, p=p) > 1e8, text
     if Ls[0] > 1:
         assert caught  # the degenerate fits above did warn
 

@@ -3,9 +3,10 @@
 every scan format through ``surface``, ``curve``, ``fill`` and ``grid``), the regression files of
 every case that ever failed (tests/data/fuzz/), and the pymeshlab door on the crafted files.
 
-Each case must exit 0 with an output that loads, or exit 2 with one line and nothing written; never a
-signal, exit 1, a timeout or a changed input (the script checks each and counts).  The long campaign
-is ``scripts/fuzz`` (docs/GUIDE.md, "Untrusted files": its command and counts).
+Each case must exit 0 (or 3 from fill: some holes left open, said in one line) with an output that
+loads, or exit 2 with one line and nothing written; never a signal, exit 1, a timeout or a changed
+input (the script checks each and counts).  The long campaign is ``scripts/fuzz`` (docs/GUIDE.md,
+"Untrusted files": its command and counts).
 """
 
 import glob

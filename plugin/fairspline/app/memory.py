@@ -9,10 +9,11 @@ from ..core.errors import FairsplineError
 
 __all__ = ["available_memory", "estimate_memory", "estimate_tessellation", "check_tessellation"]
 
-#: Peak bytes per lattice sample of the tessellation: the surface, its normal and five derivatives on the
-#: whole lattice, the curvature fields and directions, the faces, and the layer the job runner writes.
-#: 454 bytes were measured (tracemalloc, face000 at resolution 1, 2 and 3: 454.0, 454.2, 454.4); 1.4x that.
-TESSELLATION_BYTES = 640
+#: Peak bytes per lattice sample of the tessellation: the surface and its normal on the whole lattice
+#: (the derivatives are evaluated block by block of rows), the curvature fields and directions, the
+#: faces, and the layer the job runner writes.  Measured with tracemalloc on face000 at resolution 1, 2
+#: and 3: 221, 258 and 272 bytes (454 before the block-wise evaluation); 1.4x the largest.
+TESSELLATION_BYTES = 380
 
 
 def available_memory():
