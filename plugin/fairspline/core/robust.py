@@ -649,6 +649,8 @@ def robust_curve(fit, points, tolerance, closed=False):
 
     p = np.asarray(points, float)
     k = p.shape[0]
+    if k < 2:  # nothing to judge a point against: the plain fit says what is wrong
+        return fit(p)
     try:
         noise = estimate_noise_curve(p)
     except FairsplineError:
