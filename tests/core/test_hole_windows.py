@@ -137,3 +137,24 @@ def test_topobathy_window_fill_equals_global():
         assert fit.segments == glob.segments
         d = np.abs(fit.surface(*fit.parameters)[..., 2] - glob.surface(*glob.parameters)[..., 2])[~mask].max()
         assert d <= 0.35**hw.WINDOW_MARGIN * span, d
+
+
+def test_windows_pieces_match_scipy_ndimage():
+    """The grown mask, its labels and boxes equal scipy.ndimage's maximum filter, label and find_objects
+    (computed independently), on random masks with several pieces, margins and edge contact."""
+    from scipy import ndimage
+
+    from fairspline.core.hole_windows import _grow, _pieces
+
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        nu, nv = (int(x) for x in rng.integers(1, 50, 2))
+        m = int(rng.integers(0, 12))
+        missing = rng.random((nu, nv)) < 0.05 * rng.random()
+        want = ndimage.maximum_filter(missing.view(np.uint8), size=2 * m + 1, mode="constant") > 0
+        grown = _grow(_grow(missing, m, 0), m, 1)
+        np.testing.assert_array_equal(grown, want)
+        lab, _ = ndimage.label(want)
+        got_lab, got_boxes = _pieces(grown)
+        np.testing.assert_array_equal(got_lab, lab)
+        assert got_boxes == ndimage.find_objects(lab)

@@ -26,8 +26,6 @@ P. Liepa, Filling holes in meshes, Eurographics Symposium on Geometry Processing
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.linalg import spsolve
 
 from .errors import FairsplineError
 from .triangulate import lattice_points, polygon_is_simple, triangulate_polygon
@@ -112,6 +110,8 @@ def _laplacian(P, faces, n, cotangent):
     """(n, n) Laplacian ``(L x)_i = sum_j w_ij (x_j - x_i) / sum_j w_ij`` of the triangles: w_ij = 1
     per edge (umbrella), or the cotangent weights (cot a + cot b) / 2 of the two angles facing edge
     ij, clamped to stay positive (obtuse pairs), so that every row still sums to zero."""
+    import scipy.sparse as sp  # here, not at import: most fills never need the faired triangulation
+
     f = np.asarray(faces, np.int64)
     i = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
     j = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
@@ -147,6 +147,8 @@ def _fair(V, loop, tri, k, faces, order, iterations):
     previous solution (the discrete Laplace-Beltrami operator of the patch as it lies).
     """
     m = len(loop)
+    from scipy.sparse.linalg import spsolve
+
     f = np.asarray(faces, np.int64).reshape(-1, 3)
     others = np.setdiff1d(np.unique(f), loop)
     gid = np.r_[np.asarray(loop, np.int64), np.full(k, -1), others]  # local -> mesh vertex (-1: new)

@@ -29,6 +29,42 @@ WINDOW_MARGIN = 10
 _MAX_SHARE = 1.0
 
 
+def _grow(mask, m, axis):
+    """``mask`` grown by ``m`` cells both ways along ``axis`` (a running window sum of width 2m + 1,
+    zero beyond the grid): scipy.ndimage's maximum filter along one axis, without importing ndimage
+    (some 60 ms of a fill's start-up)."""
+    a = np.moveaxis(mask, axis, 0)
+    c = np.zeros((a.shape[0] + 2 * m + 1,) + a.shape[1:], np.int64)
+    np.cumsum(np.pad(a, [(m, m)] + [(0, 0)] * (a.ndim - 1)), axis=0, out=c[1:])
+    return np.moveaxis(c[2 * m + 1 :] - c[: -2 * m - 1] > 0, 0, axis)
+
+
+def _pieces(mask):
+    """Labels (0 outside, 1.. in raster order of each piece's first cell) of the 4-connected pieces of
+    a 2-D ``mask`` and each piece's bounding box (a pair of slices): ndimage.label and find_objects."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    nu, nv = mask.shape
+    idx = np.full(mask.shape, -1, np.int64)
+    cells = np.flatnonzero(mask)
+    idx.flat[cells] = np.arange(cells.size)
+    right = mask[:, :-1] & mask[:, 1:]
+    down = mask[:-1] & mask[1:]
+    a = np.r_[idx[:, :-1][right], idx[:-1][down]]
+    b = np.r_[idx[:, 1:][right], idx[1:][down]]
+    g = coo_matrix((np.ones(a.size), (a, b)), shape=(cells.size, cells.size))
+    n, comp = connected_components(g, directed=False)
+    lab = np.zeros(mask.shape, np.int64)
+    lab.flat[cells] = comp + 1
+    i, j = np.divmod(cells, nv)
+    boxes = []
+    for k in range(n):
+        on = comp == k
+        boxes.append((slice(int(i[on].min()), int(i[on].max()) + 1), slice(int(j[on].min()), int(j[on].max()) + 1)))
+    return lab, boxes
+
+
 def hole_windows(known, margin=WINDOW_MARGIN, max_share=_MAX_SHARE):
     """Windows that fill the missing cells of ``known`` (nu, nv) locally, or None where the global solve
     should be used.
@@ -49,15 +85,12 @@ def hole_windows(known, margin=WINDOW_MARGIN, max_share=_MAX_SHARE):
         ``window``: a pair of slices of the grid; ``cells``: (window-shaped) bool, the missing cells this
         window decides (every missing cell of the grid is decided by exactly one window).
     """
-    from scipy import ndimage
-
     missing = ~np.asarray(known, bool)
     if not missing.any():
         return []
     # grown by ``margin`` in the max-norm (a separable filter: linear in the grid whatever the margin)
-    grown = ndimage.maximum_filter(missing.view(np.uint8), size=2 * margin + 1, mode="constant") > 0
-    lab, n = ndimage.label(grown)
-    boxes = ndimage.find_objects(lab)
+    grown = _grow(_grow(missing, margin, 0), margin, 1)
+    lab, boxes = _pieces(grown)
     area = sum((s[0].stop - s[0].start) * (s[1].stop - s[1].start) for s in boxes)
     if area >= max_share * missing.size:
         return None
