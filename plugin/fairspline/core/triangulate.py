@@ -245,34 +245,48 @@ class _Mesh2D:
         x, y, z = self.T[t]
         return z if (x, y) == (a, b) else (x if (y, z) == (a, b) else y)
 
-    def flip_if_illegal(self, a, b):
-        """Flip edge a -> b when the vertex across it lies in the circle of its triangle; the new edges
-        to re-check, or ()."""
-        t1, t2 = self.edge.get((a, b)), self.edge.get((b, a))
-        if t1 is None or t2 is None:  # a rim edge: never flipped
-            return ()
-        c, d = self.third(t1, a, b), self.third(t2, b, a)
-        P = self.P
-        if _incircle(P[a], P[b], P[c], P[d]) <= self.eps:
-            return ()
-        if _orient2(P[c], P[a], P[d]) <= 0 or _orient2(P[d], P[b], P[c]) <= 0:  # not a convex quad
-            return ()
-        self._drop(t1)
-        self._drop(t2)
-        self._set(t1, c, a, d)
-        self._set(t2, d, b, c)
-        return ((a, d), (d, b), (b, c), (c, a))
-
     def legalize(self, edges):
+        # flip edge a -> b when the vertex across it lies in the circle of its triangle, then re-check
+        # the quad's outer edges; inlined (no method calls), as a fill's lattice of some 1000 points
+        # makes some 30,000 of these checks
         stack = list(edges)
         guard = 0
         limit = 1000 * (self.n + 10) ** 2
+        edge, T, P, eps = self.edge, self.T, self.P, self.eps
+        get = edge.get
         while stack:
             a, b = stack.pop()
-            stack.extend(self.flip_if_illegal(a, b))
             guard += 1
             if guard > limit:
                 raise RuntimeError("edge flipping did not terminate")
+            t1 = get((a, b))
+            t2 = get((b, a))
+            if t1 is None or t2 is None:  # a rim edge: never flipped
+                continue
+            x, y, z = T[t1]
+            c = z if (x, y) == (a, b) else (x if (y, z) == (a, b) else y)
+            x2, y2, z2 = T[t2]
+            d = z2 if (x2, y2) == (b, a) else (x2 if (y2, z2) == (b, a) else y2)
+            pa, pb, pc, pd = P[a], P[b], P[c], P[d]
+            if _incircle(pa, pb, pc, pd) <= eps:
+                continue
+            if _orient2(pc, pa, pd) <= 0 or _orient2(pd, pb, pc) <= 0:  # not a convex quad
+                continue
+            for e in ((x, y), (y, z), (z, x)):  # _drop(t1)
+                if get(e) == t1:
+                    del edge[e]
+            for e in ((x2, y2), (y2, z2), (z2, x2)):  # _drop(t2)
+                if get(e) == t2:
+                    del edge[e]
+            T[t1] = (c, a, d)
+            edge[(c, a)] = t1
+            edge[(a, d)] = t1
+            edge[(d, c)] = t1
+            T[t2] = (d, b, c)
+            edge[(d, b)] = t2
+            edge[(b, c)] = t2
+            edge[(c, d)] = t2
+            stack.extend(((a, d), (d, b), (b, c), (c, a)))
 
     def _locate(self, q):
         """(triangle, barycentric coordinates) of the triangle holding q: a walk from the last
