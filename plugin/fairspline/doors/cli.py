@@ -25,10 +25,15 @@ only with ``--overwrite``.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import threading
 
-from .. import __version__
+# every filter runs with BLAS on one thread (jobs.py says why): OpenBLAS told so before numpy loads
+# starts no thread pool that would only spin (a third of a fill's CPU time on a small mesh)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+from .. import __version__  # noqa: E402
 from ..app import catalogue as filters
 from ..app import jobs
 from ..core.errors import FairsplineError
