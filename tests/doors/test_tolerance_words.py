@@ -58,7 +58,13 @@ def test_batch_and_the_job_runner_take_auto(tmp_path, sheet):
 @pytest.fixture(params=["python", "native"])
 def either_door(request):
     before = door.door()[0]
-    door.install(request.param)
+    try:
+        door.install(request.param)
+    except fairspline.FairsplineError as exc:  # the native plugin is not built for this pymeshlab
+        door.install(before or "auto")
+        if os.environ.get("FAIRSPLINE_REQUIRE_MESHLAB") == "1":
+            pytest.fail(str(exc))
+        pytest.skip(f"{exc} (scripts/install-meshlab-plugin --pymeshlab)")
     if door.door()[0] != request.param:
         door.install(before or "auto")
         pytest.skip(f"the {request.param} door is not available here (the native plugin is not built)")
