@@ -95,21 +95,24 @@ def _line_edit_boxes(img, x0=150, x1=480):
 
 def test_menu_dialog_and_apply(gui, face000, tmp_path):
     version, _ = gui
-    shots, log = screenshots(gui, tmp_path, face000, FAIRSPLINE_SCREENSHOT_APPLY=1)
+    # 2020.09 puts the rows in a scroll area when the dialog is taller than the screen (the 1280x800 test
+    # below): on 1280x1024 the surface dialog needs none, so every row is on it and can be counted
+    screen = {"FAIRSPLINE_SCREEN": "1280x1024"} if version == "2020.09" else {}
+    shots, log = screenshots(gui, tmp_path, face000, FAIRSPLINE_SCREENSHOT_APPLY=1, **screen)
     menu = shots["filters-menu"]
     # "Range Map" highlighted in Filters, its submenu open with our first entry highlighted, the next not
     assert _is_highlight(menu[361, 300]) and _is_highlight(menu[361, 795]), (menu[361, 300], menu[361, 795])
     assert not _is_highlight(menu[386, 795])
     dialog = shots["filter-dialog"]
     if version == "2020.09":
-        # no scroll area in 2020.09: every line edit (ints, plain floats, file names) is whole, above the buttons
+        # no scroll area on this screen: every line edit (ints, plain floats, file names) is whole, above the buttons
         boxes = _line_edit_boxes(dialog)
         filt = next(f for f in catalogue() if f["name"] == "generate_fair_bspline_surface")
         edits = [p for p in filt["params"] if p["type"] in ("int", "float", "path") and p["unit"] != "mesh units"]
         whole = [b for b in boxes if 20 <= b[1] <= 24]
         cut = [b for b in boxes if 12 <= b[1] < 20]
         assert len(whole) == len(edits) and not cut, boxes
-    # the whole dialog, its buttons included, is on the screen (2020.09: 1280x900)
+    # the whole dialog, its buttons included, is on the screen (2020.09: 1280x1024)
     x, y, w, h, sw, sh = map(
         int, re.search(r"filter dialog: x (\d+) y (\d+) width (\d+) height (\d+) on screen (\d+)x(\d+)", log).groups()
     )
