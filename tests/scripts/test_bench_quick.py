@@ -4,9 +4,12 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
+@pytest.mark.slow  # every workload once, with its peers: about 70 s in CI
 def test_bench_quick(tmp_path):
     r = subprocess.run(
         [sys.executable, os.path.join(ROOT, "scripts", "bench"), "--quick", "--out", str(tmp_path)],
