@@ -39,18 +39,6 @@ def _status(key):
     return None
 
 
-def _trim_heap():
-    """Give the heap's free pages back to the system (glibc malloc_trim), so the resident set before a
-    call is what is live: after a large workload, freed but still-resident memory would otherwise hold
-    the next call's arrays and its peak rise read 0.0 MB."""
-    try:
-        import ctypes
-
-        ctypes.CDLL("libc.so.6").malloc_trim(0)
-    except (OSError, AttributeError):
-        pass
-
-
 def _reset_peak():
     try:
         with open("/proc/self/clear_refs", "w") as fh:

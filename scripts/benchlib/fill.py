@@ -14,6 +14,7 @@ import time
 import numpy as np
 
 from .common import ROOT, fmt_t, plt, rms, table
+from .face import scan_to_surface
 
 
 # ------------------------------------------------------------------------------------------------
@@ -50,22 +51,7 @@ def truth_to(tv, tf, v, f, samples=20000):
 
 def vertices_to(pts, v, f):
     """RMS distance from points to the mesh (v, f): how far a method moved the measured vertices."""
-    import pymeshlab
-
-    ms = pymeshlab.MeshSet()
-    ms.add_mesh(pymeshlab.Mesh(np.asarray(v, float), np.asarray(f, np.int32)))
-    ms.add_mesh(pymeshlab.Mesh(np.asarray(pts, float)))
-    d = ms.get_hausdorff_distance(
-        sampledmesh=1,
-        targetmesh=0,
-        samplevert=True,
-        sampleedge=False,
-        samplefauxedge=False,
-        sampleface=False,
-        samplenum=len(pts),
-        maxdist=pymeshlab.PercentageValue(50),
-    )
-    return d["RMS"]
+    return rms(scan_to_surface(np.asarray(pts, float), np.asarray(v, float), np.asarray(f, np.int32)))
 
 
 def noise_floor(h, radius):

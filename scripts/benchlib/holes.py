@@ -11,6 +11,7 @@ import numpy as np
 import fairspline as fs
 
 from .common import fmt_mb, fmt_t, quiet, rms, table
+from .face import scan_to_surface
 from .tolerance import height_truth
 
 
@@ -94,18 +95,8 @@ def meshlab_fill(G, mask, T):
     t = time.perf_counter() - t0
     closed = ms.current_mesh()
     loops = len(fs.core.meshtopo.boundary_loops(closed.face_matrix()))
-    ms.add_mesh(pymeshlab.Mesh(T[~mask]))
-    d = ms.get_hausdorff_distance(
-        sampledmesh=1,
-        targetmesh=0,
-        samplevert=True,
-        sampleedge=False,
-        samplefauxedge=False,
-        sampleface=False,
-        samplenum=int((~mask).sum()),
-        maxdist=pymeshlab.PercentageValue(50),
-    )
-    return d["RMS"], t, loops
+    d = scan_to_surface(T[~mask], closed.vertex_matrix(), closed.face_matrix())
+    return rms(d), t, loops
 
 
 def bench_holes(ctx):
