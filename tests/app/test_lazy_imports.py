@@ -98,3 +98,54 @@ def test_the_one_thread_blas_limit_reaches_scipys_blas():
     inside, every = json.loads(r.stdout.strip().splitlines()[-1])
     assert set(every) <= set(inside), (every, inside)
     assert all(n == 1 for n in inside.values()), inside
+
+
+def test_blas_told_by_the_environment_needs_no_scipy_up_front():
+    """With every BLAS family told to start on one thread (as the command line does), the job runner does
+    not load scipy to limit it, and a scipy loaded later inside the job still runs its BLAS on one thread;
+    without the variables it loads scipy first (the test above)."""
+    import os
+
+    from fairspline.app.jobs import ONE_THREAD_ENV
+
+    code = (
+        "import json, sys\nfrom threadpoolctl import threadpool_info\nfrom fairspline.app import jobs\n"
+        "import numpy\n"
+        "with jobs._one_blas_thread():\n    before = 'scipy' in sys.modules\n"
+        "    import scipy.linalg\n"
+        "    inside = {i['filepath']: i['num_threads'] for i in threadpool_info() if i['user_api'] == 'blas'}\n"
+        "print(json.dumps([before, inside]))\n"
+    )
+    env = dict(os.environ, **{v: "1" for v in ONE_THREAD_ENV})
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
+    assert r.returncode == 0, r.stderr
+    before, inside = json.loads(r.stdout.strip().splitlines()[-1])
+    assert before is False
+    assert any("scipy" in path for path in inside) and all(n == 1 for n in inside.values()), inside
+
+
+def test_fill_of_holes_without_new_vertices_loads_no_scipy(tmp_path):
+    """A fill whose holes need no solve (two triangles cut from a cube's surface: each closed by its rim
+    alone) runs without loading scipy at all, through the command line."""
+    import numpy as np
+
+    from fairspline.io import write_mesh
+
+    # a cube's surface, 2 triangles a side, with two faces removed (two triangular holes)
+    V = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float)
+    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
+    F = np.array([t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))])
+    src = write_mesh(str(tmp_path / "cube.ply"), V, np.delete(F, [0, 7], axis=0))
+    out = tmp_path / "closed.ply"
+    code = (
+        "import sys\nfrom fairspline.doors import cli\n"
+        f"rc = cli.main(['-q', 'fill', {src!r}, '-o', {str(out)!r}, '--max-hole-size', '0'])\n"
+        "print(rc, sorted(m for m in sys.modules if m == 'scipy' or m.startswith('scipy.'))[:3])\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split()[0] in ("0", "None") and r.stdout.strip().endswith("[]"), r.stdout
+    from fairspline.io import read_scan
+
+    closed = read_scan(str(out))
+    assert len(closed["faces"]) == len(F) and np.array_equal(closed["vertices"], V)

@@ -35,7 +35,7 @@ from ..core.energies import check_weights
 from ..core.errors import FairsplineError, FairsplineWarning
 from ..core.hole_fairing import faired_patch, is_planar
 from ..core.intersect import triangles_cross
-from ..core.meshtopo import _adjacency, boundary_loops, faces_within, mesh_topology, simple_loops, vertex_rings
+from ..core.meshtopo import boundary_loops, faces_within, mesh_topology, simple_loops, vertex_adjacency, vertex_rings
 from ..core.surfaces import interpolate_surface
 from ..core.tessellate import lattice_fill
 from ..core.triangulate import lattice_points, triangulate_polygon
@@ -301,7 +301,7 @@ def run_fill(scan, progress=None, **params):
     diag = float(np.linalg.norm(V[used].max(0) - V[used].min(0)))
     times = {"topology": time.perf_counter() - t0, "patches": 0.0}
     holes, new_v, new_f, new_id, curv = [], [], [], [], []
-    adjacency = _adjacency(F, len(V)) if topo.loops else None
+    adjacency = vertex_adjacency(F, len(V)) if topo.loops else None
     n_next = len(V)
     # a rim that touches itself at a vertex bounds one hole on each side of the pinch
     rims = [piece for loop in topo.loops for piece in simple_loops(loop)]

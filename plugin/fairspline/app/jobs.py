@@ -68,12 +68,19 @@ def _one_blas_thread():
     session) gave meshes differing in the last bits; and the fits' products are of a size where a
     second thread costs more than it gains on a busy machine (face000 at tolerance 0.1: fit 1.4 s on one
     thread, 4.1 s on two, BENCHMARKS.md)."""
-    import scipy.linalg  # noqa: F401 - scipy's own BLAS, which the fits use, loaded before the limit
     from threadpoolctl import threadpool_limits
 
     # threadpoolctl limits the BLAS libraries loaded when it is entered, and the numeric core imports
-    # scipy only when a fit first needs it
+    # scipy only when a fit first needs it: load scipy's BLAS first, unless the environment tells every
+    # BLAS that loads later to use one thread (the command line does), so that a fill that needs no
+    # solve (flat holes, holes too small for new vertices) never pays scipy's start-up (some 200 ms)
+    if not all(os.environ.get(v) == "1" for v in ONE_THREAD_ENV):
+        import scipy.linalg  # noqa: F401 - scipy's own BLAS, which the fits use, loaded before the limit
     return threadpool_limits(limits=1, user_api="blas")
+
+
+#: the variables that make OpenBLAS, MKL and BLIS start with one thread when they load
+ONE_THREAD_ENV = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "BLIS_NUM_THREADS")
 
 
 def _filter(filt):

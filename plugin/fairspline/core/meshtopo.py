@@ -15,7 +15,16 @@ import numpy as np
 
 from .errors import FairsplineError
 
-__all__ = ["MeshTopology", "mesh_topology", "boundary_loops", "simple_loops", "vertex_rings", "faces_within"]
+__all__ = [
+    "MeshTopology",
+    "Adjacency",
+    "mesh_topology",
+    "boundary_loops",
+    "simple_loops",
+    "vertex_adjacency",
+    "vertex_rings",
+    "faces_within",
+]
 
 
 @dataclass(frozen=True)
@@ -193,7 +202,38 @@ def mesh_topology(faces, n_vertices):
     return MeshTopology(loops, nonmanifold, misoriented, bad)
 
 
+class Adjacency:
+    """A mesh's vertex adjacency in compressed rows, without scipy: the neighbours of vertex v are
+    ``indices[indptr[v]:indptr[v + 1]]``, sorted (what a scipy CSR matrix of it holds, so either serves
+    :func:`vertex_rings` and the patches' ring searches)."""
+
+    __slots__ = ("indptr", "indices", "shape")
+
+    def __init__(self, indptr, indices, n):
+        self.indptr, self.indices, self.shape = indptr, indices, (n, n)
+
+
+def vertex_adjacency(faces, n_vertices):
+    """Which vertices share an edge, in either direction (:class:`Adjacency`).
+
+    Parameters
+    ----------
+    faces : (k, 3) int array.  n_vertices : int.
+
+    Returns
+    -------
+    Adjacency
+    """
+    h = _half_edges(faces)
+    n = np.int64(n_vertices)
+    key = np.unique(np.r_[h[:, 0] * n + h[:, 1], h[:, 1] * n + h[:, 0]])
+    rows, cols = np.divmod(key, n)
+    indptr = np.r_[0, np.cumsum(np.bincount(rows, minlength=int(n)))]
+    return Adjacency(indptr, cols, int(n))
+
+
 def _adjacency(faces, n_vertices):
+    """The vertex adjacency as a scipy CSR matrix of booleans (for graph algorithms on it)."""
     import scipy.sparse as sp
 
     h = _half_edges(faces)
@@ -208,21 +248,26 @@ def vertex_rings(faces, n_vertices, seeds, rings, adjacency=None):
     ----------
     faces : (k, 3) int array.  n_vertices : int.  seeds : vertex indices (distance 0).
     rings : how many rings of neighbours to reach.
-    adjacency : the mesh's (n, n) bool vertex adjacency, if already built (:func:`_adjacency`).
+    adjacency : the mesh's vertex adjacency, if already built (:func:`vertex_adjacency`, or a scipy
+        CSR matrix, :func:`_adjacency`).
 
     Returns
     -------
     (n_vertices,) int array
     """
-    A = _adjacency(faces, n_vertices) if adjacency is None else adjacency
+    A = vertex_adjacency(faces, n_vertices) if adjacency is None else adjacency
+    indptr, indices = A.indptr, A.indices
     dist = np.full(n_vertices, -1, np.int64)
-    front = np.zeros(n_vertices, bool)
-    front[np.asarray(seeds, np.int64)] = True
+    front = np.unique(np.asarray(seeds, np.int64))
     dist[front] = 0
     for k in range(1, int(rings) + 1):
-        reach = (A @ front.astype(np.int8)) > 0
-        front = reach & (dist < 0)
-        if not front.any():
+        # the neighbours of the front: the rows' index ranges, concatenated
+        lo, hi = indptr[front], indptr[front + 1]
+        run = hi - lo
+        at = np.repeat(lo - np.r_[0, np.cumsum(run)[:-1]], run) + np.arange(int(run.sum()))
+        reach = indices[at]
+        front = np.unique(reach[dist[reach] < 0])
+        if not front.size:
             break
         dist[front] = k
     return dist

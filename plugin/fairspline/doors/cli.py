@@ -29,15 +29,18 @@ import os
 import sys
 import threading
 
-# every filter runs with BLAS on one thread (jobs.py says why): OpenBLAS told so before numpy loads
-# starts no thread pool that would only spin (a third of a fill's CPU time on a small mesh)
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-
-from .. import __version__  # noqa: E402
+from .. import __version__
 from ..app import catalogue as filters
 from ..app import jobs
 from ..core.errors import FairsplineError
 from ..core.errors import one_line as _one_line
+
+# every filter runs with BLAS on one thread (jobs.py says why): OpenBLAS told so before numpy loads
+# (none of the imports above loads it) starts no thread pool that would only spin (a third of a fill's
+# CPU time on a small mesh); and with every BLAS family told so, the job runner need not load scipy up
+# front to limit its BLAS
+for _blas_threads in jobs.ONE_THREAD_ENV:
+    os.environ.setdefault(_blas_threads, "1")
 
 __all__ = ["main", "build_parser"]
 

@@ -109,33 +109,60 @@ def _read_off(path):
     return {"vertices": v, "faces": faces}
 
 
-_TRIANGLE = re.compile(r"(?:[ \t]*3[ \t]+\S+[ \t]+\S+[ \t]+\S+[ \t\r]*(?:\n|$))*")
+#: whitespace that ``str.split`` separates on but the fast path does not expect (vertical tab, form feed,
+#: the ASCII separators): a file holding any goes through the line-by-line parse
+_ODD_SPACE = "\x0b\x0c\x1c\x1d\x1e\x1f"
+
+
+def _line_token_counts(text):
+    """Tokens on each non-blank line of an ASCII ``text`` whose only whitespace is space, tab and newline
+    (vectorised: a token starts at a non-blank byte after a blank one or at the start)."""
+    b = np.frombuffer(text.encode("ascii"), np.uint8)
+    blank = (b == 32) | (b == 9) | (b == 10)
+    starts = np.flatnonzero(~blank & np.r_[True, blank[:-1]])
+    newlines = np.flatnonzero(b == 10)
+    per_line = np.bincount(np.searchsorted(newlines, starts), minlength=len(newlines) + 1)
+    return per_line[per_line > 0]
 
 
 def _regular(text):
     """The usual file at numpy's speed: an ``OFF``/``NOFF``/``COFF``... keyword, three counts, no
     comments, vertex lines of one length (``x y z`` first) and ``3 i j k`` face lines, the counts right,
-    the values finite and the indices in range.  Anything else (None) goes through the line-by-line
-    parse, which accepts the rest and words what is wrong."""
-    if "#" in text:
+    the values finite and the indices in range; ASCII, tokens separated by spaces and tabs, lines ending
+    in ``\\n`` or ``\\r\\n``.  Anything else (None) goes through the line-by-line parse, which accepts the
+    rest and words what is wrong."""
+    if "#" in text or not text.isascii() or any(c in text for c in _ODD_SPACE) or not text.strip():
         return None
-    lines = [ln for ln in text.split("\n") if ln.strip()]
-    head = lines[0].split()
-    counts, pos = (lines[1].split(), 2) if len(head) == 1 and len(lines) > 1 else (head[1:], 1)
-    key = _KEYWORD.fullmatch(head[0])
-    if not key or key.group(2) or key.group(3) or len(counts) != 3 or not all(c.isdigit() for c in counts):
+    if "\r" in text:
+        text = text.replace("\r\n", "\n")
+        if "\r" in text:
+            return None
+    per_line = _line_token_counts(text)
+    tokens = text.split()
+    if not len(per_line):
+        return None
+    # the counts on the keyword's line or alone on the next
+    if per_line[0] == 4:
+        pos = 1
+    elif per_line[0] == 1 and len(per_line) > 1 and per_line[1] == 3:
+        pos = 2
+    else:
+        return None
+    key, counts = _KEYWORD.fullmatch(tokens[0]), tokens[1:4]
+    if not key or key.group(2) or key.group(3) or not all(c.isdigit() for c in counts):
         return None
     nv, nf = int(counts[0]), int(counts[1])
-    if nv == 0 or len(lines) != pos + nv + nf:
+    if nv == 0 or len(per_line) != pos + nv + nf:
         return None
-    k = len(lines[pos].split())
-    vb, fb = "\n".join(lines[pos : pos + nv]), "\n".join(lines[pos + nv :])
-    row = re.compile(r"(?:[ \t]*\S+(?:[ \t]+\S+){%d}[ \t\r]*(?:\n|$))*" % (k - 1))
-    if k < 3 or not row.fullmatch(vb) or not _TRIANGLE.fullmatch(fb):
+    k = int(per_line[pos])
+    if k < 3 or not (per_line[pos : pos + nv] == k).all() or not (per_line[pos + nv :] == 4).all():
+        return None
+    vt, ft = tokens[4 : 4 + nv * k], tokens[4 + nv * k :]
+    if ft[::4].count("3") != nf:  # every face line "3 i j k"
         return None
     try:
-        v = np.array(vb.split(), dtype=np.float64).reshape(nv, k)[:, :3].copy()
-        f = np.array(fb.split(), dtype=np.int64).reshape(nf, 4)[:, 1:].copy() if nf else None
+        v = np.array(vt, dtype=np.float64).reshape(nv, k)[:, :3].copy()
+        f = np.array(ft, dtype=np.int64).reshape(nf, 4)[:, 1:].copy() if nf else None
     except (ValueError, OverflowError):
         return None
     if not np.isfinite(v).all() or (f is not None and (f.min() < 0 or f.max() >= nv)):
