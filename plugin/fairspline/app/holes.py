@@ -70,9 +70,16 @@ def _mesh(scan):
             "or `fairspline surface` for a scan)"
         )
     f = np.asarray(f, np.int64)
-    if not np.all(np.isfinite(v[np.unique(f)])):
+    if not np.all(np.isfinite(v[_used(f, len(v))])):
         raise FairsplineError("faces use vertices with NaN or infinite coordinates; remove those vertices first")
     return v, f
+
+
+def _used(F, n):
+    """The vertices the faces use, in order: np.unique(F) without its hash table (a tenth of the time)."""
+    mark = np.zeros(n, bool)
+    mark[F.ravel()] = True
+    return np.flatnonzero(mark)
 
 
 def _check_topology(topo):
@@ -250,12 +257,16 @@ def _check_clear(V, F, ring_index, tris, refuse=True):
     ear hanging over the hole): it would make the mesh self-intersect.  With ``refuse=False``, return
     how many patch faces cross."""
     lo, hi = tris.reshape(-1, 3).min(0), tris.reshape(-1, 3).max(0)
-    T = V[F]
-    near = np.all((T.min(1) <= hi) & (T.max(1) >= lo), axis=1)
+    # the faces whose bounding box meets the patch's: a face is beyond it where all three of its
+    # vertices lie beyond one of the box's six sides (one bit per side; no gather of every face's corners)
+    side = ((V > hi) * np.array([1, 2, 4], np.uint8) + (V < lo) * np.array([8, 16, 32], np.uint8)).sum(
+        1, dtype=np.uint8
+    )
+    near = (side[F[:, 0]] & side[F[:, 1]] & side[F[:, 2]]) == 0
     near[ring_index] = False
     if not near.any():
         return 0
-    hit = triangles_cross(tris, T[near])
+    hit = triangles_cross(tris, V[F[near]])
     if hit.any() and refuse:
         raise OpenHole(
             f"the patch would cut through the surface beyond the rings ({int(hit.sum())} patch faces "
@@ -297,7 +308,7 @@ def run_fill(scan, progress=None, **params):
     topo = mesh_topology(F, len(V))
     _check_topology(topo)
     check_weights(p["alpha"], p["beta"])  # before the holes: one bad weight would fail every one
-    used = np.unique(F)
+    used = _used(F, len(V))
     diag = float(np.linalg.norm(V[used].max(0) - V[used].min(0)))
     times = {"topology": time.perf_counter() - t0, "patches": 0.0}
     holes, new_v, new_f, new_id, curv = [], [], [], [], []

@@ -226,7 +226,8 @@ def vertex_adjacency(faces, n_vertices):
     """
     h = _half_edges(faces)
     n = np.int64(n_vertices)
-    key = np.unique(np.r_[h[:, 0] * n + h[:, 1], h[:, 1] * n + h[:, 0]])
+    key = np.sort(np.r_[h[:, 0] * n + h[:, 1], h[:, 1] * n + h[:, 0]])
+    key = key[np.r_[True, key[1:] != key[:-1]]] if key.size else key  # np.unique's hash table is slower here
     rows, cols = np.divmod(key, n)
     indptr = np.r_[0, np.cumsum(np.bincount(rows, minlength=int(n)))]
     return Adjacency(indptr, cols, int(n))

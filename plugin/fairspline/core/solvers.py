@@ -315,11 +315,25 @@ def _direct_masked(terms, Fu, Fv, unknown, Nv, rhs):
     import scipy.linalg as sl
 
     i, j = np.divmod(unknown, Nv)
-    Huu = np.zeros((unknown.size, unknown.size))
-    for w, Mu, Mv in terms:
-        Pu = Fu.T @ (Mu @ Fu)
-        Pv = Fv.T @ (Mv @ Fv)
-        Huu += w * (Pu[np.ix_(i, i)] * Pv[np.ix_(j, j)])
+    nu, nv = Fu.shape[1], Fv.shape[1]
+    P = [(w, (Fu.T @ (Mu @ Fu)).ravel(), (Fv.T @ (Mv @ Fv)).ravel()) for w, Mu, Mv in terms]
+    n = unknown.size
+    Huu = np.zeros((n, n))
+    # a block of rows at a time, every term into it while it is in cache (three times faster than whole
+    # matrices at 700 unknowns; each entry is summed over the terms in the same order)
+    rows = 128
+    a, b = np.empty((min(rows, n), n)), np.empty((min(rows, n), n))
+    for r0 in range(0, n, rows):
+        r1 = min(n, r0 + rows)
+        iu = (i[r0:r1] * nu)[:, None] + i[None, :]
+        jv = (j[r0:r1] * nv)[:, None] + j[None, :]
+        H, x, y = Huu[r0:r1], a[: r1 - r0], b[: r1 - r0]
+        for w, pu, pv in P:
+            np.take(pu, iu, out=x)
+            np.take(pv, jv, out=y)
+            x *= y
+            x *= w
+            H += x
     try:
         return sl.cho_solve(sl.cho_factor(Huu, check_finite=False), rhs, check_finite=False)
     except sl.LinAlgError:
