@@ -158,7 +158,9 @@ def _patch(V, F, loop, adjacency, p, n_next):
     m = len(loop)
     index = np.r_[np.asarray(loop, np.int64), n_next + np.arange(len(pts))]
     faces = index[tri]
-    curv = _graph_curvature(fit, u, v, hg.cell / su, hg.cell / sv) if len(pts) else None
+    # the curvature only colours the patch: not computed when no colouring is asked for (the default)
+    want = p["curvature"] != "none" and len(pts)
+    curv = _graph_curvature(fit, u, v, hg.cell / su, hg.cell / sv) if want else None
     # the patch runs counter-clockwise seen from n, the faces around it too: every rim edge a -> b of
     # the loop appears as b -> a in the patch (checked, since a wrong patch would make the mesh non-orientable)
     he = (

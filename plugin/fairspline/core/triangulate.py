@@ -215,6 +215,7 @@ class _Mesh2D:
 
     def __init__(self, P, capacity):
         self.P = [(float(x), float(y)) for x, y in P]
+        self.X, self.Y = [p[0] for p in self.P], [p[1] for p in self.P]
         size = float(np.ptp(P, axis=0).max()) if len(P) else 1.0
         self.eps = 1e-12 * size**4
         self.T = [None] * capacity
@@ -247,30 +248,44 @@ class _Mesh2D:
 
     def legalize(self, edges):
         # flip edge a -> b when the vertex across it lies in the circle of its triangle, then re-check
-        # the quad's outer edges; inlined (no method calls), as a fill's lattice of some 1000 points
-        # makes some 30,000 of these checks
+        # the quad's outer edges; inlined (no method calls, the predicates written out as in _incircle
+        # and _orient2, on coordinate lists), as a fill's lattice of some 1000 points makes some 30,000
+        # of these checks
         stack = list(edges)
         guard = 0
         limit = 1000 * (self.n + 10) ** 2
-        edge, T, P, eps = self.edge, self.T, self.P, self.eps
+        edge, T, eps = self.edge, self.T, self.eps
+        X, Y = self.X, self.Y
         get = edge.get
+        pop, extend = stack.pop, stack.extend
         while stack:
-            a, b = stack.pop()
+            a, b = pop()
             guard += 1
             if guard > limit:
                 raise RuntimeError("edge flipping did not terminate")
             t1 = get((a, b))
+            if t1 is None:  # a rim edge: never flipped
+                continue
             t2 = get((b, a))
-            if t1 is None or t2 is None:  # a rim edge: never flipped
+            if t2 is None:
                 continue
             x, y, z = T[t1]
-            c = z if (x, y) == (a, b) else (x if (y, z) == (a, b) else y)
+            c = z if (x == a and y == b) else (x if (y == a and z == b) else y)
             x2, y2, z2 = T[t2]
-            d = z2 if (x2, y2) == (b, a) else (x2 if (y2, z2) == (b, a) else y2)
-            pa, pb, pc, pd = P[a], P[b], P[c], P[d]
-            if _incircle(pa, pb, pc, pd) <= eps:
+            d = z2 if (x2 == b and y2 == a) else (x2 if (y2 == b and z2 == a) else y2)
+            # _incircle(P[a], P[b], P[c], P[d])
+            xd, yd = X[d], Y[d]
+            ax, ay = X[a] - xd, Y[a] - yd
+            bx, by = X[b] - xd, Y[b] - yd
+            cx, cy = X[c] - xd, Y[c] - yd
+            sa, sb, sc = ax * ax + ay * ay, bx * bx + by * by, cx * cx + cy * cy
+            if ax * (by * sc - sb * cy) - ay * (bx * sc - sb * cx) + sa * (bx * cy - by * cx) <= eps:
                 continue
-            if _orient2(pc, pa, pd) <= 0 or _orient2(pd, pb, pc) <= 0:  # not a convex quad
+            # not a convex quad: _orient2(P[c], P[a], P[d]) <= 0 or _orient2(P[d], P[b], P[c]) <= 0
+            xc, yc = X[c], Y[c]
+            if (X[a] - xc) * (yd - yc) - (Y[a] - yc) * (xd - xc) <= 0:
+                continue
+            if (X[b] - xd) * (yc - yd) - (Y[b] - yd) * (xc - xd) <= 0:
                 continue
             for e in ((x, y), (y, z), (z, x)):  # _drop(t1)
                 if get(e) == t1:
@@ -286,18 +301,20 @@ class _Mesh2D:
             edge[(d, b)] = t2
             edge[(b, c)] = t2
             edge[(c, d)] = t2
-            stack.extend(((a, d), (d, b), (b, c), (c, a)))
+            extend(((a, d), (d, b), (b, c), (c, a)))
 
     def _locate(self, q):
         """(triangle, barycentric coordinates) of the triangle holding q: a walk from the last
         triangle, or a scan of all of them when the walk meets the rim (a concave hole)."""
-        P = self.P
+        P, X, Y, T, get = self.P, self.X, self.Y, self.T, self.edge.get
+        qx, qy = q
         t = self.last
         for _ in range(self.n + 1):
-            a, b, c = self.T[t]
+            a, b, c = T[t]
             for u, v in ((a, b), (b, c), (c, a)):
-                if _orient2(P[u], P[v], q) < 0:
-                    nt = self.edge.get((v, u))
+                xu, yu = X[u], Y[u]
+                if (X[v] - xu) * (qy - yu) - (Y[v] - yu) * (qx - xu) < 0:  # _orient2(P[u], P[v], q) < 0
+                    nt = get((v, u))
                     break
             else:
                 break
