@@ -36,7 +36,6 @@ from ..core.errors import FairsplineError, FairsplineWarning
 from ..core.hole_fairing import faired_patch, is_planar
 from ..core.intersect import triangles_cross
 from ..core.meshtopo import boundary_loops, faces_within, mesh_topology, simple_loops, vertex_adjacency, vertex_rings
-from ..core.surfaces import interpolate_surface
 from ..core.tessellate import lattice_fill
 from ..core.triangulate import lattice_points, triangulate_polygon
 from ..scan.hole import OpenHole, hole_grid
@@ -144,6 +143,8 @@ def _patch(V, F, loop, adjacency, p, n_next):
     edge = float(np.median(np.linalg.norm(e, axis=2)))
     hg = hole_grid(V, loop, ring_faces, np.flatnonzero(dist > 0), CELL * edge)
     t1 = time.perf_counter()
+    from ..core.surfaces import interpolate_surface  # here: flat and small holes never need the engine
+
     fit = interpolate_surface(hg.heights, mask=hg.mask, adp=False, **filters.fit_options(p))
     t2 = time.perf_counter()
     rim = hg.rim
@@ -503,6 +504,8 @@ def fill_scan(scan, sg, footprint, p, times, progress=None, cut=None):
     and ``cells`` (the grid cell of each output vertex).
     """
     from scipy import ndimage
+
+    from ..core.surfaces import interpolate_surface
 
     if p["control_net_layer"]:
         raise FairsplineError(
