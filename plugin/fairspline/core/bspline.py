@@ -115,6 +115,34 @@ def stiffness_bands(segments, degree=3, deriv=2):
     return D
 
 
+def energy_bands(segments, degree, alpha, beta):
+    r"""Upper diagonals of :math:`K = \alpha K_1 + \beta K_2` (eq. 5), as :func:`stiffness_bands` but
+    from the combined local matrix: one (p+1, L+p) array, not three.
+
+    Parameters
+    ----------
+    segments : int
+        L, the number of unit segments.
+    degree : int
+        p.
+    alpha, beta : float
+        Stretching and bending weights.
+
+    Returns
+    -------
+    (p + 1, L + p) array
+        Row k holds :math:`K[j, j + k]` at column j.
+    """
+    p = check_degree(degree)
+    L = int(segments)
+    loc = alpha * local_stiffness(p, 1) + beta * local_stiffness(p, 2)
+    D = np.zeros((p + 1, L + p))
+    for k in range(p + 1):
+        for a in range(p + 1 - k):
+            D[k, a : a + L] += loc[a, a + k]
+    return D
+
+
 def stiffness(segments, degree=3, deriv=2):
     r"""Global :math:`K_d = \int_0^L B^{(d)} B^{(d)T} dt` over L unit segments (sparse CSR, band 2p+1)."""
     L, p, d = int(segments), check_degree(degree), int(deriv)
@@ -135,6 +163,10 @@ def _stiffness(segments, degree, deriv):
     p, n = D.shape[0] - 1, D.shape[1]
     diags = [D[abs(k), : n - abs(k)] for k in range(-p, p + 1)]
     return sp.diags(diags, list(range(-p, p + 1)), shape=(n, n), format="csr")
+
+
+# points per block of the evaluations: bounds their temporaries to some 10 MB
+_CHUNK = 1 << 16
 
 
 def _local(t, segments, degree, deriv):
@@ -198,11 +230,16 @@ class UniformBSpline:
         """The ``order``-th derivative with respect to t at ``t``, (len(t), dim)."""
         if self.closed:
             t = np.mod(np.asarray(t, dtype=float), self.segments)
-        seg, vals = _local(t, self.segments, self.degree, order)
+        t = np.asarray(t, dtype=float).ravel()
         C = self.coefficients
-        out = vals[:, :1] * C[seg]
-        for a in range(1, self.degree + 1):  # one (len(t), dim) temporary at a time, not (len(t), p+1, dim)
-            out += vals[:, a : a + 1] * C[seg + a]
+        out = np.empty((t.size,) + C.shape[1:], np.result_type(C, float))
+        for i in range(0, t.size, _CHUNK):  # blocks of points: the temporaries stay O(_CHUNK), not O(len(t))
+            sl = slice(i, i + _CHUNK)
+            seg, vals = _local(t[sl], self.segments, self.degree, order)
+            o = out[sl]
+            np.multiply(vals[:, :1], C[seg], out=o)
+            for a in range(1, self.degree + 1):  # one block-sized temporary at a time
+                o += vals[:, a : a + 1] * C[seg + a]
         return out
 
     def curvature(self, t):

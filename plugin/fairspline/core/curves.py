@@ -19,7 +19,7 @@ from .errors import FairsplineError, FairsplineWarning
 from .parameterize import _point_array, adp_counts, check_method, expand
 from .search import least_segments, tolerance_test
 from .smoothing import PenalizedCurve, periodic_wrap, solve_for_tolerance
-from .solvers import AxisSolver
+from .solvers import AxisSolver, EliminatedInterpolation
 
 __all__ = ["CurveFit", "interpolate_curve", "approximate_curve"]
 
@@ -30,6 +30,8 @@ _RESOLVE = 0.8
 # 40 seeds of a 400-point curve, 1.5/sqrt(n) for n stencils), so that an estimate low by chance does not
 # make the fit follow the noise
 AUTO_MARGIN = 3.0
+# points per block of the per-point passes (chords, residuals): their temporaries stay some 1.5 MB
+_BLOCK = 1 << 16
 
 
 @dataclass(frozen=True, eq=False)
@@ -100,8 +102,7 @@ def _check_points(points, minimum):
     if p.shape[0] == 0:
         raise FairsplineError(f"points is empty (shape {p.shape}); this fit needs at least {minimum} distinct points")
     # repeated consecutive points would give zero-length intervals; drop them (their parameter is the twin's)
-    with np.errstate(over="ignore", invalid="ignore"):
-        step = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    step = _chords(p)
     if not np.all(np.isfinite(step)):
         i = int(np.flatnonzero(~np.isfinite(step))[0])
         raise FairsplineError(
@@ -117,12 +118,22 @@ def _check_points(points, minimum):
             stacklevel=3,
         )
     keep = ~dup
-    owner = np.cumsum(keep) - 1  # index into the kept points of each input point
+    # index into the kept points of each input point (None: the identity, no per-point array)
+    owner = np.cumsum(keep) - 1 if dup.any() else None
     q = p[keep] if dup.any() else p
     if q.shape[0] < minimum:
         what = "all points coincide" if q.shape[0] == 1 and p.shape[0] > 1 else f"{q.shape[0]} distinct point(s)"
         raise FairsplineError(f"{what}: this fit needs at least {minimum} distinct points")
     return q, owner
+
+
+def _chords(p):
+    """|p_{i+1} - p_i| by blocks of points (no (m, dim) difference array); inf where it overflows."""
+    step = np.empty(max(p.shape[0] - 1, 0))
+    with np.errstate(over="ignore", invalid="ignore"):
+        for i in range(0, step.size, _BLOCK):
+            step[i : i + _BLOCK] = np.linalg.norm(np.diff(p[i : i + _BLOCK + 1], axis=0), axis=1)
+    return step
 
 
 def _counts(points, parameterization, rule, closed):
@@ -149,16 +160,20 @@ def _layout(points, parameterization, rule, closed):
 def _finish(points, V, t, pos, known, X, L, energy, mode, owner, degree, closed, **extra):
     curve = UniformBSpline(V, degree, closed=closed)
     t_known = t[pos]
-    res = points - curve(t_known)
     m = points.shape[0]
-    rms = float(np.sqrt((res * res).sum() / max(m - 1, 1)))  # eq. (15)
+    ss = 0.0
+    for i in range(0, m, _BLOCK):  # by blocks of points: no (m, dim) residual
+        res = points[i : i + _BLOCK] - curve(t_known[i : i + _BLOCK])
+        ss += float(np.einsum("ij,ij->", res, res))
+    rms = float(np.sqrt(ss / max(m - 1, 1)))  # eq. (15)
     if not (np.isfinite(rms) and np.isfinite(energy) and np.all(np.isfinite(V))):
         raise FairsplineError(
             f"the fit of {m} points gave non-finite values (coordinates up to "
             f"{float(np.abs(points).max()):.3g} overflow the energy); rescale the points, "
             f"e.g. to units near 1"
         )
-    return CurveFit(curve, t_known[owner], t[~known], X, L, rms, energy, mode, closed=closed, **extra)
+    params = t_known if owner is None else t_known[owner]
+    return CurveFit(curve, params, t[~known], X, L, rms, energy, mode, closed=closed, **extra)
 
 
 def _fit(points, layout, mode, segments, alpha, beta, degree, owner, closed=False, **extra):
@@ -169,7 +184,10 @@ def _fit(points, layout, mode, segments, alpha, beta, degree, owner, closed=Fals
     if closed:
         V, X, t, L, energy = _closed_paper(known, mode, segments, degree, alpha, beta, points)
     else:
-        solver = AxisSolver(known, mode=mode, segments=segments, degree=degree, alpha=alpha, beta=beta)
+        if mode == "interpolate" and degree in (2, 3):  # the constraints eliminated: O(N), no saddle point
+            solver = EliminatedInterpolation(known, degree=degree, alpha=alpha, beta=beta)
+        else:
+            solver = AxisSolver(known, mode=mode, segments=segments, degree=degree, alpha=alpha, beta=beta)
         V, X = solver.solve(points)
         with np.errstate(over="ignore", invalid="ignore"):
             energy = solver.energy(V)
@@ -271,6 +289,7 @@ def _closed_points(pts, owner, closed):
         and pts.shape[0] > 2
         and np.allclose(pts[-1], pts[0], rtol=0, atol=1e-12 * max(np.abs(pts).max(), 1e-300))
     ):
+        owner = np.arange(pts.shape[0]) if owner is None else owner
         owner = np.where(owner == pts.shape[0] - 1, 0, owner)
         return pts[:-1], owner
     return pts, owner

@@ -163,9 +163,15 @@ def _curve_gaps(points, chord):
         # after the interval - centroid of the k points before) / k: noise shrinks by sqrt(k^3 / 2),
         # a gap of G spacings adds (G - 1) / k spacings at its own interval
         w = (k - np.abs(np.arange(1 - k, k))) / (k * k)
-        a = np.diff(points, axis=0)
-        sm = np.stack([np.convolve(a[:, j], w, mode="valid") for j in range(points.shape[1])], axis=1)
-        smooth = np.linalg.norm(sm, axis=1)
+
+        def sm_rows(i0, i1):  # rows i0..i1-1 of the smoothed intervals, from intervals i0..i1+2k-3
+            a = np.diff(points[i0 : i1 + 2 * k - 1], axis=0)
+            return np.stack([np.convolve(a[:, j], w, mode="valid") for j in range(points.shape[1])], axis=1)
+
+        # by blocks of intervals: no (n, dim) difference or smoothed arrays, only their lengths
+        smooth = np.empty(n - 2 * k + 2)
+        for i in range(0, smooth.size, _CHUNK):
+            smooth[i : i + _CHUNK] = np.linalg.norm(sm_rows(i, min(i + _CHUNK, smooth.size)), axis=1)
         hit, _ = _outliers(smooth, dim)  # intervals k-1 .. n-k
         edges = np.flatnonzero(np.diff(np.concatenate([[0], hit.astype(np.int8), [0]])))
         for lo, hi in zip(edges[::2] + k - 1, edges[1::2] + k - 1):  # each outlying run: one gap,
@@ -174,7 +180,8 @@ def _curve_gaps(points, chord):
             # at the interval reaching farthest along the smoothed direction (the chord's length less
             # its noise across the curve, which would otherwise let a neighbour outgrow the gap)
             r = np.clip(np.arange(lo, hi) - (k - 1), 0, smooth.size - 1)
-            along = np.einsum("ij,ij->i", a[lo:hi], sm[r]) / np.maximum(smooth[r], 1e-300)
+            sm = sm_rows(int(r[0]), int(r[-1]) + 1)[r - r[0]]
+            along = np.einsum("ij,ij->i", np.diff(points[lo : hi + 1], axis=0), sm) / np.maximum(smooth[r], 1e-300)
             j = lo + int(np.argmax(along))
             gaps[j] |= chord[j] >= EXCESS * med
     return gaps
@@ -221,7 +228,9 @@ def adp_counts(points, method="chord", *, rule="robust"):
     n = max(pts.shape[0] - 1, 0)
     if method == "uniform" or n < 2:
         return np.ones(n, np.int64)
-    chord = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    chord = np.empty(n)
+    for i in range(0, n, _CHUNK):  # by blocks: no (m, dim) difference array
+        chord[i : i + _CHUNK] = np.linalg.norm(np.diff(pts[i : i + _CHUNK + 1], axis=0), axis=1)
     lengths = np.sqrt(chord) if method == "centripetal" else chord
     counts = _paper(lengths, lengths.sum() / n)
     if rule == "paper" or not (counts > 1).any():

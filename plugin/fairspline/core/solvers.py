@@ -30,7 +30,7 @@ from itertools import chain
 import numpy as np
 
 from .banded import _band, _BandLU, _cho_solve, _cholesky_bands, _gram_bands, _rows, band_energy_apply, band_terms
-from .bspline import _local, collocation, stiffness_bands
+from .bspline import _local, collocation, energy_bands, stiffness_bands
 from .energies import grid_energy_terms
 from .errors import FairsplineError, FairsplineWarning
 
@@ -42,6 +42,8 @@ _DELTA = 1e-12
 
 # grid cells per chunk of the masked-grid accumulations: bounds their temporaries to some 10 MB each
 _CHUNK = 1 << 20
+# control points per block of the curve eliminations (a dozen temporaries each): some 0.5 MB apiece
+_BLOCK = 1 << 16
 
 
 class AxisSolver:
@@ -81,15 +83,16 @@ class AxisSolver:
         # the minimiser does not change when K is scaled, but pivoting and the singularity test do: K
         # enters the systems scaled to a mean diagonal of 1, the size of the collocation entries
         KD = self.KD / max(float(self.KD[0].mean()), 1e-300)
-        everywhere = m == N  # no inserted points: no copies of the per-point arrays
-        seg, vals = _local(t, L, p, 0)
-        sK, vK = (seg, vals) if everywhere else (seg[known], vals[known])
         r = N - m
         self.r = r
         self.BU = collocation(t[~known], L, p).tocsr()
+        self._BK = None
         what = f"fair {mode} with {m} measured and {r} inserted points"
         V = np.arange(n)
         if mode == "interpolate":
+            everywhere = m == N  # no inserted points: no copies of the per-point arrays
+            seg, vals = _local(t, L, p, 0)
+            sK, vK = (seg, vals) if everywhere else (seg[known], vals[known])
             lam = n + np.arange(m)
             self.lu = _BandLU(
                 np.concatenate([V, t[known] + (p - 1) / 2]), lambda: chain(_band(V, V, KD), _rows(lam, V, sK, vK))
@@ -100,14 +103,15 @@ class AxisSolver:
                     f"curve/surface — give more points, or alpha > 0"
                 )
             return
-        self.BK = collocation(t[known], L, p).tocsr()
-        AD = _gram_bands(seg, vals, n)
+        AD = np.zeros((p + 1, n))
+        for i in range(0, N, _BLOCK):  # A = B^T B by blocks of points: no (N, p + 1) arrays
+            AD += _gram_bands(*_local(t[i : i + _BLOCK], L, p, 0), n)
         if r == 0:
             self.chol, self.lu = _cholesky_bands(AD, what), None
             return
         # unknowns: V (n), X (r), and the multipliers mu (n) of A V - B_U^T X = B_K^T P_K
         X, mu = n + np.arange(r), n + r + np.arange(n)
-        sU, vU = seg[~known], vals[~known]
+        sU, vU = _local(t[~known], L, p, 0)
         key = np.concatenate([V, t[~known] + (p - 1) / 2, V + 0.5])
 
         def entries(delta):
@@ -138,13 +142,41 @@ class AxisSolver:
                 )
         self.lu = lu
 
+    @property
+    def BK(self):
+        """The collocation matrix of the measured points (sparse CSR), built when first asked for."""
+        if self._BK is None:
+            self._BK = collocation(self.t[self.known], self.segments, self.degree).tocsr()
+        return self._BK
+
+    def _bkt(self, flat):
+        """:math:`B_K^T` flat, by blocks of points (no collocation matrix of all of them)."""
+        tk = self.t[self.known]
+        L, p, n = self.segments, self.degree, self.n
+        out = np.zeros((n, flat.shape[1]))
+        for i in range(0, tk.size, _BLOCK):
+            seg, vals = _local(tk[i : i + _BLOCK], L, p, 0)
+            F = flat[i : i + _BLOCK]
+            lo = int(seg[0])
+            span = int(seg[-1]) + p + 1 - lo
+            for a in range(p + 1):
+                for c in range(flat.shape[1]):
+                    out[lo : lo + span, c] += np.bincount(seg - lo + a, vals[:, a] * F[:, c], minlength=span)
+        return out
+
     def energy(self, V):
         r""":math:`\sum_d V_d^T K V_d` (eq. 5) from the band of K."""
         V = V.reshape(V.shape[0], -1)
         D = self.KD
-        e = float(np.sum(D[0][:, None] * V * V))
-        for k in range(1, D.shape[0]):
-            e += 2.0 * float(np.sum(D[k, : V.shape[0] - k, None] * V[:-k] * V[k:]))
+        n, e = V.shape[0], 0.0
+        for j0 in range(0, n, _CHUNK):  # by blocks of rows: no temporaries of V's size
+            j1 = min(j0 + _CHUNK, n)
+            A = V[j0:j1]
+            e += float(np.einsum("i,ij,ij->", D[0, j0:j1], A, A))
+            for k in range(1, D.shape[0]):
+                k1 = min(j1, n - k)
+                if k1 > j0:
+                    e += 2.0 * float(np.einsum("i,ij,ij->", D[k, j0:k1], V[j0:k1], V[j0 + k : k1 + k]))
         return e
 
     def _solve(self, offset, block, what):
@@ -169,7 +201,7 @@ class AxisSolver:
         if self.mode == "interpolate":
             block, offset = flat, n
         else:
-            block, offset = self.BK.T @ flat if block is None else block, n + r
+            block, offset = self._bkt(flat) if block is None else block, n + r
         k, size = flat.shape[1], block.shape[0]
         if k > 32 and k > size // 4 and n * size <= 4_000_000:
             # many right-hand sides (every column of a grid) and a small block: solving once per unit
@@ -183,6 +215,268 @@ class AxisSolver:
         X = self.BU @ V if self.mode == "interpolate" else sol[n : n + r]
         tail = values.shape[1:]
         return V.reshape((n,) + tail), X.reshape((r,) + tail)
+
+
+class EliminatedInterpolation:
+    r"""The fair interpolation of a curve (paper eq. 6-11) with the interpolation constraints eliminated:
+    degrees 2 and 3, whose collocation rows at the joints are tridiagonal once a pivot control point is
+    picked per measured point.
+
+    Measured joint k (parameter k, L = N - 1 unit segments) gives the row :math:`b_0 V_k + \dots +
+    b_{p-1} V_{k+p-1} = P_k` (:math:`b_a = B(a + 1)`, the cardinal B-spline at the knots).  Its pivot is
+    :math:`V_{c(k)}`, :math:`c(k) = k + p - 2` (the middle one for cubics); the control points that are
+    no one's pivot are free: those of the inserted points and the p - 1 end conditions, the paper's
+    unknowns X of eq. (8).  With C the pivots and F the free ones, :math:`B_K V = S V_C + B_F V_F = P_K`
+    and S (tridiagonal: symmetric positive definite for cubics, bidiagonal for quadratics) couples only
+    the measured points of one run between two free control points, so every V is
+
+    .. math:: V = V_0 + Z y, \qquad V_0 = [S^{-1} P_K;\ 0], \qquad Z = [-S^{-1} B_F;\ I],
+
+    where column i of Z (the response to free control point i) is nonzero only on the two runs beside
+    it.  :math:`V^T K V` (eq. 5) is then minimised over the f = r + p - 1 free values y alone:
+    :math:`(Z^T K Z)\, y = -Z^T K V_0`, a banded symmetric positive definite system (band at most p + 1),
+    solved by a banded Cholesky factorisation.  This is the paper's elimination of eq. (9)-(11) with the
+    unknowns in a basis that keeps :math:`Z^T K Z` banded instead of :math:`D^T K_A D` dense; no saddle
+    point system (2N unknowns) is formed, every array is O(N) and built in blocks.
+
+    The minimiser is unique whenever two points are measured (K vanishes only on lines, which two
+    measured points fix), so the Cholesky factorisation fails only on a degenerate system.
+    """
+
+    def __init__(self, known, *, degree=3, alpha=1.0, beta=1.0):
+        from scipy.linalg import cholesky_banded
+
+        from .bspline import basis_polynomials
+
+        known = np.asarray(known, bool)
+        p = degree
+        if p not in (2, 3):
+            raise ValueError("EliminatedInterpolation handles degrees 2 and 3")
+        N = known.size
+        L = N - 1
+        n = L + p
+        self.known, self.N, self.n, self.degree, self.segments = known, N, n, p, L
+        # K scaled to a mean diagonal of 1, as in AxisSolver (the energy undoes the scale).  Its band is
+        # constant but for p columns at either end (uniform knots): held as those and one interior column
+        # when L is long, and made block by block (:meth:`_kd`), so no (p + 1, n) array is kept
+        self._short = L <= 4 * p
+        D = energy_bands(L if self._short else 4 * p, p, alpha, beta)
+        if self._short:
+            self._kscale = max(float(D[0].mean()), 1e-300)
+            self._band = D / self._kscale
+        else:
+            diag = D[0, :p].sum() + D[0, -p:].sum() + (n - 2 * p) * D[0, p]
+            self._kscale = max(float(diag / n), 1e-300)
+            D = D / self._kscale
+            self._ends = (D[:, :p], D[:, p], D[:, -p:])
+        m = int(known.sum())
+        self.r = N - m
+        what = f"fair interpolate with {m} measured and {self.r} inserted points"
+        b = basis_polynomials(p, 0)[:, 0]  # values at a joint: b[a] at V_{k + a}, b[p] = 0
+        o = p - 2  # pivot offset c(k) = k + o
+        self._o = o
+        free = np.ones(n, bool)
+        free[o : o + N][known] = False
+        self.free = free
+        self.f = f = n - m
+        # S: diagonal b[o], off-diagonals between neighbouring measured joints (k, k + 1): row k has
+        # b[o + 1] at c(k + 1), row k + 1 has b[o - 1] at c(k) (the same for cubics, 0 for quadratics)
+        adjacent = known[1:][known[:-1]]  # of each measured joint but the last: is the next one measured
+        self._S = (np.full(m, b[o]), adjacent * b[o + 1])
+        self._lu = self._factor(what)
+        # Z by columns of V: free column j is y[phi(j)]; pivot column j is za y[phi(j) - 1] + zb y[phi(j)],
+        # phi(j) the number of free columns before j; a run's first row touches the free column on its
+        # left (cubics), its last row the one on its right
+        self.za = np.zeros(n)
+        if o:
+            self.za[o : o + N][known] = self._solve_S(np.concatenate([[True], ~adjacent]) * -b[o - 1])
+        self.zb = free.astype(float)
+        self.zb[o : o + N][known] = self._solve_S(np.concatenate([~adjacent, [True]]) * -b[o + 1])
+        del adjacent
+        # H = Z^T K Z in upper band storage Hb[e, u] = H[u, u + e]
+        bw = p + 1
+        Hb = np.zeros((bw + 1, f))
+        count = 0
+        for j0, j1 in self._blocks():
+            Ia, Ib, Za, Zb = self._z(j0, min(j1 + p, n))
+            for d in range(p + 1):
+                k1 = min(j1, n - d) - j0
+                if k1 <= 0:
+                    continue
+                w0 = self._kd(d, j0, j0 + k1)
+                for I1, Z1 in ((Ia, Za), (Ib, Zb)):
+                    for I2, Z2 in ((Ia, Za), (Ib, Zb)):
+                        u, v = I1[:k1], I2[d : d + k1]
+                        w = w0 * Z1[:k1] * Z2[d : d + k1]
+                        if d == 0:
+                            keep = (u <= v) & (w != 0)
+                            lo, hi, w = u[keep], v[keep], w[keep]
+                        else:
+                            keep = w != 0
+                            u, v, w = u[keep], v[keep], w[keep]
+                            lo, hi = np.minimum(u, v), np.maximum(u, v)
+                            w = np.where(lo == hi, 2.0 * w, w)
+                        if not w.size:
+                            continue
+                        e = hi - lo
+                        count = max(count, int(e.max()))
+                        base = int(lo.min())
+                        span = int(lo.max()) - base + 1
+                        acc = np.bincount(e * span + (lo - base), weights=w, minlength=(bw + 1) * span)
+                        Hb[:, base : base + span] += acc.reshape(bw + 1, span)
+        bw = count
+        ab = np.zeros((bw + 1, f))
+        for e in range(bw + 1):  # cholesky_banded's upper storage: ab[bw - e, u + e] = H[u, u + e]
+            ab[bw - e, e:] = Hb[e, : f - e]
+        del Hb
+        try:
+            self.chol = cholesky_banded(ab, overwrite_ab=True, check_finite=False)
+        except np.linalg.LinAlgError:
+            raise FairsplineError(
+                f"{what}: the system is singular; the measured points do not determine the "
+                f"curve/surface — give more points, or alpha > 0"
+            ) from None
+        self.singular = False
+
+    def _factor(self, what):
+        from scipy.linalg import lapack
+
+        d, du = self._S
+        if self.degree == 3:  # symmetric positive definite tridiagonal
+            dd, ee, info = lapack.dpttrf(d, du, overwrite_d=1, overwrite_e=1)
+            lu = ("pt", dd, ee)
+        else:  # upper bidiagonal: a back substitution per right-hand side, no factorisation
+            ab = np.zeros((2, d.size))
+            ab[0, 1:], ab[1] = du, d
+            info = int(not np.all(d != 0))
+            lu = ("tb", ab)
+        self._S = None
+        if info != 0:
+            raise FairsplineError(f"{what}: the collocation system is singular; give more points")
+        return lu
+
+    def _solve_S(self, rhs):
+        from scipy.linalg import lapack
+
+        rhs = np.array(rhs, dtype=float)[:, None]  # a copy: the solve overwrites it, never the caller's data
+        if self._lu[0] == "pt":
+            x, info = lapack.dpttrs(self._lu[1], self._lu[2], rhs, overwrite_b=1)
+        else:
+            x, info = lapack.dtbtrs(self._lu[1], rhs, uplo="U", overwrite_b=1)
+        return x[:, 0]
+
+    def _blocks(self):
+        return [(j, min(j + _BLOCK, self.n)) for j in range(0, self.n, _BLOCK)]
+
+    def _z(self, j0, j1):
+        """(index a, index b, weight a, weight b) of Z's rows j0..j1-1: y[phi - 1] and y[phi]."""
+        free = self.free
+        phi = np.cumsum(free[j0:j1]) - free[j0:j1] + int(np.count_nonzero(free[:j0]))
+        Za = self.za[j0:j1]
+        Ia = np.maximum(phi - 1, 0)
+        Ib = np.minimum(phi, self.f - 1)
+        Zb = np.where(phi <= self.f - 1, self.zb[j0:j1], 0.0)
+        return Ia, Ib, Za, Zb
+
+    def solve(self, values):
+        """The fair interpolant of measured values.
+
+        Parameters
+        ----------
+        values : (m, ...) array_like
+            The measured points' values, in the order of ``known``.
+
+        Returns
+        -------
+        V : (n, ...) array
+            Control points, n = N - 1 + p.
+        X : (r, ...) array
+            The curve at the inserted (unknown) points.
+        """
+        from scipy.linalg import cho_solve_banded
+
+        values = np.asarray(values, float)
+        flat = values.reshape(values.shape[0], -1)
+        n, p, k = self.n, self.degree, flat.shape[1]
+        V = np.zeros((n, k))
+        o, N = self._o, self.N
+        for c in range(k):  # V_0: S^-1 P_K at the pivots, 0 at the free control points
+            V[o : o + N, c][self.known] = self._solve_S(flat[:, c])
+        kd = self._kd
+        g = np.zeros((self.f, k))
+        for j0, j1 in self._blocks():  # g = Z^T K V_0, (K V_0) by blocks
+            h0, h1 = max(j0 - p, 0), min(j1 + p, n)
+            W = V[h0:h1]
+            KV = kd(0, j0, j1)[:, None] * V[j0:j1]
+            for d in range(1, p + 1):
+                up = kd(d, j0, min(j1, n - d))[:, None] * W[j0 - h0 + d : min(j1, n - d) - h0 + d]
+                KV[: up.shape[0]] += up
+                lo = max(j0, d)
+                KV[lo - j0 :] += kd(d, lo - d, j1 - d)[:, None] * W[lo - d - h0 : j1 - d - h0]
+            Ia, Ib, Za, Zb = self._z(j0, j1)
+            base = int(Ia[0])
+            span = int(Ib[-1]) - base + 1
+            for c in range(k):  # Ia, Ib rise along the axis: accumulate over their range only
+                g[base : base + span, c] += np.bincount(Ia - base, Za * KV[:, c], minlength=span)
+                g[base : base + span, c] += np.bincount(Ib - base, Zb * KV[:, c], minlength=span)
+        y = -cho_solve_banded((self.chol, False), g, check_finite=False)
+        for j0, j1 in self._blocks():
+            Ia, Ib, Za, Zb = self._z(j0, j1)
+            V[j0:j1] += Za[:, None] * y[Ia] + Zb[:, None] * y[Ib]
+        if not np.all(np.isfinite(V)):
+            raise FairsplineError(
+                "fair interpolate: the solve produced non-finite values; the data or weights make "
+                "the system singular — give more points, fewer segments, or alpha > 0"
+            )
+        from .bspline import UniformBSpline
+
+        X = UniformBSpline(V, p)(np.flatnonzero(~self.known).astype(float)) if self.r else np.zeros((0, k))
+        tail = values.shape[1:]
+        return V.reshape((n,) + tail), X.reshape((self.r,) + tail)
+
+    @property
+    def t(self):
+        """The parameters of the N points: 0, 1, ..., N - 1 (made when asked for)."""
+        return np.arange(self.N, dtype=float)
+
+    def _kd(self, d, j0, j1):
+        """Diagonal d of the scaled K (K[j, j + d]) at columns j0..j1-1."""
+        if self._short:
+            return self._band[d, j0:j1]
+        head, mid, tail = self._ends
+        p, n = self.degree, self.n
+        out = np.full(max(j1 - j0, 0), mid[d])
+        a, b = j0, min(j1, p)
+        if b > a:
+            out[: b - a] = head[d, a:b]
+        a, b = max(j0, n - p), j1
+        if b > a:
+            out[a - j0 : b - j0] = tail[d, a - (n - p) : b - (n - p)]
+        return out
+
+    def energy(self, V):
+        r""":math:`\sum_d V_d^T K V_d` (eq. 5), by blocks of control points.
+
+        Parameters
+        ----------
+        V : (n, ...) array
+            Control points.
+
+        Returns
+        -------
+        float
+            The energy of every coordinate, summed.
+        """
+        V = V.reshape(V.shape[0], -1)
+        n, e = V.shape[0], 0.0
+        for j0, j1 in self._blocks():
+            A = V[j0:j1]
+            e += float(np.einsum("i,ij,ij->", self._kd(0, j0, j1), A, A))
+            for k in range(1, self.degree + 1):
+                k1 = min(j1, n - k)
+                if k1 > j0:
+                    e += 2.0 * float(np.einsum("i,ij,ij->", self._kd(k, j0, k1), V[j0:k1], V[j0 + k : k1 + k]))
+        return self._kscale * e
 
 
 def _row_chunks(shape):
