@@ -109,9 +109,15 @@ def bench_scaling(ctx):
         del G, Gm
     if curve_t is not None:
         ctx.target("10^5-point curve interpolation <= 1 s", curve_t <= 1.0, fmt_t(curve_t))
-    for name in ("grid approximate_surface complete (L = n/10)", "grid approximate_surface 10% holes (L = n/10)"):
+    for name in (
+        "curve interpolate_curve",
+        "curve approximate_curve (L = N/10)",
+        "curve interpolate_curve adp=False",
+        "grid approximate_surface complete (L = n/10)",
+        "grid approximate_surface 10% holes (L = n/10)",
+    ):
         pts = rec.get(name, {}).get("pts", [])
-        if pts:  # the input grid is N x 3 doubles
+        if pts:  # the input curve or grid is N x 3 doubles
             limit = lambda N: 4 * N * 24 / 2**20 + 200
             over = [(N, mb) for N, _, mb in pts if not mb <= limit(N)]
             N, _, mb = pts[-1]
@@ -148,7 +154,7 @@ def bench_scaling(ctx):
     ax[0].set_ylabel("time (s)")
     ax[1].set_xlabel("samples")
     ax[1].set_ylabel("peak memory rise (MB)")
-    ax[1].loglog(ref, ref * 24 / 2**20 * 4 + 200, "k--", lw=0.8, label="4x input + 200 MB (grids)")
+    ax[1].loglog(ref, ref * 24 / 2**20 * 4 + 200, "k--", lw=0.8, label="4x input + 200 MB")
     ax[0].legend(fontsize=7)
     ax[1].legend(fontsize=7)
     fig.tight_layout()
