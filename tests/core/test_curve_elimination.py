@@ -122,3 +122,21 @@ def test_input_left_alone():
     fs.interpolate_curve(P)
     fs.interpolate_curve(P, degree=2)
     np.testing.assert_array_equal(P, before)
+
+
+def test_public_interpolation_of_a_long_curve_equals_the_kkt():
+    # above the size where interpolate_curve eliminates the constraints: its control points against the
+    # banded saddle-point system's on the same layout
+    from fairspline.core.curves import _ELIMINATE
+
+    rng = np.random.default_rng(4)
+    N = _ELIMINATE + 5000
+    t = np.sort(rng.uniform(0, 50, N))
+    P = np.c_[np.cos(t), np.sin(t), 0.05 * t]
+    for p in (2, 3):
+        fit = fs.interpolate_curve(P, degree=p, adp="paper")
+        assert len(fit.inserted) > 0
+        known = np.zeros(N + len(fit.inserted), bool)
+        known[fit.parameters.astype(int)] = True
+        V, _ = AxisSolver(known, mode="interpolate", degree=p).solve(P)
+        np.testing.assert_allclose(fit.curve.coefficients, V, rtol=0, atol=1e-10 * np.abs(V).max())

@@ -30,6 +30,11 @@ _RESOLVE = 0.8
 # 40 seeds of a 400-point curve, 1.5/sqrt(n) for n stencils), so that an estimate low by chance does not
 # make the fit follow the noise
 AUTO_MARGIN = 3.0
+# points above which a curve's interpolation eliminates its constraints (EliminatedInterpolation: O(N)
+# memory, 3x faster at 10^7 points); below, the banded saddle-point system costs less (its assembly has
+# fewer steps: 0.9 against 1.4 ms at 10 points, 11 against 15 ms at 10^4 with inserted points) and the two
+# agree to 1e-13
+_ELIMINATE = 20_000
 # points per block of the per-point passes (chords, residuals): their temporaries stay some 1.5 MB
 _BLOCK = 1 << 16
 
@@ -184,7 +189,7 @@ def _fit(points, layout, mode, segments, alpha, beta, degree, owner, closed=Fals
     if closed:
         V, X, t, L, energy = _closed_paper(known, mode, segments, degree, alpha, beta, points)
     else:
-        if mode == "interpolate" and degree in (2, 3):  # the constraints eliminated: O(N), no saddle point
+        if mode == "interpolate" and degree in (2, 3) and N > _ELIMINATE:  # O(N) memory, no saddle point
             solver = EliminatedInterpolation(known, degree=degree, alpha=alpha, beta=beta)
         else:
             solver = AxisSolver(known, mode=mode, segments=segments, degree=degree, alpha=alpha, beta=beta)

@@ -168,10 +168,13 @@ def _curve_gaps(points, chord):
             a = np.diff(points[i0 : i1 + 2 * k - 1], axis=0)
             return np.stack([np.convolve(a[:, j], w, mode="valid") for j in range(points.shape[1])], axis=1)
 
-        # by blocks of intervals: no (n, dim) difference or smoothed arrays, only their lengths
+        # by blocks of intervals: no (n, dim) difference or smoothed arrays, only their lengths (one
+        # block: the smoothed intervals kept for the runs below)
         smooth = np.empty(n - 2 * k + 2)
+        whole = sm_rows(0, smooth.size) if smooth.size <= _CHUNK else None
         for i in range(0, smooth.size, _CHUNK):
-            smooth[i : i + _CHUNK] = np.linalg.norm(sm_rows(i, min(i + _CHUNK, smooth.size)), axis=1)
+            rows = whole if whole is not None else sm_rows(i, min(i + _CHUNK, smooth.size))
+            smooth[i : i + _CHUNK] = np.linalg.norm(rows, axis=1)
         hit, _ = _outliers(smooth, dim)  # intervals k-1 .. n-k
         edges = np.flatnonzero(np.diff(np.concatenate([[0], hit.astype(np.int8), [0]])))
         for lo, hi in zip(edges[::2] + k - 1, edges[1::2] + k - 1):  # each outlying run: one gap,
@@ -180,7 +183,7 @@ def _curve_gaps(points, chord):
             # at the interval reaching farthest along the smoothed direction (the chord's length less
             # its noise across the curve, which would otherwise let a neighbour outgrow the gap)
             r = np.clip(np.arange(lo, hi) - (k - 1), 0, smooth.size - 1)
-            sm = sm_rows(int(r[0]), int(r[-1]) + 1)[r - r[0]]
+            sm = whole[r] if whole is not None else sm_rows(int(r[0]), int(r[-1]) + 1)[r - r[0]]
             along = np.einsum("ij,ij->i", np.diff(points[lo : hi + 1], axis=0), sm) / np.maximum(smooth[r], 1e-300)
             j = lo + int(np.argmax(along))
             gaps[j] |= chord[j] >= EXCESS * med
