@@ -92,7 +92,7 @@ _MAD = 0.6744897501960817
 def _nanmedian_stack(stack):
     """Median along axis 0 ignoring NaN (NaN where all are): a sort, NaN last, and the middle of the finite
     ones -- many times faster than ``np.nanmedian`` on a few values per cell."""
-    srt = np.sort(stack, axis=0)
+    srt = _sort_stack(stack)
     count = np.isfinite(srt).sum(axis=0)
     lo = np.maximum(count - 1, 0) // 2
     hi = count // 2
@@ -101,6 +101,33 @@ def _nanmedian_stack(stack):
     out = 0.5 * (a + b)
     out[count == 0] = np.nan
     return out
+
+
+# optimal sorting networks (compare-exchange pairs, in order) for the 8 and 9 values of a lattice neighbourhood;
+# checked on every 0/1 input (the 0-1 principle) in tests/core/test_robust_speed.py
+_NETWORKS = {
+    8: ((0, 2), (1, 3), (4, 6), (5, 7), (0, 4), (1, 5), (2, 6), (3, 7), (0, 1), (2, 3), (4, 5), (6, 7), (2, 4), (3, 5))
+    + ((1, 4), (3, 6), (1, 2), (3, 4), (5, 6)),
+    9: ((0, 3), (1, 7), (2, 5), (4, 8), (0, 7), (2, 4), (3, 8), (5, 6), (0, 2), (1, 3), (4, 5), (7, 8), (1, 4), (3, 6))
+    + ((5, 7), (0, 1), (2, 4), (3, 5), (6, 8), (2, 3), (4, 5), (6, 7), (1, 2), (3, 4), (5, 6)),
+}
+
+
+def _sort_stack(stack):
+    """``stack`` sorted along axis 0, NaN last (as :func:`numpy.sort`; NaN comes back as +inf, which the callers
+    count as missing just the same): a sorting network of elementwise minima and maxima where there is one for
+    the stack's depth -- about half the time of a sort along a strided axis of 8 or 9."""
+    net = _NETWORKS.get(stack.shape[0])
+    if net is None:
+        return np.sort(stack, axis=0)
+    s = np.where(np.isnan(stack), np.inf, stack)
+    tmp = np.empty_like(s[0])
+    for i, j in net:
+        a, b = s[i], s[j]
+        np.minimum(a, b, out=tmp)
+        np.maximum(a, b, out=b)
+        a[...] = tmp
+    return s
 
 
 def _neighbours(X, ring):
@@ -160,11 +187,49 @@ def grid_suspects(grid, mask, noise, looseness=1.0):
         return out
     for _ in range(2):
         live = m & ~out
-        found = _grid_round(g, live, noise, HAMPEL / looseness, FAR / looseness) & live
+        found = _round_near(g, live, m & out, noise, HAMPEL / looseness, FAR / looseness) & live
         if not (found & ~out).any():
             break
         out |= found
     return out
+
+
+# a cell's verdict in a round reads the cells within this Chebyshev distance of it: its 3 x 3 neighbourhood, and
+# the 3 x 3 medians of its 4 lattice neighbours (the tangents), which read one cell farther
+_REACH = 2
+_TILE = 32
+
+
+def _round_near(g, m, changed, noise, hampel, far_factor):
+    """:func:`_grid_round` of the cells ``m`` where ``m | changed`` was the previous round's, which found the
+    cells ``changed``: a verdict differs from that round's only within :data:`_REACH` cells of a changed
+    cell, and there the previous one was False (nothing else was found), so only tiles holding such cells are
+    judged again, each with a margin of :data:`_REACH` cells -- the same verdicts as judging the whole grid,
+    at a fraction of the cost where the first round found a few cells."""
+    if not changed.any():
+        return _grid_round(g, m, noise, hampel, far_factor)
+    near = changed.copy()
+    for axis in (0, 1):  # dilation by _REACH cells along each axis: the Chebyshev neighbourhood
+        grown = near.copy()
+        for k in range(1, _REACH + 1):
+            lo, hi = [slice(None)] * 2, [slice(None)] * 2
+            lo[axis], hi[axis] = slice(k, None), slice(None, -k)
+            grown[tuple(lo)] |= near[tuple(hi)]
+            grown[tuple(hi)] |= near[tuple(lo)]
+        near = grown
+    nu, nv = m.shape
+    tiles = {(i // _TILE, j // _TILE) for i, j in zip(*np.nonzero(near))}
+    if len(tiles) * _TILE * _TILE >= 0.5 * nu * nv:
+        return _grid_round(g, m, noise, hampel, far_factor)
+    out = np.zeros(m.shape, bool)
+    for ti, tj in tiles:
+        r0, c0 = ti * _TILE, tj * _TILE
+        r1, c1 = min(r0 + _TILE, nu), min(c0 + _TILE, nv)
+        a0, b0 = max(r0 - _REACH, 0), max(c0 - _REACH, 0)
+        a1, b1 = min(r1 + _REACH, nu), min(c1 + _REACH, nv)
+        w = _grid_round(g[a0:a1, b0:b1], m[a0:a1, b0:b1], noise, hampel, far_factor)
+        out[r0:r1, c0:c1] = w[r0 - a0 : r1 - a0, c0 - b0 : c1 - b0]
+    return out & near
 
 
 def _grid_round(g, m, noise, hampel, far_factor):
