@@ -35,6 +35,10 @@ __all__ = ["PenalizedCurve", "PenalizedGrid", "solve_for_tolerance", "periodic_w
 # the largest lambda tried, relative to the data's weight: beyond it the fit is the energy's own minimiser
 _LAM_MAX_REL = 1e12
 _LAM_MIN_REL = 1e-12
+# the search's acceptance: log(rms / tol) within 0.1 % below 0
+_ACCEPT = 1e-3
+# where the corrected model aims, in log(value / tol): inside the acceptance, near its upper end
+_AIM = -2.5e-4
 
 
 def periodic_wrap(L, p):
@@ -237,13 +241,7 @@ class PenalizedGrid:
         """The lambda at which the preconditioner's own solution (the energy kept diagonal in the eigenbases)
         has residual ``target_ss`` over every cell: O(cells) per trial, no solve, so the search for the
         exact lambda starts within a few per cent of it."""
-        Qu, Qv = self.Q
-        bh2 = ((Qu.T @ self.b) @ Qv) ** 2
-        Dk = sum(w * np.multiply.outer(du, dv) for w, du, dv in self.diag)
-        # ss(lam) = ss(0) + sum b^2 (1 - 1/D)^2 in the basis where A (x) A = I: the increase over least squares
-        # is summed exactly; ss(0) = |P|^2 - sum b^2 is a difference of large numbers, so only bounded
-        ss0 = min(max(self.total - float(bh2.sum()), 0.0), 0.9 * target_ss)
-        rise = lambda lam: float(np.sum(bh2 * (lam * Dk / (1.0 + lam * Dk)) ** 2))
+        ss0, rise = self._ss_model(target_ss)
         lo, hi = np.log(self.scale) - 40.0, np.log(self.scale) + 40.0
         need = target_ss - ss0
         if rise(np.exp(hi)) <= need:
@@ -252,6 +250,41 @@ class PenalizedGrid:
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if rise(np.exp(mid)) < need else (lo, mid)
         return float(np.exp(0.5 * (lo + hi)))
+
+    def _ss_model(self, target_ss):
+        r"""(ss0, rise): the residual over every cell of the preconditioner's own solution is
+        :math:`ss_0 + \mathrm{rise}(\lambda)`, in the basis where :math:`A \otimes A = I`."""
+        Qu, Qv = self.Q
+        bh2 = ((Qu.T @ self.b) @ Qv) ** 2
+        Dk = sum(w * np.multiply.outer(du, dv) for w, du, dv in self.diag)
+        # ss(lam) = ss(0) + sum b^2 (1 - 1/D)^2 in the basis where A (x) A = I: the increase over least squares
+        # is summed exactly; ss(0) = |P|^2 - sum b^2 is a difference of large numbers, so only bounded
+        ss0 = min(max(self.total - float(bh2.sum()), 0.0), 0.9 * target_ss)
+        rise = lambda lam: float(np.sum(bh2 * (lam * Dk / (1.0 + lam * Dk)) ** 2))
+        return ss0, rise
+
+    def rms_model(self, target_ss, count):
+        r"""The RMS that the preconditioner's own solution predicts, as a function of :math:`\lambda`.
+
+        :math:`\mathrm{model}(\lambda) = \sqrt{(ss_0 + \mathrm{rise}(\lambda)) / (\mathrm{count} - 1)}`, the
+        residual of :meth:`guess_lambda` (the energy kept diagonal in the eigenbases), increasing in
+        :math:`\lambda`; O(cells) per call, no solve.  :func:`solve_for_tolerance` calibrates it by the fits it
+        makes and steps to where the calibrated model meets the tolerance.
+
+        Parameters
+        ----------
+        target_ss : float
+            The residual sum of squares sought; it bounds :math:`ss_0`, which the model can only bound.
+        count : int
+            The cells the RMS is over (eq. 15).
+
+        Returns
+        -------
+        callable
+            ``model(lam)`` -> float.
+        """
+        ss0, rise = self._ss_model(target_ss)
+        return lambda lam: float(np.sqrt((ss0 + rise(lam)) / max(count - 1, 1)))
 
     def masked_median(self, V, known, judged=None):
         """Median distance from the ``judged`` cells (default: the ``known`` ones) to the surface, and the
@@ -272,7 +305,7 @@ def _qdiag(Q, M):
     return np.einsum("ij,ij->j", Q, M @ Q)
 
 
-def solve_for_tolerance(fit, tol, scale, count, guess=None, measure=None):
+def solve_for_tolerance(fit, tol, scale, count, guess=None, measure=None, model=None):
     r"""The :math:`\lambda` whose fit has ``rms_error`` at most ``tol`` and as close to it as a safeguarded
     secant search on :math:`\log\lambda` gets (0.1 % of the tolerance), with the fit.
 
@@ -282,6 +315,11 @@ def solve_for_tolerance(fit, tol, scale, count, guess=None, measure=None):
     brackets from ``guess`` in steps of 2 when given (a close estimate), else from ``scale`` in steps of 100.  Returns
     (lam, result, rms); lam is the largest tried (relative ``_LAM_MAX_REL``) when even that meets the
     tolerance, and 0 when only the plain least-squares fit does.
+
+    ``model(lam)``, with ``guess``: a cheap prediction of the measured value, increasing in lam
+    (:meth:`PenalizedGrid.rms_model`).  The first steps then go where the model, corrected by the fits made
+    so far (:func:`_model_steps`), meets the tolerance, instead of steps of 2 from the guess; the search
+    ends as without it (the same acceptance), in fewer fits.
     """
     rms = measure or (lambda ss: float(np.sqrt(max(ss, 0.0) / max(count - 1, 1))))
     cache = {}
@@ -296,6 +334,13 @@ def solve_for_tolerance(fit, tol, scale, count, guess=None, measure=None):
     lo_x = hi_x = None
     x = x0 if guess is None else np.log(guess)
     step = np.log(100.0 if guess is None else 2.0)
+    if model is not None and guess is not None:
+        g = lambda x: np.log(max(at(x)[1], 1e-300) / tol)
+        x, lo_x, hi_x = _model_steps(
+            g, model, tol, x, x0 + np.log(_LAM_MIN_REL), x0 + np.log(_LAM_MAX_REL), offset=measure is None
+        )
+        if lo_x is not None and -g(lo_x) <= _ACCEPT:  # within the acceptance: no bracket needed
+            return float(np.exp(lo_x)), *at(lo_x)
     # bracket: rms(lo) <= tol < rms(hi), stepping by factors of 100 from the data's own weight
     while lo_x is None or hi_x is None:
         if at(x)[1] <= tol:
@@ -317,7 +362,7 @@ def solve_for_tolerance(fit, tol, scale, count, guess=None, measure=None):
     side = 0
     for _ in range(60):
         # rms within 0.1 % below the tolerance, or lambda to 0.1 %, or the bracket within 0.1 % above and 1 % below
-        if -glo <= 1e-3 or hi_x - lo_x < 1e-3 or (ghi <= 1e-3 and -glo <= 1e-2):
+        if -glo <= _ACCEPT or hi_x - lo_x < 1e-3 or (ghi <= 1e-3 and -glo <= 1e-2):
             break
         x = hi_x - ghi * (hi_x - lo_x) / (ghi - glo) if ghi != glo else 0.5 * (lo_x + hi_x)
         x = min(max(x, lo_x + 1e-3 * (hi_x - lo_x)), hi_x - 1e-3 * (hi_x - lo_x))
@@ -333,3 +378,61 @@ def solve_for_tolerance(fit, tol, scale, count, guess=None, measure=None):
                 glo *= 0.5
             side = 1
     return float(np.exp(lo_x)), *at(lo_x)
+
+
+def _model_steps(g, model, tol, x, x_min, x_max, offset=True, tries=6):
+    r"""The first steps of :func:`solve_for_tolerance` on :math:`x = \log\lambda`, guided by a model.
+
+    The measured value v of the fits is taken as :math:`v^2 \approx a + b\,\mathrm{model}(\lambda)^2` (the
+    model's residual up to the offset of its least-squares part, which it can only bound, and a scale): after
+    one fit b = 1 and a matches it (``offset``, for an RMS; else a = 0 and b matches it: a median is a share
+    of the RMS), after two or more (a, b) match the last two (the one-fit form where they give no positive
+    scale).  The next x is where that calibrated model is ``_AIM`` below the tolerance in
+    :math:`\log(v/\mathrm{tol})`.  Stops at a fit within the acceptance, at a bracket, after ``tries`` fits,
+    or where the calibrated model has no such x in [x_min, x_max] (the caller's steps take over).  Returns
+    (x, lo, hi): where the caller's steps go on, and the largest meeting and least violating x seen (None if
+    none).  ``g(x)`` = :math:`\log(v/\mathrm{tol})` of the fit at x."""
+    lo = hi = None
+    seen = []  # (x, v^2, model^2)
+    q = lambda y: model(float(np.exp(y))) ** 2
+    want = (tol * np.exp(_AIM)) ** 2
+    for _ in range(tries):
+        gx = g(x)
+        seen.append((x, (tol * np.exp(gx)) ** 2, q(x)))
+        if gx <= 0:
+            lo = x if lo is None else max(lo, x)
+        else:
+            hi = x if hi is None else min(hi, x)
+        if (lo is not None and -g(lo) <= _ACCEPT) or (lo is not None and hi is not None):
+            break
+        b = 1.0 if offset else seen[-1][1] / max(seen[-1][2], 1e-300)
+        if len(seen) > 1:
+            (_, v1, q1), (_, v2, q2) = seen[-2], seen[-1]
+            if q2 != q1 and (v2 - v1) / (q2 - q1) > 0:
+                b = (v2 - v1) / (q2 - q1)
+        a = seen[-1][1] - b * seen[-1][2]
+        h = lambda y, a=a, b=b: a + b * q(y) - want  # increasing in y
+        lo_y, hi_y = (x, min(x + 20.0, x_max)) if gx <= 0 else (max(x - 20.0, x_min), x)
+        h_lo, h_hi = h(lo_y), h(hi_y)
+        if not (h_lo < 0 < h_hi):
+            break
+        for _ in range(60):  # Illinois on the model: O(cells) per step, no fit
+            y = hi_y - h_hi * (hi_y - lo_y) / (h_hi - h_lo)
+            hy = h(y)
+            if abs(hy) <= 1e-6 * want or hi_y - lo_y < 1e-9:
+                break
+            if hy < 0:
+                lo_y, h_lo = y, hy
+                h_hi *= 0.5
+            else:
+                hi_y, h_hi = y, hy
+                h_lo *= 0.5
+        if abs(y - x) < 1e-9:
+            break
+        x = y
+    # where the caller's steps of 2 go on: from the bracket's open side
+    if lo is not None and hi is None:
+        return lo + np.log(2.0), lo, hi
+    if hi is not None and lo is None:
+        return hi - np.log(2.0), lo, hi
+    return x, lo, hi

@@ -668,6 +668,7 @@ def _approximate_surface(
                     count,
                     guess=guess,
                     measure=(lambda x: x) if median is not None else None,
+                    model=pg.rms_model(tol * tol * (count - 1), count),
                 )
             except FairsplineError as e:
                 capped = " (max_segments)" if hi != full else ""
