@@ -742,8 +742,9 @@ def _masked_rss(values, known, surface, t_u, t_v):
     ss = 0.0
     for rows in _row_chunks(known.shape):
         res = values[rows] - surface(t_u[rows], t_v)
-        flat = res[known[rows]].reshape(-1)
-        ss += float(flat @ flat)
+        # squared distances first, then the known ones: gathering the (cells, dim) residuals cost more than
+        # the evaluation
+        ss += float(np.einsum("ijk,ijk->ij", res, res)[known[rows]].sum())
     return ss
 
 
