@@ -106,17 +106,24 @@ def bench_doors(ctx):
     out = os.path.join(tmp, "fair.ply")
     cli = [py, "-m", "fairspline.doors.cli", "-q", "surface", path, "-o", out, "--overwrite", "--tolerance", "0.1"]
     ml = [py, "-c", _MESHLAB_SCRIPT.format(filters=_CLEANUP), path, os.path.join(tmp, "ml.ply")]
-    t_cli, t_ml, c_cli, c_ml = [], [], [], []
+    # an installed package has its bytecode (pymeshlab's Python parts have theirs, in site-packages); this
+    # checkout's is compiled anew in every run under PYTHONDONTWRITEBYTECODE: cached in tmp as for the fill
+    # workload, one untimed run of each command first; the compiled-each-run CLI is timed beside it
+    cached = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    cached["PYTHONPYCACHEPREFIX"] = os.path.join(tmp, "pycache")
+    for cmd in (cli, ml):
+        subprocess.run(cmd, capture_output=True, env=cached)
+    t_cli, t_ml, c_cli, c_ml, t_raw, c_raw = [], [], [], [], [], []
     for _ in range(ctx.reps):
-        for cmd, wall, cpu in ((cli, t_cli, c_cli), (ml, t_ml, c_ml)):
-            w, _, c, _ = _wall_and_cpu(cmd, 1)
+        for cmd, wall, cpu, env in ((cli, t_cli, c_cli, cached), (ml, t_ml, c_ml, cached), (cli, t_raw, c_raw, None)):
+            w, _, c, _ = _wall_and_cpu(cmd, 1, env=env)
             wall.append(w)
             cpu.append(c)
     ratio = min(t_cli) / min(t_ml)
     ctx.target(
         "face000 at tolerance 0.1, whole CLI <= 1.5x MeshLab close holes + Taubin + curvature (whole process)",
         ratio <= 1.5,
-        f"best of {ctx.reps}: {fmt_t(min(t_cli))} vs {fmt_t(min(t_ml))}: {ratio:.2f}x "
+        f"bytecode cached, best of {ctx.reps}: {fmt_t(min(t_cli))} vs {fmt_t(min(t_ml))}: {ratio:.2f}x "
         f"(medians {fmt_t(statistics.median(t_cli))} vs {fmt_t(statistics.median(t_ml))}; CPU time "
         f"{fmt_t(min(c_cli))} vs {fmt_t(min(c_ml))}: {min(c_cli) / min(c_ml):.2f}x)",
     )
@@ -124,11 +131,18 @@ def bench_doors(ctx):
         ["whole process", "best wall", "median wall", "best CPU (user+sys)", "runs"],
         [
             (
-                "fairspline CLI, `surface face000.ply --tolerance 0.1`",
+                "fairspline CLI, `surface face000.ply --tolerance 0.1` (bytecode cached, as installed)",
                 fmt_t(min(t_cli)),
                 fmt_t(statistics.median(t_cli)),
                 fmt_t(min(c_cli)),
                 len(t_cli),
+            ),
+            (
+                "the same, this checkout compiled in every run (`PYTHONDONTWRITEBYTECODE`)",
+                fmt_t(min(t_raw)),
+                fmt_t(statistics.median(t_raw)),
+                fmt_t(min(c_raw)),
+                len(t_raw),
             ),
             (
                 "MeshLab (pymeshlab): close holes + Taubin + mean curvature",
@@ -227,7 +241,10 @@ def bench_doors(ctx):
             "face000 (pymeshlab's range scan) at tolerance 0.1 through the whole CLI (start-up, reading, grid, "
             "fit, tessellation, curvature colours, writing the PLY), beside MeshLab's clean-up as a whole "
             "process (`pymeshlab`: load, remove unreferenced vertices, close holes <= 100 edges, Taubin, mean "
-            "curvature, colour, save), run alternately:",
+            "curvature, colour, save), run alternately, both with bytecode cached (`PYTHONPYCACHEPREFIX` in the "
+            "run's temporary folder, one untimed run of each first), as an installed package has it; the CLI "
+            "compiling this checkout's modules in every run, as under this machine's `PYTHONDONTWRITEBYTECODE`, "
+            "beside them:",
             face_table,
             "pymeshlab `ms.apply_filter('generate_fair_bspline_surface', tolerance=...)` on face000, each door "
             "in a fresh process (`import pymeshlab, fairspline.meshlab`, load, filter): the native plugin with "
