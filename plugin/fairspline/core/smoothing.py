@@ -190,13 +190,6 @@ class PenalizedGrid:
             (Mv @ T.transpose(2, 0, 1).reshape(b, -1)).reshape(-1, dim, T.shape[1]).transpose(1, 2, 0)
         )
 
-    def _apply(self, V, lam):
-        """(A_u (x) A_v + lam K) V, and A_u V A_v on its own (for the residual identity)."""
-        AVA = self.bAu.left(self.bAv.right(V))
-        if not lam:
-            return AVA, AVA
-        return AVA + lam * band_energy_apply(self.bterms, V), AVA
-
     def surface_values(self, V):
         """B_u V B_v^T: the surface at every cell, (dim, Nu, Nv)."""
         return self._sandwich(self.Bu, V, self.Bv)
@@ -212,18 +205,27 @@ class PenalizedGrid:
         precond = lambda R: Qu @ (((Qu.T @ R) @ Qv) * Dinv) @ Qv.T
         dot = lambda x, y: float(np.einsum("kij,kij->", x, y))
         b = self.b
-        x = precond(b) if self.V is None else self.V.copy()
-        Ax, _ = self._apply(x, lam)
-        r = b - Ax
+        # A_u x A_v and K x are carried along with x (and kept with the solution for the next lambda, whose
+        # first residual is then b - (A_u x A_v + lam K x) without a product): one operator product less per fit
+        warm = getattr(self, "_warm", None)
+        if self.V is not None and warm is not None and warm[0] is self.V:
+            x, AVAx, KVx = (w.copy() for w in warm)
+        else:
+            x = precond(b) if self.V is None else self.V.copy()
+            AVAx, KVx = self._parts(x)
+        r = b - (AVAx + lam * KVx)
         z = precond(r)
         p = z.copy()
         rz = dot(r, z)
         nb = np.sqrt(dot(b, b)) or 1.0
         it = 0
         while np.sqrt(dot(r, r)) > rtol * nb and it < maxiter:
-            Ap, _ = self._apply(p, lam)
+            AVAp, KVp = self._parts(p)
+            Ap = AVAp + lam * KVp
             a = rz / dot(p, Ap)
             x += a * p
+            AVAx += a * AVAp
+            KVx += a * KVp
             r -= a * Ap
             z = precond(r)
             rz, rz_old = dot(r, z), rz
@@ -231,11 +233,15 @@ class PenalizedGrid:
             it += 1
         self.iterations += it
         self.V = x
+        self._warm = (x, AVAx, KVx)
         if not rss:
             return np.ascontiguousarray(np.moveaxis(x, 0, 2)), None
-        AVA = self.bAu.left(self.bAv.right(x))
-        ss = self.total - 2.0 * dot(b, x) + dot(x, AVA)
+        ss = self.total - 2.0 * dot(b, x) + dot(x, AVAx)
         return np.ascontiguousarray(np.moveaxis(x, 0, 2)), ss
+
+    def _parts(self, V):
+        """A_u V A_v and K V, the data's and the energy's halves of the system's product, of V (dim, nu, nv)."""
+        return self.bAu.left(self.bAv.right(V)), band_energy_apply(self.bterms, V)
 
     def guess_lambda(self, target_ss):
         """The lambda at which the preconditioner's own solution (the energy kept diagonal in the eigenbases)
