@@ -668,7 +668,9 @@ def _approximate_surface(
                     count,
                     guess=guess,
                     measure=(lambda x: x) if median is not None else None,
-                    model=pg.rms_model(tol * tol * (count - 1), count),
+                    # the model predicts an RMS: it guides the RMS search; the median's (tolerance="auto") keeps
+                    # its steps, whose lambda the auto tolerance's figures were measured at
+                    model=pg.rms_model(tol * tol * (count - 1), count) if median is None else None,
                 )
             except FairsplineError as e:
                 capped = " (max_segments)" if hi != full else ""
