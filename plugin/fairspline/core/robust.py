@@ -116,7 +116,7 @@ _NETWORKS = {
 def _sort_stack(stack):
     """``stack`` sorted along axis 0, NaN last (as :func:`numpy.sort`; NaN comes back as +inf, which the callers
     count as missing just the same): a sorting network of elementwise minima and maxima where there is one for
-    the stack's depth -- about half the time of a sort along a strided axis of 8 or 9."""
+    the stack's depth -- 0.6-0.75 times the time of a sort along a strided axis of 8 or 9 (face000's grid)."""
     net = _NETWORKS.get(stack.shape[0])
     if net is None:
         return np.sort(stack, axis=0)

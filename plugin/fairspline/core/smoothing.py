@@ -179,6 +179,7 @@ class PenalizedGrid:
         # every term's factors in the eigenbases, kept on the diagonal: the preconditioner's spectrum
         self.diag = [(w, _qdiag(self.Q[0], Mu), _qdiag(self.Q[1], Mv)) for w, Mu, Mv in terms]
         self.V = None  # the last solution (dim, nu, nv): the warm start of the next lambda
+        self._warm = None  # (V, A_u V A_v, K V) of the last solution
         self.iterations = 0
 
     @staticmethod
@@ -207,7 +208,7 @@ class PenalizedGrid:
         b = self.b
         # A_u x A_v and K x are carried along with x (and kept with the solution for the next lambda, whose
         # first residual is then b - (A_u x A_v + lam K x) without a product): one operator product less per fit
-        warm = getattr(self, "_warm", None)
+        warm = self._warm
         if self.V is not None and warm is not None and warm[0] is self.V:
             x, AVAx, KVx = (w.copy() for w in warm)
         else:
