@@ -668,6 +668,9 @@ def _approximate_surface(
                     count,
                     guess=guess,
                     measure=(lambda x: x) if median is not None else None,
+                    # the model predicts an RMS: it guides the RMS search; the median's (tolerance="auto") keeps
+                    # its steps, whose lambda the auto tolerance's figures were measured at
+                    model=pg.rms_model(tol * tol * (count - 1), count) if median is None else None,
                 )
             except FairsplineError as e:
                 capped = " (max_segments)" if hi != full else ""
@@ -741,8 +744,9 @@ def _masked_rss(values, known, surface, t_u, t_v):
     ss = 0.0
     for rows in _row_chunks(known.shape):
         res = values[rows] - surface(t_u[rows], t_v)
-        flat = res[known[rows]].reshape(-1)
-        ss += float(flat @ flat)
+        # squared distances first, then the known ones: gathering the (cells, dim) residuals cost more than
+        # the evaluation
+        ss += float(np.einsum("ijk,ijk->ij", res, res)[known[rows]].sum())
     return ss
 
 
