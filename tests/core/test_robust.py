@@ -131,3 +131,27 @@ def test_a_tolerance_below_the_noise_gets_one_notice():
         warnings.simplefilter("always")
         fs.approximate_curve(P, tolerance=3 * sigma)
     assert not [x for x in w if "estimated noise" in str(x.message)]
+
+
+def test_a_fine_lattice_under_coarse_noise_rejects_nothing_and_reads_its_noise():
+    """Noise 4-10 times the lattice spacing (a height field on a fine lattice): the one-cell tangents of
+    the noise estimate and of the Hampel test point at random there.  The estimate must still read the
+    noise (a flat sheet: its normal is z), and a smooth sheet must lose no cell, while planted spikes of
+    30 noise widths are still caught."""
+    from fairspline.core.noise import estimate_noise_grid
+
+    for n, sigma in ((250, 0.02), (400, 0.01)):
+        x = np.linspace(0, 1, n)
+        X, Y = np.meshgrid(x, x, indexing="ij")
+        rng = np.random.default_rng(n)
+        flat = np.dstack([X, Y, sigma * rng.standard_normal(X.shape)])
+        assert abs(estimate_noise_grid(flat) / sigma - 1) < 0.05
+        Z = 0.2 * np.sin(4 * np.pi * X) * np.cos(3 * np.pi * Y) + 0.1 * X
+        G = np.dstack([X, Y, Z + sigma * rng.standard_normal(X.shape)])
+        m = np.ones(X.shape, bool)
+        assert not R.grid_suspects(G, m, estimate_noise_grid(G)).any()
+        cells = rng.choice(n * n, 40, replace=False)
+        i, j = np.divmod(cells, n)
+        G[i, j, 2] += rng.choice([-1, 1], cells.size) * 30 * sigma
+        found = R.grid_suspects(G, m, estimate_noise_grid(G))
+        assert found[i, j].sum() >= 36 and found.sum() - found[i, j].sum() == 0

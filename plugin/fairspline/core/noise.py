@@ -15,6 +15,8 @@ projected onto the normal (a curve's normal space, a grid's surface normal) at t
   beyond its ends; for grids the across direction from the lattice lines :data:`REACH` to either
   side), so it is independent of the stencil's noise and projecting does not bias the spread (noise
   only along the normal, of the size of the spacing, tilts the estimated normal: 5-7% low there);
+  where the noise is not far below the tangents' length (a height field on a fine lattice), the
+  reach grows until the tangents are :data:`TILT` noise widths long;
 * the scale is the median of the projected magnitudes (a MAD about zero), so a few outliers, edges and
   creases move it little.
 
@@ -53,6 +55,10 @@ MIN_SAMPLES = 8
 _CHUNK = 1 << 16  # cells per block of the grid pass (bounds its temporaries)
 #: Reach of the tangents that make the grid normal: cells beyond the stencil's ends, lines to the sides.
 REACH = 2
+#: Least length of the grid normal's tangents, in noise widths: where the noise is not that far below
+#: the tangents (a fine lattice under coarse noise), the reach grows (up to MAX_REACH).
+TILT = 8.0
+MAX_REACH = 64
 #: Stencils per lattice direction beyond which only every s-th line is used (sampling error of the
 #: median of 2^18 values: ~0.3%).
 SAMPLES = 1 << 18
@@ -137,20 +143,22 @@ def estimate_noise_curve(points, *, order=3):
     return _scale(np.sqrt(np.einsum("ij,ij->i", v, v)), dim - 1, k)
 
 
-def _grid_samples(g, m, k, w):
+def _grid_samples(g, m, k, w, with_lengths=False):
     """|normal part| of the k-th differences along axis 0 of g (n, c, 3), valid stencils only, on every
     line or, for large grids, on every s-th line (at most ~SAMPLES stencils); the normal's tangents
-    reach w cells beyond the stencil (along) and w lines to either side (across)."""
+    reach w cells beyond the stencil (along) and w lines to either side (across).  ``with_lengths``:
+    also the along tangents' lengths |p_{s+k+w} - p_{s-w}| of those stencils."""
     n, c = g.shape[:2]
     S = n - k - 2 * w  # stencil starts s = w .. n-1-k-w
     if S < 1 or c < 2 * w + 1:
-        return np.empty(0)
+        return (np.empty(0), np.empty(0)) if with_lengths else np.empty(0)
     stride = max(1, -(-S * (c - 2 * w) // SAMPLES))
     J = slice(w, c - w, stride)  # the lines used
     right, left = slice(2 * w, c, stride), slice(0, c - 2 * w, stride)
     mid = sorted({k // 2, (k + 1) // 2})  # the stencil's middle cell(s), offsets from its start
     nj = len(range(w, c - w, stride))
     out = np.empty(S * nj)
+    lengths = np.empty(S * nj) if with_lengths else None
     used = 0
     step = max(1, _CHUNK // nj)
     for s0 in range(w, w + S, step):
@@ -172,7 +180,12 @@ def _grid_samples(g, m, k, w):
                 ok &= m[s0 + o : s1 + o, right] & m[s0 + o : s1 + o, left]
         z = np.abs(z[ok]) / np.sqrt(nn[ok])
         out[used : used + z.size] = z
+        if lengths is not None:
+            t = g[s0 + k + w : s1 + k + w, J] - g[s0 - w : s1 - w, J]
+            lengths[used : used + z.size] = np.sqrt(np.einsum("ijk,ijk->ij", t, t))[ok]
         used += z.size
+    if lengths is not None:
+        return out[:used], lengths[:used]
     return out[:used]
 
 
@@ -233,13 +246,28 @@ def estimate_noise_grid(grid, mask=None, *, order=3):
             f"must be finite — set mask False there ({int(bad.sum())} such cells)"
         )
     del finite, bad
-    z = np.concatenate(
-        [_grid_samples(np.moveaxis(g, a, 0), None if m is None else np.moveaxis(m, a, 0), k, REACH) for a in (0, 1)]
-    )
-    if z.size < MIN_SAMPLES:
+    w, z, sigma = REACH, None, None
+    while True:
+        got = [
+            _grid_samples(np.moveaxis(g, a, 0), None if m is None else np.moveaxis(m, a, 0), k, w, True) for a in (0, 1)
+        ]
+        zw = np.concatenate([zz for zz, _ in got])
+        if zw.size < MIN_SAMPLES:
+            break  # the reach outgrew the grid (or its measured runs): the last estimate stands
+        z, sigma = zw, _scale(zw, 1, k)
+        # noise comparable with the tangents' lengths tilts the normal at random, and the projection
+        # then under-reads the noise (a height field on a fine lattice: 65 % low with noise 10 times the
+        # spacing).  Reach farther, until the shorter direction's median tangent is TILT noise widths
+        # long (a tilt under 1/6 rad: cos > 0.985); scans, whose noise is far below the spacing, stop
+        # here at REACH
+        short = min(float(np.median(t)) if t.size else np.inf for _, t in got)
+        if not sigma > 0 or short >= TILT * sigma or w >= MAX_REACH:
+            break
+        w = min(MAX_REACH, max(2 * w, int(np.ceil(w * TILT * sigma / max(short, 1e-300)))))
+    if z is None:
         raise FairsplineError(
-            f"only {z.size} usable stencil(s) of {k + 3} consecutive measured cells with measured "
+            f"only {zw.size} usable stencil(s) of {k + 3} consecutive measured cells with measured "
             f"neighbours: too few to estimate the noise (need {MIN_SAMPLES}); give a larger "
             f"grid, or give the tolerance explicitly"
         )
-    return _scale(z, 1, k)
+    return sigma

@@ -74,6 +74,8 @@ HAMPEL = 8.0
 #: A cell is also a suspect when it is farther from its neighbours' median than this many times their own
 #: distances from that median (about the lattice spacing, on a smooth surface).
 FAR = 5.0
+#: The FAR test runs only where the neighbours' distances exceed this many noise widths (a spacing).
+LATTICE = 3.0
 #: The same for a curve's points, whose deviation is a whole vector (its median over d = 2 noisy
 #: coordinates is 1.18 sigma, so 5 scales are 8.7 sigma: a Gaussian point passes with probability 1 - 3e-17).
 CURVE_HAMPEL = 5.0
@@ -113,11 +115,12 @@ def _neighbours(X, ring):
     )
 
 
-def _tangent(M, axis):
-    """Central differences of M along ``axis``, one-sided where a side is missing (NaN)."""
-    P = np.pad(M, [(1, 1) if a == axis else (0, 0) for a in range(M.ndim)], constant_values=np.nan)
+def _tangent(M, axis, r=1):
+    """Central differences of M along ``axis`` over r cells to either side, one-sided where a side is
+    missing (NaN)."""
+    P = np.pad(M, [(r, r) if a == axis else (0, 0) for a in range(M.ndim)], constant_values=np.nan)
     n = M.shape[axis]
-    nxt, prv = np.take(P, range(2, n + 2), axis=axis), np.take(P, range(0, n), axis=axis)
+    nxt, prv = np.take(P, range(2 * r, n + 2 * r), axis=axis), np.take(P, range(0, n), axis=axis)
     t = nxt - prv
     t = np.where(np.isnan(t), nxt - M, t)
     return np.where(np.isnan(t), M - prv, t)
@@ -135,7 +138,8 @@ def grid_suspects(grid, mask, noise, looseness=1.0):
     :math:`d > H \max(\sigma, s / 0.6745)`, H = :data:`HAMPEL`, judged where at least 6 neighbours are
     measured; or, with at least 3, when :math:`|p - \tilde q|` exceeds :data:`FAR` times the median of
     :math:`|q_k - \tilde q|` (about the lattice spacing; a step's height where the neighbourhood spans
-    one), which catches spikes on the rim and those along a grazing ray.  Run twice, the first round's
+    one), which catches spikes on the rim and those along a grazing ray; that second test only where
+    the median exceeds :data:`LATTICE` times the noise (a spacing, not noise).  Run twice, the first round's
     suspects left out of the second's neighbourhoods, so that a spike next to a spike is caught.
 
     Parameters
@@ -167,13 +171,28 @@ def grid_suspects(grid, mask, noise, looseness=1.0):
     return out
 
 
+def _reach(M, noise, tilt=8.0, most=64):
+    """Cells to either side for the normal's tangents: 1 where the lattice spacing is far above the
+    noise (scans), else enough that the median tangent is ``tilt`` noise widths long (a fine lattice
+    under coarse noise, whose one-cell tangents point at random)."""
+    r = 1
+    while r < most and 2 * r < min(M.shape[:2]):
+        t = _tangent(M, 0, r)
+        length = np.nanmedian(np.sqrt(np.einsum("ijk,ijk->ij", t, t)))
+        if not length < tilt * noise:
+            break
+        r *= 2
+    return r
+
+
 def _grid_round(g, m, noise, hampel, far_factor):
     G = np.where(m[..., None], g, np.nan)
     # the normal from the lattice tangents of the 3 x 3 median grid: neither a spike nor a pair of them
     # tilts it, and it exists along the footprint's rim (one-sided tangents)
     M = _nanmedian_stack(_neighbours(G, ring=False))
     with np.errstate(invalid="ignore", divide="ignore"):
-        n = np.cross(_tangent(M, 0), _tangent(M, 1))
+        r = _reach(M, noise)
+        n = np.cross(_tangent(M, 0, r), _tangent(M, 1, r))
         nn = np.linalg.norm(n, axis=-1)
         n = n / nn[..., None]
         nb = _neighbours(G, ring=True)
@@ -182,12 +201,20 @@ def _grid_round(g, m, noise, hampel, far_factor):
         dev = G - med
         d = np.abs(np.einsum("ijk,ijk->ij", dev, n))
         s = _nanmedian_stack(np.abs(np.einsum("aijk,ijk->aij", nb - med, n))) / _MAD
+        # a median of 8 is itself noisy (one cell in ~10^4 of Gaussian noise has a spread a fifth of the
+        # noise's): the median of the spreads over the 3 x 3 cells pools 72 values
+        s = np.fmax(s, _nanmedian_stack(_neighbours(s[..., None], ring=False))[..., 0])
         normal = (count >= 6) & (nn > 0) & (d > hampel * np.maximum(noise, s))
         # anywhere (the rim too, where a one-sided median sits off a strongly curved surface, and at grazing
         # angles, where a spike along the ray is nearly tangential): farther from the neighbours' median
         # than FAR times their own distances from it (the lattice spacing, or a step's height)
         spacing = _nanmedian_stack(np.sqrt(np.einsum("aijk,aijk->aij", nb - med, nb - med)))
-        far = (count >= 3) & (np.sqrt(np.einsum("ijk,ijk->ij", dev, dev)) > far_factor * np.maximum(spacing, noise))
+        # only where that is a lattice spacing: where the neighbours' distances are mostly noise (a fine
+        # lattice under coarse noise), one Gaussian cell in 700 is FAR times their median away, and the
+        # noise test above judges alone
+        lattice = spacing > LATTICE * noise
+        dist = np.sqrt(np.einsum("ijk,ijk->ij", dev, dev))
+        far = (count >= 3) & lattice & (dist > far_factor * np.maximum(spacing, noise))
         return m & (normal | far)
 
 
