@@ -49,9 +49,10 @@ def _spiky_grid(n=150, spikes=40, seed=3):
 def _reference(g, m, noise, looseness=1.0):
     """grid_suspects' two rounds, each judged on the whole grid."""
     out = np.zeros(m.shape, bool)
+    r = R._reach(g, m, noise)  # the tangents' reach, decided once for the grid
     for _ in range(2):
         live = m & ~out
-        found = R._grid_round(g, live, noise, R.HAMPEL / looseness, R.FAR / looseness) & live
+        found = R._grid_round(g, live, noise, R.HAMPEL / looseness, R.FAR / looseness, r) & live
         if not (found & ~out).any():
             break
         out |= found
@@ -74,7 +75,7 @@ def test_blocks_that_only_the_second_round_finds():
     rng = np.random.default_rng(7)
     for i, j in ((0, 40), (31, 63), (60, 80), (100, 147)):
         G[i : i + 2, j : j + 3, 2] += 0.5 * (1 + rng.random((2, 3)))[: G.shape[0] - i, : G.shape[1] - j]
-    first = R._grid_round(G, m, 0.01, R.HAMPEL, R.FAR) & m
+    first = R._grid_round(G, m, 0.01, R.HAMPEL, R.FAR, R._reach(G, m, 0.01)) & m
     want = _reference(G, m, 0.01)
     assert want.sum() > first.sum()  # the second round found more
     assert np.array_equal(R.grid_suspects(G, m, 0.01), want)
