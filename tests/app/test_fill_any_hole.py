@@ -80,6 +80,38 @@ def test_a_hole_in_a_cylinder_comes_back_on_the_cylinder():
     assert np.array_equal(res["layers"][0]["vertices"][: len(V)], V)
 
 
+def test_a_sphere_hole_whose_rings_wrap_past_a_hemisphere_comes_back_on_the_sphere():
+    """Known surface: a cap of 0.3 rad cut from the unit sphere, with 8 rings around it reaching past
+    the equator of the cap's axis, so that no plane sees them as a height field; the spline over the
+    disc domain closes it within 1 % of the radius (a flat patch would be 4.5 % off at its centre)."""
+    V, F = _sphere(3)
+    F = _cap(V, F, [0.3, 0.5, 0.8], 0.3)
+    res = run_fill({"vertices": V, "faces": F}, rings=8)
+    (h,) = res["measures"]["holes"]
+    assert h["method"] == "disc" and "not a height field over any local plane" in h["spline_refused"]
+    new = res["layers"][0]["vertices"][len(V) :]
+    assert len(new) >= 5 and np.abs(np.linalg.norm(new, axis=1) - 1).max() < 0.01
+    assert _closed(res["layers"][0]) and np.array_equal(res["layers"][0]["vertices"][: len(V)], V)
+
+
+def test_a_hole_in_a_tight_cylinder_comes_back_on_the_cylinder():
+    """Known surface: a hole 0.9 rad wide (half of it: 103 degrees of the way round) in a cylinder of 12
+    sides, its rings wrapping more than half way round, so no plane sees them as a height field: the
+    spline over the disc domain lands within 8 % of the radius (a flat patch is 38 % off: 1 - cos 0.9),
+    the faces' own chords being 3.4 % inside the circle."""
+    V, F = _cylinder(n_theta=12, n_z=60, height=12.0)
+    cen = V[F].mean(1)
+    ang = np.arctan2(cen[:, 1], cen[:, 0])
+    F = F[np.hypot(ang, cen[:, 2] - 6.0) > 0.9]
+    res = run_fill({"vertices": V, "faces": F})
+    layer = res["layers"][0]
+    (mid,) = [h for h in res["measures"]["holes"] if h["rim_edges"] != 12]  # the ends are holes too
+    assert mid["method"] == "disc" and "not a height field" in mid["spline_refused"]
+    new = layer["vertices"][layer["attributes"]["fill_patch"] == mid["hole"] + 1]
+    assert len(new) >= 5 and np.abs(np.hypot(new[:, 0], new[:, 1]) - 1).max() < 0.08
+    assert _closed(layer)
+
+
 def test_a_planar_hole_is_closed_flat_exactly():
     """A rim and a first ring in one (tilted) plane: the patch lies in it to rounding."""
     n = 20
@@ -102,12 +134,8 @@ def test_a_planar_hole_is_closed_flat_exactly():
     assert len(new) > 5 and off.max() <= 1e-12 * diag
 
 
-def test_a_fold_over_is_closed_by_the_faired_triangulation():
-    """A sheet bent into a hairpin (radius 0.8) with a hole on the bend, 1.2 in radius: from no plane
-    is the neighbourhood a height field, even with one ring, so the spline patch is refused and the
-    faired triangulation closes it, within 5 % of the bend's radius of the true surface, where a
-    membrane through the rim alone (order 1) is more than twice as far off."""
-    R, n_s, n_y = 0.8, 120, 40
+def _hairpin(R=0.8, n_s=120, n_y=40):
+    """A sheet bent into a hairpin of radius R: straight, half a circle, straight back (arc length s)."""
     s = np.linspace(-12.0, 12.0 + np.pi * R, n_s)  # arc length: straight, half circle, straight back
     y = np.linspace(0.0, 12.0, n_y)
     S, Yg = np.meshgrid(s, y, indexing="ij")
@@ -121,13 +149,22 @@ def test_a_fold_over_is_closed_by_the_faired_triangulation():
     x, z = bend(S)
     V = np.stack([x, Yg, z], -1).reshape(-1, 3)
     F = grid_faces(np.ones((n_s, n_y), bool))
-    param = np.stack([S, Yg], -1).reshape(-1, 2)[F].mean(1)
+    return V, F, np.stack([S, Yg], -1).reshape(-1, 2)[F].mean(1)
+
+
+def test_a_fold_over_is_closed_by_the_disc_domain_patch():
+    """A hairpin (radius 0.8) with a hole on the bend, 1.2 in radius: from no plane is the
+    neighbourhood a height field, even with one ring, so the height-field patch is refused and the
+    spline over the disc domain closes it, within 5 % of the bend's radius of the true surface, where a
+    membrane through the rim alone (order 1) is more than twice as far off."""
+    R = 0.8
+    V, F, param = _hairpin(R)
     F = F[np.hypot(param[:, 0] - np.pi * R / 2, param[:, 1] - 6.0) > 1.2]
     res = run_fill({"vertices": V, "faces": F})
     m = res["measures"]
     inner = [h for h in m["holes"] if h["rim_edges"] < 100]
     assert len(inner) == 1 and inner[0]["status"] == "closed", m["summary"]
-    assert inner[0]["method"] == "faired" and "height field" in inner[0]["spline_refused"]
+    assert inner[0]["method"] == "disc" and "height field" in inner[0]["spline_refused"]
     layer = res["layers"][0]
     new = layer["vertices"][layer["attributes"]["fill_patch"] == inner[0]["hole"] + 1]
     # distance to the bend's half-cylinder (axis along y through (0, R))
@@ -136,6 +173,21 @@ def test_a_fold_over_is_closed_by_the_faired_triangulation():
     loop = [lp for lp in boundary_loops(F, len(V)) if len(lp) < 100][0]
     membrane = faired_patch(V, loop, F, order=1).points
     assert np.abs(np.hypot(membrane[:, 0], membrane[:, 2] - R) - R).max() > 2 * d.max()
+
+
+def test_where_the_disc_patch_folds_the_faired_triangulation_closes_the_hole():
+    """The hairpin with a hole of radius 2.0 on its bend, wider than the gap between its sheets (1.6):
+    the spline over the disc domain folds over itself there, so the faired triangulation closes the
+    hole all the same, with every rim edge given its second face."""
+    R = 0.8
+    V, F, param = _hairpin(R)
+    F = F[np.hypot(param[:, 0] - np.pi * R / 2, param[:, 1] - 6.0) > 2.0]
+    res = run_fill({"vertices": V, "faces": F})
+    (inner,) = [h for h in res["measures"]["holes"] if h["rim_edges"] < 100]
+    assert inner["status"] == "closed" and inner["method"] == "faired", inner
+    assert "disc domain: the patch over the disc domain folds over itself" in inner["spline_refused"]
+    loops = boundary_loops(res["layers"][0]["faces"], len(res["layers"][0]["vertices"]))
+    assert [len(lp) for lp in loops] == [len(lp) for lp in boundary_loops(F, len(V)) if len(lp) >= 100]
 
 
 def test_a_pinched_rim_is_split_and_each_hole_closed():

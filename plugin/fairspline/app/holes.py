@@ -31,7 +31,7 @@ import numpy as np
 
 from ..core.colour import colorize, saturated_fraction
 from ..core.curvature import surface_curvature
-from ..core.energies import check_weights
+from ..core.energies import CURVATURE_VARIATION, check_weights
 from ..core.errors import FairsplineError, FairsplineWarning
 from ..core.hole_fairing import faired_patch, is_planar
 from ..core.intersect import triangles_cross
@@ -39,7 +39,7 @@ from ..core.meshtopo import _adjacency, boundary_loops, faces_within, mesh_topol
 from ..core.surfaces import interpolate_surface
 from ..core.tessellate import lattice_fill
 from ..core.triangulate import lattice_points, triangulate_polygon
-from ..scan.hole import OpenHole, hole_grid
+from ..scan.hole import OpenHole, disc_grid, hole_grid
 from . import catalogue as filters
 from .fields import CURVATURE_FIELDS, curvature_field
 
@@ -176,6 +176,71 @@ def _patch(V, F, loop, adjacency, p, n_next):
     return new, faces, curv, info
 
 
+def _disc_patch(V, F, loop, adjacency, p, n_next):
+    """One hole's patch over its disc domain (:func:`fairspline.scan.hole.disc_grid`): the fair
+    interpolation of the ring faces' points x(u, v), y(u, v), z(u, v) as one tensor-product spline, the
+    cells inside the rim's image the additional data points; the lattice points inside the rim's image
+    mapped through it.  Same returns as :func:`_patch`."""
+    t0 = time.perf_counter()
+    dist = vertex_rings(F, len(V), loop, p["rings"], adjacency)
+    ring_index = faces_within(F, dist)
+    if not len(ring_index):
+        raise OpenHole("no faces around the hole (it bounds a lone strip of faces)")
+    # the hole's stand-in in the map: the faired triangulation (minimum variation of curvature), so that
+    # its image has the hole's size and shape (a fan to the rim's centroid squeezes the rings into a thin
+    # band, and the thin plate's stand-in gave patches farther from the truth on bunny and bone)
+    near = faces_within(F, vertex_rings(F, len(V), loop, 3, adjacency))
+    cap = faired_patch(V, loop, F[near], order=3, density=0.5, iterations=2, domain="circle")
+    dg = disc_grid(V, loop, F[ring_index], CELL, cap=(cap.points, cap.faces))
+    t1 = time.perf_counter()
+    # x, y, z over a domain that is no plane of the surface: the third-order energy without stretching
+    # (the thin plate, or any stretching, flattened the patches over curved rings: 1.5x CGAL's error on
+    # the bunny's refused holes against 1.1x)
+    opts = dict(filters.fit_options(p), energy=CURVATURE_VARIATION, alpha=0.0, beta=1.0)
+    fit = interpolate_surface(dg.points, mask=dg.mask, adp=False, **opts)
+    t2 = time.perf_counter()
+    rim = dg.rim
+    spacing = float(np.mean(np.linalg.norm(np.roll(rim, -1, axis=0) - rim, axis=1))) / p["resolution"]
+    pts = lattice_points(rim, spacing)
+    tri = np.asarray(triangulate_polygon(rim, pts), np.int64)
+    cells = dg.to_cells(pts)
+    (u0, su), (v0, sv) = (_cell_params(fit.parameters[k], dg.mask.shape[k]) for k in (0, 1))
+    u, v = u0 + su * cells[:, 0], v0 + sv * cells[:, 1]
+    S = fit.surface
+    new = S.ev(u, v) if len(pts) else np.zeros((0, 3))
+    m = len(loop)
+    index = np.r_[np.asarray(loop, np.int64), n_next + np.arange(len(pts))]
+    faces = index[tri]
+    local = np.where(faces >= n_next, faces - n_next + len(V), faces)
+    T = np.concatenate([V, new])[local]
+    # a fold of the spline over its domain: a patch face turned against the spline's normal r_u x r_v
+    c = np.concatenate([rim, pts])[tri].mean(1)
+    cc = dg.to_cells(c)
+    cu, cv = u0 + su * cc[:, 0], v0 + sv * cc[:, 1]
+    nrm = np.cross(S.ev(cu, cv, 1, 0), S.ev(cu, cv, 0, 1))
+    fn = np.cross(T[:, 1] - T[:, 0], T[:, 2] - T[:, 0])
+    # (the ring faces' images run counter-clockwise, so do those of a patch oriented like them)
+    if not ((fn * nrm).sum(1) > 0).all():
+        raise OpenHole("the patch over the disc domain folds over itself")
+    he = set(zip(faces[:, 0].tolist(), faces[:, 1].tolist())) | set(zip(faces[:, 1].tolist(), faces[:, 2].tolist()))
+    he |= set(zip(faces[:, 2].tolist(), faces[:, 0].tolist()))
+    if not all((int(loop[(k + 1) % m]), int(loop[k])) in he for k in range(m)):
+        raise RuntimeError("a disc patch does not run its rim the opposite way to the faces around it")
+    _check_clear(V, F, ring_index, T)
+    d = {k: S.ev(u, v, *k) for k in ((1, 0), (0, 1), (2, 0), (1, 1), (0, 2))} if len(pts) else None
+    curv = surface_curvature(d[1, 0], d[0, 1], d[2, 0], d[1, 1], d[0, 2]) if d else None
+    info = {
+        "rim_edges": m,
+        "grid": list(dg.mask.shape),
+        "sampled_cells": int(dg.mask.sum()),
+        "unknown_cells": int((~dg.mask).sum()),
+        "patch_vertices": int(len(pts)),
+        "patch_faces": int(len(faces)),
+        "seconds": {"grid": t1 - t0, "fit": t2 - t1, "tessellate": time.perf_counter() - t2},
+    }
+    return new, faces, curv, info
+
+
 def _close(V, F, loop, adjacency, p, n_next, diag):
     """One hole closed: flat where the rim and its first ring are planar, else the fair spline patch,
     else (where no height-field domain exists) the refined, faired triangulation."""
@@ -194,6 +259,16 @@ def _close(V, F, loop, adjacency, p, n_next, diag):
         why = str(e)
     else:
         info.update(method="spline", rings=int(p["rings"]))
+        return nv, nf, c, info
+    # no height field: the spline over the disc domain, which exists for any annulus of rings; where the
+    # rings are none (another hole or a handle in them), the spline folds or cuts through the surface,
+    # the faired triangulation
+    try:
+        nv, nf, c, info = _disc_patch(V, F, loop, adjacency, p, n_next)
+    except FairsplineError as e:  # OpenHole, or a singular system of the stand-in or the fit
+        why = f"{why}; disc domain: {e}"
+    else:
+        info.update(method="disc", rings=int(p["rings"]), spline_refused=why)
         return nv, nf, c, info
     # no height field over a plane (a fold, a tube, a coarse ring), or a spline patch through the
     # surface: triangulate and fair, continuing the curvature (order 3); where that patch would cut
@@ -364,7 +439,7 @@ def run_fill(scan, progress=None, **params):
     measures["summary"] = f"closed {len(closed)} of {len(holes)} hole(s) with {measures['patch_faces']} patch faces" + (
         f", {len(left)} left open (hole {left[0]['hole']}: {left[0]['reason']})" if left else ""
     )
-    measures["methods"] = {m: sum(h.get("method") == m for h in closed) for m in ("flat", "spline", "faired")}
+    measures["methods"] = {m: sum(h.get("method") == m for h in closed) for m in ("flat", "spline", "disc", "faired")}
     crossing = [h["hole"] for h in closed if h.get("crosses_faces")]
     measures["holes_crossing"] = crossing
     if crossing:
@@ -383,6 +458,7 @@ def run_fill(scan, progress=None, **params):
 PICTURE_COLOURS = {
     "mesh": (205, 205, 205, 255),
     "spline": (245, 150, 60, 255),
+    "disc": (200, 90, 200, 255),
     "faired": (60, 160, 230, 255),
     "flat": (90, 200, 120, 255),
 }
@@ -407,7 +483,7 @@ def fill_picture(result):
     col = np.tile(np.array(PICTURE_COLOURS["mesh"], np.uint8), (len(hole), 1))
     for k, how in method.items():
         col[hole == k] = PICTURE_COLOURS[how]
-    names = {"spline": "orange", "faired": "blue", "flat": "green"}
+    names = {"spline": "orange", "disc": "purple", "faired": "blue", "flat": "green"}
     counts = ", ".join(f"{n} {how} ({names[how]})" for how, n in m.get("methods", {}).items() if n)
     title = f"{m['summary']}\npatches: {counts or 'none'}" + (
         f"; red: the {m['holes_left_open']} left open" if m["holes_left_open"] else ""

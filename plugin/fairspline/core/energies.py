@@ -20,6 +20,7 @@ from .errors import FairsplineError
 
 __all__ = [
     "ENERGIES",
+    "CURVATURE_VARIATION",
     "Energy",
     "check_energy",
     "check_weights",
@@ -51,6 +52,22 @@ def _thin_plate(S, alpha, beta):
     return [t for t in terms if t[0] != 0]
 
 
+def _curvature_variation(S, alpha, beta):
+    r"""Minimum variation of curvature: :math:`\alpha (|w_u|^2 + |w_v|^2) + \beta (|w_{uuu}|^2 +
+    3 |w_{uuv}|^2 + 3 |w_{uvv}|^2 + |w_{vvv}|^2)` (the rotation-invariant third-order form)."""
+    (au, av), (bu, bv) = alpha, beta
+    b = np.sqrt(bu * bv)
+    terms = [
+        (au, S(0, 1), S(1, 0)),
+        (av, S(0, 0), S(1, 1)),
+        (bu, S(0, 3), S(1, 0)),
+        (3.0 * b, S(0, 2), S(1, 1)),
+        (3.0 * b, S(0, 1), S(1, 2)),
+        (bv, S(0, 0), S(1, 3)),
+    ]
+    return [t for t in terms if t[0] != 0]
+
+
 @dataclass(frozen=True)
 class Energy:
     """A surface energy: its terms, and whether it leaves non-constant functions unpenalised on a complete
@@ -71,8 +88,18 @@ ENERGIES = {
     "paper": Energy("paper", _paper, "the paper's product functional (16)", unique_with_gaps=False),
 }
 
+#: third order, for the hole patches over a disc domain (not a filter's choice: passed as this object)
+CURVATURE_VARIATION = Energy(
+    "curvature-variation",
+    _curvature_variation,
+    "minimum variation of curvature, alpha (|w_u|^2 + |w_v|^2) + beta (|w_uuu|^2 + 3 |w_uuv|^2 + "
+    "3 |w_uvv|^2 + |w_vvv|^2)",
+)
+
 
 def check_energy(energy):
+    if isinstance(energy, Energy):  # an energy outside the registry, given as itself
+        return energy
     if energy not in ENERGIES:
         raise FairsplineError(f"energy is {energy!r}; choose one of {', '.join(ENERGIES)}")
     return ENERGIES[energy]

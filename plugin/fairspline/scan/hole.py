@@ -19,10 +19,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core.disc_map import DiscMap, NoDiscMap, disc_map
 from ..core.errors import FairsplineError
 from ..core.triangulate import points_in_polygon, polygon_is_simple, signed_area
 
-__all__ = ["OpenHole", "HoleGrid", "hole_frame", "hole_grid", "MIN_COS"]
+__all__ = ["OpenHole", "HoleGrid", "DiscGrid", "hole_frame", "hole_grid", "disc_grid", "MIN_COS"]
 
 #: least cosine between the plane's normal and a ring face's normal: steeper than ~81 degrees, the
 #: projection squeezes the rings too much to sample them as a height field
@@ -191,10 +192,10 @@ def _rasterize(xy, h, F, corner, cell, shape):
     tol = 1e-9
     inside = (area > 0) & (lam.min(1) >= -tol)
     strict = (area > 0) & (lam.min(1) > 1e-6)
-    heights = np.full(shape, np.nan)
+    heights = np.full(shape + h.shape[1:], np.nan)  # h: one value per vertex, or a row of them
     count = np.zeros(shape, np.int64)
     np.add.at(count, (I[strict], J[strict]), 1)
-    hv = (lam * h[F[k]]).sum(1)
+    hv = np.einsum("nk,nk...->n...", lam, h[F[k]])
     heights[I[inside], J[inside]] = hv[inside]
     return heights, count
 
@@ -265,3 +266,84 @@ def hole_grid(vertices, loop, ring_faces, ring_vertices, cell):
     return HoleGrid(
         origin, axes, float(cell), (float(lo[0]), float(lo[1])), heights[..., None], mask, rim, float(min_cos), inside
     )
+
+
+@dataclass(frozen=True)
+class DiscGrid:
+    """A hole's neighbourhood resampled over its disc domain (:func:`disc_grid`).
+
+    disc : the :class:`~fairspline.core.disc_map.DiscMap`.  cell : lattice step in the domain.
+    corner : (u, v) of cell (0, 0)'s centre.  points : (nu, nv, 3) the surface's points at the cell
+    centres, NaN where unknown.  mask : (nu, nv) True = sampled.  rim : (m, 2) the rim's image (loop
+    order, clockwise).
+    """
+
+    disc: DiscMap
+    cell: float
+    corner: tuple
+    points: np.ndarray
+    mask: np.ndarray
+    rim: np.ndarray
+
+    def to_cells(self, uv):
+        """Domain points as fractional cell indices (cell (i, j) is centred at ``corner + cell * (i, j)``).
+
+        Parameters
+        ----------
+        uv : (n, 2) array_like
+
+        Returns
+        -------
+        (n, 2) ndarray
+        """
+        return (np.asarray(uv, float) - np.asarray(self.corner)) / self.cell
+
+
+def disc_grid(vertices, loop, ring_faces, cell_share, cap=None):
+    """Resample a hole's neighbourhood over its disc domain: the ``x, y, z`` of the ring faces at the
+    centres of a square lattice of the domain, the cells inside the rim's image (and outside the disc)
+    unknown.
+
+    The domain is :func:`fairspline.core.disc_map.disc_map`'s, which exists for any annulus of faces
+    around the hole, a height field over some plane or not.  The lattice step is ``cell_share`` times the
+    median length of the domain's edges of the faces at the rim, so that near the hole a cell is about
+    ``cell_share`` of an edge, as with :func:`hole_grid`.
+
+    Parameters
+    ----------
+    vertices : (n, 3) mesh vertices.  loop : (m,) rim vertex indices in face order.
+    ring_faces : (k, 3) faces of the rings around the rim.  cell_share : float.
+    cap : optional stand-in surface over the hole for the map (see :func:`~fairspline.core.disc_map.disc_map`).
+
+    Returns
+    -------
+    DiscGrid
+
+    Raises
+    ------
+    OpenHole
+        Where the rings are no annulus (another hole or a handle in them) or the grid would be too large.
+    """
+    V = np.asarray(vertices, float)
+    try:
+        dm = disc_map(V, loop, ring_faces, cap)
+    except NoDiscMap as e:
+        raise OpenHole(str(e)) from None
+    f = dm.faces
+    at_rim = np.isin(f, np.searchsorted(dm.vertices, np.asarray(loop, np.int64))).any(1)
+    t = dm.uv[f[at_rim]]
+    edge = float(np.median(np.linalg.norm(t[:, [1, 2, 0]] - t, axis=2)))
+    cell = float(cell_share) * edge
+    R = dm.radius
+    cells = np.ceil(2 * R / cell) + 3
+    if not np.isfinite(cells) or cells * cells > 1_000_000:
+        raise OpenHole(f"too large to resample over its disc: {cells:.0f} x {cells:.0f} cells")
+    shape = (int(cells), int(cells))
+    lo = np.array([-R - cell, -R - cell])
+    pts, count = _rasterize(dm.uv, V[dm.vertices], f, lo, cell, shape)
+    I, J = np.meshgrid(np.arange(shape[0]), np.arange(shape[1]), indexing="ij")
+    centres = lo + cell * np.stack([I.ravel(), J.ravel()], 1)
+    inside = points_in_polygon(centres, dm.rim_uv).reshape(shape)
+    mask = np.isfinite(pts[..., 0]) & ~inside
+    pts[~mask] = np.nan
+    return DiscGrid(dm, cell, (float(lo[0]), float(lo[1])), pts, mask, dm.rim_uv)
