@@ -6,7 +6,8 @@ mesh in, the same mesh plus one patch per hole out.  For each hole (boundary loo
 
 1. the rim and ``rings`` rings of faces around it (:func:`fairspline.core.meshtopo.vertex_rings`);
 2. a local plane in which they are a height field, resampled on a square grid, the cells inside the
-   rim unknown (:func:`fairspline.scan.hole.hole_grid`; a tube, fold or outer border stays open);
+   rim unknown (:func:`fairspline.scan.hole.hole_grid`); where there is none (a fold, a tight tube), the
+   rings mapped onto a disc (:func:`fairspline.scan.hole.disc_grid`) and x, y, z resampled over it;
 3. the fair masked interpolation of that grid (:func:`fairspline.core.surfaces.interpolate_surface`):
    the cells in the hole are the additional data points minimising the energy, so the patch meets the
    rings with continuous tangent and curvature;
@@ -242,8 +243,10 @@ def _disc_patch(V, F, loop, adjacency, p, n_next):
 
 
 def _close(V, F, loop, adjacency, p, n_next, diag):
-    """One hole closed: flat where the rim and its first ring are planar, else the fair spline patch,
-    else (where no height-field domain exists) the refined, faired triangulation."""
+    """One hole closed: flat where the rim and its first ring are planar, else the fair spline patch
+    over a local plane, else (where no height-field domain exists) the fair spline over the rings' disc
+    domain, else (no annulus of rings, a fold, a cut through the surface) the refined, faired
+    triangulation."""
     t0 = time.perf_counter()
     ring1 = np.setdiff1d(np.concatenate([_nbrs(adjacency, v) for v in loop]), loop)
     tol = 1e-10 * diag
@@ -353,7 +356,7 @@ def run_fill(scan, progress=None, **params):
     dict with ``layers`` (one: the input's vertices unmoved and in order, then the patch vertices; its
     faces, then the patch faces) and ``measures``: holes_found, holes_closed, holes_left_open,
     left_open (hole, rim_edges, size, reason for each), holes (per hole, with the ``method`` that
-    closed it: flat, spline or faired), methods (how many each closed), holes_crossing (holes whose
+    closed it: flat, spline, disc or faired), methods (how many each closed), holes_crossing (holes whose
     patch cuts through the surface nearby: no patch avoided it), patch_vertices, patch_faces, vertices,
     faces, timings, summary, and a note when the mesh has no holes; and ``open_rims`` (the rim points
     of each hole left open, for the picture, :func:`fill_picture`).
@@ -466,7 +469,8 @@ PICTURE_COLOURS = {
 
 def fill_picture(result):
     """What the fill filter's PNG shows: the mesh grey, each patch coloured by how it was made (spline
-    orange, faired triangulation blue, flat green) and the rims of the holes left open in red.
+    orange, spline over a disc domain purple, faired triangulation blue, flat green) and the rims of the
+    holes left open in red.
 
     Parameters
     ----------

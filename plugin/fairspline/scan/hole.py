@@ -25,6 +25,9 @@ from ..core.triangulate import points_in_polygon, polygon_is_simple, signed_area
 
 __all__ = ["OpenHole", "HoleGrid", "DiscGrid", "hole_frame", "hole_grid", "disc_grid", "MIN_COS"]
 
+#: the most cells along each side of a disc domain's grid (:func:`disc_grid`)
+MAX_DISC_CELLS = 120
+
 #: least cosine between the plane's normal and a ring face's normal: steeper than ~81 degrees, the
 #: projection squeezes the rings too much to sample them as a height field
 MIN_COS = 0.15
@@ -307,7 +310,8 @@ def disc_grid(vertices, loop, ring_faces, cell_share, cap=None):
     The domain is :func:`fairspline.core.disc_map.disc_map`'s, which exists for any annulus of faces
     around the hole, a height field over some plane or not.  The lattice step is ``cell_share`` times the
     median length of the domain's edges of the faces at the rim, so that near the hole a cell is about
-    ``cell_share`` of an edge, as with :func:`hole_grid`.
+    ``cell_share`` of an edge, as with :func:`hole_grid` (coarser where that would give more than
+    :data:`MAX_DISC_CELLS` cells a side).
 
     Parameters
     ----------
@@ -322,7 +326,7 @@ def disc_grid(vertices, loop, ring_faces, cell_share, cap=None):
     Raises
     ------
     OpenHole
-        Where the rings are no annulus (another hole or a handle in them) or the grid would be too large.
+        Where the rings are no annulus (another hole or a handle in them) or their domain is degenerate.
     """
     V = np.asarray(vertices, float)
     try:
@@ -333,11 +337,13 @@ def disc_grid(vertices, loop, ring_faces, cell_share, cap=None):
     at_rim = np.isin(f, np.searchsorted(dm.vertices, np.asarray(loop, np.int64))).any(1)
     t = dm.uv[f[at_rim]]
     edge = float(np.median(np.linalg.norm(t[:, [1, 2, 0]] - t, axis=2)))
-    cell = float(cell_share) * edge
     R = dm.radius
+    # at most MAX_DISC_CELLS a side: rings of faces much larger than the rim's (a coarse mesh) would
+    # otherwise ask for a grid of millions of cells, most of them far from the hole
+    cell = max(float(cell_share) * edge, 2 * R / (MAX_DISC_CELLS - 3))
     cells = np.ceil(2 * R / cell) + 3
-    if not np.isfinite(cells) or cells * cells > 1_000_000:
-        raise OpenHole(f"too large to resample over its disc: {cells:.0f} x {cells:.0f} cells")
+    if not np.isfinite(cells):
+        raise OpenHole("the disc domain of the hole is degenerate (no length)")
     shape = (int(cells), int(cells))
     lo = np.array([-R - cell, -R - cell])
     pts, count = _rasterize(dm.uv, V[dm.vertices], f, lo, cell, shape)
