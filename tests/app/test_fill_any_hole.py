@@ -152,6 +152,38 @@ def _hairpin(R=0.8, n_s=120, n_y=40):
     return V, F, np.stack([S, Yg], -1).reshape(-1, 2)[F].mean(1)
 
 
+def test_the_disc_domain_spline_of_a_planar_hole_is_planar_exactly():
+    """The spline over the disc domain of a hole in a tilted plane (the filter closes such a hole flat
+    before it tries this): x, y, z are linear over each ring face and the energy leaves linear
+    functions free, so the spline, over the cells inside the rim's image too, lies in the plane to
+    rounding (1e-9 of the diagonal)."""
+    from fairspline.core.energies import CURVATURE_VARIATION
+    from fairspline.core.hole_fairing import faired_patch
+    from fairspline.core.meshtopo import faces_within, vertex_rings
+    from fairspline.core.surfaces import interpolate_surface
+    from fairspline.scan.hole import disc_grid
+
+    n = 20
+    x = np.arange(n, dtype=float)
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    flat = np.stack([X, Y, np.zeros_like(X)], -1).reshape(-1, 3)
+    q, _ = np.linalg.qr(np.array([[0.6, 0.2, 0.3], [0.1, 0.9, -0.4], [0.5, -0.3, 0.8]]))
+    V = flat @ q.T + np.array([3.0, -2.0, 7.0])
+    F = grid_faces(np.ones((n, n), bool))
+    cells = flat[F][:, :, :2].mean(1)
+    F = F[np.hypot(cells[:, 0] - 9.3, cells[:, 1] - 9.6) > 3.2]
+    (loop,) = [lp for lp in boundary_loops(F, len(V)) if len(lp) < 40]
+    ring = F[faces_within(F, vertex_rings(F, len(V), loop, 2))]
+    cap = faired_patch(V, loop, F, order=3, density=0.5)
+    dg = disc_grid(V, loop, ring, 0.75, cap=(cap.points, cap.faces))
+    assert (~dg.mask).sum() > 50  # the hole's cells (and those outside the disc) are unknowns
+    fit = interpolate_surface(dg.points, mask=dg.mask, adp=False, energy=CURVATURE_VARIATION, alpha=0.0)
+    S = fit.surface(*fit.parameters)
+    diag = np.linalg.norm(V.max(0) - V.min(0))
+    assert np.abs((S.reshape(-1, 3) - V[0]) @ q[:, 2]).max() <= 1e-9 * diag
+    assert np.allclose(S[dg.mask], dg.points[dg.mask], atol=1e-9 * diag)  # the ring's samples interpolated
+
+
 def test_a_fold_over_is_closed_by_the_disc_domain_patch():
     """A hairpin (radius 0.8) with a hole on the bend, 1.2 in radius: from no plane is the
     neighbourhood a height field, even with one ring, so the height-field patch is refused and the
