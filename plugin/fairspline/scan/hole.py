@@ -26,7 +26,7 @@ from ..core.triangulate import points_in_polygon, polygon_is_simple, signed_area
 __all__ = ["OpenHole", "HoleGrid", "DiscGrid", "hole_frame", "hole_grid", "disc_grid", "MIN_COS"]
 
 #: the most cells along each side of a disc domain's grid (:func:`disc_grid`)
-MAX_DISC_CELLS = 120
+MAX_DISC_CELLS = 64
 
 #: least cosine between the plane's normal and a ring face's normal: steeper than ~81 degrees, the
 #: projection squeezes the rings too much to sample them as a height field
