@@ -195,8 +195,8 @@ def _disc_patch(V, F, loop, adjacency, p, n_next):
     dg = disc_grid(V, loop, F[ring_index], CELL, cap=(cap.points, cap.faces))
     t1 = time.perf_counter()
     # x, y, z over a domain that is no plane of the surface: the third-order energy without stretching
-    # (the thin plate, or any stretching, flattened the patches over curved rings: 1.5x CGAL's error on
-    # the bunny's refused holes against 1.1x)
+    # (the thin plate, or any stretching, flattened the patches over curved rings: 1.56x CGAL's error on
+    # two of the bunny's hole sets against 1.10x)
     opts = dict(filters.fit_options(p), energy=CURVATURE_VARIATION, alpha=0.0, beta=1.0)
     fit = interpolate_surface(dg.points, mask=dg.mask, adp=False, **opts)
     t2 = time.perf_counter()
