@@ -112,9 +112,8 @@ def test_a_hole_in_a_tight_cylinder_comes_back_on_the_cylinder():
     assert _closed(layer)
 
 
-def test_a_planar_hole_is_closed_flat_exactly():
-    """A rim and a first ring in one (tilted) plane: the patch lies in it to rounding."""
-    n = 20
+def _tilted_plane_hole(n=20):
+    """A 20 x 20 grid in a tilted plane (its unit normal ``q[:, 2]``) with a disc of radius 3.2 cut out."""
     x = np.arange(n, dtype=float)
     X, Y = np.meshgrid(x, x, indexing="ij")
     flat = np.stack([X, Y, np.zeros_like(X)], -1).reshape(-1, 3)
@@ -122,7 +121,12 @@ def test_a_planar_hole_is_closed_flat_exactly():
     V = flat @ q.T + np.array([3.0, -2.0, 7.0])
     F = grid_faces(np.ones((n, n), bool))
     cells = flat[F][:, :, :2].mean(1)
-    F = F[np.hypot(cells[:, 0] - 9.3, cells[:, 1] - 9.6) > 3.2]
+    return V, F[np.hypot(cells[:, 0] - 9.3, cells[:, 1] - 9.6) > 3.2], q
+
+
+def test_a_planar_hole_is_closed_flat_exactly():
+    """A rim and a first ring in one (tilted) plane: the patch lies in it to rounding."""
+    V, F, q = _tilted_plane_hole()
     res = run_fill({"vertices": V, "faces": F})
     m = res["measures"]
     closed = [h for h in m["holes"] if h["status"] == "closed"]
@@ -163,15 +167,7 @@ def test_the_disc_domain_spline_of_a_planar_hole_is_planar_exactly():
     from fairspline.core.surfaces import interpolate_surface
     from fairspline.scan.hole import disc_grid
 
-    n = 20
-    x = np.arange(n, dtype=float)
-    X, Y = np.meshgrid(x, x, indexing="ij")
-    flat = np.stack([X, Y, np.zeros_like(X)], -1).reshape(-1, 3)
-    q, _ = np.linalg.qr(np.array([[0.6, 0.2, 0.3], [0.1, 0.9, -0.4], [0.5, -0.3, 0.8]]))
-    V = flat @ q.T + np.array([3.0, -2.0, 7.0])
-    F = grid_faces(np.ones((n, n), bool))
-    cells = flat[F][:, :, :2].mean(1)
-    F = F[np.hypot(cells[:, 0] - 9.3, cells[:, 1] - 9.6) > 3.2]
+    V, F, q = _tilted_plane_hole()
     (loop,) = [lp for lp in boundary_loops(F, len(V)) if len(lp) < 40]
     ring = F[faces_within(F, vertex_rings(F, len(V), loop, 2))]
     cap = faired_patch(V, loop, F, order=3, density=0.5)
