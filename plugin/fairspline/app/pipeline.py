@@ -19,10 +19,11 @@ from ..core.curves import approximate_curve, interpolate_curve
 from ..core.errors import FairsplineError
 from ..core.meshtopo import boundary_loops
 from ..core.parameterize import grid_adp_counts
+from ..core.step_fit import STEP_BAND, step_correction
 from ..core.surfaces import approximate_surface, interpolate_surface
 from ..core.tessellate import grid_faces, tessellate
 from ..scan import footprint as _footprint
-from ..scan import grid_from_scan, step_cuts
+from ..scan import grid_from_scan, step_cuts, step_edges
 from . import catalogue as filters
 from .fields import CURVATURE_FIELDS, curvature_field
 from .holes import _progress, fill_scan
@@ -68,6 +69,56 @@ def _steps(sg, fp, p):
         return fp, None, {"steps": 0, "step_quads": 0, "step_gap_cells": 0}
     cut, gap, info = step_cuts(sg.grid, sg.mask)
     return fp & ~gap, cut, info
+
+
+def _each_side(fit, sg, fp, tess, p):
+    """The tessellation's vertices near occlusion steps moved by :func:`fairspline.core.step_fit.step_correction`
+    (each side of a step fitted by its own data; the normals there from the corrected faces), and the count
+    of cells it may move.  Only for a smoothed approximation with the thin-plate energy, whose functional the
+    correction repeats on the cell lattice; otherwise nothing moves."""
+    from scipy import ndimage
+
+    if p["mode"] != "approximate" or not fit.smoothing or fit.energy_name != "thin-plate":
+        return 0
+    on_u, on_v = step_edges(sg.grid, sg.mask)
+    ends = np.zeros(fp.shape, bool)
+    ends[:-1] |= on_u
+    ends[1:] |= on_u
+    ends[:, :-1] |= on_v
+    ends[:, 1:] |= on_v
+    if not ends.any():
+        return 0
+    band = ndimage.binary_dilation(ends, iterations=STEP_BAND) & fp
+    u, v = fit.parameters
+    S = np.zeros(sg.grid.shape)
+    rows = np.flatnonzero(ndimage.binary_dilation(band, iterations=2).any(axis=1))  # the band and its stencils
+    S[rows] = fit.surface(u[rows], v)
+    weight = sg.mask.astype(float)
+    if fit.rejected is not None and len(fit.rejected):
+        weight[fit.rejected[:, 0], fit.rejected[:, 1]] = 0.0
+    spacing = ((u[-1] - u[0]) / (len(u) - 1), (v[-1] - v[0]) / (len(v) - 1))
+    ab = [(float(x), float(x)) if np.ndim(x) == 0 else tuple(map(float, x)) for x in (p["alpha"], p["beta"])]
+    C = step_correction(sg.grid, S, weight, on_u, on_v, band, fp, fit.smoothing, spacing, *ab)
+    su, sv = tess["lattice"]
+    flat = np.flatnonzero(tess["keep"].ravel())
+    i, j = np.divmod(flat, len(sv))
+    at = (su[i], sv[j])
+    shift = np.stack([ndimage.map_coordinates(C[..., d], at, order=1) for d in range(C.shape[2])], axis=1)
+    moved = np.any(shift != 0, axis=1)
+    tess["vertices"] = tess["vertices"] + shift
+    N = _vertex_normals(tess["vertices"], tess["faces"])
+    same = np.sign(np.sum(N[~moved] * tess["normals"][~moved]))  # the spline's orientation
+    tess["normals"] = np.where(moved[:, None], (same or 1.0) * N, tess["normals"])
+    return int(band.sum())
+
+
+def _vertex_normals(v, f):
+    """Area-weighted vertex normals of a triangle mesh (unit; 0 at a vertex no face uses)."""
+    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    out = np.zeros(v.shape)
+    for k in range(3):
+        np.add.at(out, f[:, k], n)
+    return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-300)
 
 
 def _colour_layer(layer, field, values, percentile):
@@ -179,6 +230,7 @@ def run_surface(scan, progress=None, **params):
         raise FairsplineError(
             "the footprint gives no faces at this resolution; give a larger resolution or a smaller min_island"
         )
+    step_info["step_band_cells"] = _each_side(fit, sg, fp, tess, p) if cut is not None else 0
     u, v = tess["lattice_params"]
     curv = _curvature(fit.surface, u, v, lambda f: _progress(progress, 0.83 + 0.13 * f, "computing the curvature"))
     _progress(progress, 0.96, "colouring")

@@ -58,8 +58,10 @@ _FILL_REACH = 8
 # estimate underrates, and the residual is heavy-tailed, so that bound leaves the stripes in (face000 at
 # rms 0.011: p99 dihedral 20.7 degrees, more than the raw scan's 20.0).  2.5 times the noise in the median
 # measured best between fidelity and fairness on face000 (BENCHMARKS.md: median distance 1.35x MeshLab's
-# clean-up, p99 dihedral 0.97x)
-AUTO_MEDIAN = 2.5
+# clean-up, p99 dihedral 0.97x); 2.25 once each side of an occlusion step is fitted by its own data
+# (core/step_fit.py, the tessellation's steps trimmed): the steps' rims no longer hold the largest angles,
+# and the fit may come closer (face000: median distance 1.15x MeshLab's, p99 dihedral 14.2 degrees)
+AUTO_MEDIAN = 2.25
 # alpha="auto" where nothing is held out to choose it (a complete grid, holes solved globally): the default
 _AUTO_DEFAULT = 0.01
 # a smoothed fit takes this many times the least segments whose plain least-squares fit meets the tolerance:

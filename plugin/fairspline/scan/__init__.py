@@ -56,7 +56,7 @@ Conventions
 from __future__ import annotations
 
 from .dispatch import GRIDDERS, STRATEGIES, grid_from_points, grid_from_scan
-from .footprint import footprint, step_cuts
+from .footprint import footprint, step_cuts, step_edges
 from .heightfield import grid_from_heightfield
 from .shared import ScanGrid
 
@@ -67,6 +67,7 @@ __all__ = [
     "grid_from_scan",
     "footprint",
     "step_cuts",
+    "step_edges",
     "STRATEGIES",
     "GRIDDERS",
 ]

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..core.errors import FairsplineError
 
-__all__ = ["footprint", "step_cuts", "STEP_RATIO", "STEP_GAP_RATIO", "STEP_NOISE"]
+__all__ = ["footprint", "step_cuts", "step_edges", "STEP_RATIO", "STEP_GAP_RATIO", "STEP_NOISE"]
 
 
 def footprint(mask, *, min_island=200, periodic=None):
@@ -178,6 +178,36 @@ def step_cuts(grid, mask, *, ratio=STEP_RATIO, noise=None):
     info : dict
         ``steps`` (step pairs), ``step_quads`` (quads cut), ``step_gap_cells``.
     """
+    (seg_u, seg_v), gap, count = _step_segments(grid, mask, ratio, noise)
+    nu, nv = gap.shape
+    cut = np.zeros((max(nu - 1, 0), max(nv - 1, 0)), bool)
+    # quad (i, j) has u-edges at columns j and j + 1 and v-edges at rows i and i + 1
+    cut |= seg_u[:, :-1] | seg_u[:, 1:]
+    cut |= seg_v[:-1] | seg_v[1:]
+    return cut, gap, {"steps": count, "step_quads": int(cut.sum()), "step_gap_cells": int(gap.sum())}
+
+
+def step_edges(grid, mask, *, ratio=STEP_RATIO, noise=None):
+    """The lattice edges on the steps of :func:`step_cuts` (the same test).
+
+    Parameters
+    ----------
+    grid, mask, ratio, noise
+        As for :func:`step_cuts`.
+
+    Returns
+    -------
+    on_u : (nu - 1, nv) bool ndarray
+        Edge (i, j)-(i+1, j) lies between the two cells of a step pair (every edge of the run a..b of a
+        pair across unmeasured cells).
+    on_v : (nu, nv - 1) bool ndarray
+        Edge (i, j)-(i, j+1), likewise.
+    """
+    return _step_segments(grid, mask, ratio, noise)[0]
+
+
+def _step_segments(grid, mask, ratio, noise):
+    """(edges along u, edges along v), the gap cells and the count of step pairs (see :func:`step_cuts`)."""
     g = np.asarray(grid, dtype=float)
     m = np.asarray(mask, dtype=bool)
     if g.ndim != 3 or g.shape[2] != 3 or m.shape != g.shape[:2]:
@@ -194,8 +224,8 @@ def step_cuts(grid, mask, *, ratio=STEP_RATIO, noise=None):
         except FairsplineError:
             noise = 0.0
     allowance = STEP_NOISE * float(noise)
-    cut = np.zeros((max(nu - 1, 0), max(nv - 1, 0)), bool)
     gap = np.zeros((nu, nv), bool)
+    segs = []
     count = 0
     for ax in (0, 1):
         ga, ma = np.moveaxis(g, ax, 0), np.moveaxis(m, ax, 0)
@@ -205,14 +235,10 @@ def step_cuts(grid, mask, *, ratio=STEP_RATIO, noise=None):
         seg = np.zeros((n + 1, ma.shape[1]), np.int64)  # lattice segments a..b-1 of each step
         np.add.at(seg, (a, line), 1)
         np.add.at(seg, (b, line), -1)
-        seg = np.cumsum(seg, axis=0)[: n - 1] > 0
+        segs.append(np.moveaxis(np.cumsum(seg, axis=0)[: max(n - 1, 0)] > 0, 0, ax))
         inner = np.zeros((n + 1, ma.shape[1]), np.int64)  # cells a+1..b-1
         np.add.at(inner, (a + 1, line), 1)
         np.add.at(inner, (b, line), -1)
         gap |= np.moveaxis(np.cumsum(inner, axis=0)[:n] > 0, 0, ax)
-        if ax == 0:  # seg (nu-1, nv): quad (i, j) has u-edges at columns j and j + 1
-            cut |= seg[:, :-1] | seg[:, 1:]
-        else:  # seg (nv-1, nu): quad (i, j) has v-edges at rows i and i + 1
-            cut |= (seg[:, :-1] | seg[:, 1:]).T
     gap &= ~m
-    return cut, gap, {"steps": count, "step_quads": int(cut.sum()), "step_gap_cells": int(gap.sum())}
+    return tuple(segs), gap, count
