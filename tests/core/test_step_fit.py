@@ -120,6 +120,10 @@ def test_a_step_edge_is_recovered_on_both_sides_without_a_ramp(seed):
     # both sides to the noise level everywhere, and no better than the fit elsewhere is
     assert np.sqrt(np.mean(err[STEP - 4 : STEP + 4] ** 2)) < 1.5 * noise
     assert np.sqrt(np.mean(err**2)) < noise
+    # the normals there are the corrected mesh's: the planes' own normal, not the ramp's
+    n = r["layers"][0]["normals"].reshape(NU, NV, 3)[rims, 1:-1]
+    truth_n = np.array([-0.05, -0.03, 1.0]) / np.linalg.norm([-0.05, -0.03, 1.0])
+    assert np.degrees(np.arccos(np.clip(np.abs(n @ truth_n), -1, 1))).max() < 2.0
 
 
 def test_bridge_and_interpolation_move_nothing():

@@ -115,9 +115,8 @@ def _each_side(fit, sg, fp, tess, p):
 def _vertex_normals(v, f):
     """Area-weighted vertex normals of a triangle mesh (unit; 0 at a vertex no face uses)."""
     n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    out = np.zeros(v.shape)
-    for k in range(3):
-        np.add.at(out, f[:, k], n)
+    idx = f.ravel()
+    out = np.stack([np.bincount(idx, np.repeat(n[:, d], 3), minlength=len(v)) for d in range(3)], axis=1)
     return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-300)
 
 
