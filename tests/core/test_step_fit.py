@@ -165,3 +165,18 @@ def test_bad_shapes_are_refused():
             1.0,
             (1, 1),
         )
+
+
+def test_a_rejected_spike_is_no_step():
+    """A spike (one cell 10 mm off both neighbours) is an outlier the robust fit rejects, not an occlusion step:
+    the steps are found without it, so no hole opens around it and it is filled by the energy."""
+    g, truth = planes()
+    g[8, 15, 2] += 10.0
+    scan = {"vertices": g.reshape(-1, 3), "faces": None}
+    r = run_surface(scan, grid="order", width=NV, min_island=0, curvature="none")
+    assert r["measures"]["rejected_samples"] >= 1
+    assert r["measures"]["steps"] == NV  # the real step's pairs only
+    lay = r["layers"][0]
+    v, f = lay["vertices"], lay["faces"]
+    assert len(f) == 2 * (NV - 1) * (NU - 2)  # every quad but the row across the step
+    assert abs(v.reshape(NU, NV, 3)[8, 15, 2] - truth[8, 15, 2]) < 0.1

@@ -61,17 +61,17 @@ def _check_segments(grid, mask, segments, p):
         )
 
 
-def _steps(sg, fp, p):
+def _steps(sg, fp, p, mask=None):
     """The footprint minus the cells inside occlusion steps, the grid quads cut at them (None with
     ``steps="bridge"``, and for height fields: a DEM samples its cliffs, it has no occlusion) and the
     counts for the report (:func:`fairspline.scan.step_cuts`)."""
     if p["steps"] != "trim" or sg.strategy == "heightfield" or min(sg.mask.shape) < 2:
         return fp, None, {"steps": 0, "step_quads": 0, "step_gap_cells": 0}
-    cut, gap, info = step_cuts(sg.grid, sg.mask)
+    cut, gap, info = step_cuts(sg.grid, sg.mask if mask is None else mask)
     return fp & ~gap, cut, info
 
 
-def _each_side(fit, sg, fp, tess, p):
+def _each_side(fit, sg, fp, tess, p, mask):
     """The tessellation's vertices near occlusion steps moved by :func:`fairspline.core.step_fit.step_correction`
     (each side of a step fitted by its own data; the normals there from the corrected faces), and the count
     of cells it may move.  Only for a smoothed approximation with the thin-plate energy, whose functional the
@@ -80,7 +80,7 @@ def _each_side(fit, sg, fp, tess, p):
 
     if p["mode"] != "approximate" or not fit.smoothing or fit.energy_name != "thin-plate":
         return 0
-    on_u, on_v = step_edges(sg.grid, sg.mask)
+    on_u, on_v = step_edges(sg.grid, mask)
     ends = np.zeros(fp.shape, bool)
     ends[:-1] |= on_u
     ends[1:] |= on_u
@@ -93,9 +93,7 @@ def _each_side(fit, sg, fp, tess, p):
     S = np.zeros(sg.grid.shape)
     rows = np.flatnonzero(ndimage.binary_dilation(band, iterations=2).any(axis=1))  # the band and its stencils
     S[rows] = fit.surface(u[rows], v)
-    weight = sg.mask.astype(float)
-    if fit.rejected is not None and len(fit.rejected):
-        weight[fit.rejected[:, 0], fit.rejected[:, 1]] = 0.0
+    weight = mask.astype(float)
     spacing = ((u[-1] - u[0]) / (len(u) - 1), (v[-1] - v[0]) / (len(v) - 1))
     ab = [(float(x), float(x)) if np.ndim(x) == 0 else tuple(map(float, x)) for x in (p["alpha"], p["beta"])]
     C = step_correction(sg.grid, S, weight, on_u, on_v, band, fp, fit.smoothing, spacing, *ab)
@@ -174,6 +172,7 @@ def run_surface(scan, progress=None, **params):
             f"at least 16 — check the grid strategy (grid=plane with a smaller cell_size?)"
         )
     times["grid"] = time.perf_counter() - t0
+    fp_all = fp
     fp, cut, step_info = _steps(sg, fp, p)
     if p["mode"] == "fill":  # the scan's own vertices and faces kept, only the footprint's gaps patched
         return fill_scan(scan, sg, fp, p, times, progress, cut=cut)
@@ -213,6 +212,13 @@ def run_surface(scan, progress=None, **params):
             grid, tolerance=tolerance, max_segments=cap, smoothing=p["smoothing"], robust=p["robust"], **kw
         )
     times["fit"] = time.perf_counter() - t1
+    kept = sg.mask
+    if cut is not None and getattr(fit, "rejected", None) is not None and len(fit.rejected):
+        # the outliers the fit rejected (spikes: a jump to both neighbours) are no occlusion steps; the
+        # steps again without them, else a hole opens around every spike
+        kept = sg.mask.copy()
+        kept[fit.rejected[:, 0], fit.rejected[:, 1]] = False
+        fp, cut, step_info = _steps(sg, fp_all, p, mask=kept)
     # the tessellation evaluates 3 derivative grids and the curvature 5 more: the bar moves in
     # proportion, block by block, so a fine resolution (seconds) does not look frozen
     _progress(progress, 0.75, "tessellating")
@@ -229,7 +235,7 @@ def run_surface(scan, progress=None, **params):
         raise FairsplineError(
             "the footprint gives no faces at this resolution; give a larger resolution or a smaller min_island"
         )
-    step_info["step_band_cells"] = _each_side(fit, sg, fp, tess, p) if cut is not None else 0
+    step_info["step_band_cells"] = _each_side(fit, sg, fp, tess, p, kept) if cut is not None else 0
     u, v = tess["lattice_params"]
     curv = _curvature(fit.surface, u, v, lambda f: _progress(progress, 0.83 + 0.13 * f, "computing the curvature"))
     _progress(progress, 0.96, "colouring")
