@@ -81,7 +81,7 @@ def bench_dirty(ctx):
     parts = []
     # (a) face000 with spikes: ours (robust, the default; and robust off), screened Poisson, MeshLab's clean-up
     scan = read_scan(face000_path())
-    sv = scan["vertices"]
+    sv, sf = scan["vertices"], scan["faces"]
 
     def ours(s, **kw):
         t0 = time.perf_counter()
@@ -125,6 +125,10 @@ def bench_dirty(ctx):
             out = run()
             t, v, f = out[:3]
             d = scan_to_surface(sv[near], v, f)
+            # the other way round, as the target reads: the result's vertices within 3 mm of a spike (its
+            # clean place), their distance to the clean scan's surface
+            close = cKDTree(sv[idx]).query(v, distance_upper_bound=3.0)[0] < np.inf
+            d_out = scan_to_surface(v[close], sv, sf)
             extra = ""
             if len(out) > 3:
                 meas = out[3]["measures"]
@@ -133,6 +137,7 @@ def bench_dirty(ctx):
                 (
                     f"{seed}: {idx.size} spikes",
                     label,
+                    f"{np.percentile(d_out, 99):.3f} / {d_out.max():.3f} ({d_out.size})",
                     f"{np.percentile(d, 99):.3f}",
                     f"{d.max():.3f}",
                     f"{np.percentile(np.abs(d - d_clean), 99):.3f} / {np.abs(d - d_clean).max():.3f}"
@@ -144,11 +149,12 @@ def bench_dirty(ctx):
                 )
             )
             if label.startswith("fairspline defaults"):
-                spike_ok.append((np.percentile(d, 99), d.max(), t / t_clean))
+                spike_ok.append((np.percentile(d_out, 99), d_out.max(), t / t_clean, np.percentile(d, 99), d.max()))
         rows.append(
             (
                 f"{seed}: {idx.size} spikes",
                 "fairspline on the clean scan (reference)",
+                "",
                 f"{np.percentile(d_clean, 99):.3f}",
                 f"{d_clean.max():.3f}",
                 "0 / 0",
@@ -157,22 +163,36 @@ def bench_dirty(ctx):
                 f"segments {rc['measures']['segments']}, rejected {rc['measures']['rejected_samples']}",
             )
         )
-    p99, mx, tr = (max(x[i] for x in spike_ok) for i in range(3))
+    p99, mx, tr, p99s, mxs = (max(x[i] for x in spike_ok) for i in range(5))
     ctx.target(
-        "face000 + 0.45 % spikes (3-20 mm along the ray): within 3 mm of a spike p99 <= 0.10 mm, max <= 0.3 mm "
-        "from the clean scan, time <= 1.5x the clean scan's",
+        "face000 + 0.45 % spikes (3-20 mm along the ray): the output within 3 mm of a spike p99 <= 0.10 mm, "
+        "max <= 0.3 mm from the clean scan, time <= 1.5x the clean scan's",
         p99 <= 0.10 and mx <= 0.3 and tr <= 1.5,
-        f"worst of seeds {seeds}: p99 {p99:.3f} mm, max {mx:.3f} mm, time {tr:.2f}x",
+        f"worst of seeds {seeds}: p99 {p99:.3f} mm, max {mx:.3f} mm, time {tr:.2f}x (the other way, the clean "
+        f"scan's vertices within 3 mm to the output: p99 {p99s:.3f}, max {mxs:.3f} mm)",
     )
     parts += [
         "**Spikes.** face000 (pymeshlab's) with 0.45 % of its vertices moved 3-20 mm along the camera ray "
-        "(either way; seeds as listed). Distances (mm) from the clean scan's vertices within 3 mm of a moved "
-        "vertex to each result (pymeshlab `get_hausdorff_distance`, vertex sampling), and for ours the same minus "
+        "(either way; seeds as listed). Distances (mm), pymeshlab `get_hausdorff_distance` with vertex sampling: "
+        "first (as the target reads) from each result's vertices within 3 mm of a spike's clean place to the "
+        "clean scan's surface (p99 / max, and how many vertices), then from the clean scan's vertices within "
+        "3 mm of a moved vertex to each result, and for ours the same minus "
         "our clean scan's fit's distance at those vertices (what the spikes add). Ours in-process "
         "(`run_surface`, the filter's defaults; the time ratio is against the clean scan's fit in the same "
         "run, once each); MeshLab's filters in-process on the same spiked mesh.",
         table(
-            ("seed", "pipeline", "p99", "max", "minus the clean fit's (p99 / max)", "time", "vs clean", "notes"), rows
+            (
+                "seed",
+                "pipeline",
+                "output -> clean scan (p99 / max, vertices)",
+                "clean scan -> output p99",
+                "max",
+                "minus the clean fit's (p99 / max)",
+                "time",
+                "vs clean",
+                "notes",
+            ),
+            rows,
         ),
         "Within 3 mm of 386 spikes lie 35,000 of the 85,849 vertices, so these figures cover the occlusion "
         "steps too, where the clean scan's own fit bridges depth steps with ramps (the clean reference row; "
