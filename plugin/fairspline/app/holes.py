@@ -207,6 +207,8 @@ def _disc_patch(V, F, loop, adjacency, p, n_next):
     # x, y, z over a domain that is no plane of the surface: the third-order energy without stretching
     # (the thin plate, or any stretching, flattened the patches over curved rings: 1.56x CGAL's error on
     # two of the bunny's hole sets against 1.10x)
+    from ..core.surfaces import interpolate_surface  # here, as in _patch: the engine only when a hole needs it
+
     opts = dict(filters.fit_options(p), energy=CURVATURE_VARIATION, alpha=0.0, beta=1.0)
     fit = interpolate_surface(dg.points, mask=dg.mask, adp=False, **opts)
     t2 = time.perf_counter()
