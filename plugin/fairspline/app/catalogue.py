@@ -52,7 +52,17 @@ SCAN_FORMATS = (".ply", ".obj", ".stl", ".off", ".ptx", ".npy", ".npz", ".asc")
 #: fairspline.io.MESH_FORMATS (the keys of fairspline.io.WRITERS)
 MESH_FORMATS = (".ply", ".obj", ".stl")
 
-__all__ = ["Param", "Filter", "FILTERS", "get", "catalogue_json", "check_params", "SCAN_FORMATS", "MESH_FORMATS"]
+__all__ = [
+    "Param",
+    "Filter",
+    "FILTERS",
+    "get",
+    "catalogue_json",
+    "check_params",
+    "check_cli_params",
+    "SCAN_FORMATS",
+    "MESH_FORMATS",
+]
 
 
 def _default_first(names, default):
@@ -65,7 +75,8 @@ def _default_first(names, default):
 class Param:
     """One filter parameter.
 
-    ``type`` is one of ``bool``, ``int``, ``float``, ``enum``, ``path``.  ``minimum``/``maximum`` bound
+    ``type`` is one of ``bool``, ``int``, ``float``, ``enum``, ``path`` (and, for a filter's
+    :attr:`Filter.cli_params` only, ``text``: a string such as a scheduler address).  ``minimum``/``maximum`` bound
     numeric values (inclusive); ``choices`` lists enum values, the first being the default unless given.
     A ``path`` is an output file the filter writes besides its layers (default ``""``: none);
     ``formats`` lists the extensions it takes, and with ``multiple`` it takes several (a repeatable
@@ -123,6 +134,12 @@ class Param:
         bool, int, float or str
         """
         where = f"{filter_name}: parameter {self.name!r}"
+        if self.type == "text":
+            if value is None:
+                return ""
+            if not isinstance(value, str):
+                raise FairsplineError(f"{where} must be text, not {value!r}")
+            return value.strip()
         if self.type == "path":
             return self._check_path(value, where)
         if self.type == "bool":
@@ -227,6 +244,12 @@ class Filter:
     #: away under its "show advanced parameters" button), so a parameter added later starts there
     #: and the dialog keeps fitting a small screen.  Empty: every parameter is up front.
     basic: tuple = ()
+    #: parameters of the command line (and the Python API) only: a grid bigger than one machine, fitted
+    #: tile by tile on a cluster (``tile``, ``scheduler``).  A MeshSet's layer is in memory already, so
+    #: they are not parameters of the filter a MeshSet runs: MeshLab's dialog, pymeshlab and the batch
+    #: door do not show them (:func:`catalogue_json` and :attr:`params` leave them out);
+    #: :func:`check_cli_params` checks them.
+    cli_params: tuple = ()
 
     def describe(self, measures, layer):
         """The success line's account of a result, from :attr:`summary` (or the measure ``summary``).
@@ -581,6 +604,37 @@ SURFACE = Filter(
     spline="surface",
     summary="{vertices:,} vertices, {faces:,} faces, {segments[0]} x {segments[1]} segments, rms {rms_error:.3g}",
     basic=("grid", "mode", "tolerance", "resolution", "curvature", "cad"),
+    cli_params=(
+        Param(
+            "tile",
+            "int",
+            0,
+            "Fit a height field bigger than memory (.npy, .zarr, GeoTIFF) tile by tile, each tile this many "
+            "cells a side plus an overlap chosen from the decay of the fit's influence; the tiles' control "
+            "points make one seamless control net (0: the whole grid at once).",
+            label="Tile",
+            unit="cells",
+            minimum=0,
+            maximum=10**6,
+        ),
+        Param(
+            "scheduler",
+            "text",
+            "",
+            "With --tile: run the tiles on this dask.distributed scheduler, e.g. tcp://127.0.0.1:8786 "
+            "(default: one after another in this process, in bounded memory).",
+            label="Scheduler",
+        ),
+        Param(
+            "penalty",
+            "float",
+            0.0,
+            "With --tile and --mode approximate: the energy's weight lambda of the penalised least-squares "
+            "fit, per cell (0: plain least squares on the given segments).",
+            label="Penalty",
+            minimum=0.0,
+        ),
+    ),
 )
 
 CURVE = Filter(
@@ -838,6 +892,30 @@ def check_params(filt, params):
     if unknown:
         raise FairsplineError(f"{filt.name}: unknown parameter(s) {', '.join(unknown)}; known: {', '.join(known)}")
     out = filt.defaults()
+    for k, v in params.items():
+        out[k] = known[k].check(v, filt.name)
+    return out
+
+
+def check_cli_params(filt, params):
+    """Fill defaults and validate the command-line-only parameters (:attr:`Filter.cli_params`).
+
+    Parameters
+    ----------
+    filt : Filter
+    params : dict
+        Values by name; a name that is not one of them is an error.
+
+    Returns
+    -------
+    dict
+        Every one of ``filt.cli_params``, converted or defaulted.
+    """
+    known = {p.name: p for p in filt.cli_params}
+    unknown = sorted(set(params) - set(known))
+    if unknown:
+        raise FairsplineError(f"{filt.name}: unknown parameter(s) {', '.join(unknown)}; known: {', '.join(known)}")
+    out = {p.name: p.default for p in filt.cli_params}
     for k, v in params.items():
         out[k] = known[k].check(v, filt.name)
     return out

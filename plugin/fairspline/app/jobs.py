@@ -331,6 +331,7 @@ def run_file(
     cad_overwrite=None,
     progress=None,
     renders=(),
+    grid_params=None,
 ):
     """Read a scan, run a filter on it and write its layers and report: the whole file job.
 
@@ -358,6 +359,10 @@ def run_file(
         ``progress(fraction, text)``, ``fraction`` in [0, 1], at each stage.
     renders : sequence of (path, callable), optional
         More PNGs written with the others: ``callable(tmp_path, result, scan)`` draws into ``tmp_path``.
+    grid_params : dict, optional
+        The filter's command-line-only parameters (:attr:`~fairspline.app.catalogue.Filter.cli_params`):
+        with ``tile``, the input is a height field bigger than memory, fitted tile by tile (on the
+        ``scheduler``'s workers if given) by :func:`fairspline.app.tiled.run_tiled_file`.
 
     Returns
     -------
@@ -376,6 +381,25 @@ def run_file(
     t0 = time.perf_counter()
     say = progress or (lambda fraction, text: None)
     checked = filters.check_params(filt, dict(params or {}))
+    grid = filters.check_cli_params(filt, dict(grid_params or {}))
+    if grid.get("tile"):
+        from .tiled import run_tiled_file
+
+        return run_tiled_file(
+            filt,
+            input_path,
+            output,
+            checked,
+            grid,
+            report_path=report_path,
+            png=png,
+            spline=spline,
+            overwrite=overwrite,
+            progress=say,
+            given=dict(params or {}),
+        )
+    if grid.get("scheduler"):
+        raise FairsplineError("--scheduler runs the tiles of --tile on a cluster; give --tile too (or use batch)")
     if spline and filt.spline != "surface":
         raise FairsplineError(f"{filt.name} makes no spline surface to save; a spline file is for the surface filter")
     if spline:

@@ -50,12 +50,12 @@ import io as _io
 import json
 import os
 import signal
-import socket
 import sys
 import time
 import uuid
 
 from ..app import catalogue as filters
+from ..app import cluster
 from ..core.errors import FairsplineError
 from ..core.errors import one_line as _one_line
 from ..io import MESH_FORMATS, SCAN_FORMATS, atomic_path, jsonable
@@ -75,7 +75,6 @@ REPORT_FIELDS = (
     "worker",
 )
 CHECKPOINT_SECONDS = 10.0
-_DASK_HINT = "pip install fairspline[dask]"
 
 
 # ----------------------------------------------------------------------------- inputs and names
@@ -341,55 +340,9 @@ def _run_local(tasks, workers, done):
             pool.shutdown(wait=True)
 
 
-def _check_scheduler(scheduler, timeout=5.0):
-    """Refuse a malformed scheduler address, or one where nothing listens, in seconds and before any
-    Client exists (a Client that fails to start hangs for 40 s in its finaliser and prints a traceback)."""
-    try:
-        from distributed.comm.addressing import get_address_host_port, parse_address
-    except ImportError:
-        raise FairsplineError(
-            f"--scheduler needs dask.distributed, which is not installed here; "
-            f"{_DASK_HINT} (or pip install 'dask[distributed]')"
-        ) from None
-    try:
-        scheme, _ = parse_address(str(scheduler))
-        host, port = get_address_host_port(str(scheduler))
-    except (ValueError, TypeError) as e:
-        raise FairsplineError(
-            f"--scheduler {scheduler}: not a Dask scheduler address ({_one_line(e)}); give "
-            "one like tcp://127.0.0.1:8786"
-        ) from None
-    if scheme not in ("tcp", "tls", "ws", "wss"):
-        return  # not a socket we can probe; the Client says what is wrong
-    try:
-        socket.create_connection((host, port), timeout=timeout).close()
-    except OSError as e:
-        raise FairsplineError(
-            f"cannot reach the Dask scheduler at {scheduler} ({e.strerror or _one_line(e)}); "
-            "start one with `dask scheduler` and check the address"
-        ) from None
-
-
-def _dask_client(scheduler):
-    _check_scheduler(scheduler)
-    import distributed
-
-    try:
-        client = distributed.Client(scheduler, timeout="20s", set_as_default=False)
-    except (OSError, TimeoutError, ValueError) as e:
-        raise FairsplineError(
-            f"cannot reach the Dask scheduler at {scheduler} ({_one_line(e)}); start one "
-            "with `dask scheduler` and check the address"
-        ) from None
-    try:
-        client.wait_for_workers(1, timeout=60)
-    except (TimeoutError, OSError) as e:
-        client.close()
-        raise FairsplineError(
-            f"the Dask scheduler at {scheduler} has no workers ({_one_line(e)}); start some "
-            f"with `dask worker {scheduler}`"
-        ) from None
-    return distributed, client
+# the scheduler connection is the app's (shared with the tiled fit of one big grid)
+_check_scheduler = cluster.check_scheduler
+_dask_client = cluster.dask_client
 
 
 def _run_dask(tasks, scheduler, done):

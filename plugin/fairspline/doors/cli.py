@@ -123,6 +123,8 @@ def _add_param(group, p, choices=None, more=""):
             default=None,
             help=f"{text} (default: {'on' if p.default else 'off'})",
         )
+    elif p.type == "text":
+        group.add_argument(flag, dest=p.name, default=None, metavar=p.label.upper() or "TEXT", help=text)
     elif p.type == "enum":
         choices = choices or p.choices
         group.add_argument(
@@ -148,6 +150,14 @@ def _add_catalogue_options(parser, filt, paths=True):
     group = parser.add_argument_group(f"{filt.name} parameters")
     for p in filt.params:
         if paths or p.type != "path":
+            _add_param(group, p)
+    if filt.cli_params and paths:
+        group = parser.add_argument_group(
+            "a height field bigger than memory (.npy, .zarr, GeoTIFF), fitted tile by tile",
+            "-o then names the fitted height field (.npy, .zarr, .tif: the grid evaluated at its cells, of the "
+            "input's shape) or a mesh (up to a size); --spline saves the control net.",
+        )
+        for p in filt.cli_params:
             _add_param(group, p)
 
 
@@ -398,11 +408,13 @@ def _run(args):
         if args.command == "demo":
             rep = jobs.demo(args.output, args.tolerance, args.overwrite, progress)
         else:
+            grid = {p.name: getattr(args, p.name) for p in args.filter.cli_params if getattr(args, p.name) is not None}
             rep = jobs.run_file(
                 args.filter,
                 args.input,
                 args.output,
                 params=_params(args, args.filter),
+                grid_params=grid,
                 report_path=args.report,
                 png=getattr(args, "png", None),
                 spline=getattr(args, "spline", None),

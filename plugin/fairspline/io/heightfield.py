@@ -130,3 +130,24 @@ def _read_asc(path):
     out = _heightfield(path, z, cs, (x0, y0), nodata)
     out["asc_header"] = dict(hdr)
     return out
+
+
+def open_npy(path):
+    """A ``.npy`` height field as a read-only memory map (nothing is read until it is sliced).
+
+    Parameters
+    ----------
+    path : str
+
+    Returns
+    -------
+    array : numpy.memmap
+        (rows, cols) as stored.
+    meta : dict
+        ``nodata`` None, ``spacing`` (1, 1), ``origin`` (0, 0): a bare array carries no georeferencing.
+    """
+    try:
+        z = np.load(path, mmap_mode="r", allow_pickle=False)
+    except _CORRUPT as e:
+        raise _err(path, f"is not a readable numpy .npy file ({e})", "save it with numpy.save") from None
+    return z, {"nodata": None, "spacing": (1.0, 1.0), "origin": (0.0, 0.0), "geotags": ()}

@@ -1,0 +1,382 @@
+# SPDX-License-Identifier: GPL-3.0-or-later
+"""scripts/bench: 12. One grid on a cluster.
+
+A synthetic terrain of ``n x n`` cells (default 10,000^2 = 10^8) with 10 % of its cells in planted
+holes (discs of radius 3 to 30 cells, so many cross the tiles' seams) is written as a ``.npy`` (NaN holes)
+and as a GeoTIFF (nodata -9999).  ``fairspline surface BIG.npy -o FAIR.npy --tile 2048 --mode interpolate
+--scheduler ...`` fits it on a ``dask.distributed`` cluster of local workers of at most 2 GB each, and
+the filled cells are compared with the terrain's known heights; so are GDAL's ``gdal_fillnodata.py`` and
+GMT's ``gmt surface`` (Debian's gdal-bin and gmt; a missing one is skipped with a note) on the same raster.
+
+The terrain is analytic (a sum of plane waves with wavelengths from 60 to 4,000 cells and amplitudes
+growing with the wavelength, plus two ridges), so the truth at every hole is known exactly.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from .common import ROOT, table
+
+PLUGIN = os.path.join(ROOT, "plugin")
+NODATA = -9999.0
+
+
+# ------------------------------------------------------------------------------------------------ the terrain
+def _waves(seed=12, k=40):
+    rng = np.random.default_rng(seed)
+    lam = np.exp(rng.uniform(np.log(60.0), np.log(4000.0), k))
+    theta = rng.uniform(0, np.pi, k)
+    phase = rng.uniform(0, 2 * np.pi, k)
+    amp = 0.02 * lam * rng.uniform(0.5, 1.0, k)  # metres: longer waves are higher, as in real relief
+    return np.cos(theta) * 2 * np.pi / lam, np.sin(theta) * 2 * np.pi / lam, phase, amp
+
+
+def terrain(rows, cols, waves):
+    """Heights at cells (rows[i], cols[i]) (any matching shapes)."""
+    kx, ky, ph, amp = waves
+    r = np.asarray(rows, float)
+    c = np.asarray(cols, float)
+    z = np.zeros(np.broadcast(r, c).shape)
+    for a, b, p, h in zip(kx, ky, ph, amp):
+        z += h * np.sin(a * c + b * r + p)
+    z += 25.0 * np.exp(-((((c - 0.3 * r) / 900.0) % 7.0 - 3.5) ** 2))  # ridges across the grid
+    return z
+
+
+def planted_holes(n, share, seed=5):
+    """(n, n) bool, True in discs of radius 3..30 cells covering ``share`` of the grid."""
+    rng = np.random.default_rng(seed)
+    holes = np.zeros((n, n), bool)
+    target = share * n * n
+    covered = 0
+    while covered < target:
+        batch = max(16, int((target - covered) / 1000))
+        for cy, cx, r in zip(rng.integers(0, n, batch), rng.integers(0, n, batch), rng.uniform(3, 30, batch)):
+            ri = int(np.ceil(r))
+            y0, y1, x0, x1 = max(0, cy - ri), min(n, cy + ri + 1), max(0, cx - ri), min(n, cx + ri + 1)
+            yy, xx = np.ogrid[y0:y1, x0:x1]
+            holes[y0:y1, x0:x1] |= (yy - cy) ** 2 + (xx - cx) ** 2 <= r * r
+        covered = int(holes.sum())
+    return holes
+
+
+def make_raster(folder, n, share=0.10, seed=12):
+    """Write ``big.npy`` (float32, NaN holes) and ``big.tif`` (nodata -9999) of n x n cells; returns
+    the paths, the hole mask and the waves (the truth)."""
+    waves = _waves(seed)
+    holes = planted_holes(n, share)
+    npy = os.path.join(folder, "big.npy")
+    z = np.lib.format.open_memmap(npy, mode="w+", dtype=np.float32, shape=(n, n))
+    step = max(1, (1 << 22) // n)
+    cols = np.arange(n)
+    for r0 in range(0, n, step):
+        rows = np.arange(r0, min(n, r0 + step))
+        block = terrain(rows[:, None], cols[None, :], waves).astype(np.float32)
+        block[holes[rows]] = np.nan
+        z[rows[0] : rows[-1] + 1] = block
+    z.flush()
+    tif = None
+    try:
+        import tifffile
+
+        tif = os.path.join(folder, "big.tif")
+        out = tifffile.memmap(
+            tif,
+            shape=(n, n),
+            dtype=np.float32,
+            photometric="minisblack",
+            extratags=[
+                (33550, "d", 3, (1.0, 1.0, 0.0)),
+                (33922, "d", 6, (0.0, 0.0, 0.0, 0.0, float(n), 0.0)),
+                (42113, "s", 0, str(int(NODATA)), True),
+            ],
+        )
+        for r0 in range(0, n, step):
+            blk = np.array(z[r0 : r0 + step])
+            blk[np.isnan(blk)] = NODATA
+            out[r0 : r0 + step] = blk
+        out.flush()
+        del out
+    except ImportError:
+        pass
+    del z
+    return npy, tif, holes, waves
+
+
+def fill_error(filled, holes, waves, block=1 << 22):
+    """(RMS, max) of |filled - truth| over the hole cells; ``filled`` (n, n) array_like, read by rows."""
+    n = holes.shape[0]
+    step = max(1, block // n)
+    ss, cnt, mx = 0.0, 0, 0.0
+    for r0 in range(0, n, step):
+        h = holes[r0 : r0 + step]
+        if not h.any():
+            continue
+        rr, cc = np.nonzero(h)
+        got = np.asarray(filled[r0 : r0 + step], np.float64)[rr, cc]
+        d = got - terrain(rr + r0, cc, waves)
+        bad = ~np.isfinite(d)
+        if bad.any():
+            return float("inf"), float("inf")
+        ss += float(d @ d)
+        cnt += d.size
+        mx = max(mx, float(np.abs(d).max()))
+    return (ss / max(cnt, 1)) ** 0.5, mx
+
+
+# ------------------------------------------------------------------------------------------------ running
+def run_measured(cmd, env=None):
+    """Run ``cmd``; (seconds, peak resident MB of that process (os.wait4's rusage), returncode, stderr's tail)."""
+    with tempfile.TemporaryFile("w+") as err:
+        t0 = time.perf_counter()
+        p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, text=True, env=env)
+        _, status, usage = os.wait4(p.pid, 0)
+        dt = time.perf_counter() - t0
+        p.returncode = os.waitstatus_to_exitcode(status)
+        err.seek(0)
+        tail = err.read()[-2000:]
+    return dt, usage.ru_maxrss / 1024.0, p.returncode, tail
+
+
+def _env():
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in [PLUGIN, env.get("PYTHONPATH", "")] if p)
+    env.setdefault("OPENBLAS_NUM_THREADS", "1")
+    return env
+
+
+def local_cluster(workers, memory="2GB"):
+    import distributed
+
+    return distributed.LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        memory_limit=memory,
+        host="127.0.0.1",
+        dashboard_address=None,
+        worker_dashboard_address=None,
+    )
+
+
+def fairspline_tiled(src, out, tile, scheduler, folder):
+    report = os.path.join(folder, "report-" + os.path.basename(out) + ".json")
+    for p in (out, report):
+        if os.path.isdir(p):
+            shutil.rmtree(p)
+        elif os.path.exists(p):
+            os.unlink(p)
+    cmd = [sys.executable, "-m", "fairspline.doors.cli", "-q", "surface", src, "-o", out, "--tile", str(tile)]
+    cmd += ["--mode", "interpolate", "--report", report]
+    if scheduler:
+        cmd += ["--scheduler", scheduler]
+    dt, peak, rc, err = run_measured(cmd, env=_env())
+    if rc != 0:
+        raise RuntimeError(f"fairspline surface --tile failed ({rc}): {err}")
+    with open(report) as fh:
+        rep = json.load(fh)
+    return dt, peak, rep
+
+
+def gdal_fill(tif, folder, max_distance=64):
+    exe = shutil.which("gdal_fillnodata.py") or shutil.which("gdal_fillnodata")
+    if exe is None or tif is None:
+        return None, "gdal_fillnodata.py not found (apt-get install gdal-bin)" if exe is None else "no tifffile"
+    out = os.path.join(folder, "gdal.tif")
+    if os.path.exists(out):
+        os.unlink(out)
+    dt, peak, rc, err = run_measured([exe, "-q", "-md", str(max_distance), tif, out])
+    if rc != 0:
+        return None, f"gdal_fillnodata.py failed ({rc}): {err.strip()[-200:]}"
+    return (dt, peak, out), ""
+
+
+def gmt_surface(npy, holes, folder, tension="0"):
+    """GMT's ``surface`` (continuous-curvature splines in tension; -T0 is the minimum-curvature, thin-plate
+    fit) on the measured cells of the raster, as binary xyz, onto the same 1-cell lattice."""
+    exe = shutil.which("gmt")
+    if exe is None:
+        return None, "gmt not found (apt-get install gmt)"
+    n = holes.shape[0]
+    xyz = os.path.join(folder, "measured.xyz.bin")
+    z = np.load(npy, mmap_mode="r")
+    step = max(1, (1 << 22) // n)
+    with open(xyz, "wb") as fh:
+        cols = np.arange(n, dtype=np.float32)
+        for r0 in range(0, n, step):
+            blk = np.asarray(z[r0 : r0 + step])
+            rr, cc = np.nonzero(np.isfinite(blk))
+            np.stack([cols[cc], (rr + r0).astype(np.float32), blk[rr, cc]], 1).astype(np.float32).tofile(fh)
+    out = os.path.join(folder, "gmt.tif")
+    if os.path.exists(out):
+        os.unlink(out)
+    cmd = [exe, "surface", xyz, "-bi3f", f"-R0/{n - 1}/0/{n - 1}", "-I1", f"-T{tension}", f"-G{out}=gd:GTiff"]
+    dt, peak, rc, err = run_measured(cmd)
+    os.unlink(xyz)
+    if rc != 0:
+        return None, f"gmt surface failed ({rc}): {err.strip()[-300:]}"
+    return (dt, peak, out), ""
+
+
+def _read_tif(path):
+    import tifffile
+
+    try:
+        return tifffile.memmap(path, mode="r")
+    except ValueError:
+        return tifffile.imread(path)
+
+
+def subwindow_exactness(npy, size, tile, client):
+    """Max |tiled - single-domain| control points / relief on the window z[:size, :size], both fitted here:
+    once whole, once in tiles of ``tile`` on ``client``'s workers (the same segments and energy)."""
+    import fairspline as fs
+
+    z = np.array(np.load(npy, mmap_mode="r")[:size, :size], np.float64)
+    grid = z.T[..., None]
+    kw = dict(parameterization="uniform", adp=False)
+    t0 = time.perf_counter()
+    whole = fs.interpolate_surface(grid, **kw)
+    t_whole = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    tiled = fs.interpolate_surface(grid, tile=tile, client=client, **kw)
+    t_tiled = time.perf_counter() - t0
+    relief = float(np.nanmax(z) - np.nanmin(z))
+    diff = float(np.abs(tiled.surface.coefficients - whole.surface.coefficients).max())
+    return {
+        "window": [size, size],
+        "holes": float(np.isnan(z).mean()),
+        "max_diff": diff,
+        "relief": relief,
+        "relative": diff / relief,
+        "seconds_whole": t_whole,
+        "seconds_tiled": t_tiled,
+        "tiling": getattr(tiled, "tiling", None),
+    }
+
+
+# ------------------------------------------------------------------------------------------------ the workload
+def cluster_benchmark(n=10_000, tile=2048, scaling_n=5000, window=3000, workers=2, quick=False, folder=None):
+    """Everything section 12 reports, as a dict (see the module docstring)."""
+    own = folder is None
+    folder = folder or tempfile.mkdtemp(prefix="fairspline-cluster-")
+    res = {"n": n, "tile": tile, "load_start": os.getloadavg()}
+    try:
+        t0 = time.perf_counter()
+        npy, tif, holes, waves = make_raster(folder, n)
+        res["raster_seconds"] = time.perf_counter() - t0
+        res["hole_share"] = float(holes.mean())
+        cluster = local_cluster(workers)
+        try:
+            from distributed import Client
+
+            addr = cluster.scheduler_address
+            out = os.path.join(folder, "fair.npy")
+            dt, peak, rep = fairspline_tiled(npy, out, tile, addr, folder)
+            tiling = rep["measures"].get("tiling") or {}
+            res["fairspline"] = {
+                "seconds": dt,
+                "driver_peak_mb": peak,
+                "worker_peak_mb": {k: v / 2**20 for k, v in (tiling.get("peak_rss_bytes") or {}).items()},
+                "tiles_per_worker": tiling.get("workers"),
+                "overlap": tiling.get("overlap"),
+                "bound": tiling.get("bound"),
+                "memory_bound_mb": (tiling.get("memory_bound_bytes") or 0) / 2**20,
+                "fill": fill_error(np.load(out, mmap_mode="r"), holes, waves),
+                "segments": rep["measures"].get("segments"),
+            }
+            os.unlink(out)
+            with Client(addr, set_as_default=False) as client:
+                res["exactness"] = subwindow_exactness(npy, min(window, n), min(tile, window // 2), client)
+        finally:
+            cluster.close()
+        # the throughput's scaling: the same slab with 1 and 2 workers
+        m = min(scaling_n, n)
+        slab = os.path.join(folder, "slab.npy")
+        np.save(slab, np.load(npy, mmap_mode="r")[:m, :m])
+        res["scaling"] = {"cells": m * m}
+        for w in (1, workers):
+            c = local_cluster(w)
+            try:
+                dt, _, rep = fairspline_tiled(
+                    slab, os.path.join(folder, f"slab{w}.npy"), tile, c.scheduler_address, folder
+                )
+            finally:
+                c.close()
+            res["scaling"][w] = {"seconds": dt, "cells_per_s": m * m / dt}
+        # the peers on the same raster
+        g, why = gdal_fill(tif, folder)
+        res["gdal"] = (
+            {"skipped": why}
+            if g is None
+            else {"seconds": g[0], "peak_mb": g[1], "fill": fill_error(_read_tif(g[2]), holes, waves)}
+        )
+        if g is not None:
+            os.unlink(g[2])
+        gm, why = gmt_surface(npy, holes, folder)
+        if gm is None:
+            res["gmt"] = {"skipped": why}
+        else:
+            grid = _read_tif(gm[2])[::-1]  # GMT writes north up: row 0 is the largest y
+            res["gmt"] = {"seconds": gm[0], "peak_mb": gm[1], "fill": fill_error(grid, holes, waves)}
+        res["load_end"] = os.getloadavg()
+        return res
+    finally:
+        if own:
+            shutil.rmtree(folder, ignore_errors=True)
+
+
+def bench_cluster(ctx):
+    if ctx.quick:
+        r = cluster_benchmark(n=600, tile=256, scaling_n=600, window=400, quick=True)
+    else:
+        r = cluster_benchmark()
+    fsr, ex = r["fairspline"], r["exactness"]
+    rows = [
+        (
+            "fairspline surface --tile %d (2 workers, 2 GB each)" % r["tile"],
+            f"{fsr['seconds']:.0f} s",
+            ", ".join(f"{v:.0f}" for v in fsr["worker_peak_mb"].values()) + " MB per worker",
+            f"{fsr['fill'][0]:.3g} / {fsr['fill'][1]:.3g}",
+        )
+    ]
+    for name, key in (("GDAL gdal_fillnodata.py -md 64", "gdal"), ("GMT gmt surface -T0 (whole raster)", "gmt")):
+        p = r[key]
+        if "skipped" in p:
+            rows.append((name, "skipped: " + p["skipped"], "", ""))
+        else:
+            rows.append(
+                (name, f"{p['seconds']:.0f} s", f"{p['peak_mb']:.0f} MB", f"{p['fill'][0]:.3g} / {p['fill'][1]:.3g}")
+            )
+    sc = r["scaling"]
+    ctx.section(
+        "12. One grid on a cluster",
+        [
+            "`cluster_benchmark()` in scripts/benchlib/cluster.py: a synthetic terrain of "
+            f"{r['n']:,} x {r['n']:,} cells "
+            f"({r['n'] ** 2:.2g} cells, float32; analytic, so the truth is known at every hole) with "
+            f"{100 * r['hole_share']:.1f} % of its cells in planted holes (discs of radius 3 to 30 cells), as .npy "
+            "(NaN) and GeoTIFF (nodata -9999).  Load average at start " + "/".join(f"{x:.1f}" for x in r["load_start"]),
+            table(("fit", "time", "peak memory", "fill error on planted holes: RMS / max [m]"), rows),
+            f"Tiling: overlap {fsr['overlap']} knot spans, seam bound {fsr['bound']}, per-worker memory bound "
+            f"{fsr['memory_bound_mb']:.0f} MB, tiles per worker {fsr['tiles_per_worker']}, driver peak "
+            f"{fsr['driver_peak_mb']:.0f} MB.",
+            f"Exactness: the window {ex['window'][0]} x {ex['window'][1]} ({100 * ex['holes']:.1f} % holes) "
+            "fitted whole "
+            f"and in tiles on the same cluster: max control-point difference {ex['max_diff']:.3g} = "
+            f"{ex['relative']:.2g} of the relief ({ex['relief']:.3g}); whole {ex['seconds_whole']:.1f} s, tiled "
+            f"{ex['seconds_tiled']:.1f} s.",
+            f"Scaling on a {sc['cells']:.3g}-cell slab: 1 worker {sc[1]['cells_per_s']:.3g} cells/s, 2 workers "
+            f"{sc[2]['cells_per_s']:.3g} cells/s ({sc[2]['cells_per_s'] / sc[1]['cells_per_s']:.2f}x).",
+            "```\n" + json.dumps(r, indent=1, default=str) + "\n```",
+        ],
+    )
