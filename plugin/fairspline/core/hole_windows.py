@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["hole_windows", "WINDOW_MARGIN"]
+__all__ = ["hole_windows", "window_fill", "WINDOW_MARGIN"]
 
 #: measured cells around a hole in its window: rho^M = 0.268^12 = 1.4e-7 of the data's variation at
 #: degree 3, below the rounding of a DEM's metres (degree 5: 0.43^12 = 4e-5)
@@ -101,6 +101,20 @@ def hole_windows(known, margin=WINDOW_MARGIN, max_share=_MAX_SHARE):
             return None
         out.append((win, cells))
     return out
+
+
+def window_fill(values, known, cells, degree, alpha, beta, energy):
+    """The values (cells, dim) that the fair masked interpolation of one window (``values`` and ``known``
+    of the window, :func:`~fairspline.core.solvers.solve_masked_grid`) gives its ``cells``: the fill of a
+    hole decided in its own window, the same whether the grid is fitted whole or by tiles."""
+    from .bspline import UniformBSplineSurface
+    from .solvers import solve_masked_grid
+
+    Vw = solve_masked_grid(values, known, degree=degree, alpha=alpha, beta=beta, energy=energy)
+    vals = UniformBSplineSurface(Vw, tuple(degree))(
+        np.arange(cells.shape[0], dtype=float), np.arange(cells.shape[1], dtype=float)
+    )
+    return vals[cells]
 
 
 #: the tensions ``alpha="auto"`` chooses from (beta as given): log-spaced over the range in which the best

@@ -86,6 +86,8 @@ class SurfaceFit:
     alpha: tuple | None = None  #: the (u, v) tension alpha="auto" chose (None when alpha was given)
     #: (k, 2) row and column of the measured cells the robust fit rejected as outliers (None: not robust)
     rejected: np.ndarray | None = None
+    #: the tiled fit's report (``tile=``): tiles, overlap and its decay and bound, memory, workers; else None
+    tiling: dict | None = None
 
     def to_scipy(self):
         return self.surface.to_scipy()
@@ -302,6 +304,10 @@ def interpolate_surface(
     energy="thin-plate",
     degree=3,
     local=True,
+    tile=None,
+    client=None,
+    overlap=None,
+    out=None,
 ):
     r"""Fair tensor-product interpolation of a grid with additional rows/columns (paper eq. 18-24).
 
@@ -345,6 +351,21 @@ def interpolate_surface(
         The spline degree along u and v, 2 to 5.
     local : bool
         Solve each hole in its own window where that equals the global solve (see above).
+    tile : int or (int, int), optional
+        Fit tile by tile, each tile of this many grid cells solved on a window that overlaps its
+        neighbours (:mod:`fairspline.core.tiles`); the control net is assembled into one and equals the
+        single-domain fit to ``fit.tiling["bound"]`` of the relief.  ``grid`` and ``mask`` may then be
+        memory maps or dask arrays, read one window at a time.
+    client : optional
+        Where the tiles run: None (one after another in this process, memory bounded by the tile), a
+        ``dask.distributed.Client`` (on its workers, each task retried), or any executor with
+        ``submit()`` returning futures.
+    overlap : int or (int, int), optional
+        Knot spans each window reaches beyond its tile; None chooses them from the decay of the
+        influence (:func:`fairspline.core.tiles.overlap_for`).
+    out : callable, optional
+        ``out(shape, dtype)`` returns the array (e.g. a memory map) in which a tiled fit assembles its
+        control net.
 
     Returns
     -------
@@ -377,6 +398,31 @@ def interpolate_surface(
     True
     """
     auto = isinstance(alpha, str) and alpha.strip().lower() == "auto"
+    if tile is not None:
+        if auto:
+            raise FairsplineError(
+                "alpha='auto' chooses the tension from every hole of the grid at once; with tile= give a "
+                "number (e.g. the alpha an untiled fit of a part of the grid chose)"
+            )
+        if not local:
+            raise FairsplineError("a tiled fit decides each hole in its own window: give local=True with tile=")
+        return _tiled(
+            grid,
+            mask,
+            "interpolate",
+            tile,
+            client,
+            overlap,
+            out,
+            None,
+            0.0,
+            alpha,
+            beta,
+            parameterization,
+            adp,
+            energy,
+            degree,
+        )
     if auto and energy != "thin-plate":
         raise FairsplineError(
             f"alpha='auto' chooses the thin-plate tension; give energy='thin-plate' or a number (energy={energy!r})"
@@ -409,7 +455,7 @@ def _windowed(g, m, layout, windows, degree, alpha, beta, energy, fills=None):
     solve is used: a window crossed by an inserted row or column (it couples to the hole), or windows
     covering more cells than the grid (nothing saved).  ``fills``: the windows' values already solved
     (:func:`~fairspline.core.hole_windows.choose_alpha`), None where a window is to be solved here."""
-    from .hole_windows import _MAX_SHARE
+    from .hole_windows import _MAX_SHARE, window_fill
 
     if windows is None or sum(c.size for _, c in windows) >= _MAX_SHARE * m.size:
         return None
@@ -423,11 +469,7 @@ def _windowed(g, m, layout, windows, degree, alpha, beta, energy, fills=None):
         if fills is not None and fills[k] is not None:
             filled[win][cells] = fills[k]
             continue
-        Vw = solve_masked_grid(g[win], m[win], degree=degree, alpha=alpha, beta=beta, energy=energy)
-        vals = UniformBSplineSurface(Vw, tuple(degree))(
-            np.arange(cells.shape[0], dtype=float), np.arange(cells.shape[1], dtype=float)
-        )
-        filled[win][cells] = vals[cells]
+        filled[win][cells] = window_fill(g[win], m[win], cells, degree, alpha, beta, energy)
     V, _, _, _ = _separable(filled, layout, "interpolate", None, alpha, beta, degree)
     return V
 
@@ -447,6 +489,10 @@ def approximate_surface(
     max_segments=None,
     smoothing="auto",
     robust=True,
+    tile=None,
+    client=None,
+    overlap=None,
+    out=None,
 ):
     r"""Fair least-squares tensor-product approximation with additional data points.
 
@@ -500,6 +546,9 @@ def approximate_surface(
         As above.
     robust : bool
         Reject and fill the outliers of a smoothed fit (see above).
+    tile, client, overlap, out
+        Fit tile by tile, as for :func:`interpolate_surface`; needs ``segments`` and a numeric
+        ``smoothing`` (lambda, or the paper's least squares), and ``robust=False``.
 
     Returns
     -------
@@ -532,6 +581,36 @@ def approximate_surface(
     """
     check = check_smoothing(smoothing)
     paper = check == "paper" or (check == "auto" and segments is not None)
+    if tile is not None:
+        if tolerance is not None or segments is None:
+            raise FairsplineError(
+                "a tiled approximation needs segments=(Lu, Lv) and smoothing=lambda chosen for the whole grid "
+                "(tolerance= would choose them from every cell at once); take them from an untiled fit of a "
+                "part of the grid, scaling the segments with the grid's size"
+            )
+        if robust and not paper:
+            raise FairsplineError(
+                "robust=True rejects outliers by refitting the whole grid; with tile= give robust=False "
+                "(and mark known outliers False in the mask)"
+            )
+        lam = 0.0 if paper else float(check)
+        return _tiled(
+            grid,
+            mask,
+            "approximate",
+            tile,
+            client,
+            overlap,
+            out,
+            segments,
+            lam,
+            alpha,
+            beta,
+            parameterization,
+            adp,
+            energy,
+            degree,
+        )
     kw = dict(
         segments=segments,
         tolerance=tolerance,
@@ -818,3 +897,90 @@ def _least_segments_search(fit, hi, full, tol, tolerance):
             if not hasattr(out, "segments"):
                 out.segments_ = (Lu, Lv)
             return out
+
+
+def _tiled(
+    grid, mask, mode, tile, client, overlap, out, segments, lam, alpha, beta, parameterization, adp, energy, degree
+):
+    """The tiled fit (:mod:`fairspline.core.tiles`) behind ``tile=``: the global choices checked here, once."""
+    from .tiles import fit_tiled
+
+    degs = tuple(degree) if np.ndim(degree) else (degree, degree)
+    if len(degs) != 2:
+        raise FairsplineError(f"degree={degree!r}: give one integer or a (u, v) pair, from 2 to 5 (3 = cubic)")
+    d = tuple(
+        check_degree(int(x) if isinstance(x, (float, np.floating)) and float(x).is_integer() else x) for x in degs
+    )
+    a, b = _pair(alpha, "alpha"), _pair(beta, "beta")
+    check_weights(a[0], b[0], "along u: ")
+    check_weights(a[1], b[1], "along v: ")
+    check_method(parameterization)
+    check_energy(energy)
+    rule = check_adp(adp)
+    if not hasattr(grid, "shape") or len(grid.shape) != 3:
+        grid = np.asarray(grid, dtype=float)
+        if grid.ndim != 3:
+            raise FairsplineError(f"grid has shape {grid.shape}; give an (nu, nv, dim) array, e.g. (rows, cols, 3)")
+    nu, nv = grid.shape[:2]
+    if rule is not None and parameterization != "uniform":
+        if hasattr(grid, "__dask_graph__"):
+            raise FairsplineError(
+                f"adp with parameterization={parameterization!r} counts the inserted rows from the chord lengths "
+                f"of the whole grid in one pass; for a dask array give adp=False (or parameterization='uniform'), "
+                f"or pass a memory map"
+            )
+        m = None if mask is None else np.asarray(mask, bool)
+        if m is None:
+            m = np.ones((nu, nv), bool)
+            for i in range(0, nu, 1024):
+                m[i : i + 1024] = np.isfinite(np.asarray(grid[i : i + 1024], float)).all(axis=2)
+        (_, Nu), (_, Nv) = _layout(np.asarray(grid, float), m, parameterization, rule)
+        if (Nu, Nv) != (nu, nv):
+            raise FairsplineError(
+                f"the ADP rule inserts {Nu - nu} rows and {Nv - nv} columns into this grid; an inserted line spans "
+                f"the whole grid and couples every tile it crosses, so a tiled fit cannot reproduce it: give "
+                f"adp=False (or parameterization='uniform'), or tile=None"
+            )
+    segs = None
+    if mode == "approximate":
+        hi = (nu - d[0], nv - d[1]) if lam == 0 else (nu - 1, nv - 1)
+        segs = (segments, segments) if np.ndim(segments) == 0 else tuple(segments)
+        if len(segs) != 2 or any(not _integral(s) or not 1 <= s <= h for s, h in zip(segs, hi)):
+            raise FairsplineError(
+                f"segments={segments!r}: a {nu} x {nv} grid determines 1 to {hi[0]} segments along u and 1 to "
+                f"{hi[1]} along v"
+            )
+        segs = tuple(int(s) for s in segs)
+    V, (t_u, t_v), (ss, count), e, filled, report = fit_tiled(
+        grid,
+        mask,
+        mode=mode,
+        tile=tile,
+        client=client,
+        segments=segs,
+        lam=lam,
+        alpha=a,
+        beta=b,
+        degree=d,
+        energy=energy,
+        overlap=overlap,
+        out=out,
+    )
+    surface = UniformBSplineSurface(V, d)
+    rms = float(np.sqrt(ss / max(count - 1, 1)))
+    if not (np.isfinite(rms) and np.isfinite(e)):
+        raise FairsplineError("the tiled fit gave non-finite values; rescale the grid, e.g. to units near 1")
+    none = np.zeros(0)
+    return SurfaceFit(
+        surface,
+        (t_u, t_v),
+        (none, none),
+        surface.segments,
+        rms,
+        float(e),
+        filled,
+        mode,
+        energy,
+        smoothing=float(lam),
+        tiling=report,
+    )
