@@ -30,7 +30,7 @@ from .banded import SymBand, _cho_solve, _cholesky_bands, _gram_bands, band_ener
 from .bspline import _local, collocation, stiffness, stiffness_bands
 from .errors import FairsplineError
 
-__all__ = ["PenalizedCurve", "PenalizedGrid", "solve_for_tolerance", "periodic_wrap"]
+__all__ = ["PenalizedCurve", "PenalizedGrid", "penalty_basis", "solve_for_tolerance", "periodic_wrap"]
 
 # the largest lambda tried, relative to the data's weight: beyond it the fit is the energy's own minimiser
 _LAM_MAX_REL = 1e12
@@ -265,6 +265,17 @@ class PenalizedGrid:
         R = self.surface_values(np.ascontiguousarray(np.moveaxis(V, 2, 0))) - self.Zc
         R *= known
         return float(np.einsum("kij,kij->", R, R))
+
+
+def penalty_basis(energy, segments, degree, alpha, beta):
+    """The 1-D matrices whose eigenvectors precondition the penalised grid system: the product
+    functional's own factors (exact), else each direction's bending (or stretching) matrix."""
+    from .energies import grid_energy_terms
+
+    if energy == "paper":
+        ((_, Mu, Mv),) = grid_energy_terms("paper", segments, degree, alpha, beta)
+        return Mu, Mv
+    return tuple(stiffness(L, p, 2 if bb > 0 else 1) for L, p, bb in zip(segments, degree, beta))
 
 
 def _qdiag(Q, M):

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .bspline import UniformBSplineSurface, check_degree, stiffness
+from .bspline import UniformBSplineSurface, check_degree
 from .curves import _auto_tolerance, _check_tolerance, _integral, check_adp, check_smoothing
 from .energies import (
     ENERGIES,
@@ -43,7 +43,7 @@ from .errors import FairsplineError
 from .lattice_fill import fill_missing
 from .parameterize import check_method, expand, grid_adp_counts
 from .search import least_segments, tolerance_test
-from .smoothing import PenalizedGrid, solve_for_tolerance
+from .smoothing import PenalizedGrid, penalty_basis, solve_for_tolerance
 from .solvers import AxisSolver, _row_chunks, solve_masked_grid
 
 __all__ = ["SurfaceFit", "interpolate_surface", "approximate_surface", "ENERGIES"]
@@ -706,7 +706,7 @@ def _approximate_surface(
 
     def penalized(s):
         t_u, t_v = _uniform_t(Nu, s[0]), _uniform_t(Nv, s[1])
-        pg = PenalizedGrid(t_u, t_v, filled, s, d, terms_of(s), _basis(energy, s, d, a, b))
+        pg = PenalizedGrid(t_u, t_v, filled, s, d, terms_of(s), penalty_basis(energy, s, d, a, b))
         return pg, t_u, t_v
 
     def rss(pg, V, t_u, t_v, ss=None):
@@ -804,15 +804,6 @@ def _not_planar(Z, known):
 def _extent(g, m):
     pts = g[m]
     return float(np.linalg.norm(pts.max(0) - pts.min(0))) or 1.0
-
-
-def _basis(energy, segments, degree, alpha, beta):
-    """The 1-D matrices whose eigenvectors precondition the penalised grid system: the product
-    functional's own factors (exact), else each direction's bending (or stretching) matrix."""
-    if energy == "paper":
-        ((_, Mu, Mv),) = grid_energy_terms("paper", segments, degree, alpha, beta)
-        return Mu, Mv
-    return tuple(stiffness(L, p, 2 if bb > 0 else 1) for L, p, bb in zip(segments, degree, beta))
 
 
 def _masked_rss(values, known, surface, t_u, t_v):

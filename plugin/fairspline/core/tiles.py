@@ -205,6 +205,7 @@ class _Spec:
     lam: float
     shape: tuple  # (Nu, Nv) grid cells
     segments: tuple  # (Lu, Lv) global
+    reach: int  # the lattice fill's reach (approximation)
 
 
 def _fill_interp(Zw, mw, cells, spec):
@@ -217,9 +218,8 @@ def _fill_interp(Zw, mw, cells, spec):
 
 def _fill_approx(Zw, mw, cells, spec):
     from .lattice_fill import fill_missing
-    from .surfaces import _FILL_REACH
 
-    return fill_missing(Zw, mw, spec.energy, spec.alpha, spec.beta, reach=_FILL_REACH)[cells]
+    return fill_missing(Zw, mw, spec.energy, spec.alpha, spec.beta, reach=spec.reach)[cells]
 
 
 def _hole_task(Zw, mw, cells, spec):
@@ -273,16 +273,21 @@ def _tile_task(Zw, mw, box, holes, fills, own, spans, spec):
     t_u, t_v = np.clip(t_u, 0.0, Lw[0]), np.clip(t_v, 0.0, Lw[1])
     d = spec.degree
     if spec.mode == "interpolate":
-        from .surfaces import _separable
+        from .solvers import AxisSolver
 
-        trivial = ((np.arange(Z.shape[0]), Z.shape[0]), (np.arange(Z.shape[1]), Z.shape[1]))
-        V, _, _, _ = _separable(Z, trivial, "interpolate", None, spec.alpha, spec.beta, d)
+        # the separable fair interpolation (eq. 24) of the completed window: every column, then every row
+        axes = [
+            AxisSolver(np.ones(n, bool), mode="interpolate", degree=p, alpha=al, beta=be)
+            for n, p, al, be in zip(Z.shape[:2], d, spec.alpha, spec.beta)
+        ]
+        W, _ = axes[0].solve(Z)
+        V, _ = axes[1].solve(np.transpose(W, (1, 0, 2)))
+        V = np.transpose(V, (1, 0, 2))
     else:
-        from .smoothing import PenalizedGrid
-        from .surfaces import _basis
+        from .smoothing import PenalizedGrid, penalty_basis
 
         terms = grid_energy_terms(spec.energy, Lw, d, spec.alpha, spec.beta)
-        pg = PenalizedGrid(t_u, t_v, Z, Lw, d, terms, _basis(spec.energy, Lw, d, spec.alpha, spec.beta))
+        pg = PenalizedGrid(t_u, t_v, Z, Lw, d, terms, penalty_basis(spec.energy, Lw, d, spec.alpha, spec.beta))
         V, _ = pg.fit(spec.lam, rtol=_RTOL, maxiter=1000)
     (a, b), (c, e) = own
     mine = V[a - k0 : b - k0, c - l0 : e - l0]
@@ -447,6 +452,7 @@ def fit_tiled(
     overlap=None,
     out=None,
     progress=None,
+    reach=8,
 ):
     """The tiled fit (see the module's notes); the public doors are ``interpolate_surface`` and
     ``approximate_surface`` with ``tile=``.  Returns (V, parameters, (ss, count), energy, filled, report)."""
@@ -481,7 +487,7 @@ def fit_tiled(
     plan_u = plan_axis(L[0] + d[0], L[0], round(T[0] / dens[0]), Mu)
     plan_v = plan_axis(L[1] + d[1], L[1], round(T[1] / dens[1]), Mv)
     holes = _hole_boxes(m, mode) if not m.all() else []
-    spec = _Spec(mode, d, tuple(alpha), tuple(beta), energy, float(lam), (nu, nv), L)
+    spec = _Spec(mode, d, tuple(alpha), tuple(beta), energy, float(lam), (nu, nv), L, int(reach))
     run = _Runner(client)
     # the holes first: each its own task; their futures go to the tiles that see them
     hole_futs = [run.submit(_hole_task, run.window(grid, hb), m[hb], cells, spec) for hb, cells in holes]
