@@ -186,9 +186,9 @@ def _mesh(fit, hf, rows):
     X, Y = np.meshgrid(x0 + sx * np.arange(nx), y0 + sy * np.arange(ny))
     v = np.stack([X, Y, z], -1).reshape(-1, 3)
     f = grid_faces(np.ones((ny, nx), bool))
-    if sx * sy > 0:  # rows along +y after columns along +x: the lattice's winding faces +z as it is
-        return v, f
-    return v, f[:, ::-1].copy()  # a GeoTIFF's rows run south: flip the winding so the normals face up
+    # grid_faces winds a (u, v) lattice to face +z; this lattice is (rows = y, cols = x), its transpose, so
+    # the winding is flipped, unless a GeoTIFF's rows run south (sy < 0), which flips it back
+    return v, (f[:, ::-1].copy() if sx * sy > 0 else f)
 
 
 def _key(path):

@@ -251,6 +251,7 @@ def grid_output(path, shape, dtype, *, like=None, chunks=(1024, 1024), overwrite
         if hasattr(out, "flush"):
             out.flush()
         del out
+        os.chmod(tmp, 0o755 if ext == ".zarr" else 0o644)  # mkstemp's 0600 is for the staging only
         if ext == ".zarr":
             _replace_folder(tmp, path, overwrite)
         elif overwrite:
