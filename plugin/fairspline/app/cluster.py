@@ -60,6 +60,11 @@ def dask_client(scheduler):
     """A ``distributed.Client`` on ``scheduler`` with at least one worker (checked first:
     :func:`check_scheduler`).
 
+    Parameters
+    ----------
+    scheduler : str
+        ``tcp://HOST:PORT``.
+
     Returns
     -------
     (module, Client)

@@ -31,7 +31,7 @@ import warnings
 from ..core.errors import FairsplineError, FairsplineWarning
 from . import catalogue as filters
 
-__all__ = ["run_scan", "run_file", "layer_paths", "report", "demo"]
+__all__ = ["run_scan", "run_file", "run_tiled_file", "layer_paths", "report", "demo"]
 
 
 # ----------------------------------------------------------------------------- warnings -> notices
@@ -362,7 +362,7 @@ def run_file(
     grid_params : dict, optional
         The filter's command-line-only parameters (:attr:`~fairspline.app.catalogue.Filter.cli_params`):
         with ``tile``, the input is a height field bigger than memory, fitted tile by tile (on the
-        ``scheduler``'s workers if given) by :func:`fairspline.app.tiled.run_tiled_file`.
+        ``scheduler``'s workers if given) by :func:`run_tiled_file`.
 
     Returns
     -------
@@ -383,8 +383,6 @@ def run_file(
     checked = filters.check_params(filt, dict(params or {}))
     grid = filters.check_cli_params(filt, dict(grid_params or {}))
     if grid.get("tile"):
-        from .tiled import run_tiled_file
-
         return run_tiled_file(
             filt,
             input_path,
@@ -469,6 +467,208 @@ def run_file(
             rep = report(result, input_path, output, paths, time.perf_counter() - t0)
             write_json(tmps[-1], rep, overwrite=True, input_paths=inputs)
     rep = rep or report(result, input_path, output, paths, time.perf_counter() - t0)
+    say(1.0, "done")
+    return rep
+
+
+def run_tiled_file(
+    filt,
+    input_path,
+    output,
+    checked,
+    grid,
+    *,
+    report_path=None,
+    png=None,
+    spline=None,
+    overwrite=False,
+    progress=None,
+    given=(),
+):
+    """Fit a height field file tile by tile and write the fitted height field (or mesh), spline and report.
+
+    Parameters
+    ----------
+    filt : Filter
+        The surface filter.
+    input_path : str
+        ``.npy``, ``.zarr``, ``.tif``/``.tiff`` (:data:`fairspline.io.grids.GRID_FORMATS`).
+    output : str
+        A height field of :data:`~fairspline.io.grids.GRID_FORMATS` or a mesh of
+        :data:`fairspline.io.MESH_FORMATS`.
+    checked : dict
+        The filter's checked parameters; only :data:`fairspline.app.tiled.HONOURED` may differ from their defaults.
+    grid : dict
+        The checked command-line-only parameters: ``tile`` (> 0), ``scheduler``, ``penalty``.
+    report_path, spline : str, optional
+        A ``.json`` report and an ``.npz`` control net.
+    png : str, optional
+        Refused: a tiled fit draws no picture.
+    overwrite : bool
+        Replace existing outputs (never the input).
+    progress : callable, optional
+        ``progress(fraction, text)``: once per finished tile, then per block written.
+    given : dict
+        The parameters as the user gave them (to refuse the ones a tiled fit would ignore).
+
+    Returns
+    -------
+    dict
+        The report (:func:`fairspline.app.jobs.report`'s keys; ``measures["tiling"]`` holds the tiling).
+    """
+    import inspect
+
+    import numpy as np
+
+    from ..io import MESH_FORMATS, check_output, save_spline, staged_outputs, write_json, write_mesh
+    from ..io.grids import GRID_FORMATS, GridFile, check_grid_output, grid_output
+    from . import tiled
+
+    t0 = time.perf_counter()
+    say = progress or (lambda fraction, text: None)
+    if filt.spline != "surface":
+        raise FairsplineError(
+            f"--tile fits one height field tile by tile; it is an option of the surface filter, not {filt.short}"
+        )
+    tiled._refuse_unhonoured(filt, given, png, checked)
+    inputs = [input_path]
+    ext = os.path.splitext(os.fspath(output))[1].lower()
+    if ext in GRID_FORMATS:
+        check_grid_output(output, overwrite=overwrite, input_paths=inputs)
+    elif ext in MESH_FORMATS:
+        check_output(output, overwrite=overwrite, input_paths=inputs)
+    else:
+        raise FairsplineError(
+            f"{output}: a tiled fit writes the height field ({', '.join(GRID_FORMATS)}) or a mesh "
+            f"({', '.join(MESH_FORMATS)}), not {ext or '(no extension)'!r}"
+        )
+    for path, kw in ((spline, {"formats": (".npz",)}), (report_path, {"formats": (".json",)})):
+        if path:
+            check_output(path, overwrite=overwrite, input_paths=inputs, **kw)
+    hf = GridFile(input_path)
+    ny, nx = hf.shape
+    if ext in MESH_FORMATS and hf.size > tiled.MESH_CELLS:
+        raise FairsplineError(
+            f"{output}: a mesh of this {ny} x {nx} grid ({hf.size:,} cells) would need about "
+            f"{hf.size * 60 / 2**30:.0f} GB; write the fitted height field instead (-o NAME.npy, .zarr or .tif) "
+            f"and mesh windows of it, or fit a grid of at most {tiled.MESH_CELLS:,} cells"
+        )
+    tile = int(grid["tile"])
+    scheduler = grid["scheduler"] or None
+    mode = checked["mode"]
+    segments = tiled._segments(checked, (nx, ny)) if mode == "approximate" else None
+    client = None
+    if scheduler:
+        from .cluster import dask_client
+
+        _, client = dask_client(scheduler)
+    notices, others = [], []
+    try:
+        g = tiled._engine_grid(hf, scheduler, tile)
+        plan = dict(
+            tiled._key(input_path),
+            shape=hf.shape,
+            tile=tile,
+            mode=mode,
+            segments=segments,
+            penalty=grid["penalty"],
+            **{k: checked[k] for k in ("alpha", "beta", "degree", "energy")},
+        )
+        store = tiled.TileStore(tiled._store_folder(output), plan)
+        say(0.0, f"fitting a {ny} x {nx} height field in tiles of {tile}")
+        state = {"done": 0}
+
+        def per_tile(done, total):
+            state["done"] = done
+            say(0.9 * done / max(total, 1), f"tile {done}/{total}")
+
+        from ..core.surfaces import approximate_surface, interpolate_surface
+
+        kw = dict(
+            alpha=checked["alpha"],
+            beta=checked["beta"],
+            degree=checked["degree"],
+            energy=checked["energy"],
+            parameterization="uniform",
+            adp=False,
+            tile=tile,
+            client=client,
+        )
+        fit_fn = interpolate_surface if mode == "interpolate" else approximate_surface
+        accepted = inspect.signature(fit_fn).parameters
+        for name, value in (("tile_progress", per_tile), ("store", store)):
+            if name in accepted:
+                kw[name] = value
+        if mode == "approximate":
+            kw.update(segments=segments, smoothing=grid["penalty"], robust=False)
+        t1 = time.perf_counter()
+        with _collect_warnings(notices, others), _one_blas_thread():
+            fit = fit_fn(g, **kw)
+        t_fit = time.perf_counter() - t1
+    finally:
+        if client is not None:
+            client.close()
+    tiling = dict(getattr(fit, "tiling", None) or {})
+    say(0.9, "writing the result")
+    rows = max(1, (1 << 22) // max(ny, 1))  # blocks of about 32 MB of float64
+    staged = [p for p in (spline, report_path) if p]
+    out_dtype = np.float32 if hf.dtype.itemsize <= 4 else np.float64
+    written = {}
+    with staged_outputs(staged, overwrite=overwrite) as tmps:
+        tmp_of = dict(zip(staged, tmps))
+        if spline:
+            save_spline(tmp_of[spline], fit.surface, overwrite=True, input_paths=inputs)
+        if ext in GRID_FORMATS:
+            with grid_output(
+                output,
+                hf.shape,
+                out_dtype,
+                like=hf,
+                chunks=(min(ny, 1024), min(nx, 1024)),
+                overwrite=overwrite,
+                input_paths=inputs,
+            ) as out:
+                for sl, vals in tiled._evaluate_blocks(fit, rows):
+                    out[:, sl] = vals.T.astype(out_dtype, copy=False)
+                    say(0.9 + 0.09 * sl.stop / nx, "writing the height field")
+            written = {"name": "height_field", "vertices": hf.size, "faces": 0, "edges": 0}
+        else:
+            v, f = tiled._mesh(fit, hf, rows)
+            write_mesh(output, v, f, overwrite=overwrite, input_paths=inputs)
+            written = {"name": "fair_bspline_surface", "vertices": len(v), "faces": len(f), "edges": 0}
+        measures = {
+            "rms_error": fit.rms_error,
+            "segments": list(fit.segments),
+            "mode": mode,
+            "energy_name": fit.energy_name,
+            "energy": fit.energy,
+            "grid_shape": [ny, nx],
+            "measured_cells": int(hf.size - fit.filled),
+            "filled_samples": int(fit.filled),
+            "tiling": tiling,
+            "resumed_tiles": int(tiling.get("resumed", 0)) if isinstance(tiling, dict) else 0,
+            "timings": {"fit": t_fit, "total": time.perf_counter() - t0},
+        }
+        tiles = tiling.get("tiles")
+        measures["summary"] = (
+            f"a {ny} x {nx} height field fitted in "
+            + (f"{tiles[0] * tiles[1]} tiles" if tiles else "tiles")
+            + f" of {tile} cells ({fit.segments[0]} x {fit.segments[1]} segments, overlap "
+            f"{tiling.get('overlap', '?')} spans), rms {fit.rms_error:.3g}"
+        )
+        result = {
+            "filter": filt.name,
+            "params": dict(checked, **grid),
+            "layers": [written],
+            "measures": measures,
+            "notices": notices,
+            "warnings": others,
+        }
+        rep = report(result, input_path, output, [output], time.perf_counter() - t0)
+        rep["layers"] = [dict(written, file=os.path.basename(os.fspath(output)))]
+        if report_path:
+            write_json(tmp_of[report_path], rep, overwrite=True, input_paths=inputs)
+    store.remove()
     say(1.0, "done")
     return rep
 

@@ -179,6 +179,13 @@ def open_grid(path):
 def check_grid_output(path, *, overwrite=False, input_paths=()):
     """Refuse a grid output that is an input, exists without ``overwrite``, or has another extension.
 
+    Parameters
+    ----------
+    path : str or PathLike
+        ``.npy``, ``.zarr`` (a folder), ``.tif`` or ``.tiff``.
+    overwrite, input_paths
+        As for :func:`fairspline.io.check_output`.
+
     Returns
     -------
     str
