@@ -134,17 +134,39 @@ def fill_error(filled, holes, waves, block=1 << 22):
 
 
 # ------------------------------------------------------------------------------------------------ running
-def run_measured(cmd, env=None):
-    """Run ``cmd``; (seconds, peak resident MB of that process (os.wait4's rusage), returncode, stderr's tail)."""
+def _hwm(pid):
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return 0.0
+
+
+def run_measured(cmd, env=None, timeout=None):
+    """Run ``cmd``; (seconds, peak resident MB, returncode, stderr's tail).
+
+    The peak is the process's own VmHWM, polled every 0.2 s until it exits (its high-water mark, so only
+    growth in its last 0.2 s could be missed); not its rusage, which Linux starts at the parent's resident
+    set when it forks (this bench's), whatever the child then does.  ``timeout`` seconds: killed, rc -9.
+    """
     with tempfile.TemporaryFile("w+") as err:
         t0 = time.perf_counter()
         p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err, text=True, env=env)
-        _, status, usage = os.wait4(p.pid, 0)
+        peak = 0.0
+        while p.poll() is None:
+            peak = max(peak, _hwm(p.pid))
+            if timeout is not None and time.perf_counter() - t0 > timeout:
+                p.kill()
+                p.wait()
+                return time.perf_counter() - t0, peak, -9, "timed out"
+            time.sleep(0.2)
         dt = time.perf_counter() - t0
-        p.returncode = os.waitstatus_to_exitcode(status)
         err.seek(0)
         tail = err.read()[-2000:]
-    return dt, usage.ru_maxrss / 1024.0, p.returncode, tail
+    return dt, peak, p.returncode, tail
 
 
 def _env():
@@ -200,7 +222,7 @@ def gdal_fill(tif, folder, max_distance=64):
     return (dt, peak, out), ""
 
 
-def gmt_surface(npy, holes, folder, tension="0"):
+def gmt_surface(npy, holes, folder, tension="0", timeout=None):
     """GMT's ``surface`` (continuous-curvature splines in tension; -T0 is the minimum-curvature, thin-plate
     fit) on the measured cells of the raster, as binary xyz, onto the same 1-cell lattice."""
     exe = shutil.which("gmt")
@@ -220,8 +242,10 @@ def gmt_surface(npy, holes, folder, tension="0"):
     if os.path.exists(out):
         os.unlink(out)
     cmd = [exe, "surface", xyz, "-bi3f", f"-R0/{n - 1}/0/{n - 1}", "-I1", f"-T{tension}", f"-G{out}=gd:GTiff"]
-    dt, peak, rc, err = run_measured(cmd)
+    dt, peak, rc, err = run_measured(cmd, timeout=timeout)
     os.unlink(xyz)
+    if rc == -9:
+        return None, f"gmt surface did not finish within {timeout:.0f} s on the whole raster (killed)"
     if rc != 0:
         return None, f"gmt surface failed ({rc}): {err.strip()[-300:]}"
     return (dt, peak, out), ""
@@ -240,15 +264,16 @@ def subwindow_exactness(npy, size, tile, client):
     """Max |tiled - single-domain| control points / relief on the window z[:size, :size], both fitted here:
     once whole, once in tiles of ``tile`` on ``client``'s workers (the same segments and energy)."""
     import fairspline as fs
+    from fairspline.app.catalogue import SURFACE
 
     z = np.array(np.load(npy, mmap_mode="r")[:size, :size], np.float64)
-    grid = z.T[..., None]
-    kw = dict(parameterization="uniform", adp=False)
+    mask = np.isfinite(z).T
+    kw = dict(parameterization="uniform", adp=False, alpha=SURFACE.param("alpha").default)  # as the CLI fits
     t0 = time.perf_counter()
-    whole = fs.interpolate_surface(grid, **kw)
+    whole = fs.interpolate_surface(np.nan_to_num(z).T[..., None], mask=mask, **kw)
     t_whole = time.perf_counter() - t0
     t0 = time.perf_counter()
-    tiled = fs.interpolate_surface(grid, tile=tile, client=client, **kw)
+    tiled = fs.interpolate_surface(z.T[..., None], tile=tile, client=client, **kw)
     t_tiled = time.perf_counter() - t0
     relief = float(np.nanmax(z) - np.nanmin(z))
     diff = float(np.abs(tiled.surface.coefficients - whole.surface.coefficients).max())
@@ -265,69 +290,85 @@ def subwindow_exactness(npy, size, tile, client):
 
 
 # ------------------------------------------------------------------------------------------------ the workload
-def cluster_benchmark(n=10_000, tile=2048, scaling_n=5000, window=3000, workers=2, quick=False, folder=None):
-    """Everything section 12 reports, as a dict (see the module docstring)."""
+def cluster_benchmark(
+    n=10_000, tile=2048, scaling_n=5000, window=3000, workers=2, gmt_timeout=900.0, folder=None, log=None
+):
+    """Everything section 12 reports, as a dict (see the module docstring).  The stages run in the order
+    raster, fairspline on ``workers`` workers, GDAL, the sub-window's exactness, the scaling from 1 to
+    ``workers`` workers on an ``scaling_n``^2 slab, GMT (killed after ``gmt_timeout`` s); with ``log``, the
+    results so far are written there (JSON) after each stage."""
     own = folder is None
     folder = folder or tempfile.mkdtemp(prefix="fairspline-cluster-")
-    res = {"n": n, "tile": tile, "load_start": os.getloadavg()}
+    res = {"n": n, "tile": tile, "load_start": os.getloadavg(), "started": time.strftime("%Y-%m-%d %H:%M:%S %Z")}
+
+    def stage(name, value):
+        res[name] = value
+        res["load_" + name] = os.getloadavg()
+        if log:
+            with open(log + ".tmp", "w") as fh:
+                json.dump(res, fh, indent=1, default=str)
+            os.replace(log + ".tmp", log)
+
     try:
         t0 = time.perf_counter()
         npy, tif, holes, waves = make_raster(folder, n)
-        res["raster_seconds"] = time.perf_counter() - t0
+        stage("raster", {"seconds": time.perf_counter() - t0, "hole_share": float(holes.mean())})
         res["hole_share"] = float(holes.mean())
         cluster = local_cluster(workers)
         try:
-            from distributed import Client
-
             addr = cluster.scheduler_address
             out = os.path.join(folder, "fair.npy")
             dt, peak, rep = fairspline_tiled(npy, out, tile, addr, folder)
             tiling = rep["measures"].get("tiling") or {}
-            res["fairspline"] = {
-                "seconds": dt,
-                "driver_peak_mb": peak,
-                "worker_peak_mb": {k: v / 2**20 for k, v in (tiling.get("peak_rss_bytes") or {}).items()},
-                "tiles_per_worker": tiling.get("workers"),
-                "overlap": tiling.get("overlap"),
-                "bound": tiling.get("bound"),
-                "memory_bound_mb": (tiling.get("memory_bound_bytes") or 0) / 2**20,
-                "fill": fill_error(np.load(out, mmap_mode="r"), holes, waves),
-                "segments": rep["measures"].get("segments"),
-            }
+            stage(
+                "fairspline",
+                {
+                    "seconds": dt,
+                    "driver_peak_mb": peak,
+                    "worker_peak_mb": {k: v / 2**20 for k, v in (tiling.get("peak_rss_bytes") or {}).items()},
+                    "tiles_per_worker": tiling.get("workers"),
+                    "overlap": tiling.get("overlap"),
+                    "bound": tiling.get("bound"),
+                    "memory_bound_mb": (tiling.get("memory_bound_bytes") or 0) / 2**20,
+                    "fill": fill_error(np.load(out, mmap_mode="r"), holes, waves),
+                    "segments": rep["measures"].get("segments"),
+                    "fit_seconds": rep["measures"].get("timings", {}).get("fit"),
+                },
+            )
             os.unlink(out)
+            g, why = gdal_fill(tif, folder)
+            if g is None:
+                stage("gdal", {"skipped": why})
+            else:
+                stage("gdal", {"seconds": g[0], "peak_mb": g[1], "fill": fill_error(_read_tif(g[2]), holes, waves)})
+                os.unlink(g[2])
+            from distributed import Client
+
             with Client(addr, set_as_default=False) as client:
-                res["exactness"] = subwindow_exactness(npy, min(window, n), min(tile, window // 2), client)
+                stage("exactness", subwindow_exactness(npy, min(window, n), min(tile, window // 2), client))
         finally:
             cluster.close()
         # the throughput's scaling: the same slab with 1 and 2 workers
         m = min(scaling_n, n)
         slab = os.path.join(folder, "slab.npy")
         np.save(slab, np.load(npy, mmap_mode="r")[:m, :m])
-        res["scaling"] = {"cells": m * m}
+        sc = {"cells": m * m}
         for w in (1, workers):
             c = local_cluster(w)
             try:
-                dt, _, rep = fairspline_tiled(
-                    slab, os.path.join(folder, f"slab{w}.npy"), tile, c.scheduler_address, folder
-                )
+                out = os.path.join(folder, f"slab{w}.npy")
+                dt, _, rep = fairspline_tiled(slab, out, tile, c.scheduler_address, folder)
+                os.unlink(out)
             finally:
                 c.close()
-            res["scaling"][w] = {"seconds": dt, "cells_per_s": m * m / dt}
-        # the peers on the same raster
-        g, why = gdal_fill(tif, folder)
-        res["gdal"] = (
-            {"skipped": why}
-            if g is None
-            else {"seconds": g[0], "peak_mb": g[1], "fill": fill_error(_read_tif(g[2]), holes, waves)}
-        )
-        if g is not None:
-            os.unlink(g[2])
-        gm, why = gmt_surface(npy, holes, folder)
+            sc[w] = {"seconds": dt, "cells_per_s": m * m / dt}
+        stage("scaling", sc)
+        gm, why = gmt_surface(npy, holes, folder, timeout=gmt_timeout)
         if gm is None:
-            res["gmt"] = {"skipped": why}
+            stage("gmt", {"skipped": why})
         else:
             grid = _read_tif(gm[2])[::-1]  # GMT writes north up: row 0 is the largest y
-            res["gmt"] = {"seconds": gm[0], "peak_mb": gm[1], "fill": fill_error(grid, holes, waves)}
+            stage("gmt", {"seconds": gm[0], "peak_mb": gm[1], "fill": fill_error(grid, holes, waves)})
         res["load_end"] = os.getloadavg()
         return res
     finally:
@@ -337,9 +378,9 @@ def cluster_benchmark(n=10_000, tile=2048, scaling_n=5000, window=3000, workers=
 
 def bench_cluster(ctx):
     if ctx.quick:
-        r = cluster_benchmark(n=600, tile=256, scaling_n=600, window=400, quick=True)
+        r = cluster_benchmark(n=600, tile=256, scaling_n=600, window=400)
     else:
-        r = cluster_benchmark()
+        r = cluster_benchmark(log=os.environ.get("FAIRSPLINE_CLUSTER_LOG"))
     fsr, ex = r["fairspline"], r["exactness"]
     rows = [
         (
