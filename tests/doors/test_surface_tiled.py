@@ -310,3 +310,70 @@ def test_on_a_dask_cluster(fmt, dask_cluster, files, tmp_path, capsys):
     rc, _, err = _run(["surface", files[fmt], "-o", local, "--tile", 32, "--mode", "interpolate"], capsys)
     assert rc == 0, err
     assert np.abs(_read(out) - _read(local)).max() < 1e-9
+
+
+# ----------------------------------------------------------------------------- resume
+
+
+def test_tile_store_keeps_tiles_of_one_plan_only(tmp_path):
+    folder = str(tmp_path / ".out.npy.tiles")
+    s = tiled.TileStore(folder, {"input": "a", "tile": 48})
+    s["0-16_0-16"] = {"mine": np.arange(6.0).reshape(2, 3), "ss": np.float64(2.5)}
+    s["0-16_16-30"] = np.ones(3)
+    again = tiled.TileStore(folder, {"input": "a", "tile": 48})  # the same plan: a resumed run sees them
+    assert sorted(again) == ["0-16_0-16", "0-16_16-30"] and len(again) == 2
+    assert np.array_equal(again["0-16_0-16"]["mine"], np.arange(6.0).reshape(2, 3))
+    assert float(again["0-16_0-16"]["ss"]) == 2.5 and np.array_equal(again["0-16_16-30"], np.ones(3))
+    other = tiled.TileStore(folder, {"input": "a", "tile": 64})  # another plan never reuses a stale tile
+    assert len(other) == 0 and "0-16_0-16" not in other
+    other.remove()
+    assert not os.path.exists(folder)
+
+
+def _engine_resumes():
+    import inspect
+
+    return {"store", "tile_progress"} <= set(inspect.signature(fs.interpolate_surface).parameters)
+
+
+@pytest.mark.skipif(not _engine_resumes(), reason="the engine's tiled fit takes no store= / tile_progress= yet")
+def test_an_interrupted_run_resumes_its_finished_tiles(files, whole, tmp_path):
+    """A run killed after some tiles finished (SIGKILL: nothing of it is cleaned up) is resumed by the same
+    command: it takes the finished tiles from the store beside the output and gives the whole fit."""
+    import signal
+    import time
+
+    big = str(tmp_path / "big.npy")
+    np.save(big, np.tile(_dem(), (3, 3)))  # 270 x 360, 100 tiles of 36
+    out = str(tmp_path / "fair.npy")
+    store = str(tmp_path / ".fair.npy.tiles")
+    cmd = [sys.executable, "-m", "fairspline.doors.cli", "surface", big, "-o", out, "--tile", "36"]
+    cmd += ["--mode", "interpolate"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < 120 and p.poll() is None:
+        if os.path.isdir(store) and len([f for f in os.listdir(store) if f.endswith(".npz")]) >= 3:
+            break
+        time.sleep(0.02)
+    assert p.poll() is None, "the run finished before it could be interrupted; give it more tiles"
+    p.send_signal(signal.SIGKILL)
+    p.wait()
+    assert not os.path.exists(out)
+    kept = len([f for f in os.listdir(store) if f.endswith(".npz") and ".tmp" not in f])
+    assert kept >= 3
+    rep = str(tmp_path / "rep.json")
+    r = subprocess.run(cmd + ["--report", rep], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    tiling = json.load(open(rep))["measures"]["tiling"]
+    assert tiling["resumed"] >= kept
+    z = np.load(big)
+    m = np.isfinite(z)
+    ref = fs.interpolate_surface(
+        np.nan_to_num(z).T[..., None],
+        mask=m.T,
+        parameterization="uniform",
+        adp=False,
+        alpha=catalogue.SURFACE.param("alpha").default,
+    )
+    assert np.abs(np.load(out) - ref.surface(*ref.parameters)[..., 0].T).max() < 1e-8
+    assert not os.path.exists(store)
