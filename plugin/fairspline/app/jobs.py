@@ -601,6 +601,11 @@ def run_tiled_file(
                 kw[name] = value
         if mode == "approximate":
             kw.update(segments=segments, smoothing=grid["penalty"], robust=False)
+        net = ((segments or (nx - 1, ny - 1))[0] + checked["degree"]) * (
+            (segments or (nx - 1, ny - 1))[1] + checked["degree"]
+        )
+        if 8 * net > tiled.NET_IN_MEMORY:  # a big control net is assembled on disk, in the store's folder
+            kw["out"] = tiled.net_on_disk(store.folder)
         t1 = time.perf_counter()
         with _collect_warnings(notices, others), _one_blas_thread():
             fit = fit_fn(g, **kw)

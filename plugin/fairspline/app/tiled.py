@@ -43,6 +43,8 @@ __all__ = ["TileStore", "MESH_CELLS", "HONOURED"]
 #: the largest mesh a tiled fit writes (one vertex per cell: about 60 bytes a cell in memory while the file is
 #: written, 1 GB here); a bigger grid is written as a height field
 MESH_CELLS = 1 << 24
+#: a control net of more bytes than this is assembled in a memory map on disk (10^9 cells: 8 GB), not in RAM
+NET_IN_MEMORY = 1 << 30
 #: the catalogue parameters a tiled fit honours; any other one given is refused (it would be ignored)
 HONOURED = ("mode", "alpha", "beta", "degree", "energy", "segments_u", "segments_v")
 
@@ -104,7 +106,7 @@ class TileStore(MutableMapping):
 
     def __iter__(self):
         for f in sorted(os.listdir(self.folder)):
-            if f.endswith(".npz") and ".tmp" not in f:
+            if f.endswith(".npz") and ".tmp" not in f:  # net.npy, a big net on disk, is no tile
                 yield f[:-4]
 
     def __len__(self):
@@ -112,6 +114,15 @@ class TileStore(MutableMapping):
 
     def remove(self):
         shutil.rmtree(self.folder, ignore_errors=True)
+
+
+def net_on_disk(folder):
+    """The engine's ``out=``: a callable that makes the control net a ``.npy`` memory map in ``folder``."""
+
+    def make(shape, dtype):
+        return np.lib.format.open_memmap(os.path.join(folder, "net.npy"), mode="w+", dtype=dtype, shape=tuple(shape))
+
+    return make
 
 
 def _refuse_unhonoured(filt, given, png, checked):
