@@ -376,48 +376,81 @@ def cluster_benchmark(
             shutil.rmtree(folder, ignore_errors=True)
 
 
+def _fill(f):
+    return f"{f[0]:.3g} / {f[1]:.3g}"
+
+
+def render(r):
+    """Section 12's paragraphs from :func:`cluster_benchmark`'s results (a stage missing from a run that
+    was stopped says so)."""
+    n = r["n"]
+    missing = "not reached in this run"
+    rows = []
+    fsr = r.get("fairspline")
+    if fsr:
+        rows.append(
+            (
+                f"fairspline surface --tile {r['tile']} --mode interpolate (2 workers, 2 GB each)",
+                f"{fsr['seconds']:.0f} s",
+                ", ".join(f"{v:.0f}" for v in fsr["worker_peak_mb"].values())
+                + f" MB per worker (driver {fsr['driver_peak_mb']:.0f} MB)",
+                _fill(fsr["fill"]),
+            )
+        )
+    for name, key in (("GDAL gdal_fillnodata.py -md 64", "gdal"), ("GMT gmt surface -T0, whole raster", "gmt")):
+        p = r.get(key)
+        if p is None:
+            rows.append((name, missing, "", ""))
+        elif "skipped" in p:
+            rows.append((name, "skipped: " + p["skipped"], "", ""))
+        else:
+            rows.append((name, f"{p['seconds']:.0f} s", f"{p['peak_mb']:.0f} MB", _fill(p["fill"])))
+    parts = [
+        "`cluster_benchmark()` in scripts/benchlib/cluster.py, started "
+        f"{r.get('started', '?')}: a synthetic terrain of {n:,} x {n:,} = {n * n:.3g} cells (float32; analytic, "
+        f"so the truth is known at every hole) with {100 * r.get('hole_share', r['raster']['hole_share']):.2f} % of "
+        "its cells in planted holes (discs of radius 3 to 30 cells, many across the tiles' seams), as .npy "
+        "(NaN) and GeoTIFF (nodata -9999); 2 local Dask workers (`LocalCluster`, one thread and a 2 GB "
+        "memory limit each) on 127.0.0.1.  Load average (1/5/15 min) at the start "
+        + "/".join(f"{x:.1f}" for x in r["load_start"])
+        + ", other sessions sharing the 2 cores: times are upper bounds.",
+        table(("fit", "time", "peak memory", "fill error on the planted holes: RMS / max [m]"), rows),
+    ]
+    if fsr:
+        parts.append(
+            f"Tiling: {fsr['segments']} segments, overlap {fsr['overlap']} knot spans (seam error bound "
+            f"{fsr['bound'][0]:.2g} of the relief), tiles per worker {fsr['tiles_per_worker']}; the per-worker "
+            f"memory bound of the formula {fsr['memory_bound_mb']:.0f} MB.  The worker peaks are each worker "
+            "process's peak resident set (VmHWM, start-up included); the driver's is the CLI process's (the "
+            "mask, the hole plan and the control net)."
+        )
+    ex = r.get("exactness")
+    parts.append(
+        f"Exactness: {missing}."
+        if ex is None
+        else f"Exactness: the window {ex['window'][0]} x {ex['window'][1]} of the raster ({100 * ex['holes']:.1f} % "
+        "holes), fitted whole (single domain) and in tiles of "
+        f"{(ex.get('tiling') or {}).get('tile', ['?'])[0]} on the same 2 workers with the same energy: max "
+        f"control-point difference {ex['max_diff']:.3g} m = {ex['relative']:.2g} of the relief "
+        f"({ex['relief']:.3g} m); whole {ex['seconds_whole']:.0f} s, tiled {ex['seconds_tiled']:.0f} s."
+    )
+    sc = r.get("scaling")
+    if sc is None:
+        parts.append(f"Scaling from 1 to 2 workers: {missing}.")
+    else:
+        one, two = sc.get(1) or sc.get("1"), sc.get(2) or sc.get("2")
+        parts.append(
+            f"Scaling on a {sc['cells']:.3g}-cell slab of the raster (the same command): 1 worker "
+            f"{one['cells_per_s']:.3g} cells/s ({one['seconds']:.0f} s), 2 workers {two['cells_per_s']:.3g} "
+            f"cells/s ({two['seconds']:.0f} s): {two['cells_per_s'] / one['cells_per_s']:.2f}x."
+        )
+    parts.append("```\n" + json.dumps(r, indent=1, default=str) + "\n```")
+    return parts
+
+
 def bench_cluster(ctx):
     if ctx.quick:
         r = cluster_benchmark(n=600, tile=256, scaling_n=600, window=400)
     else:
         r = cluster_benchmark(log=os.environ.get("FAIRSPLINE_CLUSTER_LOG"))
-    fsr, ex = r["fairspline"], r["exactness"]
-    rows = [
-        (
-            "fairspline surface --tile %d (2 workers, 2 GB each)" % r["tile"],
-            f"{fsr['seconds']:.0f} s",
-            ", ".join(f"{v:.0f}" for v in fsr["worker_peak_mb"].values()) + " MB per worker",
-            f"{fsr['fill'][0]:.3g} / {fsr['fill'][1]:.3g}",
-        )
-    ]
-    for name, key in (("GDAL gdal_fillnodata.py -md 64", "gdal"), ("GMT gmt surface -T0 (whole raster)", "gmt")):
-        p = r[key]
-        if "skipped" in p:
-            rows.append((name, "skipped: " + p["skipped"], "", ""))
-        else:
-            rows.append(
-                (name, f"{p['seconds']:.0f} s", f"{p['peak_mb']:.0f} MB", f"{p['fill'][0]:.3g} / {p['fill'][1]:.3g}")
-            )
-    sc = r["scaling"]
-    ctx.section(
-        "12. One grid on a cluster",
-        [
-            "`cluster_benchmark()` in scripts/benchlib/cluster.py: a synthetic terrain of "
-            f"{r['n']:,} x {r['n']:,} cells "
-            f"({r['n'] ** 2:.2g} cells, float32; analytic, so the truth is known at every hole) with "
-            f"{100 * r['hole_share']:.1f} % of its cells in planted holes (discs of radius 3 to 30 cells), as .npy "
-            "(NaN) and GeoTIFF (nodata -9999).  Load average at start " + "/".join(f"{x:.1f}" for x in r["load_start"]),
-            table(("fit", "time", "peak memory", "fill error on planted holes: RMS / max [m]"), rows),
-            f"Tiling: overlap {fsr['overlap']} knot spans, seam bound {fsr['bound']}, per-worker memory bound "
-            f"{fsr['memory_bound_mb']:.0f} MB, tiles per worker {fsr['tiles_per_worker']}, driver peak "
-            f"{fsr['driver_peak_mb']:.0f} MB.",
-            f"Exactness: the window {ex['window'][0]} x {ex['window'][1]} ({100 * ex['holes']:.1f} % holes) "
-            "fitted whole "
-            f"and in tiles on the same cluster: max control-point difference {ex['max_diff']:.3g} = "
-            f"{ex['relative']:.2g} of the relief ({ex['relief']:.3g}); whole {ex['seconds_whole']:.1f} s, tiled "
-            f"{ex['seconds_tiled']:.1f} s.",
-            f"Scaling on a {sc['cells']:.3g}-cell slab: 1 worker {sc[1]['cells_per_s']:.3g} cells/s, 2 workers "
-            f"{sc[2]['cells_per_s']:.3g} cells/s ({sc[2]['cells_per_s'] / sc[1]['cells_per_s']:.2f}x).",
-            "```\n" + json.dumps(r, indent=1, default=str) + "\n```",
-        ],
-    )
+    ctx.section("12. One grid on a cluster", render(r))
