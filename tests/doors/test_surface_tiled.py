@@ -237,6 +237,11 @@ def test_a_mesh_above_the_limit_is_refused_saying_what_to_ask_for(files, tmp_pat
     assert not os.path.exists(tmp_path / "m.ply")
 
 
+def test_a_geotiff_without_tile_is_told_to_give_it(files, tmp_path, capsys):
+    rc, _, err = _run(["surface", files["tif"], "-o", tmp_path / "o.ply"], capsys)
+    _one_line(rc, err, "give --tile")
+
+
 def test_unknown_scheduler_address(files, tmp_path, capsys):
     pytest.importorskip("distributed")
     out = str(tmp_path / "o.npy")

@@ -398,6 +398,10 @@ def run_file(
         )
     if grid.get("scheduler"):
         raise FairsplineError("--scheduler runs the tiles of --tile on a cluster; give --tile too (or use batch)")
+    if os.path.splitext(os.fspath(input_path))[1].lower() in (".zarr", ".tif", ".tiff"):
+        raise FairsplineError(
+            f"{input_path}: a .zarr or GeoTIFF height field is fitted tile by tile; give --tile (e.g. --tile 2048)"
+        )
     if spline and filt.spline != "surface":
         raise FairsplineError(f"{filt.name} makes no spline surface to save; a spline file is for the surface filter")
     if spline:
