@@ -69,12 +69,15 @@ def planted_holes(n, share, seed=5):
     return holes
 
 
-def make_raster(folder, n, share=0.10, seed=12):
+def make_raster(folder, n, share=0.10, seed=12, reuse=False):
     """Write ``big.npy`` (float32, NaN holes) and ``big.tif`` (nodata -9999) of n x n cells; returns
     the paths, the hole mask and the waves (the truth)."""
     waves = _waves(seed)
     holes = planted_holes(n, share)
     npy = os.path.join(folder, "big.npy")
+    tif = os.path.join(folder, "big.tif")
+    if reuse and os.path.exists(npy) and os.path.exists(tif) and np.load(npy, mmap_mode="r").shape == (n, n):
+        return npy, tif, holes, waves  # written by an earlier run into this folder (the same seeds)
     z = np.lib.format.open_memmap(npy, mode="w+", dtype=np.float32, shape=(n, n))
     step = max(1, (1 << 22) // n)
     cols = np.arange(n)
@@ -311,7 +314,7 @@ def cluster_benchmark(
 
     try:
         t0 = time.perf_counter()
-        npy, tif, holes, waves = make_raster(folder, n)
+        npy, tif, holes, waves = make_raster(folder, n, reuse=not own)
         stage("raster", {"seconds": time.perf_counter() - t0, "hole_share": float(holes.mean())})
         res["hole_share"] = float(holes.mean())
         cluster = local_cluster(workers)
@@ -452,5 +455,7 @@ def bench_cluster(ctx):
     if ctx.quick:
         r = cluster_benchmark(n=600, tile=256, scaling_n=600, window=400)
     else:
-        r = cluster_benchmark(log=os.environ.get("FAIRSPLINE_CLUSTER_LOG"))
+        r = cluster_benchmark(
+            log=os.environ.get("FAIRSPLINE_CLUSTER_LOG"), folder=os.environ.get("FAIRSPLINE_CLUSTER_FOLDER")
+        )
     ctx.section("12. One grid on a cluster", render(r))

@@ -164,7 +164,10 @@ def _engine_grid(hf, scheduler, tile):
     if scheduler:
         import dask.array as da
 
-        return da.from_array(g, chunks=(tile, tile, 1), asarray=True, name=f"fairspline-grid-{hf.path}")
+        # chunks of 512: the engine reads bands of rows (the mask) and windows of tile + overlap, which
+        # chunks of a tile's size would read several times over (each chunk is read whole)
+        c = min(512, tile)
+        return da.from_array(g, chunks=(c, c, 1), asarray=True, name=f"fairspline-grid-{hf.path}")
     return g
 
 

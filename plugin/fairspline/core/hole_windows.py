@@ -57,11 +57,11 @@ def _pieces(mask):
     n, comp = connected_components(g, directed=False)
     lab = np.zeros(mask.shape, np.int64)
     lab.flat[cells] = comp + 1
-    i, j = np.divmod(cells, nv)
-    boxes = []
-    for k in range(n):
-        on = comp == k
-        boxes.append((slice(int(i[on].min()), int(i[on].max()) + 1), slice(int(j[on].min()), int(j[on].max()) + 1)))
+    from scipy.ndimage import find_objects
+
+    # one pass over the labels (a loop over the pieces, each comparing every cell, is quadratic: hours for
+    # the 10^4 holes of a 10^8-cell DEM)
+    boxes = [tuple(slice(int(s.start), int(s.stop)) for s in box) for box in find_objects(lab, max_label=n)]
     return lab, boxes
 
 
