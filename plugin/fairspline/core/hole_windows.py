@@ -57,12 +57,25 @@ def _pieces(mask):
     n, comp = connected_components(g, directed=False)
     lab = np.zeros(mask.shape, np.int64)
     lab.flat[cells] = comp + 1
-    from scipy.ndimage import find_objects
-
-    # one pass over the labels (a loop over the pieces, each comparing every cell, is quadratic: hours for
-    # the 10^4 holes of a 10^8-cell DEM)
-    boxes = [tuple(slice(int(s.start), int(s.stop)) for s in box) for box in find_objects(lab, max_label=n)]
+    i, j = np.divmod(cells, nv)
+    boxes = []
+    for k in range(n):
+        on = comp == k
+        boxes.append((slice(int(i[on].min()), int(i[on].max()) + 1), slice(int(j[on].min()), int(j[on].max()) + 1)))
     return lab, boxes
+
+
+# grids from this many cells up are labelled by scipy.ndimage (4 bytes a cell; its import time no longer
+# matters), smaller ones by the graph above (no ndimage import, but some 30 bytes a cell)
+_LARGE = 1 << 22
+
+
+def _pieces_ndimage(mask):
+    """:func:`_pieces` by scipy.ndimage.label and find_objects: the same labels (4-connected, raster order)."""
+    from scipy import ndimage
+
+    lab, _ = ndimage.label(mask)
+    return lab, ndimage.find_objects(lab)
 
 
 def hole_windows(known, margin=WINDOW_MARGIN, max_share=_MAX_SHARE):
@@ -90,7 +103,7 @@ def hole_windows(known, margin=WINDOW_MARGIN, max_share=_MAX_SHARE):
         return []
     # grown by ``margin`` in the max-norm (a separable filter: linear in the grid whatever the margin)
     grown = _grow(_grow(missing, margin, 0), margin, 1)
-    lab, boxes = _pieces(grown)
+    lab, boxes = _pieces(grown) if grown.size < _LARGE else _pieces_ndimage(grown)
     area = sum((s[0].stop - s[0].start) * (s[1].stop - s[1].start) for s in boxes)
     if area >= max_share * missing.size:
         return None
@@ -106,7 +119,25 @@ def hole_windows(known, margin=WINDOW_MARGIN, max_share=_MAX_SHARE):
 def window_fill(values, known, cells, degree, alpha, beta, energy):
     """The values (cells, dim) that the fair masked interpolation of one window (``values`` and ``known``
     of the window, :func:`~fairspline.core.solvers.solve_masked_grid`) gives its ``cells``: the fill of a
-    hole decided in its own window, the same whether the grid is fitted whole or by tiles."""
+    hole decided in its own window, the same whether the grid is fitted whole or by tiles.
+
+    Parameters
+    ----------
+    values : (nu, nv, dim) ndarray
+        The window's grid (only measured cells are read).
+    known : (nu, nv) bool ndarray
+        True where a cell of the window is measured.
+    cells : (nu, nv) bool ndarray
+        The missing cells this window decides.
+    degree, alpha, beta : (int, int), (float, float), (float, float)
+        The spline degrees and the energy's weights along u and v.
+    energy : str
+        A name of :data:`fairspline.core.energies.ENERGIES`.
+
+    Returns
+    -------
+    (cells.sum(), dim) ndarray
+    """
     from .bspline import UniformBSplineSurface
     from .solvers import solve_masked_grid
 
