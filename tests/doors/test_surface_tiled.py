@@ -335,13 +335,6 @@ def test_tile_store_keeps_tiles_of_one_plan_only(tmp_path):
     assert not os.path.exists(folder)
 
 
-def _engine_resumes():
-    import inspect
-
-    return {"store", "tile_progress"} <= set(inspect.signature(fs.interpolate_surface).parameters)
-
-
-@pytest.mark.skipif(not _engine_resumes(), reason="the engine's tiled fit takes no store= / tile_progress= yet")
 def test_an_interrupted_run_resumes_its_finished_tiles(files, whole, tmp_path):
     """A run killed after some tiles finished (SIGKILL: nothing of it is cleaned up) is resumed by the same
     command: it takes the finished tiles from the store beside the output and gives the whole fit."""
