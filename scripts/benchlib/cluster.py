@@ -447,8 +447,43 @@ def render(r):
             f"{one['cells_per_s']:.3g} cells/s ({one['seconds']:.0f} s), 2 workers {two['cells_per_s']:.3g} "
             f"cells/s ({two['seconds']:.0f} s): {two['cells_per_s'] / one['cells_per_s']:.2f}x."
         )
+    parts.append(moonshot(r))
     parts.append("```\n" + json.dumps(r, indent=1, default=str) + "\n```")
     return parts
+
+
+def moonshot(r, n=31_623, workers=16):
+    """The plan on paper for 10^9 cells (``n``^2) on ``workers`` workers, from the formulas and this run."""
+    fsr, ex = r.get("fairspline") or {}, r.get("exactness") or {}
+    tile = r["tile"]
+    k = -(-n // tile)
+    peaks = list((fsr.get("worker_peak_mb") or {}).values())
+    measured = f"{max(peaks):.0f} MB measured at 10^8" if peaks else "not measured in this run"
+    rate = None
+    if fsr.get("seconds") and fsr.get("tiles_per_worker"):
+        rate = r["n"] ** 2 / fsr["seconds"] / max(1, len(fsr["tiles_per_worker"]))  # cells/s per worker, all in
+    hours = f"about {n * n / (rate * workers) / 3600:.1f} h" if rate else "not estimated"
+    bound = fsr.get("bound") or ["?"]
+    rel = ex.get("relative")
+    return (
+        f"**Moonshot, 10^9 cells ({n:,}^2) on {workers} workers (a plan on paper).**  Tiles of {tile}: {k} x {k} = "
+        f"{k * k} tiles, {k * k / workers:.0f} per worker.  *Memory per worker* does not grow with the grid: a "
+        f"window is the tile plus the overlap ({fsr.get('overlap', '?')} spans a side), so the formula's bound is "
+        f"the one of this run, {fsr.get('memory_bound_mb', float('nan')):.0f} MB ({measured}); 2 GB workers "
+        "hold it with two windows queued.  *The driver* holds the mask (1 byte a cell: 1 GB) and, while the holes "
+        "are planned, scipy.ndimage's labels (4 bytes a cell: 4 GB); the control net (31,625^2 x 8 bytes = 8 GB) is "
+        "assembled in a memory map on disk (`surface --tile` does so above 1 GB) and the height field (float32: "
+        "4 GB) is written block by block: a driver of 8 GB RAM and 16 GB of disk.  The input must be readable "
+        "under one path by every worker (a shared file system), as for `batch`.  *Time*: at this run's "
+        f"throughput per worker ({rate or float('nan'):.3g} cells/s, start-up, holes and I/O included, on shared "
+        f"cores) {workers} workers take {hours}, if the tiles scale as the 1-to-2-worker measurement above says; "
+        "the driver's serial part (reading the mask, planning the holes) grows with the cells and is the first "
+        "to limit the scaling.  *Seam error*: the overlap is chosen from the influence's decay per knot span, "
+        "which depends on the degree, alpha, beta and lambda but not on the grid's size, so the bound rho^M = "
+        f"{bound[0] if not isinstance(bound[0], float) else format(bound[0], '.2g')} of the relief holds at 10^9 as "
+        "at 10^8; measured here: "
+        + (f"{rel:.2g} of the relief on the sub-window." if rel is not None else "not reached in this run.")
+    )
 
 
 def bench_cluster(ctx):
