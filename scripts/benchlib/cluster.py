@@ -180,8 +180,15 @@ def _env():
 
 
 def local_cluster(workers, memory="2GB"):
+    """``workers`` worker processes of one thread and ``memory`` each on 127.0.0.1.  The memory limit is the
+    one Dask enforces by restarting a worker at 95 % of it; the pause at 80 % is off, and glibc returns freed
+    memory to the system at once (MALLOC_TRIM_THRESHOLD_), because a worker whose heap keeps freed pages stays
+    above the pause line with no task running and the run stalls (seen with tiles of 2048 at 1.5 GB)."""
+    import dask
     import distributed
 
+    os.environ["MALLOC_TRIM_THRESHOLD_"] = "65536"  # the nannies' workers inherit it
+    dask.config.set({"distributed.worker.memory.pause": False})
     return distributed.LocalCluster(
         n_workers=workers,
         threads_per_worker=1,
@@ -294,7 +301,7 @@ def subwindow_exactness(npy, size, tile, client):
 
 # ------------------------------------------------------------------------------------------------ the workload
 def cluster_benchmark(
-    n=10_000, tile=2048, scaling_n=5000, window=3000, workers=2, gmt_timeout=900.0, folder=None, log=None
+    n=10_000, tile=1024, scaling_n=2500, window=3000, workers=2, gmt_timeout=300.0, folder=None, log=None
 ):
     """Everything section 12 reports, as a dict (see the module docstring).  The stages run in the order
     raster, fairspline on ``workers`` workers, GDAL, the sub-window's exactness, the scaling from 1 to
