@@ -308,6 +308,7 @@ def interpolate_surface(
     client=None,
     overlap=None,
     out=None,
+    progress=None,
 ):
     r"""Fair tensor-product interpolation of a grid with additional rows/columns (paper eq. 18-24).
 
@@ -366,6 +367,8 @@ def interpolate_surface(
     out : callable, optional
         ``out(shape, dtype)`` returns the array (e.g. a memory map) in which a tiled fit assembles its
         control net.
+    progress : callable, optional
+        ``progress(done, total)``, called in this process as each tile of a tiled fit is assembled.
 
     Returns
     -------
@@ -414,6 +417,7 @@ def interpolate_surface(
             client,
             overlap,
             out,
+            progress,
             None,
             0.0,
             alpha,
@@ -493,6 +497,7 @@ def approximate_surface(
     client=None,
     overlap=None,
     out=None,
+    progress=None,
 ):
     r"""Fair least-squares tensor-product approximation with additional data points.
 
@@ -546,7 +551,7 @@ def approximate_surface(
         As above.
     robust : bool
         Reject and fill the outliers of a smoothed fit (see above).
-    tile, client, overlap, out
+    tile, client, overlap, out, progress
         Fit tile by tile, as for :func:`interpolate_surface`; needs ``segments`` and a numeric
         ``smoothing`` (lambda, or the paper's least squares), and ``robust=False``.
 
@@ -602,6 +607,7 @@ def approximate_surface(
             client,
             overlap,
             out,
+            progress,
             segments,
             lam,
             alpha,
@@ -891,7 +897,22 @@ def _least_segments_search(fit, hi, full, tol, tolerance):
 
 
 def _tiled(
-    grid, mask, mode, tile, client, overlap, out, segments, lam, alpha, beta, parameterization, adp, energy, degree
+    grid,
+    mask,
+    mode,
+    tile,
+    client,
+    overlap,
+    out,
+    progress,
+    segments,
+    lam,
+    alpha,
+    beta,
+    parameterization,
+    adp,
+    energy,
+    degree,
 ):
     """The tiled fit (:mod:`fairspline.core.tiles`) behind ``tile=``: the global choices checked here, once."""
     from .tiles import fit_tiled
@@ -955,7 +976,9 @@ def _tiled(
         degree=d,
         energy=energy,
         overlap=overlap,
+        progress=progress,
         out=out,
+        reach=_FILL_REACH,
     )
     surface = UniformBSplineSurface(V, d)
     rms = float(np.sqrt(ss / max(count - 1, 1)))
