@@ -106,7 +106,25 @@ def hole_windows(known, margin=WINDOW_MARGIN, max_share=_MAX_SHARE):
 def window_fill(values, known, cells, degree, alpha, beta, energy):
     """The values (cells, dim) that the fair masked interpolation of one window (``values`` and ``known``
     of the window, :func:`~fairspline.core.solvers.solve_masked_grid`) gives its ``cells``: the fill of a
-    hole decided in its own window, the same whether the grid is fitted whole or by tiles."""
+    hole decided in its own window, the same whether the grid is fitted whole or by tiles.
+
+    Parameters
+    ----------
+    values : (nu, nv, dim) ndarray
+        The window's grid (only measured cells are read).
+    known : (nu, nv) bool ndarray
+        True where a cell of the window is measured.
+    cells : (nu, nv) bool ndarray
+        The missing cells this window decides.
+    degree, alpha, beta : (int, int), (float, float), (float, float)
+        The spline degrees and the energy's weights along u and v.
+    energy : str
+        A name of :data:`fairspline.core.energies.ENERGIES`.
+
+    Returns
+    -------
+    (cells.sum(), dim) ndarray
+    """
     from .bspline import UniformBSplineSurface
     from .solvers import solve_masked_grid
 

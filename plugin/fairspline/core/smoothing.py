@@ -269,7 +269,22 @@ class PenalizedGrid:
 
 def penalty_basis(energy, segments, degree, alpha, beta):
     """The 1-D matrices whose eigenvectors precondition the penalised grid system: the product
-    functional's own factors (exact), else each direction's bending (or stretching) matrix."""
+    functional's own factors (exact), else each direction's bending (or stretching) matrix.
+
+    Parameters
+    ----------
+    energy : str
+        A name of :data:`fairspline.core.energies.ENERGIES`.
+    segments, degree : (int, int)
+        Knot spans and degrees along u and v.
+    alpha, beta : (float, float)
+        The energy's weights along u and v.
+
+    Returns
+    -------
+    (M_u, M_v)
+        Sparse 1-D matrices for :class:`PenalizedGrid`'s ``basis``.
+    """
     from .energies import grid_energy_terms
 
     if energy == "paper":

@@ -155,8 +155,26 @@ def overlap_for(mode, degree, alpha, beta, lam=0.0, density=1.0, eps=EPS, other_
 
 
 def plan_axis(n_ctrl, L, tile_spans, M):
-    """Tiles along one axis: [(own controls (a, b), window spans (k0, k1))], the owns partitioning the
-    ``n_ctrl`` = L + p control points, each window reaching ``M`` spans beyond its own (clipped to [0, L])."""
+    """Tiles along one axis: the owns partition the ``n_ctrl`` = L + p control points, each window
+    reaching ``M`` spans beyond its own (clipped to [0, L]); a last tile under a quarter of the others is
+    merged into its neighbour.
+
+    Parameters
+    ----------
+    n_ctrl : int
+        Control points along the axis (L + p).
+    L : int
+        Knot spans along the axis.
+    tile_spans : int
+        Control points each tile owns (the last one: the rest).
+    M : int
+        The overlap in knot spans.
+
+    Returns
+    -------
+    list of ((a, b), (k0, k1))
+        Own control points [a, b) and window spans [k0, k1).
+    """
     tile_spans = max(1, int(tile_spans))
     edges = list(range(0, L, tile_spans)) + [n_ctrl]
     if len(edges) > 2 and n_ctrl - edges[-2] < max(1, tile_spans // 4):  # no sliver at the edge
@@ -173,8 +191,23 @@ def _cells(L, N, k0, k1):
 
 
 def memory_bound(window_cells, ctrl, dim=3, mode="approximate"):
-    """Bytes one tile task holds at its peak (see the module's notes): ``window_cells`` the largest window
-    (cells), ``ctrl`` = (n_u, n_v) its control points."""
+    """Bytes one tile task holds at its peak (see the module's notes).
+
+    Parameters
+    ----------
+    window_cells : int
+        Cells of the largest window.
+    ctrl : (int, int)
+        Its control points (n_u, n_v).
+    dim : int
+        Coordinates per cell.
+    mode : {"approximate", "interpolate"}
+
+    Returns
+    -------
+    int
+        Bytes, the worker's base (Python and its libraries) included.
+    """
     nu, nv = ctrl
     cg, cn = (6, 8) if mode == "approximate" else (6, 2)
     dense = 16 * (nu * nu + nv * nv) if mode == "approximate" else 8 * (nu * nu + nv * nv)
@@ -182,8 +215,20 @@ def memory_bound(window_cells, ctrl, dim=3, mode="approximate"):
 
 
 def iter_grid_values(sfit, rows=1024):
-    """The fitted surface at the grid's cells, ``rows`` grid rows at a time: yields (row slice, values
-    (rows, nv, dim)), equal to ``sfit.surface(*sfit.parameters)`` on those rows, in bounded memory."""
+    """The fitted surface at the grid's cells, ``rows`` grid rows at a time, in bounded memory.
+
+    Parameters
+    ----------
+    sfit : SurfaceFit
+        A surface fit (tiled or not).
+    rows : int
+        Grid rows per block.
+
+    Yields
+    ------
+    (slice, (rows, nv, dim) ndarray)
+        The block's rows and the surface there: ``sfit.surface(*sfit.parameters)`` on those rows.
+    """
     u, v = sfit.parameters
     for i in range(0, u.size, int(rows)):
         s = slice(i, min(i + int(rows), u.size))
@@ -455,7 +500,37 @@ def fit_tiled(
     reach=8,
 ):
     """The tiled fit (see the module's notes); the public doors are ``interpolate_surface`` and
-    ``approximate_surface`` with ``tile=``.  Returns (V, parameters, (ss, count), energy, filled, report)."""
+    ``approximate_surface`` with ``tile=``, which check the options first.
+
+    Parameters
+    ----------
+    grid, mask
+        The grid (array, memory map or dask array) and its mask (or None: the finite cells).
+    mode : {"interpolate", "approximate"}
+    tile : int or (int, int)
+        Tile size in grid cells.
+    client
+        None, or an executor with ``submit()`` (a dask Client).
+    segments : (int, int) or None
+        The global segments (approximation; interpolation: the cells' joints).
+    lam : float
+        The global lambda.
+    alpha, beta, degree : pairs
+        The energy's weights and the degrees along u and v.
+    energy : str
+    overlap : int or (int, int), optional
+        Knot spans; None: :func:`overlap_for`.
+    out : callable, optional
+        ``out(shape, dtype)``: the array the net is assembled in.
+    progress : callable, optional
+        ``progress(done, total)`` per tile assembled.
+    reach : int
+        The lattice fill's reach (approximation).
+
+    Returns
+    -------
+    (V, (t_u, t_v), (ss, count), energy, filled, report)
+    """
     shape = tuple(grid.shape)
     if len(shape) != 3 or shape[2] < 1:
         raise FairsplineError(f"grid has shape {shape}; give an (nu, nv, dim) array, e.g. (rows, cols, 3)")
