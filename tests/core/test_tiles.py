@@ -146,13 +146,28 @@ def test_memmap_and_dask_array_inputs(tmp_path):
     assert np.array_equal(np.load(net), ref.surface.coefficients)
 
 
+def test_a_tolerance_chooses_segments_and_lambda_once_from_a_sample_of_tiles():
+    g, m, relief = _grid(240, 220)  # noise 0.05 planted everywhere
+    f = fs.approximate_surface(g, mask=m, tolerance=0.05, robust=False, adp=False, tile=100)
+    sample = f.tiling["sample"]
+    assert len(sample) == 4 and all(abs(s["rms_error"] - 0.05) < 1e-3 for s in sample)
+    assert f.smoothing == np.median([s["lambda"] for s in sample])
+    dens = np.median([s["segments"][0] / 99 for s in sample])
+    assert f.segments[0] == round(dens * 239)
+    assert f.tolerance == 0.05 and abs(f.rms_error - 0.05) < 0.1 * 0.05  # the whole grid meets it to 10 %
+    whole = fs.approximate_surface(g, mask=m, segments=f.segments, smoothing=f.smoothing, robust=False, adp=False)
+    assert _diff(f, whole, relief) < 1e-6  # one global choice: the tiles are the single-domain fit
+
+
 def test_refusals_say_what_to_use():
     g, m, _ = _grid(80, 70)
     kw = dict(mask=m, tile=30)
     with pytest.raises(FairsplineError, match="alpha='auto'"):
         fs.interpolate_surface(g, alpha="auto", **kw)
-    with pytest.raises(FairsplineError, match="segments=.*smoothing=lambda"):
-        fs.approximate_surface(g, tolerance=0.1, **kw)
+    with pytest.raises(FairsplineError, match="smoothing='auto'"):
+        fs.approximate_surface(g, tolerance=0.1, smoothing="paper", robust=False, **kw)
+    with pytest.raises(FairsplineError, match="exactly one of"):
+        fs.approximate_surface(g, robust=False, **kw)
     with pytest.raises(FairsplineError, match="robust=False"):
         fs.approximate_surface(g, segments=(30, 30), smoothing=1.0, **kw)
     with pytest.raises(FairsplineError, match="tile size"):

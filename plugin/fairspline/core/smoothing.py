@@ -214,9 +214,13 @@ class PenalizedGrid:
         z = precond(r)
         p = z.copy()
         rz = dot(r, z)
-        nb = np.sqrt(dot(b, b)) or 1.0
+        # converged when every coordinate is, each against its own right-hand side: a DEM's x and y (large,
+        # planar) would otherwise hide the residual of z, whose relief is what the fit is judged by
+        per = lambda x: np.sqrt(np.einsum("kij,kij->k", x, x))
+        nb = per(b)
+        nb[nb == 0] = 1.0
         it = 0
-        while np.sqrt(dot(r, r)) > rtol * nb and it < maxiter:
+        while float((per(r) / nb).max()) > rtol and it < maxiter:
             Ap, _ = self._apply(p, lam)
             a = rz / dot(p, Ap)
             x += a * p

@@ -587,18 +587,24 @@ def approximate_surface(
     check = check_smoothing(smoothing)
     paper = check == "paper" or (check == "auto" and segments is not None)
     if tile is not None:
-        if tolerance is not None or segments is None:
+        if (segments is None) == (tolerance is None):
             raise FairsplineError(
-                "a tiled approximation needs segments=(Lu, Lv) and smoothing=lambda chosen for the whole grid "
-                "(tolerance= would choose them from every cell at once); take them from an untiled fit of a "
-                "part of the grid, scaling the segments with the grid's size"
+                "give exactly one of segments=(Lu, Lv) or tolerance= (a bound on the RMS error, or 'auto')"
+            )
+        if tolerance is not None and check != "auto":
+            raise FairsplineError(
+                f"a tiled fit to a tolerance chooses lambda and the segments from a sample of tiles "
+                f"(smoothing='auto'); smoothing={smoothing!r} would search the segments over the whole grid: "
+                f"give smoothing='auto', or segments= with this smoothing"
             )
         if robust and not paper:
             raise FairsplineError(
                 "robust=True rejects outliers by refitting the whole grid; with tile= give robust=False "
                 "(and mark known outliers False in the mask)"
             )
-        lam = 0.0 if paper else float(check)
+        lam = 0.0 if paper else None if tolerance is not None else float(check)
+        if tolerance is not None:
+            segments = ("tolerance", tolerance, max_segments)
         return _tiled(
             grid,
             mask,
@@ -954,6 +960,10 @@ def _tiled(
                 f"adp=False (or parameterization='uniform'), or tile=None"
             )
     segs = None
+    extra = {}
+    if mode == "approximate" and lam is None:  # to a tolerance: the segments and lambda from a sample of tiles
+        _, tolerance, max_segments = segments
+        segments, lam, extra = _sampled_choice(grid, mask, tile, tolerance, max_segments, a, b, energy, d)
     if mode == "approximate":
         hi = (nu - d[0], nv - d[1]) if lam == 0 else (nu - 1, nv - 1)
         segs = (segments, segments) if np.ndim(segments) == 0 else tuple(segments)
@@ -980,6 +990,8 @@ def _tiled(
         out=out,
         reach=_FILL_REACH,
     )
+    if extra:
+        report["sample"] = extra.pop("sample")
     surface = UniformBSplineSurface(V, d)
     rms = float(np.sqrt(ss / max(count - 1, 1)))
     if not (np.isfinite(rms) and np.isfinite(e)):
@@ -997,4 +1009,64 @@ def _tiled(
         energy,
         smoothing=float(lam),
         tiling=report,
+        **extra,
     )
+
+
+def _sampled_choice(grid, mask, tile, tolerance, max_segments, alpha, beta, energy, degree):
+    """The segments and lambda of a tiled fit to a tolerance, chosen once for the whole grid: the
+    single-domain fit to the tolerance (smoothing 'auto', no ADP) of up to four sample windows of one tile
+    each, at the centres of the grid's quadrants (its centre along an axis shorter than two tiles); the
+    segments are the windows' median knot density scaled to the grid, lambda the windows' median (lambda
+    weighs the energy per data point, the same at the same density).  Returns (segments, lambda, extra)."""
+    nu, nv = grid.shape[:2]
+    T = (tile, tile) if np.ndim(tile) == 0 else tuple(tile)
+    w = (min(int(T[0]), nu), min(int(T[1]), nv))
+
+    def starts(n, k):
+        pos = [(n - k) // 2] if n < 2 * k else [n // 4 - k // 2, (3 * n) // 4 - k // 2]
+        return sorted({min(max(0, p), n - k) for p in pos})
+
+    samples = []
+    for i in starts(nu, w[0]):
+        for j in starts(nv, w[1]):
+            box = (slice(i, i + w[0]), slice(j, j + w[1]))
+            gw = np.asarray(grid[box], float)
+            mw = np.isfinite(gw).all(axis=2) if mask is None else np.asarray(mask[box], bool)
+            if mw.sum() < 16 * max(degree) ** 2:
+                continue
+            f = _approximate_surface(
+                gw,
+                mask=mw,
+                segments=None,
+                tolerance=tolerance,
+                alpha=alpha,
+                beta=beta,
+                parameterization="uniform",
+                adp=False,
+                energy=energy,
+                degree=degree,
+                max_segments=max_segments,
+                smoothing="auto",
+            )
+            samples.append(
+                {
+                    "box": (i, j, w[0], w[1]),
+                    "segments": f.segments,
+                    "lambda": f.smoothing,
+                    "tolerance": f.tolerance,
+                    "rms_error": f.rms_error,
+                    "noise": f.noise,
+                }
+            )
+    if not samples:
+        raise FairsplineError(
+            f"no tile-sized sample window of the grid holds enough measured cells to choose the segments and "
+            f"lambda for tolerance={tolerance!r}; give segments= and smoothing= instead"
+        )
+    dens = [np.median([s["segments"][k] / (w[k] - 1) for s in samples]) for k in (0, 1)]
+    segs = tuple(int(min(max(1, round(dk * (n - 1))), n - 1)) for dk, n in zip(dens, (nu, nv)))
+    lam = float(np.median([s["lambda"] for s in samples]))
+    tol = float(np.median([s["tolerance"] for s in samples]))
+    noise = [s["noise"] for s in samples if s["noise"] is not None]
+    return segs, lam, {"sample": samples, "tolerance": tol, "noise": float(np.median(noise)) if noise else None}
