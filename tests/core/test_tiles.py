@@ -293,3 +293,13 @@ def test_exact_on_3000_squared_with_holes_on_two_workers(cluster):
     )
     assert err < 1e-5
     assert peak < 1 << 30
+
+
+def test_large_grids_label_their_holes_like_small_ones():
+    from fairspline.core import hole_windows as hw
+
+    m = np.random.default_rng(0).random((700, 900)) > 0.002
+    grown = hw._grow(hw._grow(~m, 10, 0), 10, 1)
+    lab, boxes = hw._pieces(grown)
+    lab2, boxes2 = hw._pieces_ndimage(grown)
+    assert len(boxes) > 50 and np.array_equal(lab, lab2) and boxes == boxes2

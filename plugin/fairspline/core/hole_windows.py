@@ -65,6 +65,19 @@ def _pieces(mask):
     return lab, boxes
 
 
+# grids from this many cells up are labelled by scipy.ndimage (4 bytes a cell; its import time no longer
+# matters), smaller ones by the graph above (no ndimage import, but some 30 bytes a cell)
+_LARGE = 1 << 22
+
+
+def _pieces_ndimage(mask):
+    """:func:`_pieces` by scipy.ndimage.label and find_objects: the same labels (4-connected, raster order)."""
+    from scipy import ndimage
+
+    lab, _ = ndimage.label(mask)
+    return lab, ndimage.find_objects(lab)
+
+
 def hole_windows(known, margin=WINDOW_MARGIN, max_share=_MAX_SHARE):
     """Windows that fill the missing cells of ``known`` (nu, nv) locally, or None where the global solve
     should be used.
@@ -90,7 +103,7 @@ def hole_windows(known, margin=WINDOW_MARGIN, max_share=_MAX_SHARE):
         return []
     # grown by ``margin`` in the max-norm (a separable filter: linear in the grid whatever the margin)
     grown = _grow(_grow(missing, margin, 0), margin, 1)
-    lab, boxes = _pieces(grown)
+    lab, boxes = _pieces(grown) if grown.size < _LARGE else _pieces_ndimage(grown)
     area = sum((s[0].stop - s[0].start) * (s[1].stop - s[1].start) for s in boxes)
     if area >= max_share * missing.size:
         return None
