@@ -6,7 +6,6 @@ holes across tile boundaries; unequal edge tiles; memory maps and dask arrays; a
 
 import os
 import signal
-import threading
 import time
 
 import numpy as np
@@ -265,7 +264,7 @@ def test_a_thread_pool_executor_is_a_client_too():
     with ThreadPoolExecutor(2) as ex:
         pooled = fs.approximate_surface(g, client=ex, **kw)
     assert _diff(pooled, fs.approximate_surface(g, **kw), relief) < 1e-10
-    assert threading.active_count() >= 1
+    assert pooled.tiling["executor"] == "ThreadPoolExecutor" and pooled.tiling["retries"] == 0
 
 
 @pytest.mark.slow

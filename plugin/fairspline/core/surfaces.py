@@ -276,7 +276,8 @@ def _rms(grid, mask, complete, surface, u, v, m, sums=None):
     return float(np.sqrt(ss / max(m - 1, 1)))
 
 
-def _common(grid, mask, alpha, beta, parameterization, energy, degree, approximate):
+def _options(alpha, beta, parameterization, energy, degree):
+    """The checked (alpha, beta, degree) pairs of a surface fit."""
     degs = tuple(degree) if np.ndim(degree) else (degree, degree)
     if len(degs) != 2:
         raise FairsplineError(f"degree={degree!r}: give one integer or a (u, v) pair, from 2 to 5 (3 = cubic)")
@@ -289,8 +290,13 @@ def _common(grid, mask, alpha, beta, parameterization, energy, degree, approxima
     check_weights(av, bv, "along v: ")
     check_method(parameterization)
     check_energy(energy)
-    g, m = _check_grid(grid, mask, max(pu, pv) + 1 if approximate else 2)
-    return g, m, (au, av), (bu, bv), (pu, pv)
+    return (au, av), (bu, bv), (pu, pv)
+
+
+def _common(grid, mask, alpha, beta, parameterization, energy, degree, approximate):
+    a, b, d = _options(alpha, beta, parameterization, energy, degree)
+    g, m = _check_grid(grid, mask, max(d) + 1 if approximate else 2)
+    return g, m, a, b, d
 
 
 def interpolate_surface(
@@ -409,15 +415,12 @@ def interpolate_surface(
             )
         if not local:
             raise FairsplineError("a tiled fit decides each hole in its own window: give local=True with tile=")
+        opts = dict(tile=tile, client=client, overlap=overlap, out=out, progress=progress)
         return _tiled(
             grid,
             mask,
             "interpolate",
-            tile,
-            client,
-            overlap,
-            out,
-            progress,
+            opts,
             None,
             0.0,
             alpha,
@@ -605,15 +608,12 @@ def approximate_surface(
         lam = 0.0 if paper else None if tolerance is not None else float(check)
         if tolerance is not None:
             segments = ("tolerance", tolerance, max_segments)
+        opts = dict(tile=tile, client=client, overlap=overlap, out=out, progress=progress)
         return _tiled(
             grid,
             mask,
             "approximate",
-            tile,
-            client,
-            overlap,
-            out,
-            progress,
+            opts,
             segments,
             lam,
             alpha,
@@ -906,11 +906,7 @@ def _tiled(
     grid,
     mask,
     mode,
-    tile,
-    client,
-    overlap,
-    out,
-    progress,
+    opts,
     segments,
     lam,
     alpha,
@@ -920,20 +916,11 @@ def _tiled(
     energy,
     degree,
 ):
-    """The tiled fit (:mod:`fairspline.core.tiles`) behind ``tile=``: the global choices checked here, once."""
+    """The tiled fit (:mod:`fairspline.core.tiles`) behind ``tile=``: the global choices checked here, once;
+    ``opts`` the tiling's own keywords (tile, client, overlap, out, progress)."""
     from .tiles import fit_tiled
 
-    degs = tuple(degree) if np.ndim(degree) else (degree, degree)
-    if len(degs) != 2:
-        raise FairsplineError(f"degree={degree!r}: give one integer or a (u, v) pair, from 2 to 5 (3 = cubic)")
-    d = tuple(
-        check_degree(int(x) if isinstance(x, (float, np.floating)) and float(x).is_integer() else x) for x in degs
-    )
-    a, b = _pair(alpha, "alpha"), _pair(beta, "beta")
-    check_weights(a[0], b[0], "along u: ")
-    check_weights(a[1], b[1], "along v: ")
-    check_method(parameterization)
-    check_energy(energy)
+    a, b, d = _options(alpha, beta, parameterization, energy, degree)
     rule = check_adp(adp)
     if not hasattr(grid, "shape") or len(grid.shape) != 3:
         grid = np.asarray(grid, dtype=float)
@@ -963,7 +950,7 @@ def _tiled(
     extra = {}
     if mode == "approximate" and lam is None:  # to a tolerance: the segments and lambda from a sample of tiles
         _, tolerance, max_segments = segments
-        segments, lam, extra = _sampled_choice(grid, mask, tile, tolerance, max_segments, a, b, energy, d)
+        segments, lam, extra = _sampled_choice(grid, mask, opts["tile"], tolerance, max_segments, a, b, energy, d)
     if mode == "approximate":
         hi = (nu - d[0], nv - d[1]) if lam == 0 else (nu - 1, nv - 1)
         segs = (segments, segments) if np.ndim(segments) == 0 else tuple(segments)
@@ -977,18 +964,14 @@ def _tiled(
         grid,
         mask,
         mode=mode,
-        tile=tile,
-        client=client,
         segments=segs,
         lam=lam,
         alpha=a,
         beta=b,
         degree=d,
         energy=energy,
-        overlap=overlap,
-        progress=progress,
-        out=out,
         reach=_FILL_REACH,
+        **opts,
     )
     if extra:
         report["sample"] = extra.pop("sample")
