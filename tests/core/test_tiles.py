@@ -226,6 +226,12 @@ def test_on_a_dask_cluster_equals_in_process_and_runs_on_the_workers(cluster):
     assert _diff(there, whole, relief) < 1e-5
     ti = fs.interpolate_surface(g, mask=m, adp=False, tile=100, client=cluster)
     assert _diff(ti, fs.interpolate_surface(g, mask=m, adp=False), relief) < 1e-9
+    # a dask array on a dask client: each window computed on the cluster and handed to its task as a future
+    da = pytest.importorskip("dask.array")
+    lazy = fs.approximate_surface(
+        da.from_array(g, chunks=(64, 64, 3)), client=cluster, **{**kw, "mask": da.from_array(m, chunks=(64, 64))}
+    )
+    assert _diff(lazy, here, relief) < 1e-10 and len(lazy.tiling["workers"]) == 2
 
 
 def test_a_worker_killed_mid_run_is_replaced_and_its_tile_recomputed(cluster):
