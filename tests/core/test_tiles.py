@@ -251,7 +251,7 @@ def test_a_worker_killed_mid_run_is_replaced_and_its_tile_recomputed(cluster):
                 killed.append((addr, pid, len(tasks)))
                 return
 
-    there = fs.approximate_surface(g, client=cluster, progress=kill_one_busy_worker, **kw)
+    there = fs.approximate_surface(g, client=cluster, tile_progress=kill_one_busy_worker, **kw)
     assert killed and killed[0][2] >= 1, "no worker was busy when one was to be killed"
     assert _diff(there, here, relief) < 1e-10
     assert there.tiling["tiles"][0] * there.tiling["tiles"][1] == sum(there.tiling["workers"].values())
@@ -260,6 +260,28 @@ def test_a_worker_killed_mid_run_is_replaced_and_its_tile_recomputed(cluster):
     while len(cluster.scheduler_info()["workers"]) < 2 and time.time() < deadline:
         time.sleep(0.5)
     assert killed[0][1] not in _worker_pids(cluster)
+
+
+def test_a_store_resumes_finished_tiles():
+    g, m, relief = _grid(150, 130)
+    kw = dict(mask=m, segments=(70, 60), smoothing=1.0, robust=False, adp=False, tile=40)
+    store, seen = {}, []
+
+    def stop_after_three(done, total):
+        seen.append((done, total))
+        if done == 3:
+            raise KeyboardInterrupt  # an interrupted run: three tiles finished
+
+    with pytest.raises(KeyboardInterrupt):
+        fs.approximate_surface(g, store=store, tile_progress=stop_after_three, **kw)
+    total = seen[-1][1]
+    assert len(store) == 3 and seen[-1][0] == 3 and total > 3
+    solved = []
+    again = fs.approximate_surface(g, store=store, tile_progress=lambda d, t: solved.append(d), **kw)
+    assert again.tiling["resumed"] == 3 and sum(again.tiling["workers"].values()) == total - 3
+    assert solved[-1] == total and len(store) == total
+    fresh = fs.approximate_surface(g, **kw)
+    assert _diff(again, fresh, relief) == 0.0 and again.rms_error == pytest.approx(fresh.rms_error, rel=1e-12)
 
 
 def test_a_thread_pool_executor_is_a_client_too():

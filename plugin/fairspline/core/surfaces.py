@@ -314,7 +314,8 @@ def interpolate_surface(
     client=None,
     overlap=None,
     out=None,
-    progress=None,
+    tile_progress=None,
+    store=None,
 ):
     r"""Fair tensor-product interpolation of a grid with additional rows/columns (paper eq. 18-24).
 
@@ -373,8 +374,12 @@ def interpolate_surface(
     out : callable, optional
         ``out(shape, dtype)`` returns the array (e.g. a memory map) in which a tiled fit assembles its
         control net.
-    progress : callable, optional
-        ``progress(done, total)``, called in this process as each tile of a tiled fit is assembled.
+    tile_progress : callable, optional
+        ``tile_progress(done, total)``, called in this process as each tile of a tiled fit is assembled.
+    store : MutableMapping, optional
+        Finished tiles of a tiled fit by key (resume): a tile found there is not solved again, and each
+        tile solved is put there (a dict of its own control points and its shares of the residual and
+        energy); ``fit.tiling["resumed"]`` counts the tiles taken from it.
 
     Returns
     -------
@@ -415,7 +420,7 @@ def interpolate_surface(
             )
         if not local:
             raise FairsplineError("a tiled fit decides each hole in its own window: give local=True with tile=")
-        opts = dict(tile=tile, client=client, overlap=overlap, out=out, progress=progress)
+        opts = dict(tile=tile, client=client, overlap=overlap, out=out, progress=tile_progress, store=store)
         return _tiled(
             grid,
             mask,
@@ -500,7 +505,8 @@ def approximate_surface(
     client=None,
     overlap=None,
     out=None,
-    progress=None,
+    tile_progress=None,
+    store=None,
 ):
     r"""Fair least-squares tensor-product approximation with additional data points.
 
@@ -554,7 +560,7 @@ def approximate_surface(
         As above.
     robust : bool
         Reject and fill the outliers of a smoothed fit (see above).
-    tile, client, overlap, out, progress
+    tile, client, overlap, out, tile_progress, store
         Fit tile by tile, as for :func:`interpolate_surface`; needs ``segments`` and a numeric
         ``smoothing`` (lambda, or the paper's least squares), and ``robust=False``.
 
@@ -608,7 +614,7 @@ def approximate_surface(
         lam = 0.0 if paper else None if tolerance is not None else float(check)
         if tolerance is not None:
             segments = ("tolerance", tolerance, max_segments)
-        opts = dict(tile=tile, client=client, overlap=overlap, out=out, progress=progress)
+        opts = dict(tile=tile, client=client, overlap=overlap, out=out, progress=tile_progress, store=store)
         return _tiled(
             grid,
             mask,
@@ -917,7 +923,7 @@ def _tiled(
     degree,
 ):
     """The tiled fit (:mod:`fairspline.core.tiles`) behind ``tile=``: the global choices checked here, once;
-    ``opts`` the tiling's own keywords (tile, client, overlap, out, progress)."""
+    ``opts`` the tiling's own keywords (tile, client, overlap, out, progress, store)."""
     from .tiles import fit_tiled
 
     a, b, d = _options(alpha, beta, parameterization, energy, degree)

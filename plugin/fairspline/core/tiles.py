@@ -498,6 +498,7 @@ def fit_tiled(
     out=None,
     progress=None,
     reach=8,
+    store=None,
 ):
     """The tiled fit (see the module's notes); the public doors are ``interpolate_surface`` and
     ``approximate_surface`` with ``tile=``, which check the options first.
@@ -526,6 +527,10 @@ def fit_tiled(
         ``progress(done, total)`` per tile assembled.
     reach : int
         The lattice fill's reach (approximation).
+    store : MutableMapping, optional
+        Finished tiles by key ``"a-b_c-d"`` (own control points [a, b) x [c, d)): taken from it instead
+        of solved, and each solved tile put there as {"mine", "ss", "count", "energy"}.  The caller keeps
+        it to one plan (grid, tile and fit options).
 
     Returns
     -------
@@ -575,20 +580,37 @@ def fit_tiled(
     workers, peaks = {}, {}
     biggest = 0
 
+    resumed = 0
+
+    def key_of(own_u, own_v):
+        return f"{own_u[0]}-{own_u[1]}_{own_v[0]}-{own_v[1]}"
+
     def collect(item):
         nonlocal ss, count, energy_sum, done
         (own_u, own_v), fut = item
-        mine, s, c, e, who, peak = fut.result()
+        if isinstance(fut, dict):  # taken from the store
+            mine, s, c, e = fut["mine"], float(fut["ss"]), int(fut["count"]), float(fut["energy"])
+            who, peak = None, 0
+        else:
+            mine, s, c, e, who, peak = fut.result()
+            if store is not None:
+                store[key_of(own_u, own_v)] = {"mine": mine, "ss": s, "count": c, "energy": e}
         V[own_u[0] : own_u[1], own_v[0] : own_v[1]] = mine
         ss, count, energy_sum = ss + s, count + c, energy_sum + e
-        key = f"{who[0]}:{who[1]}"
-        workers[key] = workers.get(key, 0) + 1
-        peaks[key] = max(peaks.get(key, 0), peak)
+        if who is not None:
+            key = f"{who[0]}:{who[1]}"
+            workers[key] = workers.get(key, 0) + 1
+            peaks[key] = max(peaks.get(key, 0), peak)
         done += 1
         if progress is not None:
             progress(done, len(tiles))
 
     for (own_u, span_u), (own_v, span_v) in tiles:
+        kept = None if store is None else store.get(key_of(own_u, own_v))
+        if kept is not None:
+            resumed += 1
+            collect(((own_u, own_v), kept))
+            continue
         box = (_cells(L[0], nu, *span_u), _cells(L[1], nv, *span_v))
         mine = [
             k
@@ -635,6 +657,7 @@ def fit_tiled(
         "workers": workers,
         "peak_rss_bytes": peaks,
         "relief": relief,
+        "resumed": resumed,
     }
     t_u = np.arange(nu) * (L[0] / (nu - 1))
     t_v = np.arange(nv) * (L[1] / (nv - 1))
