@@ -214,9 +214,13 @@ class PenalizedGrid:
         z = precond(r)
         p = z.copy()
         rz = dot(r, z)
-        nb = np.sqrt(dot(b, b)) or 1.0
+        # converged when every coordinate is, each against its own right-hand side: a DEM's x and y (large,
+        # planar) would otherwise hide the residual of z, whose relief is what the fit is judged by
+        per = lambda x: np.sqrt(np.einsum("kij,kij->k", x, x))
+        nb = per(b)
+        nb[nb == 0] = 1.0
         it = 0
-        while np.sqrt(dot(r, r)) > rtol * nb and it < maxiter:
+        while float((per(r) / nb).max()) > rtol and it < maxiter:
             Ap, _ = self._apply(p, lam)
             a = rz / dot(p, Ap)
             x += a * p
@@ -269,7 +273,22 @@ class PenalizedGrid:
 
 def penalty_basis(energy, segments, degree, alpha, beta):
     """The 1-D matrices whose eigenvectors precondition the penalised grid system: the product
-    functional's own factors (exact), else each direction's bending (or stretching) matrix."""
+    functional's own factors (exact), else each direction's bending (or stretching) matrix.
+
+    Parameters
+    ----------
+    energy : str
+        A name of :data:`fairspline.core.energies.ENERGIES`.
+    segments, degree : (int, int)
+        Knot spans and degrees along u and v.
+    alpha, beta : (float, float)
+        The energy's weights along u and v.
+
+    Returns
+    -------
+    (M_u, M_v)
+        Sparse 1-D matrices for :class:`PenalizedGrid`'s ``basis``.
+    """
     from .energies import grid_energy_terms
 
     if energy == "paper":

@@ -276,7 +276,8 @@ def _rms(grid, mask, complete, surface, u, v, m, sums=None):
     return float(np.sqrt(ss / max(m - 1, 1)))
 
 
-def _common(grid, mask, alpha, beta, parameterization, energy, degree, approximate):
+def _options(alpha, beta, parameterization, energy, degree):
+    """The checked (alpha, beta, degree) pairs of a surface fit."""
     degs = tuple(degree) if np.ndim(degree) else (degree, degree)
     if len(degs) != 2:
         raise FairsplineError(f"degree={degree!r}: give one integer or a (u, v) pair, from 2 to 5 (3 = cubic)")
@@ -289,8 +290,13 @@ def _common(grid, mask, alpha, beta, parameterization, energy, degree, approxima
     check_weights(av, bv, "along v: ")
     check_method(parameterization)
     check_energy(energy)
-    g, m = _check_grid(grid, mask, max(pu, pv) + 1 if approximate else 2)
-    return g, m, (au, av), (bu, bv), (pu, pv)
+    return (au, av), (bu, bv), (pu, pv)
+
+
+def _common(grid, mask, alpha, beta, parameterization, energy, degree, approximate):
+    a, b, d = _options(alpha, beta, parameterization, energy, degree)
+    g, m = _check_grid(grid, mask, max(d) + 1 if approximate else 2)
+    return g, m, a, b, d
 
 
 def interpolate_surface(
@@ -308,6 +314,8 @@ def interpolate_surface(
     client=None,
     overlap=None,
     out=None,
+    tile_progress=None,
+    store=None,
 ):
     r"""Fair tensor-product interpolation of a grid with additional rows/columns (paper eq. 18-24).
 
@@ -366,6 +374,12 @@ def interpolate_surface(
     out : callable, optional
         ``out(shape, dtype)`` returns the array (e.g. a memory map) in which a tiled fit assembles its
         control net.
+    tile_progress : callable, optional
+        ``tile_progress(done, total)``, called in this process as each tile of a tiled fit is assembled.
+    store : MutableMapping, optional
+        Finished tiles of a tiled fit by key (resume): a tile found there is not solved again, and each
+        tile solved is put there (a dict of its own control points and its shares of the residual and
+        energy); ``fit.tiling["resumed"]`` counts the tiles taken from it.
 
     Returns
     -------
@@ -406,14 +420,12 @@ def interpolate_surface(
             )
         if not local:
             raise FairsplineError("a tiled fit decides each hole in its own window: give local=True with tile=")
+        opts = dict(tile=tile, client=client, overlap=overlap, out=out, progress=tile_progress, store=store)
         return _tiled(
             grid,
             mask,
             "interpolate",
-            tile,
-            client,
-            overlap,
-            out,
+            opts,
             None,
             0.0,
             alpha,
@@ -493,6 +505,8 @@ def approximate_surface(
     client=None,
     overlap=None,
     out=None,
+    tile_progress=None,
+    store=None,
 ):
     r"""Fair least-squares tensor-product approximation with additional data points.
 
@@ -546,7 +560,7 @@ def approximate_surface(
         As above.
     robust : bool
         Reject and fill the outliers of a smoothed fit (see above).
-    tile, client, overlap, out
+    tile, client, overlap, out, tile_progress, store
         Fit tile by tile, as for :func:`interpolate_surface`; needs ``segments`` and a numeric
         ``smoothing`` (lambda, or the paper's least squares), and ``robust=False``.
 
@@ -582,26 +596,30 @@ def approximate_surface(
     check = check_smoothing(smoothing)
     paper = check == "paper" or (check == "auto" and segments is not None)
     if tile is not None:
-        if tolerance is not None or segments is None:
+        if (segments is None) == (tolerance is None):
             raise FairsplineError(
-                "a tiled approximation needs segments=(Lu, Lv) and smoothing=lambda chosen for the whole grid "
-                "(tolerance= would choose them from every cell at once); take them from an untiled fit of a "
-                "part of the grid, scaling the segments with the grid's size"
+                "give exactly one of segments=(Lu, Lv) or tolerance= (a bound on the RMS error, or 'auto')"
+            )
+        if tolerance is not None and check != "auto":
+            raise FairsplineError(
+                f"a tiled fit to a tolerance chooses lambda and the segments from a sample of tiles "
+                f"(smoothing='auto'); smoothing={smoothing!r} would search the segments over the whole grid: "
+                f"give smoothing='auto', or segments= with this smoothing"
             )
         if robust and not paper:
             raise FairsplineError(
                 "robust=True rejects outliers by refitting the whole grid; with tile= give robust=False "
                 "(and mark known outliers False in the mask)"
             )
-        lam = 0.0 if paper else float(check)
+        lam = 0.0 if paper else None if tolerance is not None else float(check)
+        if tolerance is not None:
+            segments = ("tolerance", tolerance, max_segments)
+        opts = dict(tile=tile, client=client, overlap=overlap, out=out, progress=tile_progress, store=store)
         return _tiled(
             grid,
             mask,
             "approximate",
-            tile,
-            client,
-            overlap,
-            out,
+            opts,
             segments,
             lam,
             alpha,
@@ -891,22 +909,24 @@ def _least_segments_search(fit, hi, full, tol, tolerance):
 
 
 def _tiled(
-    grid, mask, mode, tile, client, overlap, out, segments, lam, alpha, beta, parameterization, adp, energy, degree
+    grid,
+    mask,
+    mode,
+    opts,
+    segments,
+    lam,
+    alpha,
+    beta,
+    parameterization,
+    adp,
+    energy,
+    degree,
 ):
-    """The tiled fit (:mod:`fairspline.core.tiles`) behind ``tile=``: the global choices checked here, once."""
+    """The tiled fit (:mod:`fairspline.core.tiles`) behind ``tile=``: the global choices checked here, once;
+    ``opts`` the tiling's own keywords (tile, client, overlap, out, progress, store)."""
     from .tiles import fit_tiled
 
-    degs = tuple(degree) if np.ndim(degree) else (degree, degree)
-    if len(degs) != 2:
-        raise FairsplineError(f"degree={degree!r}: give one integer or a (u, v) pair, from 2 to 5 (3 = cubic)")
-    d = tuple(
-        check_degree(int(x) if isinstance(x, (float, np.floating)) and float(x).is_integer() else x) for x in degs
-    )
-    a, b = _pair(alpha, "alpha"), _pair(beta, "beta")
-    check_weights(a[0], b[0], "along u: ")
-    check_weights(a[1], b[1], "along v: ")
-    check_method(parameterization)
-    check_energy(energy)
+    a, b, d = _options(alpha, beta, parameterization, energy, degree)
     rule = check_adp(adp)
     if not hasattr(grid, "shape") or len(grid.shape) != 3:
         grid = np.asarray(grid, dtype=float)
@@ -933,6 +953,10 @@ def _tiled(
                 f"adp=False (or parameterization='uniform'), or tile=None"
             )
     segs = None
+    extra = {}
+    if mode == "approximate" and lam is None:  # to a tolerance: the segments and lambda from a sample of tiles
+        _, tolerance, max_segments = segments
+        segments, lam, extra = _sampled_choice(grid, mask, opts["tile"], tolerance, max_segments, a, b, energy, d)
     if mode == "approximate":
         hi = (nu - d[0], nv - d[1]) if lam == 0 else (nu - 1, nv - 1)
         segs = (segments, segments) if np.ndim(segments) == 0 else tuple(segments)
@@ -946,17 +970,17 @@ def _tiled(
         grid,
         mask,
         mode=mode,
-        tile=tile,
-        client=client,
         segments=segs,
         lam=lam,
         alpha=a,
         beta=b,
         degree=d,
         energy=energy,
-        overlap=overlap,
-        out=out,
+        reach=_FILL_REACH,
+        **opts,
     )
+    if extra:
+        report["sample"] = extra.pop("sample")
     surface = UniformBSplineSurface(V, d)
     rms = float(np.sqrt(ss / max(count - 1, 1)))
     if not (np.isfinite(rms) and np.isfinite(e)):
@@ -974,4 +998,64 @@ def _tiled(
         energy,
         smoothing=float(lam),
         tiling=report,
+        **extra,
     )
+
+
+def _sampled_choice(grid, mask, tile, tolerance, max_segments, alpha, beta, energy, degree):
+    """The segments and lambda of a tiled fit to a tolerance, chosen once for the whole grid: the
+    single-domain fit to the tolerance (smoothing 'auto', no ADP) of up to four sample windows of one tile
+    each, at the centres of the grid's quadrants (its centre along an axis shorter than two tiles); the
+    segments are the windows' median knot density scaled to the grid, lambda the windows' median (lambda
+    weighs the energy per data point, the same at the same density).  Returns (segments, lambda, extra)."""
+    nu, nv = grid.shape[:2]
+    T = (tile, tile) if np.ndim(tile) == 0 else tuple(tile)
+    w = (min(int(T[0]), nu), min(int(T[1]), nv))
+
+    def starts(n, k):
+        pos = [(n - k) // 2] if n < 2 * k else [n // 4 - k // 2, (3 * n) // 4 - k // 2]
+        return sorted({min(max(0, p), n - k) for p in pos})
+
+    samples = []
+    for i in starts(nu, w[0]):
+        for j in starts(nv, w[1]):
+            box = (slice(i, i + w[0]), slice(j, j + w[1]))
+            gw = np.asarray(grid[box], float)
+            mw = np.isfinite(gw).all(axis=2) if mask is None else np.asarray(mask[box], bool)
+            if mw.sum() < 16 * max(degree) ** 2:
+                continue
+            f = _approximate_surface(
+                gw,
+                mask=mw,
+                segments=None,
+                tolerance=tolerance,
+                alpha=alpha,
+                beta=beta,
+                parameterization="uniform",
+                adp=False,
+                energy=energy,
+                degree=degree,
+                max_segments=max_segments,
+                smoothing="auto",
+            )
+            samples.append(
+                {
+                    "box": (i, j, w[0], w[1]),
+                    "segments": f.segments,
+                    "lambda": f.smoothing,
+                    "tolerance": f.tolerance,
+                    "rms_error": f.rms_error,
+                    "noise": f.noise,
+                }
+            )
+    if not samples:
+        raise FairsplineError(
+            f"no tile-sized sample window of the grid holds enough measured cells to choose the segments and "
+            f"lambda for tolerance={tolerance!r}; give segments= and smoothing= instead"
+        )
+    dens = [np.median([s["segments"][k] / (w[k] - 1) for s in samples]) for k in (0, 1)]
+    segs = tuple(int(min(max(1, round(dk * (n - 1))), n - 1)) for dk, n in zip(dens, (nu, nv)))
+    lam = float(np.median([s["lambda"] for s in samples]))
+    tol = float(np.median([s["tolerance"] for s in samples]))
+    noise = [s["noise"] for s in samples if s["noise"] is not None]
+    return segs, lam, {"sample": samples, "tolerance": tol, "noise": float(np.median(noise)) if noise else None}
