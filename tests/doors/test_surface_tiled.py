@@ -350,7 +350,7 @@ def test_an_interrupted_run_resumes_its_finished_tiles(files, whole, tmp_path):
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     t0 = time.monotonic()
     while time.monotonic() - t0 < 120 and p.poll() is None:
-        if os.path.isdir(store) and len([f for f in os.listdir(store) if f.endswith(".npz")]) >= 3:
+        if os.path.isdir(store) and len([f for f in os.listdir(store) if f.endswith(".npz") and ".tmp" not in f]) >= 3:
             break
         time.sleep(0.02)
     assert p.poll() is None, "the run finished before it could be interrupted; give it more tiles"

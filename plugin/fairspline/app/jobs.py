@@ -520,8 +520,6 @@ def run_tiled_file(
     dict
         The report (:func:`fairspline.app.jobs.report`'s keys; ``measures["tiling"]`` holds the tiling).
     """
-    import inspect
-
     import numpy as np
 
     from ..io import MESH_FORMATS, check_output, save_spline, staged_outputs, write_json, write_mesh
@@ -596,16 +594,11 @@ def run_tiled_file(
             parameterization="uniform",
             adp=False,
             tile=tile,
-            client=None,
+            client=client,
+            tile_progress=per_tile,
+            store=store,  # finished tiles kept, and taken from an interrupted run
         )
         fit_fn = interpolate_surface if mode == "interpolate" else approximate_surface
-        accepted = inspect.signature(fit_fn).parameters
-        for name in ("progress", "tile_progress"):  # per tile, in this process
-            if name in accepted:
-                kw[name] = per_tile
-                break
-        resuming = tiled.ResumingClient(client, store)  # finished tiles kept, and taken from an earlier run
-        kw["client"] = resuming
         if mode == "approximate":
             kw.update(segments=segments, smoothing=grid["penalty"], robust=False)
         net = ((segments or (nx - 1, ny - 1))[0] + checked["degree"]) * (
@@ -621,9 +614,6 @@ def run_tiled_file(
         if client is not None:
             client.close()
     tiling = dict(getattr(fit, "tiling", None) or {})
-    tiling["resumed"] = resuming.resumed
-    if client is None:
-        tiling["executor"] = "in-process"
     say(0.9, "writing the result")
     rows = max(1, (1 << 22) // max(ny, 1))  # blocks of about 32 MB of float64
     staged = [p for p in (spline, report_path) if p]

@@ -38,7 +38,7 @@ import numpy as np
 
 from ..core.errors import FairsplineError
 
-__all__ = ["TileStore", "ResumingClient", "MESH_CELLS", "HONOURED"]
+__all__ = ["TileStore", "MESH_CELLS", "HONOURED"]
 
 #: the largest mesh a tiled fit writes (one vertex per cell: about 60 bytes a cell in memory while the file is
 #: written, 1 GB here); a bigger grid is written as a height field
@@ -51,8 +51,8 @@ HONOURED = ("mode", "alpha", "beta", "degree", "energy", "segments_u", "segments
 
 class TileStore(MutableMapping):
     """Finished tiles in a folder: one ``.npy`` per key, each written atomically (a resumed run reads
-    only whole tiles).  The engine's tiled fit skips the tiles it finds here and adds each one it
-    finishes.
+    only whole tiles).  The engine's tiled fit (``store=``) takes the tiles it finds here instead of
+    solving them and adds each one it finishes.
 
     Parameters
     ----------
@@ -114,76 +114,6 @@ class TileStore(MutableMapping):
 
     def remove(self):
         shutil.rmtree(self.folder, ignore_errors=True)
-
-
-class ResumingClient:
-    """The engine's executor (``client=``), keeping each finished tile in a :class:`TileStore`.
-
-    The engine's tiled fit submits one task per hole and one per tile, and takes a tile's result from its
-    future; this wrapper answers a tile task from the store when that tile finished in an earlier run
-    (nothing is computed), and puts each tile it runs into the store as its result arrives.  So an
-    interrupted run resumes through the engine's own driver: there is no second tile runner.  Everything
-    else (the hole tasks, a Dask client's ``gather``, ``compute``, ``scheduler``...) passes through to
-    ``client``, or runs here when ``client`` is None.
-
-    Parameters
-    ----------
-    client : dask.distributed.Client or None
-    store : TileStore
-    """
-
-    def __init__(self, client, store):
-        self._client, self._store = client, store
-        self.resumed = 0
-
-    def __getattr__(self, name):
-        if name.startswith("_") or self.__dict__.get("_client") is None:
-            raise AttributeError(name)
-        return getattr(self._client, name)
-
-    def submit(self, fn, *args, retries=None, pure=None, **kw):
-        from ..core import tiles
-
-        key = None
-        if fn is tiles._tile_task:  # (window, mask, box, holes, fills, (own_u, own_v), spans, spec)
-            key = "_".join(f"{a}-{b}" for a, b in args[5])
-            if key in self._store:
-                self.resumed += 1
-                got = self._store[key]
-                return _Ready(
-                    (got["mine"], float(got["ss"]), int(got["count"]), float(got["energy"]), ("resumed", 0), 0)
-                )
-        if self._client is None:
-            fut = _Ready(fn(*args, **kw))
-        else:
-            extra = {k: v for k, v in (("retries", retries), ("pure", pure)) if v is not None}
-            fut = self._client.submit(fn, *args, **extra, **kw)
-        return fut if key is None else _Kept(fut, self._store, key)
-
-
-class _Ready:
-    def __init__(self, value):
-        self._value = value
-
-    def result(self):
-        return self._value
-
-
-class _Kept:
-    """A tile's future whose result goes into the store when it is taken."""
-
-    def __init__(self, fut, store, key):
-        self._fut, self._store, self._key = fut, store, key
-
-    def result(self):
-        r = self._fut.result()
-        self._store[self._key] = {
-            "mine": r[0],
-            "ss": np.float64(r[1]),
-            "count": np.int64(r[2]),
-            "energy": np.float64(r[3]),
-        }
-        return r
 
 
 def net_on_disk(folder):
