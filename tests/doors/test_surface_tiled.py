@@ -38,19 +38,23 @@ def dem():
     return _dem()
 
 
-@pytest.fixture(scope="module")
-def whole(dem):
-    """The single-domain fit of the DEM, as the tiled job fits it (uniform parameters, the surface
-    filter's default alpha), evaluated at the cells: (rows, cols)."""
-    m = np.isfinite(dem)
+def _single_domain(z):
+    """The single-domain fit of the height field ``z`` as the tiled job fits it (uniform parameters, the
+    surface filter's default alpha) and its values at the cells: (fit, (rows, cols) array)."""
+    m = np.isfinite(z)
     fit = fs.interpolate_surface(
-        np.nan_to_num(dem).T[..., None],
+        np.nan_to_num(z).T[..., None],
         mask=m.T,
         parameterization="uniform",
         adp=False,
         alpha=catalogue.SURFACE.param("alpha").default,
     )
     return fit, fit.surface(*fit.parameters)[..., 0].T
+
+
+@pytest.fixture(scope="module")
+def whole(dem):
+    return _single_domain(dem)
 
 
 @pytest.fixture(scope="module")
@@ -364,14 +368,5 @@ def test_an_interrupted_run_resumes_its_finished_tiles(files, whole, tmp_path):
     assert r.returncode == 0, r.stderr
     tiling = json.load(open(rep))["measures"]["tiling"]
     assert tiling["resumed"] >= kept
-    z = np.load(big)
-    m = np.isfinite(z)
-    ref = fs.interpolate_surface(
-        np.nan_to_num(z).T[..., None],
-        mask=m.T,
-        parameterization="uniform",
-        adp=False,
-        alpha=catalogue.SURFACE.param("alpha").default,
-    )
-    assert np.abs(np.load(out) - ref.surface(*ref.parameters)[..., 0].T).max() < 1e-8
+    assert np.abs(np.load(out) - _single_domain(np.load(big))[1]).max() < 1e-8
     assert not os.path.exists(store)
