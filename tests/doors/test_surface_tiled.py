@@ -305,7 +305,7 @@ def dask_cluster():
 
 @pytest.mark.parametrize("fmt", ["npy", "tif"])
 def test_on_a_dask_cluster(fmt, dask_cluster, files, tmp_path, capsys):
-    """The tiles run on the workers (each reads its own window: the GeoTIFF as a dask array of the file),
+    """The tiles run on the workers (the driver reads each window from the file and hands it to its task),
     and the result is the in-process one."""
     out, rep = str(tmp_path / f"c.{fmt}"), str(tmp_path / "rep.json")
     args = ["surface", files[fmt], "-o", out, "--tile", 32, "--mode", "interpolate", "--report", rep]

@@ -154,21 +154,14 @@ def _engine_grid(hf, scheduler, tile):
     """What the engine's tiled fit reads: the file as (nu, nv, 1), ``grid[i, j, 0] = z[j, i]``.
 
     A ``.npy`` is its memory map (a transposed view: nothing is read or copied); other formats are a
-    :class:`~fairspline.io.grids.HeightGrid`, and on a cluster a dask array of it, so that each worker
-    reads its own window from the file (the graph holds only the path)."""
+    :class:`~fairspline.io.grids.HeightGrid`.  On a cluster too the driver reads each window and hands it
+    to its task: a dask array of the file was tried, and its chunks, shared by the windows of thousands of
+    holes, stayed in the workers' memory until the fit ended (past 2 GB a worker on a 10^8-cell DEM)."""
     from ..io.grids import HeightGrid
 
-    if hf.format == "npy" and hf.nodata is None and not scheduler:
+    if hf.format == "npy" and hf.nodata is None:
         return hf._array.T[..., None]
-    g = HeightGrid(hf)
-    if scheduler:
-        import dask.array as da
-
-        # chunks of 512: the engine reads bands of rows (the mask) and windows of tile + overlap, which
-        # chunks of a tile's size would read several times over (each chunk is read whole)
-        c = min(512, tile)
-        return da.from_array(g, chunks=(c, c, 1), asarray=True, name=f"fairspline-grid-{hf.path}")
-    return g
+    return HeightGrid(hf)
 
 
 def _evaluate_blocks(fit, rows):
