@@ -117,7 +117,18 @@ class TileStore(MutableMapping):
 
 
 def net_on_disk(folder):
-    """The engine's ``out=``: a callable that makes the control net a ``.npy`` memory map in ``folder``."""
+    """The engine's ``out=``: a callable that makes the control net a ``.npy`` memory map in ``folder``.
+
+    Parameters
+    ----------
+    folder : str
+        Where ``net.npy`` goes (the tile store's folder, removed with it).
+
+    Returns
+    -------
+    callable
+        ``make(shape, dtype) -> numpy.memmap``.
+    """
 
     def make(shape, dtype):
         return np.lib.format.open_memmap(os.path.join(folder, "net.npy"), mode="w+", dtype=dtype, shape=tuple(shape))
