@@ -153,10 +153,17 @@ def test_mesh_output_and_spline(files, whole, tmp_path, capsys):
     assert np.abs(fs.load_spline(net).coefficients - whole[0].surface.coefficients).max() < 1e-9
 
 
-def test_approximation_needs_segments_and_honours_them(files, tmp_path, capsys):
+def test_approximation_to_a_tolerance_or_on_given_segments(files, tmp_path, capsys):
     out = str(tmp_path / "a.npy")
-    rc, _, err = _run(["surface", files["npy"], "-o", out, "--tile", 48], capsys)
-    assert rc == 2 and "needs its segments" in err and len(err.strip().splitlines()) == 1
+    rep = str(tmp_path / "t.json")
+    rc, _, err = _run(["surface", files["npy"], "-o", out, "--tile", 48, "--tolerance", 0.05, "--report", rep], capsys)
+    assert rc == 0, err  # to a tolerance: segments and lambda chosen once from a sample of tiles
+    m = json.load(open(rep))["measures"]
+    z = _dem()
+    got, hole = np.load(out), ~np.isfinite(z)
+    rms = np.sqrt(np.mean((got[~hole] - z[~hole]) ** 2))
+    assert abs(rms - m["rms_error"]) < 1e-6 and rms < 0.05 * 1.05  # the tolerance met, and reported truly
+    out = str(tmp_path / "b.npy")
     rc, _, err = _run(
         ["surface", files["npy"], "-o", out, "--tile", 48, "--segments-u", 40, "--segments-v", 30, "--penalty", 0.1],
         capsys,

@@ -599,11 +599,12 @@ def run_tiled_file(
             store=store,  # finished tiles kept, and taken from an interrupted run
         )
         fit_fn = interpolate_surface if mode == "interpolate" else approximate_surface
-        if mode == "approximate":
+        if mode == "approximate" and segments is None:  # segments and lambda chosen from a sample of tiles
+            kw.update(tolerance=checked["tolerance"] or "auto", smoothing="auto", robust=False)
+        elif mode == "approximate":
             kw.update(segments=segments, smoothing=grid["penalty"], robust=False)
-        net = ((segments or (nx - 1, ny - 1))[0] + checked["degree"]) * (
-            (segments or (nx - 1, ny - 1))[1] + checked["degree"]
-        )
+        lu, lv = segments or (nx - 1, ny - 1)  # a fit to a tolerance has at most as many segments as cells
+        net = (lu + checked["degree"]) * (lv + checked["degree"])
         if 8 * net > tiled.NET_IN_MEMORY:  # a big control net is assembled on disk, in the store's folder
             kw["out"] = tiled.net_on_disk(store.folder)
         t1 = time.perf_counter()

@@ -46,7 +46,7 @@ MESH_CELLS = 1 << 24
 #: a control net of more bytes than this is assembled in a memory map on disk (10^9 cells: 8 GB), not in RAM
 NET_IN_MEMORY = 1 << 30
 #: the catalogue parameters a tiled fit honours; any other one given is refused (it would be ignored)
-HONOURED = ("mode", "alpha", "beta", "degree", "energy", "segments_u", "segments_v")
+HONOURED = ("mode", "tolerance", "alpha", "beta", "degree", "energy", "segments_u", "segments_v")
 
 
 class TileStore(MutableMapping):
@@ -151,13 +151,11 @@ def _refuse_unhonoured(filt, given, png, checked):
 
 
 def _segments(checked, shape):
+    """The segments given (one side scaled from the other), or None: then the fit meets the tolerance."""
     nu, nv = shape
     su, sv = checked["segments_u"], checked["segments_v"]
     if not (su or sv):
-        raise FairsplineError(
-            "a tiled approximation needs its segments: give --segments-u and/or --segments-v (and --penalty "
-            "for the energy's weight), or --mode interpolate"
-        )
+        return None
     return (su or max(1, sv * (nu - 1) // (nv - 1)), sv or max(1, su * (nv - 1) // (nu - 1)))
 
 
