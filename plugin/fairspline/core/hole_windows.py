@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["hole_windows", "WINDOW_MARGIN"]
+__all__ = ["hole_windows", "window_fill", "WINDOW_MARGIN"]
 
 #: measured cells around a hole in its window: rho^M = 0.268^12 = 1.4e-7 of the data's variation at
 #: degree 3, below the rounding of a DEM's metres (degree 5: 0.43^12 = 4e-5)
@@ -65,6 +65,19 @@ def _pieces(mask):
     return lab, boxes
 
 
+# grids from this many cells up are labelled by scipy.ndimage (4 bytes a cell; its import time no longer
+# matters), smaller ones by the graph above (no ndimage import, but some 30 bytes a cell)
+_LARGE = 1 << 22
+
+
+def _pieces_ndimage(mask):
+    """:func:`_pieces` by scipy.ndimage.label and find_objects: the same labels (4-connected, raster order)."""
+    from scipy import ndimage
+
+    lab, _ = ndimage.label(mask)
+    return lab, ndimage.find_objects(lab)
+
+
 def hole_windows(known, margin=WINDOW_MARGIN, max_share=_MAX_SHARE):
     """Windows that fill the missing cells of ``known`` (nu, nv) locally, or None where the global solve
     should be used.
@@ -90,7 +103,7 @@ def hole_windows(known, margin=WINDOW_MARGIN, max_share=_MAX_SHARE):
         return []
     # grown by ``margin`` in the max-norm (a separable filter: linear in the grid whatever the margin)
     grown = _grow(_grow(missing, margin, 0), margin, 1)
-    lab, boxes = _pieces(grown)
+    lab, boxes = _pieces(grown) if grown.size < _LARGE else _pieces_ndimage(grown)
     area = sum((s[0].stop - s[0].start) * (s[1].stop - s[1].start) for s in boxes)
     if area >= max_share * missing.size:
         return None
@@ -101,6 +114,38 @@ def hole_windows(known, margin=WINDOW_MARGIN, max_share=_MAX_SHARE):
             return None
         out.append((win, cells))
     return out
+
+
+def window_fill(values, known, cells, degree, alpha, beta, energy):
+    """The values (cells, dim) that the fair masked interpolation of one window (``values`` and ``known``
+    of the window, :func:`~fairspline.core.solvers.solve_masked_grid`) gives its ``cells``: the fill of a
+    hole decided in its own window, the same whether the grid is fitted whole or by tiles.
+
+    Parameters
+    ----------
+    values : (nu, nv, dim) ndarray
+        The window's grid (only measured cells are read).
+    known : (nu, nv) bool ndarray
+        True where a cell of the window is measured.
+    cells : (nu, nv) bool ndarray
+        The missing cells this window decides.
+    degree, alpha, beta : (int, int), (float, float), (float, float)
+        The spline degrees and the energy's weights along u and v.
+    energy : str
+        A name of :data:`fairspline.core.energies.ENERGIES`.
+
+    Returns
+    -------
+    (cells.sum(), dim) ndarray
+    """
+    from .bspline import UniformBSplineSurface
+    from .solvers import solve_masked_grid
+
+    Vw = solve_masked_grid(values, known, degree=degree, alpha=alpha, beta=beta, energy=energy)
+    vals = UniformBSplineSurface(Vw, tuple(degree))(
+        np.arange(cells.shape[0], dtype=float), np.arange(cells.shape[1], dtype=float)
+    )
+    return vals[cells]
 
 
 #: the tensions ``alpha="auto"`` chooses from (beta as given): log-spaced over the range in which the best

@@ -30,7 +30,7 @@ from .banded import SymBand, _cho_solve, _cholesky_bands, _gram_bands, band_ener
 from .bspline import _local, collocation, stiffness, stiffness_bands
 from .errors import FairsplineError
 
-__all__ = ["PenalizedCurve", "PenalizedGrid", "solve_for_tolerance", "periodic_wrap"]
+__all__ = ["PenalizedCurve", "PenalizedGrid", "penalty_basis", "solve_for_tolerance", "periodic_wrap"]
 
 # the largest lambda tried, relative to the data's weight: beyond it the fit is the energy's own minimiser
 _LAM_MAX_REL = 1e12
@@ -218,9 +218,13 @@ class PenalizedGrid:
         z = precond(r)
         p = z.copy()
         rz = dot(r, z)
-        nb = np.sqrt(dot(b, b)) or 1.0
+        # converged when every coordinate is, each against its own right-hand side: a DEM's x and y (large,
+        # planar) would otherwise hide the residual of z, whose relief is what the fit is judged by
+        per = lambda x: np.sqrt(np.einsum("kij,kij->k", x, x))
+        nb = per(b)
+        nb[nb == 0] = 1.0
         it = 0
-        while np.sqrt(dot(r, r)) > rtol * nb and it < maxiter:
+        while float((per(r) / nb).max()) > rtol and it < maxiter:
             AVAp, KVp = self._parts(p)
             Ap = AVAp + lam * KVp
             a = rz / dot(p, Ap)
@@ -305,6 +309,32 @@ class PenalizedGrid:
         R = self.surface_values(np.ascontiguousarray(np.moveaxis(V, 2, 0))) - self.Zc
         R *= known
         return float(np.einsum("kij,kij->", R, R))
+
+
+def penalty_basis(energy, segments, degree, alpha, beta):
+    """The 1-D matrices whose eigenvectors precondition the penalised grid system: the product
+    functional's own factors (exact), else each direction's bending (or stretching) matrix.
+
+    Parameters
+    ----------
+    energy : str
+        A name of :data:`fairspline.core.energies.ENERGIES`.
+    segments, degree : (int, int)
+        Knot spans and degrees along u and v.
+    alpha, beta : (float, float)
+        The energy's weights along u and v.
+
+    Returns
+    -------
+    (M_u, M_v)
+        Sparse 1-D matrices for :class:`PenalizedGrid`'s ``basis``.
+    """
+    from .energies import grid_energy_terms
+
+    if energy == "paper":
+        ((_, Mu, Mv),) = grid_energy_terms("paper", segments, degree, alpha, beta)
+        return Mu, Mv
+    return tuple(stiffness(L, p, 2 if bb > 0 else 1) for L, p, bb in zip(segments, degree, beta))
 
 
 def _qdiag(Q, M):

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .bspline import UniformBSplineSurface, check_degree, stiffness
+from .bspline import UniformBSplineSurface, check_degree
 from .curves import _auto_tolerance, _check_tolerance, _integral, check_adp, check_smoothing
 from .energies import (
     ENERGIES,
@@ -43,7 +43,7 @@ from .errors import FairsplineError
 from .lattice_fill import fill_missing
 from .parameterize import check_method, expand, grid_adp_counts
 from .search import least_segments, tolerance_test
-from .smoothing import PenalizedGrid, solve_for_tolerance
+from .smoothing import PenalizedGrid, penalty_basis, solve_for_tolerance
 from .solvers import AxisSolver, _row_chunks, solve_masked_grid
 
 __all__ = ["SurfaceFit", "interpolate_surface", "approximate_surface", "ENERGIES"]
@@ -88,6 +88,8 @@ class SurfaceFit:
     alpha: tuple | None = None  #: the (u, v) tension alpha="auto" chose (None when alpha was given)
     #: (k, 2) row and column of the measured cells the robust fit rejected as outliers (None: not robust)
     rejected: np.ndarray | None = None
+    #: the tiled fit's report (``tile=``): tiles, overlap and its decay and bound, memory, workers; else None
+    tiling: dict | None = None
 
     def to_scipy(self):
         return self.surface.to_scipy()
@@ -276,7 +278,8 @@ def _rms(grid, mask, complete, surface, u, v, m, sums=None):
     return float(np.sqrt(ss / max(m - 1, 1)))
 
 
-def _common(grid, mask, alpha, beta, parameterization, energy, degree, approximate):
+def _options(alpha, beta, parameterization, energy, degree):
+    """The checked (alpha, beta, degree) pairs of a surface fit."""
     degs = tuple(degree) if np.ndim(degree) else (degree, degree)
     if len(degs) != 2:
         raise FairsplineError(f"degree={degree!r}: give one integer or a (u, v) pair, from 2 to 5 (3 = cubic)")
@@ -289,8 +292,13 @@ def _common(grid, mask, alpha, beta, parameterization, energy, degree, approxima
     check_weights(av, bv, "along v: ")
     check_method(parameterization)
     check_energy(energy)
-    g, m = _check_grid(grid, mask, max(pu, pv) + 1 if approximate else 2)
-    return g, m, (au, av), (bu, bv), (pu, pv)
+    return (au, av), (bu, bv), (pu, pv)
+
+
+def _common(grid, mask, alpha, beta, parameterization, energy, degree, approximate):
+    a, b, d = _options(alpha, beta, parameterization, energy, degree)
+    g, m = _check_grid(grid, mask, max(d) + 1 if approximate else 2)
+    return g, m, a, b, d
 
 
 def interpolate_surface(
@@ -304,6 +312,12 @@ def interpolate_surface(
     energy="thin-plate",
     degree=3,
     local=True,
+    tile=None,
+    client=None,
+    overlap=None,
+    out=None,
+    tile_progress=None,
+    store=None,
 ):
     r"""Fair tensor-product interpolation of a grid with additional rows/columns (paper eq. 18-24).
 
@@ -347,6 +361,27 @@ def interpolate_surface(
         The spline degree along u and v, 2 to 5.
     local : bool
         Solve each hole in its own window where that equals the global solve (see above).
+    tile : int or (int, int), optional
+        Fit tile by tile, each tile of this many grid cells solved on a window that overlaps its
+        neighbours (:mod:`fairspline.core.tiles`); the control net is assembled into one and equals the
+        single-domain fit to ``fit.tiling["bound"]`` of the relief.  ``grid`` and ``mask`` may then be
+        memory maps or dask arrays, read one window at a time.
+    client : optional
+        Where the tiles run: None (one after another in this process, memory bounded by the tile), a
+        ``dask.distributed.Client`` (on its workers, each task retried), or any executor with
+        ``submit()`` returning futures.
+    overlap : int or (int, int), optional
+        Knot spans each window reaches beyond its tile; None chooses them from the decay of the
+        influence (:func:`fairspline.core.tiles.overlap_for`).
+    out : callable, optional
+        ``out(shape, dtype)`` returns the array (e.g. a memory map) in which a tiled fit assembles its
+        control net.
+    tile_progress : callable, optional
+        ``tile_progress(done, total)``, called in this process as each tile of a tiled fit is assembled.
+    store : MutableMapping, optional
+        Finished tiles of a tiled fit by key (resume): a tile found there is not solved again, and each
+        tile solved is put there (a dict of its own control points and its shares of the residual and
+        energy); ``fit.tiling["resumed"]`` counts the tiles taken from it.
 
     Returns
     -------
@@ -379,6 +414,29 @@ def interpolate_surface(
     True
     """
     auto = isinstance(alpha, str) and alpha.strip().lower() == "auto"
+    if tile is not None:
+        if auto:
+            raise FairsplineError(
+                "alpha='auto' chooses the tension from every hole of the grid at once; with tile= give a "
+                "number (e.g. the alpha an untiled fit of a part of the grid chose)"
+            )
+        if not local:
+            raise FairsplineError("a tiled fit decides each hole in its own window: give local=True with tile=")
+        opts = dict(tile=tile, client=client, overlap=overlap, out=out, progress=tile_progress, store=store)
+        return _tiled(
+            grid,
+            mask,
+            "interpolate",
+            opts,
+            None,
+            0.0,
+            alpha,
+            beta,
+            parameterization,
+            adp,
+            energy,
+            degree,
+        )
     if auto and energy != "thin-plate":
         raise FairsplineError(
             f"alpha='auto' chooses the thin-plate tension; give energy='thin-plate' or a number (energy={energy!r})"
@@ -411,7 +469,7 @@ def _windowed(g, m, layout, windows, degree, alpha, beta, energy, fills=None):
     solve is used: a window crossed by an inserted row or column (it couples to the hole), or windows
     covering more cells than the grid (nothing saved).  ``fills``: the windows' values already solved
     (:func:`~fairspline.core.hole_windows.choose_alpha`), None where a window is to be solved here."""
-    from .hole_windows import _MAX_SHARE
+    from .hole_windows import _MAX_SHARE, window_fill
 
     if windows is None or sum(c.size for _, c in windows) >= _MAX_SHARE * m.size:
         return None
@@ -425,11 +483,7 @@ def _windowed(g, m, layout, windows, degree, alpha, beta, energy, fills=None):
         if fills is not None and fills[k] is not None:
             filled[win][cells] = fills[k]
             continue
-        Vw = solve_masked_grid(g[win], m[win], degree=degree, alpha=alpha, beta=beta, energy=energy)
-        vals = UniformBSplineSurface(Vw, tuple(degree))(
-            np.arange(cells.shape[0], dtype=float), np.arange(cells.shape[1], dtype=float)
-        )
-        filled[win][cells] = vals[cells]
+        filled[win][cells] = window_fill(g[win], m[win], cells, degree, alpha, beta, energy)
     V, _, _, _ = _separable(filled, layout, "interpolate", None, alpha, beta, degree)
     return V
 
@@ -449,6 +503,12 @@ def approximate_surface(
     max_segments=None,
     smoothing="auto",
     robust=True,
+    tile=None,
+    client=None,
+    overlap=None,
+    out=None,
+    tile_progress=None,
+    store=None,
 ):
     r"""Fair least-squares tensor-product approximation with additional data points.
 
@@ -502,6 +562,9 @@ def approximate_surface(
         As above.
     robust : bool
         Reject and fill the outliers of a smoothed fit (see above).
+    tile, client, overlap, out, tile_progress, store
+        Fit tile by tile, as for :func:`interpolate_surface`; needs ``segments`` and a numeric
+        ``smoothing`` (lambda, or the paper's least squares), and ``robust=False``.
 
     Returns
     -------
@@ -534,6 +597,40 @@ def approximate_surface(
     """
     check = check_smoothing(smoothing)
     paper = check == "paper" or (check == "auto" and segments is not None)
+    if tile is not None:
+        if (segments is None) == (tolerance is None):
+            raise FairsplineError(
+                "give exactly one of segments=(Lu, Lv) or tolerance= (a bound on the RMS error, or 'auto')"
+            )
+        if tolerance is not None and check != "auto":
+            raise FairsplineError(
+                f"a tiled fit to a tolerance chooses lambda and the segments from a sample of tiles "
+                f"(smoothing='auto'); smoothing={smoothing!r} would search the segments over the whole grid: "
+                f"give smoothing='auto', or segments= with this smoothing"
+            )
+        if robust and not paper:
+            raise FairsplineError(
+                "robust=True rejects outliers by refitting the whole grid; with tile= give robust=False "
+                "(and mark known outliers False in the mask)"
+            )
+        lam = 0.0 if paper else None if tolerance is not None else float(check)
+        if tolerance is not None:
+            segments = ("tolerance", tolerance, max_segments)
+        opts = dict(tile=tile, client=client, overlap=overlap, out=out, progress=tile_progress, store=store)
+        return _tiled(
+            grid,
+            mask,
+            "approximate",
+            opts,
+            segments,
+            lam,
+            alpha,
+            beta,
+            parameterization,
+            adp,
+            energy,
+            degree,
+        )
     kw = dict(
         segments=segments,
         tolerance=tolerance,
@@ -629,7 +726,7 @@ def _approximate_surface(
 
     def penalized(s):
         t_u, t_v = _uniform_t(Nu, s[0]), _uniform_t(Nv, s[1])
-        pg = PenalizedGrid(t_u, t_v, filled, s, d, terms_of(s), _basis(energy, s, d, a, b))
+        pg = PenalizedGrid(t_u, t_v, filled, s, d, terms_of(s), penalty_basis(energy, s, d, a, b))
         return pg, t_u, t_v
 
     def rss(pg, V, t_u, t_v, ss=None):
@@ -732,15 +829,6 @@ def _extent(g, m):
     return float(np.linalg.norm(pts.max(0) - pts.min(0))) or 1.0
 
 
-def _basis(energy, segments, degree, alpha, beta):
-    """The 1-D matrices whose eigenvectors precondition the penalised grid system: the product
-    functional's own factors (exact), else each direction's bending (or stretching) matrix."""
-    if energy == "paper":
-        ((_, Mu, Mv),) = grid_energy_terms("paper", segments, degree, alpha, beta)
-        return Mu, Mv
-    return tuple(stiffness(L, p, 2 if bb > 0 else 1) for L, p, bb in zip(segments, degree, beta))
-
-
 def _masked_rss(values, known, surface, t_u, t_v):
     """Residual sum of squares over the known cells, evaluated a chunk of rows at a time."""
     ss = 0.0
@@ -824,3 +912,156 @@ def _least_segments_search(fit, hi, full, tol, tolerance):
             if not hasattr(out, "segments"):
                 out.segments_ = (Lu, Lv)
             return out
+
+
+def _tiled(
+    grid,
+    mask,
+    mode,
+    opts,
+    segments,
+    lam,
+    alpha,
+    beta,
+    parameterization,
+    adp,
+    energy,
+    degree,
+):
+    """The tiled fit (:mod:`fairspline.core.tiles`) behind ``tile=``: the global choices checked here, once;
+    ``opts`` the tiling's own keywords (tile, client, overlap, out, progress, store)."""
+    from .tiles import fit_tiled
+
+    a, b, d = _options(alpha, beta, parameterization, energy, degree)
+    rule = check_adp(adp)
+    if not hasattr(grid, "shape") or len(grid.shape) != 3:
+        grid = np.asarray(grid, dtype=float)
+        if grid.ndim != 3:
+            raise FairsplineError(f"grid has shape {grid.shape}; give an (nu, nv, dim) array, e.g. (rows, cols, 3)")
+    nu, nv = grid.shape[:2]
+    if rule is not None and parameterization != "uniform":
+        if hasattr(grid, "__dask_graph__"):
+            raise FairsplineError(
+                f"adp with parameterization={parameterization!r} counts the inserted rows from the chord lengths "
+                f"of the whole grid in one pass; for a dask array give adp=False (or parameterization='uniform'), "
+                f"or pass a memory map"
+            )
+        m = None if mask is None else np.asarray(mask, bool)
+        if m is None:
+            m = np.ones((nu, nv), bool)
+            for i in range(0, nu, 1024):
+                m[i : i + 1024] = np.isfinite(np.asarray(grid[i : i + 1024], float)).all(axis=2)
+        (_, Nu), (_, Nv) = _layout(np.asarray(grid, float), m, parameterization, rule)
+        if (Nu, Nv) != (nu, nv):
+            raise FairsplineError(
+                f"the ADP rule inserts {Nu - nu} rows and {Nv - nv} columns into this grid; an inserted line spans "
+                f"the whole grid and couples every tile it crosses, so a tiled fit cannot reproduce it: give "
+                f"adp=False (or parameterization='uniform'), or tile=None"
+            )
+    segs = None
+    extra = {}
+    if mode == "approximate" and lam is None:  # to a tolerance: the segments and lambda from a sample of tiles
+        _, tolerance, max_segments = segments
+        segments, lam, extra = _sampled_choice(grid, mask, opts["tile"], tolerance, max_segments, a, b, energy, d)
+    if mode == "approximate":
+        hi = (nu - d[0], nv - d[1]) if lam == 0 else (nu - 1, nv - 1)
+        segs = (segments, segments) if np.ndim(segments) == 0 else tuple(segments)
+        if len(segs) != 2 or any(not _integral(s) or not 1 <= s <= h for s, h in zip(segs, hi)):
+            raise FairsplineError(
+                f"segments={segments!r}: a {nu} x {nv} grid determines 1 to {hi[0]} segments along u and 1 to "
+                f"{hi[1]} along v"
+            )
+        segs = tuple(int(s) for s in segs)
+    V, (t_u, t_v), (ss, count), e, filled, report = fit_tiled(
+        grid,
+        mask,
+        mode=mode,
+        segments=segs,
+        lam=lam,
+        alpha=a,
+        beta=b,
+        degree=d,
+        energy=energy,
+        reach=_FILL_REACH,
+        **opts,
+    )
+    if extra:
+        report["sample"] = extra.pop("sample")
+    surface = UniformBSplineSurface(V, d)
+    rms = float(np.sqrt(ss / max(count - 1, 1)))
+    if not (np.isfinite(rms) and np.isfinite(e)):
+        raise FairsplineError("the tiled fit gave non-finite values; rescale the grid, e.g. to units near 1")
+    none = np.zeros(0)
+    return SurfaceFit(
+        surface,
+        (t_u, t_v),
+        (none, none),
+        surface.segments,
+        rms,
+        float(e),
+        filled,
+        mode,
+        energy,
+        smoothing=float(lam),
+        tiling=report,
+        **extra,
+    )
+
+
+def _sampled_choice(grid, mask, tile, tolerance, max_segments, alpha, beta, energy, degree):
+    """The segments and lambda of a tiled fit to a tolerance, chosen once for the whole grid: the
+    single-domain fit to the tolerance (smoothing 'auto', no ADP) of up to four sample windows of one tile
+    each, at the centres of the grid's quadrants (its centre along an axis shorter than two tiles); the
+    segments are the windows' median knot density scaled to the grid, lambda the windows' median (lambda
+    weighs the energy per data point, the same at the same density).  Returns (segments, lambda, extra)."""
+    nu, nv = grid.shape[:2]
+    T = (tile, tile) if np.ndim(tile) == 0 else tuple(tile)
+    w = (min(int(T[0]), nu), min(int(T[1]), nv))
+
+    def starts(n, k):
+        pos = [(n - k) // 2] if n < 2 * k else [n // 4 - k // 2, (3 * n) // 4 - k // 2]
+        return sorted({min(max(0, p), n - k) for p in pos})
+
+    samples = []
+    for i in starts(nu, w[0]):
+        for j in starts(nv, w[1]):
+            box = (slice(i, i + w[0]), slice(j, j + w[1]))
+            gw = np.asarray(grid[box], float)
+            mw = np.isfinite(gw).all(axis=2) if mask is None else np.asarray(mask[box], bool)
+            if mw.sum() < 16 * max(degree) ** 2:
+                continue
+            f = _approximate_surface(
+                gw,
+                mask=mw,
+                segments=None,
+                tolerance=tolerance,
+                alpha=alpha,
+                beta=beta,
+                parameterization="uniform",
+                adp=False,
+                energy=energy,
+                degree=degree,
+                max_segments=max_segments,
+                smoothing="auto",
+            )
+            samples.append(
+                {
+                    "box": (i, j, w[0], w[1]),
+                    "segments": f.segments,
+                    "lambda": f.smoothing,
+                    "tolerance": f.tolerance,
+                    "rms_error": f.rms_error,
+                    "noise": f.noise,
+                }
+            )
+    if not samples:
+        raise FairsplineError(
+            f"no tile-sized sample window of the grid holds enough measured cells to choose the segments and "
+            f"lambda for tolerance={tolerance!r}; give segments= and smoothing= instead"
+        )
+    dens = [np.median([s["segments"][k] / (w[k] - 1) for s in samples]) for k in (0, 1)]
+    segs = tuple(int(min(max(1, round(dk * (n - 1))), n - 1)) for dk, n in zip(dens, (nu, nv)))
+    lam = float(np.median([s["lambda"] for s in samples]))
+    tol = float(np.median([s["tolerance"] for s in samples]))
+    noise = [s["noise"] for s in samples if s["noise"] is not None]
+    return segs, lam, {"sample": samples, "tolerance": tol, "noise": float(np.median(noise)) if noise else None}
