@@ -195,8 +195,12 @@ def bench_dirty(ctx):
             rows,
         ),
         "Within 3 mm of 386 spikes lie 35,000 of the 85,849 vertices, so these figures cover the occlusion "
-        "steps too, where the clean scan's own fit bridges depth steps with ramps (the clean reference row; "
-        "its max is there): the column beside shows what the spikes add to it.",
+        "steps, the scan's own holes and its shadows too; the column 'minus the clean fit's' shows what the "
+        "spikes add. The maxima are not the spikes': our clean fit's are the same (output -> scan 2.41 mm on "
+        "seed 1: of the 95 output vertices over 0.3 mm, 89 fill the scan's own holes or lie at its border, "
+        "nearer a boundary vertex of the scan than 1.5 times their distance to it, measured on 2026-12-20; "
+        "scan -> output 34.6 mm: mixed pixels the scanner left without faces, floating in the shadows, which "
+        "no result that leaves the shadows open can reach).",
     ]
     # (b) the MRI slice as a height field with holes, tolerance="auto"
     G = mri_slice()
