@@ -93,7 +93,13 @@ def test_the_one_thread_blas_limit_reaches_scipys_blas():
         "import scipy.linalg, scipy.sparse.linalg\n"
         "print(json.dumps([inside, sorted(blas())]))\n"
     )
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    import os
+
+    from fairspline.app.jobs import ONE_THREAD_ENV
+
+    # without the variables the command line sets (an in-process cli.main earlier in the session sets them)
+    env = {k: v for k, v in os.environ.items() if k not in ONE_THREAD_ENV}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
     assert r.returncode == 0, r.stderr
     inside, every = json.loads(r.stdout.strip().splitlines()[-1])
     assert set(every) <= set(inside), (every, inside)

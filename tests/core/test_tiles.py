@@ -330,3 +330,16 @@ def test_large_grids_label_their_holes_like_small_ones():
     lab, boxes = hw._pieces(grown)
     lab2, boxes2 = hw._pieces_ndimage(grown)
     assert len(boxes) > 50 and np.array_equal(lab, lab2) and boxes == boxes2
+
+
+def test_a_workers_peak_memory_is_its_own_not_its_parents():
+    """The per-worker peak in ``fit.tiling`` is the worker's own: getrusage's ru_maxrss survives exec, so a
+    worker started by a large process (a test session, a notebook) would report that process's size."""
+    import subprocess
+    import sys
+
+    big = np.ones(100_000_000)  # 800 MB in this process, touched
+    code = "from fairspline.core.tiles import _peak_rss\nprint(_peak_rss())"
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert int(r.stdout) < big.nbytes / 4

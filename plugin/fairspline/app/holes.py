@@ -275,6 +275,14 @@ def _close(V, F, loop, adjacency, p, n_next, diag):
     else:
         info.update(method="spline", rings=int(p["rings"]))
         return nv, nf, c, info
+    # a hole too small for a vertex inside (a triangle, a narrow quad): the rim's own triangulation is the
+    # patch, with no surface to fit and no solver to load
+    try:
+        small = _faired(V, F, loop, adjacency, p, n_next, 3, "faired", t0, why=why)
+    except OpenHole:
+        small = None
+    if small is not None and small[3]["patch_vertices"] == 0:
+        return small
     # no height field: the spline over the disc domain, which exists for any annulus of rings; where the
     # rings are none (another hole or a handle in them), the spline folds or cuts through the surface,
     # the faired triangulation

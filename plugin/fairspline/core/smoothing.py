@@ -367,6 +367,9 @@ def solve_for_tolerance(fit, tol, scale, count, guess=None, measure=None, model=
             cache[x] = (res, rms(ss))
         return cache[x]
 
+    # judged against the tolerance less a rounding margin: the fit's reported RMS is evaluated anew from its
+    # surface, and a lambda the search lands on at the tolerance itself could then read a unit above it
+    tol = tol * (1.0 - 1e-9)
     x0 = np.log(scale)
     lo_x = hi_x = None
     x = x0 if guess is None else np.log(guess)

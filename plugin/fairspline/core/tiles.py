@@ -273,6 +273,15 @@ def _hole_task(Zw, mw, cells, spec):
 
 
 def _peak_rss():
+    """This process's peak resident set in bytes: VmHWM where Linux has it (getrusage's ru_maxrss survives
+    exec, so a worker started by a large process reports that process's size), else ru_maxrss."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
     try:
         import resource
 
