@@ -154,9 +154,24 @@ class AxisSolver:
         tk = self.t[self.known]
         L, p, n = self.segments, self.degree, self.n
         out = np.zeros((n, flat.shape[1]))
-        for i in range(0, tk.size, _BLOCK):
-            seg, vals = _local(tk[i : i + _BLOCK], L, p, 0)
-            F = flat[i : i + _BLOCK]
+        block = max(1, min(_BLOCK, _CHUNK // max(flat.shape[1], 1)))  # temporaries of (block, k)
+        for i in range(0, tk.size, block):
+            seg, vals = _local(tk[i : i + block], L, p, 0)
+            F = flat[i : i + block]
+            starts = np.flatnonzero(np.concatenate(([True], seg[1:] != seg[:-1])))
+            runs = np.diff(np.append(starts, seg.size))
+            if flat.shape[1] > 4 * (p + 1) and np.all(seg[starts[1:]] > seg[starts[:-1]]) and runs.max() <= 16:
+                # many columns (a grid's lines) and sorted parameters: each segment's points are one short
+                # run, summed for every column at once, point by point in the order bincount sums them (the
+                # same bits), instead of a bincount per column
+                at = seg[starts]
+                for a in range(p + 1):
+                    acc = vals[starts, a, None] * F[starts]
+                    for j in range(1, int(runs.max())):
+                        more = runs > j
+                        acc[more] += vals[starts[more] + j, a, None] * F[starts[more] + j]
+                    out[at + a] += acc
+                continue
             lo = int(seg[0])
             span = int(seg[-1]) + p + 1 - lo
             for a in range(p + 1):
