@@ -248,11 +248,12 @@ class PenalizedGrid:
         """A_u V A_v and K V, the data's and the energy's halves of the system's product, of V (dim, nu, nv)."""
         return self.bAu.left(self.bAv.right(V)), band_energy_apply(self.bterms, V)
 
-    def guess_lambda(self, target_ss):
+    def guess_lambda(self, target_ss, share=None):
         """The lambda at which the preconditioner's own solution (the energy kept diagonal in the eigenbases)
-        has residual ``target_ss`` over every cell: O(cells) per trial, no solve, so the search for the
-        exact lambda starts within a few per cent of it."""
-        ss0, rise = self._ss_model(target_ss)
+        has residual ``target_ss`` (over every cell; over the measured ones given ``share``, see
+        :meth:`rms_model`): O(cells) per trial, no solve, so the search for the exact lambda starts within a
+        few per cent of it."""
+        ss0, rise = self._ss_model(target_ss, share)
         lo, hi = np.log(self.scale) - 40.0, np.log(self.scale) + 40.0
         need = target_ss - ss0
         if rise(np.exp(hi)) <= need:
@@ -262,19 +263,30 @@ class PenalizedGrid:
             lo, hi = (mid, hi) if rise(np.exp(mid)) < need else (lo, mid)
         return float(np.exp(0.5 * (lo + hi)))
 
-    def _ss_model(self, target_ss):
-        r"""(ss0, rise): the residual over every cell of the preconditioner's own solution is
-        :math:`ss_0 + \mathrm{rise}(\lambda)`, in the basis where :math:`A \otimes A = I`."""
+    def _ss_model(self, target_ss, share=None):
+        r"""(ss0, rise): the residual of the preconditioner's own solution is :math:`ss_0 +
+        \mathrm{rise}(\lambda)`, in the basis where :math:`A \otimes A = I` (over every cell; given ``share``,
+        that share of it: see :meth:`rms_model`)."""
         Qu, Qv = self.Q
-        bh2 = ((Qu.T @ self.b) @ Qv) ** 2
+        b, total = self.b, self.total
+        if share is not None:
+            # the data less its mean: B-splines reproduce constants, so ss(0) is the same in exact arithmetic,
+            # and the difference below loses digits against |P - mean|^2 instead of |P|^2 (on a scan some
+            # 1e8 times the residual, which it then could not even bound)
+            c = self.Zc.reshape(self.dim, -1).mean(axis=1)
+            ones_u, ones_v = np.asarray(self.Bu.sum(axis=0)).ravel(), np.asarray(self.Bv.sum(axis=0)).ravel()
+            b = b - c[:, None, None] * np.multiply.outer(ones_u, ones_v)
+            total = float(np.sum((self.Zc - c[:, None, None]) ** 2))
+        bh2 = ((Qu.T @ b) @ Qv) ** 2
         Dk = sum(w * np.multiply.outer(du, dv) for w, du, dv in self.diag)
         # ss(lam) = ss(0) + sum b^2 (1 - 1/D)^2 in the basis where A (x) A = I: the increase over least squares
         # is summed exactly; ss(0) = |P|^2 - sum b^2 is a difference of large numbers, so only bounded
-        ss0 = min(max(self.total - float(bh2.sum()), 0.0), 0.9 * target_ss)
-        rise = lambda lam: float(np.sum(bh2 * (lam * Dk / (1.0 + lam * Dk)) ** 2))
+        f = 1.0 if share is None else float(share)
+        ss0 = f * min(max(total - float(bh2.sum()), 0.0), 0.9 * target_ss / f)
+        rise = lambda lam: f * float(np.sum(bh2 * (lam * Dk / (1.0 + lam * Dk)) ** 2))
         return ss0, rise
 
-    def rms_model(self, target_ss, count):
+    def rms_model(self, target_ss, count, share=None):
         r"""The RMS that the preconditioner's own solution predicts, as a function of :math:`\lambda`.
 
         :math:`\mathrm{model}(\lambda) = \sqrt{(ss_0 + \mathrm{rise}(\lambda)) / (\mathrm{count} - 1)}`, the
@@ -288,13 +300,19 @@ class PenalizedGrid:
             The residual sum of squares sought; it bounds :math:`ss_0`, which the model can only bound.
         count : int
             The cells the RMS is over (eq. 15).
+        share : float, optional
+            With unknown cells (filled before the fit), the measured cells' share of all: the model's
+            residual is over every cell, and the measured ones' is taken as that share of it (the filled cells
+            are smooth; on face000 the measured residual's growth with :math:`\lambda` is 0.98 of the share's);
+            :math:`ss_0` is then computed from the data less its mean.  None: every cell counts (the
+            residual over all cells; ``count`` is then theirs).
 
         Returns
         -------
         callable
             ``model(lam)`` -> float.
         """
-        ss0, rise = self._ss_model(target_ss)
+        ss0, rise = self._ss_model(target_ss, share)
         return lambda lam: float(np.sqrt((ss0 + rise(lam)) / max(count - 1, 1)))
 
     def masked_median(self, V, known, judged=None):

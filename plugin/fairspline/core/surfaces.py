@@ -757,9 +757,11 @@ def _approximate_surface(
                 r = rss(pg, V, t_u, t_v, ss)
                 return (V, ss), (ss if r is None else r)
 
+            # the RMS's model: the measured cells' share of the residual over every cell (the filled cells are
+            # smooth); the median's (tolerance="auto") keeps every cell's, whose lambda its figures were measured at
+            share = None if median is not None or known.all() else count / known.size
             try:
-                # filled cells lie close to the surface (they are smooth): every cell's residual is the measured one's
-                guess = pg.guess_lambda(tol * tol * (count - 1))
+                guess = pg.guess_lambda(tol * tol * (count - 1), share)
                 lam, (V, ss), _ = solve_for_tolerance(
                     fit,
                     median or tol,
@@ -769,7 +771,7 @@ def _approximate_surface(
                     measure=(lambda x: x) if median is not None else None,
                     # the model predicts an RMS: it guides the RMS search; the median's (tolerance="auto") keeps
                     # its steps, whose lambda the auto tolerance's figures were measured at
-                    model=pg.rms_model(tol * tol * (count - 1), count) if median is None else None,
+                    model=pg.rms_model(tol * tol * (count - 1), count, share) if median is None else None,
                 )
             except FairsplineError as e:
                 capped = " (max_segments)" if hi != full else ""
