@@ -3,6 +3,8 @@ approximation error": a bisection followed by steps)."""
 
 from __future__ import annotations
 
+import math
+
 from .errors import FairsplineError
 
 __all__ = ["tolerance_test", "least_segments"]
@@ -35,13 +37,19 @@ def tolerance_test(fit, tol):
     return meets
 
 
-def least_segments(meets, lo, hi, start=None):
+def least_segments(meets, lo, hi, start=None, error=None):
     """Least L in [lo, hi] with ``meets(L)`` true and ``meets(L - 1)`` false (or L = lo); None if hi fails.
 
     As in the paper's search: bracket the answer between a violating and a meeting L, bisect (which
     assumes the error falls as L grows), then step down while L - 1 still meets, so the result holds
     even where it does not.  The bracket is found by doubling up from ``lo`` (so the costly large fits
     are made only when needed) or, given a ``start`` known to meet, by doubling steps down from it.
+
+    ``error(L)``, optional: the fit's error over the tolerance (> 1 violates), for an L already tried.  The
+    bracket is then narrowed where :math:`\log` error, linear in :math:`\log L` between the bracket's
+    ends, crosses 0 (rounded up to an integer, kept inside the bracket), and by bisection where that end
+    moved twice running (the interpolation's slow side): the same answer where the error falls with L, in
+    fewer fits where it falls smoothly (a least-squares fit's RMS, roughly a power of L).
     """
     if start is None:
         bad, good = lo - 1, lo
@@ -60,12 +68,21 @@ def least_segments(meets, lo, hi, start=None):
                 bad = k
                 break
             good, step = k, 2 * step
+    moved = []  # which end each probe moved
     while good - bad > 1:
         mid = (good + bad) // 2
+        if error is not None and bad >= max(lo, 1) and moved[-2:] not in (["bad", "bad"], ["good", "good"]):
+            eb, eg = error(bad), error(good)
+            if 1.0 < eb < math.inf and 0.0 < eg <= 1.0:
+                xb, xg = math.log(bad), math.log(good)
+                x = xb + math.log(eb) * (xg - xb) / (math.log(eb) - math.log(eg))
+                mid = min(max(math.ceil(math.exp(x) - 1e-9), bad + 1), good - 1)
         if meets(mid):
             good = mid
+            moved.append("good")
         else:
             bad = mid
+            moved.append("bad")
     while good - 1 >= lo and meets(good - 1):
         good -= 1
     return good

@@ -892,7 +892,7 @@ def _least_segments_search(fit, hi, full, tol, tolerance):
     cache = meets.fits
     ratio = hi[1] / hi[0]
     diag = lambda k: (k, min(hi[1], max(1, int(np.ceil(k * ratio)))))
-    k = least_segments(lambda k: meets(diag(k)), 1, hi[0])
+    k = least_segments(lambda k: meets(diag(k)), 1, hi[0], error=lambda k: cache[diag(k)].rms_error / tol)
     if k is None:
         capped = " (max_segments)" if hi != full else ""
         best = min((f.rms_error for f in cache.values()), default=float("inf"))
