@@ -23,7 +23,7 @@ from ..core.step_fit import STEP_BAND, step_correction
 from ..core.surfaces import approximate_surface, interpolate_surface
 from ..core.tessellate import grid_faces, tessellate
 from ..scan import footprint as _footprint
-from ..scan import grid_from_scan, step_cuts, step_edges
+from ..scan import grid_from_scan, step_cuts
 from . import catalogue as filters
 from .fields import CURVATURE_FIELDS, curvature_field
 from .holes import _progress, fill_scan
@@ -64,14 +64,15 @@ def _check_segments(grid, mask, segments, p):
 def _steps(sg, fp, p, mask=None):
     """The footprint minus the cells inside occlusion steps, the grid quads cut at them (None with
     ``steps="bridge"``, and for height fields: a DEM samples its cliffs, it has no occlusion) and the
-    counts for the report (:func:`fairspline.scan.step_cuts`)."""
+    counts for the report (:func:`fairspline.scan.step_cuts`), and the lattice edges on the steps
+    (:func:`fairspline.scan.step_edges`, from the same test: :func:`_each_side` reads them)."""
     if p["steps"] != "trim" or sg.strategy == "heightfield" or min(sg.mask.shape) < 2:
-        return fp, None, {"steps": 0, "step_quads": 0, "step_gap_cells": 0}
-    cut, gap, info = step_cuts(sg.grid, sg.mask if mask is None else mask)
-    return fp & ~gap, cut, info
+        return fp, None, {"steps": 0, "step_quads": 0, "step_gap_cells": 0}, None
+    cut, gap, info, edges = step_cuts(sg.grid, sg.mask if mask is None else mask, edges=True)
+    return fp & ~gap, cut, info, edges
 
 
-def _each_side(fit, sg, fp, tess, p, mask):
+def _each_side(fit, sg, fp, tess, p, mask, edges):
     """The tessellation's vertices near occlusion steps moved by :func:`fairspline.core.step_fit.step_correction`
     (each side of a step fitted by its own data; the normals there from the corrected faces), and the count
     of cells it may move.  Only for a smoothed approximation with the thin-plate energy, whose functional the
@@ -80,7 +81,7 @@ def _each_side(fit, sg, fp, tess, p, mask):
 
     if p["mode"] != "approximate" or not fit.smoothing or fit.energy_name != "thin-plate":
         return 0
-    on_u, on_v = step_edges(sg.grid, mask)
+    on_u, on_v = edges  # the steps of the cells in ``mask``
     ends = np.zeros(fp.shape, bool)
     ends[:-1] |= on_u
     ends[1:] |= on_u
@@ -173,7 +174,7 @@ def run_surface(scan, progress=None, **params):
         )
     times["grid"] = time.perf_counter() - t0
     fp_all = fp
-    fp, cut, step_info = _steps(sg, fp, p)
+    fp, cut, step_info, edges = _steps(sg, fp, p)
     if p["mode"] == "fill":  # the scan's own vertices and faces kept, only the footprint's gaps patched
         return fill_scan(scan, sg, fp, p, times, progress, cut=cut)
     kw = dict(filters.fit_options(p), mask=mask)
@@ -218,7 +219,7 @@ def run_surface(scan, progress=None, **params):
         # steps again without them, else a hole opens around every spike
         kept = sg.mask.copy()
         kept[fit.rejected[:, 0], fit.rejected[:, 1]] = False
-        fp, cut, step_info = _steps(sg, fp_all, p, mask=kept)
+        fp, cut, step_info, edges = _steps(sg, fp_all, p, mask=kept)
     # the tessellation evaluates 3 derivative grids and the curvature 5 more: the bar moves in
     # proportion, block by block, so a fine resolution (seconds) does not look frozen
     _progress(progress, 0.75, "tessellating")
@@ -235,7 +236,7 @@ def run_surface(scan, progress=None, **params):
         raise FairsplineError(
             "the footprint gives no faces at this resolution; give a larger resolution or a smaller min_island"
         )
-    step_info["step_band_cells"] = _each_side(fit, sg, fp, tess, p, kept) if cut is not None else 0
+    step_info["step_band_cells"] = _each_side(fit, sg, fp, tess, p, kept, edges) if cut is not None else 0
     u, v = tess["lattice_params"]
     curv = _curvature(fit.surface, u, v, lambda f: _progress(progress, 0.83 + 0.13 * f, "computing the curvature"))
     _progress(progress, 0.96, "colouring")
@@ -539,7 +540,7 @@ def run_grid(scan, progress=None, **params):
         scan, strategy=p["grid"], width=p["width"], cell_size=p["cell_size"], min_island=p["min_island"]
     )
     fp = sg.footprint if sg.footprint is not None else _footprint(sg.mask, min_island=p["min_island"])[0]
-    fp, cut, step_info = _steps(sg, fp, p)
+    fp, cut, step_info, _ = _steps(sg, fp, p)
     # unmeasured footprint cells get the position of the nearest measured cell, flagged by quality 0
     _, (ii, jj) = ndimage.distance_transform_edt(~sg.mask, return_indices=True)
     pos = sg.grid[ii, jj]

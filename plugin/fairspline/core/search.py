@@ -38,7 +38,7 @@ def tolerance_test(fit, tol):
 
 
 def least_segments(meets, lo, hi, start=None, error=None):
-    """Least L in [lo, hi] with ``meets(L)`` true and ``meets(L - 1)`` false (or L = lo); None if hi fails.
+    r"""Least L in [lo, hi] with ``meets(L)`` true and ``meets(L - 1)`` false (or L = lo); None if hi fails.
 
     As in the paper's search: bracket the answer between a violating and a meeting L, bisect (which
     assumes the error falls as L grows), then step down while L - 1 still meets, so the result holds

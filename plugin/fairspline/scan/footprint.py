@@ -137,7 +137,7 @@ def _window_median(x, i, j):
     return np.partition(w, k, axis=1)[:, k]
 
 
-def step_cuts(grid, mask, *, ratio=STEP_RATIO, noise=None):
+def step_cuts(grid, mask, *, ratio=STEP_RATIO, noise=None, edges=False):
     r"""Where measured lattice neighbours jump in depth far beyond the sampling: occlusion steps.
 
     Along every lattice line (both directions) each pair of consecutive measured cells :math:`a < b`
@@ -168,6 +168,8 @@ def step_cuts(grid, mask, *, ratio=STEP_RATIO, noise=None):
     noise : float, optional
         The noise's standard deviation (default: :func:`fairspline.core.noise.estimate_noise_grid`,
         0 where it cannot be estimated).
+    edges : bool
+        Also return :func:`step_edges`'s (on_u, on_v), from the same test, as a fourth output.
 
     Returns
     -------
@@ -184,7 +186,8 @@ def step_cuts(grid, mask, *, ratio=STEP_RATIO, noise=None):
     # quad (i, j) has u-edges at columns j and j + 1 and v-edges at rows i and i + 1
     cut |= seg_u[:, :-1] | seg_u[:, 1:]
     cut |= seg_v[:-1] | seg_v[1:]
-    return cut, gap, {"steps": count, "step_quads": int(cut.sum()), "step_gap_cells": int(gap.sum())}
+    info = {"steps": count, "step_quads": int(cut.sum()), "step_gap_cells": int(gap.sum())}
+    return (cut, gap, info, (seg_u, seg_v)) if edges else (cut, gap, info)
 
 
 def step_edges(grid, mask, *, ratio=STEP_RATIO, noise=None):
