@@ -43,7 +43,8 @@ def least_segments(meets, lo, hi, start=None, error=None):
     As in the paper's search: bracket the answer between a violating and a meeting L, bisect (which
     assumes the error falls as L grows), then step down while L - 1 still meets, so the result holds
     even where it does not.  The bracket is found by doubling up from ``lo`` (so the costly large fits
-    are made only when needed) or, given a ``start`` known to meet, by doubling steps down from it.
+    are made only when needed; given ``error``, in smaller steps near the tolerance, see below) or, given a
+    ``start`` known to meet, by doubling steps down from it.
 
     ``error(L)``, optional: the fit's error over the tolerance (> 1 violates), for an L already tried.  The
     bracket is then narrowed where :math:`\log` error, linear in :math:`\log L` between the bracket's
@@ -56,7 +57,16 @@ def least_segments(meets, lo, hi, start=None, error=None):
         while not meets(good):
             if good >= hi:
                 return None
-            bad, good = good, min(hi, 2 * good)
+            step = min(hi, 2 * good)
+            if error is not None and bad >= max(lo, 1):
+                # the power of L through the last two errors meets the tolerance before 2 L: a step to 1.1 times
+                # there (at least a quarter up), so the costliest fit of the doubling is not made far above it
+                e1, e2 = error(bad), error(good)
+                if 1.0 < e2 < e1 < math.inf:
+                    slope = math.log(e2 / e1) / math.log(good / bad)
+                    cross = good * math.exp(-math.log(e2) / slope)
+                    step = min(step, max(math.ceil(1.1 * cross), good + max(1, good // 4)))
+            bad, good = good, step
     else:
         good, step = start, 1
         while True:
