@@ -6,7 +6,7 @@ import pytest
 
 from fairspline.app.pipeline import run_surface
 from fairspline.core.meshtopo import boundary_loops
-from fairspline.scan import step_cuts
+from fairspline.scan import step_cuts, step_edges
 
 NU, NV, STEP = 40, 30, 20  # rows 0..19 on the near plane, 20.. on the far one
 
@@ -44,6 +44,18 @@ def test_shadow_between_steps_leaves_the_footprint():
     assert np.flatnonzero(cut.any(axis=1)).tolist() == list(range(STEP - 1, STEP + 3))
     assert cut[STEP - 1 : STEP + 3].all()
     assert (gap == ~m).all()  # exactly the shadow's cells
+
+
+@pytest.mark.parametrize("gap", [0, 3])
+def test_the_edges_step_cuts_returns_are_step_edges(gap):
+    g, m = planes(depth=20.0, gap=gap, noise=0.05)
+    cut, gaps, info, (on_u, on_v) = step_cuts(g, m, edges=True)
+    want_u, want_v = step_edges(g, m)
+    assert np.array_equal(on_u, want_u) and np.array_equal(on_v, want_v)
+    # the edges on the step lie along u between the planes' rows, one per column on each lattice segment
+    assert on_u[STEP - 1 : STEP + gap].all() and on_u.sum() == NV * (gap + 1) and not on_v.any()
+    cut0, gaps0, info0 = step_cuts(g, m)
+    assert np.array_equal(cut, cut0) and np.array_equal(gaps, gaps0) and info == info0
 
 
 @pytest.mark.parametrize("slope", [0.0, 4.0])
