@@ -333,6 +333,52 @@ def fill_peers(ctx, tmp):
     return rows, summary, absent
 
 
+def _child_run(cmd, env=None):
+    """(wall seconds, CPU seconds = user + system of the child) of one whole process."""
+    import resource
+
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, capture_output=True, env=env, timeout=900)
+    t = time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if r.returncode not in (0, 3):
+        return float("nan"), float("nan")
+    return t, (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+
+
+def fill_floor(tmp, meshes, reps=5):
+    """The floor of a whole-process fill, side by side: the interpreter alone, ``import numpy``, our fill
+    and CGAL's on each mesh's first hole set, interleaved, best of ``reps`` (wall, child CPU).  Returns
+    rows and {(what, mesh): (wall, cpu)}."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    env["PYTHONPYCACHEPREFIX"] = os.path.join(tmp, "pycache")
+    env["OPENBLAS_NUM_THREADS"] = "1"  # as the command line runs it: numpy's import alone, one BLAS thread
+    cmds = [("python -c pass", None, [sys.executable, "-c", "pass"])]
+    cmds.append(("python -c 'import numpy'", None, [sys.executable, "-c", "import numpy"]))
+    for mesh, src in meshes:
+        out = os.path.join(tmp, "floor.ply")
+        fill = [sys.executable, "-m", "fairspline.doors.cli", "-q", "fill", src, "-o", out, "--overwrite"]
+        cmds.append(("fairspline fill", mesh, fill + ["--max-hole-size", "0"]))
+        if _peer_available("cgal"):
+            cmds.append(("CGAL", mesh, [sys.executable, "-c", _PEER_CODE["cgal"], src, os.path.join(tmp, "floor.off")]))
+    best = {}
+    for _ in range(reps):
+        for what, mesh, cmd in cmds:
+            w, c = _child_run(cmd, env)
+            b = best.get((what, mesh), (np.inf, np.inf))
+            best[what, mesh] = (min(b[0], w), min(b[1], c))
+    rows = []
+    for what, mesh, _ in cmds:
+        w, c = best[what, mesh]
+        ratio = ""
+        if what == "fairspline fill" and ("CGAL", mesh) in best:
+            cw, cc = best["CGAL", mesh]
+            ratio = f"{w / cw:.1f}x wall, {c / cc:.1f}x CPU"
+        rows.append([what, mesh or "", fmt_t(w), fmt_t(c), ratio])
+    return rows, best
+
+
 def bench_fill(ctx):
     import pymeshlab
 
@@ -594,6 +640,12 @@ def bench_fill(ctx):
     fig.tight_layout()
     ctx.savefig(fig, "fill_cut.png")
     peer_rows, peer, absent = fill_peers(ctx, tmp)
+    first = [
+        (m, os.path.join(tmp, f"{m.split('.')[0]}_1.off"))
+        for m in ("bunny.obj", "cow.obj", "bone.ply", "ant.ply", "nut.ply")
+    ]
+    load = os.getloadavg()
+    floor_rows, floor = fill_floor(tmp, [(m, p) for m, p in first if os.path.exists(p)])
     peer_methods = [m for m in ("cgal", "meshlib", "meshlab") if m not in absent]
 
     def got(mesh, m, key):
@@ -622,8 +674,14 @@ def bench_fill(ctx):
             if (x, "cgal") in peer:
                 r = got(x, "fairspline", "rms") / got(x, "cgal", "rms")
                 ctx.target(f"{x}: RMS to the truth <= {bound:g} x CGAL fair C2's", r <= bound, f"{r:.2f}x")
-        slowest = max(got(x, "fairspline", "time") / got(x, "cgal", "time") for x in meshes)
-        ctx.target("time per mesh (whole process) <= 2 x CGAL's", slowest <= 2.0, f"worst {slowest:.1f}x")
+        # side by side, best of 5 (the floor table), where the peer table's single runs are noisier
+        ratio = {x: floor["fairspline fill", x][0] / floor["CGAL", x][0] for x in meshes if ("CGAL", x) in floor}
+        slowest = max(ratio, key=ratio.get)
+        ctx.target(
+            "time per mesh (whole process, best of 5 side by side) <= 2 x CGAL's",
+            ratio[slowest] <= 2.0,
+            ", ".join(f"{x} {r:.1f}x" for x, r in ratio.items()) + f" (worst {slowest})",
+        )
     if ("nut.ply", "fairspline") in peer:
         e = got("nut.ply", "fairspline", "rms") / 100
         ctx.target(
@@ -687,6 +745,10 @@ def bench_fill(ctx):
                 ],
                 peer_rows,
             ),
+            "The floor of a whole-process fill, side by side (the first hole set of each mesh; the runs "
+            f"interleaved, best of 5; CPU is the child's user + system time; load average at the start "
+            f"{load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f}; one BLAS thread):",
+            table(["process", "mesh", "best wall", "best CPU", "fairspline / CGAL"], floor_rows),
             f"The scan case: {'face000' if not ctx.quick else 'the generated range map (quick run)'} through the "
             "surface filter with `mode=fill` (the scan's own vertices and faces "
             "kept; each gap of the footprint filled from a window of the grid), against MeshLab's close holes on "

@@ -36,7 +36,16 @@ from ..core.energies import CURVATURE_VARIATION, check_weights
 from ..core.errors import FairsplineError, FairsplineWarning
 from ..core.hole_fairing import faired_patch, is_planar
 from ..core.intersect import triangles_cross
-from ..core.meshtopo import boundary_loops, faces_within, mesh_topology, simple_loops, vertex_adjacency, vertex_rings
+from ..core.meshtopo import (
+    boundary_loops,
+    faces_within,
+    median,
+    mesh_topology,
+    simple_loops,
+    sorted_setdiff,
+    vertex_adjacency,
+    vertex_rings,
+)
 from ..core.tessellate import lattice_fill
 from ..core.triangulate import lattice_points, triangulate_polygon
 from ..scan.hole import OpenHole, disc_grid, hole_grid
@@ -132,6 +141,15 @@ def _cell_params(params, n):
     return float(t[0]), float(slope)
 
 
+def _fit_patch(grid, mask, opts):
+    """The fair interpolation of a patch's grid at its known cells (no inserted rows or columns): dense
+    numpy for the small grids of hole patches (:func:`fairspline.core.patch_fit.interpolate_patch`), so
+    that a fill imports no scipy; the engine's solver where the dense path does not apply."""
+    from ..core.patch_fit import interpolate_patch  # here: flat and small holes never need a fit
+
+    return interpolate_patch(grid, mask, **opts)
+
+
 def _patch(V, F, loop, adjacency, p, n_next):
     """One hole's patch: new vertices, faces (indexing the mesh, new vertices from ``n_next``), info."""
     t0 = time.perf_counter()
@@ -141,12 +159,10 @@ def _patch(V, F, loop, adjacency, p, n_next):
     if not len(ring_faces):
         raise OpenHole("no faces around the hole (it bounds a lone strip of faces)")
     e = V[ring_faces[:, [1, 2, 0]]] - V[ring_faces]
-    edge = float(np.median(np.linalg.norm(e, axis=2)))
+    edge = median(np.linalg.norm(e, axis=2))
     hg = hole_grid(V, loop, ring_faces, np.flatnonzero(dist > 0), CELL * edge)
     t1 = time.perf_counter()
-    from ..core.surfaces import interpolate_surface  # here: flat and small holes never need the engine
-
-    fit = interpolate_surface(hg.heights, mask=hg.mask, adp=False, **filters.fit_options(p))
+    fit = _fit_patch(hg.heights, hg.mask, filters.fit_options(p))
     t2 = time.perf_counter()
     rim = hg.rim
     spacing = float(np.mean(np.linalg.norm(np.roll(rim, -1, axis=0) - rim, axis=1))) / p["resolution"]
@@ -207,10 +223,8 @@ def _disc_patch(V, F, loop, adjacency, p, n_next):
     # x, y, z over a domain that is no plane of the surface: the third-order energy without stretching
     # (the thin plate, or any stretching, flattened the patches over curved rings: 1.56x CGAL's error on
     # two of the bunny's hole sets against 1.10x)
-    from ..core.surfaces import interpolate_surface  # here, as in _patch: the engine only when a hole needs it
-
     opts = dict(filters.fit_options(p), energy=CURVATURE_VARIATION, alpha=0.0, beta=1.0)
-    fit = interpolate_surface(dg.points, mask=dg.mask, adp=False, **opts)
+    fit = _fit_patch(dg.points, dg.mask, opts)
     t2 = time.perf_counter()
     rim = dg.rim
     spacing = float(np.mean(np.linalg.norm(np.roll(rim, -1, axis=0) - rim, axis=1))) / p["resolution"]
@@ -260,7 +274,7 @@ def _close(V, F, loop, adjacency, p, n_next, diag):
     domain, else (no annulus of rings, a fold, a cut through the surface) the refined, faired
     triangulation."""
     t0 = time.perf_counter()
-    ring1 = np.setdiff1d(np.concatenate([_nbrs(adjacency, v) for v in loop]), loop)
+    ring1 = sorted_setdiff(np.concatenate([_nbrs(adjacency, v) for v in loop]), loop)
     tol = 1e-10 * diag
     if is_planar(V[loop], tol) and (not len(ring1) or is_planar(np.r_[V[loop], V[ring1]], tol)):
         return _faired(V, F, loop, adjacency, p, n_next, 1, "flat", t0)

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import FairsplineError
-from .meshtopo import boundary_loops
+from .meshtopo import boundary_loops, sorted_unique
 
 __all__ = ["DiscMap", "NoDiscMap", "disc_map", "mean_value_weights"]
 
@@ -77,6 +77,14 @@ def mean_value_weights(P, faces):
     """
     import scipy.sparse as sp
 
+    n = len(P)
+    rows, cols, vals = _mean_value_entries(P, faces)
+    return sp.coo_matrix((vals, (rows, cols)), shape=(n, n)).tocsr()
+
+
+def _mean_value_entries(P, faces):
+    """(rows, cols, values) of the weights of :func:`mean_value_weights`, an edge's once per triangle
+    beside it (to be summed)."""
     f = np.asarray(faces, np.int64)
     rows, cols, vals = [], [], []
     for c in range(3):
@@ -88,8 +96,38 @@ def mean_value_weights(P, faces):
         rows += [i, i]
         cols += [j, k]
         vals += [t / np.maximum(la, 1e-300), t / np.maximum(lb, 1e-300)]
+    return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+
+
+# free vertices up to which the map is solved by a dense LU in numpy (2/3 n^3 flops: 10 ms at 600)
+_DENSE_MAP = 800
+
+
+def _solve_map(P, faces, outer, uv_outer):
+    r"""The images of the vertices not on ``outer``: :math:`\sum_j w_{ij} (u_j - u_i) = 0` at each, the
+    ``outer`` ones fixed at ``uv_outer``.  Dense numpy up to :data:`_DENSE_MAP` of them (no scipy to
+    import), scipy's sparse LU beyond."""
     n = len(P)
-    return sp.coo_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)).tocsr()
+    fixed = np.zeros(n, bool)
+    fixed[outer] = True
+    free = np.flatnonzero(~fixed)
+    if free.size > _DENSE_MAP:
+        import scipy.sparse as sp
+        from scipy.sparse.linalg import spsolve
+
+        W = mean_value_weights(P, faces)
+        L = (W - sp.diags(np.asarray(W.sum(1)).ravel())).tocsr()
+        A = L[free][:, free].tocsc()
+        b = -(L[free][:, np.flatnonzero(fixed)] @ uv_outer)
+        return np.asarray(spsolve(A, b)).reshape(-1, 2)
+    rows, cols, vals = _mean_value_entries(P, faces)
+    W = np.zeros((n, n))
+    np.add.at(W, (rows, cols), vals)
+    L = W - np.diag(W.sum(1))
+    try:
+        return np.linalg.solve(L[np.ix_(free, free)], -(L[np.ix_(free, np.flatnonzero(fixed))] @ uv_outer))
+    except np.linalg.LinAlgError:
+        return np.full((free.size, 2), np.nan)
 
 
 def disc_map(V, loop, ring_faces, cap=None):
@@ -118,12 +156,9 @@ def disc_map(V, loop, ring_faces, cap=None):
         Where the rings are not an annulus with the rim as one of its boundaries, or where a triangle's
         image is flipped or degenerate (only rounding can do that: a sliver of zero area).
     """
-    import scipy.sparse as sp
-    from scipy.sparse.linalg import spsolve
-
     loop = np.asarray(loop, np.int64)
     F = np.asarray(ring_faces, np.int64).reshape(-1, 3)
-    used = np.unique(np.r_[F.ravel(), loop])
+    used = sorted_unique(np.r_[F.ravel(), loop])
     lut = np.full(int(used.max()) + 1, -1, np.int64)
     lut[used] = np.arange(len(used))
     f = lut[F]
@@ -151,7 +186,8 @@ def disc_map(V, loop, ring_faces, cap=None):
     allf = np.concatenate([f, fan])
     P = np.concatenate([V[used], extra])
     n_all = len(P)
-    edges = np.unique(np.sort(np.concatenate([allf[:, [0, 1]], allf[:, [1, 2]], allf[:, [2, 0]]]), 1), axis=0)
+    e = np.sort(np.concatenate([allf[:, [0, 1]], allf[:, [1, 2]], allf[:, [2, 0]]]), 1)
+    edges = sorted_unique(e[:, 0] * n_all + e[:, 1])  # the distinct edges, one key each
     if n_all - len(edges) + len(allf) != 1:
         raise NoDiscMap("the rings around the hole, closed over it, are not a disc (a handle within the rings)")
     seg = np.linalg.norm(P[np.roll(outer, -1)] - P[outer], axis=1)
@@ -162,14 +198,9 @@ def disc_map(V, loop, ring_faces, cap=None):
     theta = 2 * np.pi * np.r_[0.0, np.cumsum(seg)[:-1]] / total
     uv = np.zeros((n_all, 2))
     uv[outer] = radius * np.c_[np.cos(theta), np.sin(theta)]
-    W = mean_value_weights(P, allf)
     fixed = np.zeros(n_all, bool)
     fixed[outer] = True
-    free = np.flatnonzero(~fixed)
-    L = (W - sp.diags(np.asarray(W.sum(1)).ravel())).tocsr()
-    A = L[free][:, free].tocsc()
-    b = -(L[free][:, np.flatnonzero(fixed)] @ uv[fixed])
-    uv[free] = np.asarray(spsolve(A, b)).reshape(-1, 2)
+    uv[~fixed] = _solve_map(P, allf, outer, uv[fixed])
     if not np.all(np.isfinite(uv)):
         raise NoDiscMap("the disc map's system is singular (degenerate faces around the hole)")
     t = uv[allf]

@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import FairsplineError
+from .meshtopo import sorted_setdiff
 from .triangulate import lattice_points, polygon_is_simple, triangulate_polygon
 
 __all__ = ["FairedPatch", "rim_domain", "faired_patch", "is_planar"]
@@ -138,7 +139,96 @@ def _laplacian(P, faces, n, cotangent):
     return sp.diags(inv) @ (W - sp.diags(d))
 
 
+def _laplacian_dense(P, faces, n, cotangent):
+    """The Laplacian of :func:`_laplacian` as a dense (n, n) numpy array (no scipy): the same weights,
+    each edge's summed over its two triangles before the clamp."""
+    f = np.asarray(faces, np.int64)
+    i = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
+    j = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
+    if cotangent:
+        k = np.concatenate([f[:, 2], f[:, 0], f[:, 1]])  # the corner facing edge ij
+        a, b = P[i] - P[k], P[j] - P[k]
+        w = 0.5 * (a * b).sum(1) / np.maximum(np.linalg.norm(np.cross(a, b), axis=1), 1e-300)
+    else:
+        w = np.ones(len(i))
+    key, inv = np.unique(np.r_[i, j] * n + np.r_[j, i], return_inverse=True)  # the edges, both ways
+    W = np.bincount(inv.ravel(), np.r_[w, w], minlength=len(key))
+    if cotangent:  # one weight per edge pair; clamp the non-positive sums (obtuse on both sides)
+        W = np.maximum(W, 1e-3 * max(float(np.abs(W).mean()), 1e-300))
+    else:
+        W[:] = 1.0
+    r, c = np.divmod(key, n)
+    d = np.bincount(r, W, minlength=n)
+    has = d > 0
+    if cotangent:  # Laplace-Beltrami: divide by the vertex's area (a third of its triangles')
+        area = np.linalg.norm(np.cross(P[f[:, 1]] - P[f[:, 0]], P[f[:, 2]] - P[f[:, 0]]), axis=1) / 6.0
+        scale = np.bincount(f.ravel(), np.repeat(area, 3), minlength=n)
+    else:
+        scale = d
+    inv_s = np.where(has, 1.0 / np.where(has & (scale > 0), scale, 1.0), 0.0)
+    L = np.zeros((n, n))
+    L[r, c] = inv_s[r] * W
+    L[np.arange(n), np.arange(n)] = -inv_s * d
+    return L
+
+
+# new vertices up to which a hole is faired by dense numpy (products of some n^2 k flops, n the vertices
+# with the rings: 20-50 ms at 350), beyond which the sparse LU pays for importing scipy
+_DENSE_FAIR = 400
+
+
 def _fair(V, loop, tri, k, faces, order, iterations):
+    """Positions of the ``k`` new vertices solving ``L^order x = 0`` there, every other vertex fixed.
+
+    ``(L^order x)_i`` at a new vertex reaches ``order`` edges out, so the rim and the first
+    ``order - 1`` rings of the mesh around it enter as fixed values (``faces`` must hold them).  The
+    first solve uses umbrella weights; each of ``iterations`` more uses the cotangent weights of the
+    previous solution (the discrete Laplace-Beltrami operator of the patch as it lies).  Up to
+    :data:`_DENSE_FAIR` new vertices in numpy (``L^order`` applied to the unit vectors of the new
+    vertices and to the fixed positions, then one dense solve), beyond that by scipy's sparse LU.
+    """
+    if k > _DENSE_FAIR:
+        return _fair_sparse(V, loop, tri, k, faces, order, iterations)
+    m = len(loop)
+    f = np.asarray(faces, np.int64).reshape(-1, 3)
+    others = sorted_setdiff(f, loop)
+    gid = np.r_[np.asarray(loop, np.int64), np.full(k, -1), others]  # local -> mesh vertex (-1: new)
+    allf = np.concatenate([tri, _local_faces(gid, f)])
+    n = len(gid)
+    free = np.arange(m, m + k)
+    fixed = np.r_[np.arange(m), np.arange(m + k, n)]
+    P = np.zeros((n, 3))
+    P[fixed] = V[gid[fixed]]
+    P[free] = P[:m].mean(0)
+    for it in range(1 + int(iterations)):
+        L = _laplacian_dense(P, allf, n, cotangent=it > 0)
+        # (L^order)[free] applied to [the unit vectors of the new vertices | the fixed positions], each
+        # product only at the rows the next one reads (the new vertices, then one ring more each time)
+        rows = [free]
+        for _ in range(order - 1):
+            rows.insert(0, np.flatnonzero((L[rows[0]] != 0).any(0)))
+        R = rows[0]
+        Y = np.concatenate([L[np.ix_(R, free)], L[np.ix_(R, fixed)] @ P[fixed]], axis=1)
+        for R_prev, R in zip(rows[:-1], rows[1:]):
+            Y = L[np.ix_(R, R_prev)] @ Y
+        M = Y
+        try:
+            sol = np.linalg.solve(M[:, :k], -M[:, k:])
+        except np.linalg.LinAlgError:
+            break
+        if not np.all(np.isfinite(sol)):
+            break
+        P[free] = sol
+    return P[free]
+
+
+def _local_faces(gid, f):
+    """The faces f (mesh indices) in the local numbering ``gid`` (local -> mesh vertex, -1 unused)."""
+    lut = {int(g): i for i, g in enumerate(gid) if g >= 0}
+    return np.vectorize(lut.__getitem__, otypes=[np.int64])(f) if len(f) else np.zeros((0, 3), np.int64)
+
+
+def _fair_sparse(V, loop, tri, k, faces, order, iterations):
     """Positions of the ``k`` new vertices solving ``L^order x = 0`` there, every other vertex fixed.
 
     ``(L^order x)_i`` at a new vertex reaches ``order`` edges out, so the rim and the first

@@ -24,6 +24,9 @@ __all__ = [
     "vertex_adjacency",
     "vertex_rings",
     "faces_within",
+    "sorted_unique",
+    "sorted_setdiff",
+    "median",
 ]
 
 
@@ -44,6 +47,64 @@ class MeshTopology:
     nonmanifold_edges: np.ndarray
     misoriented_edges: np.ndarray
     bad_rim_vertices: np.ndarray
+
+
+def sorted_unique(a):
+    """The sorted distinct values of an integer array, by a sort: :func:`numpy.unique` without its
+    optional outputs asks ``numpy.ma`` whether the array is masked, and so imports it (numpy 2.4), some
+    20-30 ms of a mesh fill's start-up.
+
+    Parameters
+    ----------
+    a : array_like of int
+
+    Returns
+    -------
+    (k,) array
+        The distinct values of ``a``, ascending (``np.unique(a)``).
+    """
+    a = np.sort(np.ravel(a))
+    return a[np.r_[True, a[1:] != a[:-1]]] if a.size else a
+
+
+def sorted_setdiff(a, b):
+    """``np.setdiff1d(a, b)`` for integer arrays, by sorts (see :func:`sorted_unique`).
+
+    Parameters
+    ----------
+    a, b : array_like of int
+
+    Returns
+    -------
+    (k,) array
+        The distinct values of ``a`` not in ``b``, ascending.
+    """
+    u = sorted_unique(a)
+    bs = np.sort(np.ravel(b))
+    if not bs.size:
+        return u
+    at = np.minimum(np.searchsorted(bs, u), bs.size - 1)
+    return u[bs[at] != u]
+
+
+def median(x):
+    """``np.median`` of a finite 1-D array by a partition: numpy's checks for NaN through ``numpy.ma``,
+    which it imports (see :func:`sorted_unique`).
+
+    Parameters
+    ----------
+    x : array_like of float
+
+    Returns
+    -------
+    float
+    """
+    a = np.asarray(x, float).ravel()
+    if not a.size or not np.isfinite(a).all():
+        return float(np.median(a))
+    k = a.size // 2
+    part = np.partition(a, [k - 1, k] if a.size % 2 == 0 else k)
+    return float(part[k] if a.size % 2 else 0.5 * (part[k - 1] + part[k]))
 
 
 def _half_edges(faces):
@@ -259,7 +320,7 @@ def vertex_rings(faces, n_vertices, seeds, rings, adjacency=None):
     A = vertex_adjacency(faces, n_vertices) if adjacency is None else adjacency
     indptr, indices = A.indptr, A.indices
     dist = np.full(n_vertices, -1, np.int64)
-    front = np.unique(np.asarray(seeds, np.int64))
+    front = sorted_unique(np.asarray(seeds, np.int64))
     dist[front] = 0
     for k in range(1, int(rings) + 1):
         # the neighbours of the front: the rows' index ranges, concatenated
@@ -267,7 +328,7 @@ def vertex_rings(faces, n_vertices, seeds, rings, adjacency=None):
         run = hi - lo
         at = np.repeat(lo - np.r_[0, np.cumsum(run)[:-1]], run) + np.arange(int(run.sum()))
         reach = indices[at]
-        front = np.unique(reach[dist[reach] < 0])
+        front = sorted_unique(reach[dist[reach] < 0])
         if not front.size:
             break
         dist[front] = k

@@ -608,9 +608,31 @@ def _direct_masked(terms, Fu, Fv, unknown, Nv, rhs):
     formed entry by entry at the unknown cells from the dense operators F; None if it is not definite."""
     import scipy.linalg as sl
 
+    P = [(w, Fu.T @ (Mu @ Fu), Fv.T @ (Mv @ Fv)) for w, Mu, Mv in terms]
+    Huu = masked_hessian(P, unknown, Nv)
+    try:
+        return sl.cho_solve(sl.cho_factor(Huu, check_finite=False), rhs, check_finite=False)
+    except sl.LinAlgError:
+        return None
+
+
+def masked_hessian(P, unknown, Nv):
+    r""":math:`H_{yy}` for :math:`H = \sum w\, P_u \otimes P_v` (vec row-major) at the ``unknown`` cells
+    (flat indices into a grid of ``Nv`` columns), from the dense (N_u, N_u) and (N_v, N_v) factors of
+    ``P`` = [(w, P_u, P_v), ...]: entry ((i, j), (k, l)) is :math:`\sum w\, P_u[i, k]\, P_v[j, l]`.
+
+    Parameters
+    ----------
+    P : list of (float, (N_u, N_u) array, (N_v, N_v) array).
+    unknown : (n,) int, flat cell indices.  Nv : int.
+
+    Returns
+    -------
+    (n, n) array
+    """
     i, j = np.divmod(unknown, Nv)
-    nu, nv = Fu.shape[1], Fv.shape[1]
-    P = [(w, (Fu.T @ (Mu @ Fu)).ravel(), (Fv.T @ (Mv @ Fv)).ravel()) for w, Mu, Mv in terms]
+    nu, nv = P[0][1].shape[1], P[0][2].shape[1]
+    P = [(w, np.ravel(pu), np.ravel(pv)) for w, pu, pv in P]
     n = unknown.size
     Huu = np.zeros((n, n))
     # a block of rows at a time, every term into it while it is in cache (three times faster than whole
@@ -628,7 +650,4 @@ def _direct_masked(terms, Fu, Fv, unknown, Nv, rhs):
             x *= y
             x *= w
             H += x
-    try:
-        return sl.cho_solve(sl.cho_factor(Huu, check_finite=False), rhs, check_finite=False)
-    except sl.LinAlgError:
-        return None
+    return Huu

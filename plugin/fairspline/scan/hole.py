@@ -21,6 +21,7 @@ import numpy as np
 
 from ..core.disc_map import DiscMap, NoDiscMap, disc_map
 from ..core.errors import FairsplineError
+from ..core.meshtopo import median, sorted_unique
 from ..core.triangulate import points_in_polygon, polygon_is_simple, signed_area
 
 __all__ = ["OpenHole", "HoleGrid", "DiscGrid", "hole_frame", "hole_grid", "disc_grid", "MIN_COS"]
@@ -105,7 +106,7 @@ class HoleGrid:
 def _unit_normals(V, F):
     c = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])
     area = np.linalg.norm(c, axis=1)
-    ok = area > 1e-6 * max(float(np.median(area)), 1e-300)  # degenerate slivers have no direction
+    ok = area > 1e-6 * max(median(area), 1e-300)  # degenerate slivers have no direction
     return c[ok] / area[ok, None], c
 
 
@@ -145,7 +146,7 @@ def hole_frame(vertices, loop, ring_faces):
     n_area = raw.sum(0)
     # the faces run the rim one way; a cap closing the hole runs it the other way round
     n_rim = -0.5 * np.cross(rim - origin, np.roll(rim, -1, axis=0) - origin).sum(0)
-    pts = V[np.unique(F)]
+    pts = V[sorted_unique(F)]
     _, vec = np.linalg.eigh(np.cov((pts - pts.mean(0)).T))
     n_pca = vec[:, 0] * (1.0 if vec[:, 0] @ n_area >= 0 else -1.0)
     best, best_val = None, -np.inf
@@ -241,7 +242,7 @@ def hole_grid(vertices, loop, ring_faces, ring_vertices, cell):
     ring = np.asarray(ring_vertices, np.int64)
     if len(ring) and points_in_polygon(xy[ring], rim).any():
         raise OpenHole("not a height field: the surface around the hole folds back over it")
-    used = np.unique(F)
+    used = sorted_unique(F)
     lo = xy[used].min(0) - cell
     hi = xy[used].max(0) + cell
     cells = np.ceil((hi - lo) / cell) + 1  # in floats: a far-off vertex would overflow int64 into a negative size
@@ -334,9 +335,11 @@ def disc_grid(vertices, loop, ring_faces, cell_share, cap=None):
     except NoDiscMap as e:
         raise OpenHole(str(e)) from None
     f = dm.faces
-    at_rim = np.isin(f, np.searchsorted(dm.vertices, np.asarray(loop, np.int64))).any(1)
+    rim = np.zeros(len(dm.vertices), bool)
+    rim[np.searchsorted(dm.vertices, np.asarray(loop, np.int64))] = True
+    at_rim = rim[f].any(1)
     t = dm.uv[f[at_rim]]
-    edge = float(np.median(np.linalg.norm(t[:, [1, 2, 0]] - t, axis=2)))
+    edge = median(np.linalg.norm(t[:, [1, 2, 0]] - t, axis=2))
     R = dm.radius
     # at most MAX_DISC_CELLS a side: rings of faces much larger than the rim's (a coarse mesh) would
     # otherwise ask for a grid of millions of cells, most of them far from the hole
