@@ -142,7 +142,7 @@ def test_dense_fairing_equals_the_sparse_lu(order):
     k = len(pts)
     assert 20 < k <= hf._DENSE_FAIR
     a = hf._fair(V, loop, tri, k, F, order, 2)
-    b = hf._fair_sparse(V, loop, tri, k, F, order, 2)
+    b = hf._fair(V, loop, tri, k, F, order, 2, sparse=True)
     assert np.abs(a - b).max() < 1e-9
     # near the sphere (the membrane through the rim alone sags most)
     assert np.abs(np.linalg.norm(a, axis=1) - 1).max() < (0.15 if order == 1 else 0.05)

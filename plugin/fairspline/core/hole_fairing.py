@@ -107,41 +107,11 @@ def rim_domain(rim, kind="auto"):
     return np.stack([r * np.cos(t), r * np.sin(t)], 1), "circle"
 
 
-def _laplacian(P, faces, n, cotangent):
-    """(n, n) Laplacian ``(L x)_i = sum_j w_ij (x_j - x_i) / sum_j w_ij`` of the triangles: w_ij = 1
-    per edge (umbrella), or the cotangent weights (cot a + cot b) / 2 of the two angles facing edge
-    ij, clamped to stay positive (obtuse pairs), so that every row still sums to zero."""
-    import scipy.sparse as sp  # here, not at import: most fills never need the faired triangulation
-
-    f = np.asarray(faces, np.int64)
-    i = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
-    j = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
-    if cotangent:
-        k = np.concatenate([f[:, 2], f[:, 0], f[:, 1]])  # the corner facing edge ij
-        a, b = P[i] - P[k], P[j] - P[k]
-        cot = (a * b).sum(1) / np.maximum(np.linalg.norm(np.cross(a, b), axis=1), 1e-300)
-        w = 0.5 * cot
-    else:
-        w = np.ones(len(i))
-    W = sp.coo_matrix((np.r_[w, w], (np.r_[i, j], np.r_[j, i])), shape=(n, n)).tocsr()
-    if cotangent:  # one weight per edge pair; clamp the non-positive sums (obtuse on both sides)
-        W.data = np.maximum(W.data, 1e-3 * max(float(np.abs(W.data).mean()), 1e-300))
-    else:
-        W.data[:] = 1.0
-    d = np.asarray(W.sum(1)).ravel()
-    has = d > 0
-    if cotangent:  # Laplace-Beltrami: divide by the vertex's area (a third of its triangles')
-        area = np.linalg.norm(np.cross(P[f[:, 1]] - P[f[:, 0]], P[f[:, 2]] - P[f[:, 0]]), axis=1) / 6.0
-        scale = np.bincount(f.ravel(), np.repeat(area, 3), minlength=n)
-    else:
-        scale = d
-    inv = np.where(has, 1.0 / np.where(has & (scale > 0), scale, 1.0), 0.0)
-    return sp.diags(inv) @ (W - sp.diags(d))
-
-
-def _laplacian_dense(P, faces, n, cotangent):
-    """The Laplacian of :func:`_laplacian` as a dense (n, n) numpy array (no scipy): the same weights,
-    each edge's summed over its two triangles before the clamp."""
+def _laplacian_entries(P, faces, n, cotangent):
+    """(rows, cols, values) of the (n, n) Laplacian ``(L x)_i = sum_j w_ij (x_j - x_i) / sum_j w_ij`` of
+    the triangles, each entry once (the diagonal last): w_ij = 1 per edge (umbrella), or the cotangent
+    weights (cot a + cot b) / 2 of the two angles facing edge ij, summed over its two triangles and
+    clamped to stay positive (obtuse pairs), so that every row still sums to zero."""
     f = np.asarray(faces, np.int64)
     i = np.concatenate([f[:, 0], f[:, 1], f[:, 2]])
     j = np.concatenate([f[:, 1], f[:, 2], f[:, 0]])
@@ -166,9 +136,23 @@ def _laplacian_dense(P, faces, n, cotangent):
     else:
         scale = d
     inv_s = np.where(has, 1.0 / np.where(has & (scale > 0), scale, 1.0), 0.0)
+    diag = np.arange(n)
+    return np.r_[r, diag], np.r_[c, diag], np.r_[inv_s[r] * W, -inv_s * d]
+
+
+def _laplacian(P, faces, n, cotangent):
+    """The Laplacian of :func:`_laplacian_entries` as a scipy sparse (n, n) matrix."""
+    import scipy.sparse as sp  # here, not at import: only large holes are faired through it
+
+    rows, cols, vals = _laplacian_entries(P, faces, n, cotangent)
+    return sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+
+
+def _laplacian_dense(P, faces, n, cotangent):
+    """The Laplacian of :func:`_laplacian_entries` as a dense (n, n) numpy array (no scipy)."""
+    rows, cols, vals = _laplacian_entries(P, faces, n, cotangent)
     L = np.zeros((n, n))
-    L[r, c] = inv_s[r] * W
-    L[np.arange(n), np.arange(n)] = -inv_s * d
+    L[rows, cols] = vals
     return L
 
 
@@ -177,7 +161,7 @@ def _laplacian_dense(P, faces, n, cotangent):
 _DENSE_FAIR = 400
 
 
-def _fair(V, loop, tri, k, faces, order, iterations):
+def _fair(V, loop, tri, k, faces, order, iterations, sparse=None):
     """Positions of the ``k`` new vertices solving ``L^order x = 0`` there, every other vertex fixed.
 
     ``(L^order x)_i`` at a new vertex reaches ``order`` edges out, so the rim and the first
@@ -185,10 +169,10 @@ def _fair(V, loop, tri, k, faces, order, iterations):
     first solve uses umbrella weights; each of ``iterations`` more uses the cotangent weights of the
     previous solution (the discrete Laplace-Beltrami operator of the patch as it lies).  Up to
     :data:`_DENSE_FAIR` new vertices in numpy (``L^order`` applied to the unit vectors of the new
-    vertices and to the fixed positions, then one dense solve), beyond that by scipy's sparse LU.
+    vertices and to the fixed positions, then one dense solve), beyond that (or ``sparse=True``) by
+    scipy's sparse LU.
     """
-    if k > _DENSE_FAIR:
-        return _fair_sparse(V, loop, tri, k, faces, order, iterations)
+    sparse = k > _DENSE_FAIR if sparse is None else bool(sparse)
     m = len(loop)
     f = np.asarray(faces, np.int64).reshape(-1, 3)
     others = sorted_setdiff(f, loop)
@@ -200,68 +184,48 @@ def _fair(V, loop, tri, k, faces, order, iterations):
     P = np.zeros((n, 3))
     P[fixed] = V[gid[fixed]]
     P[free] = P[:m].mean(0)
+    step = _step_sparse if sparse else _step_dense
     for it in range(1 + int(iterations)):
-        L = _laplacian_dense(P, allf, n, cotangent=it > 0)
-        # (L^order)[free] applied to [the unit vectors of the new vertices | the fixed positions], each
-        # product only at the rows the next one reads (the new vertices, then one ring more each time)
-        rows = [free]
-        for _ in range(order - 1):
-            rows.insert(0, np.flatnonzero((L[rows[0]] != 0).any(0)))
-        R = rows[0]
-        Y = np.concatenate([L[np.ix_(R, free)], L[np.ix_(R, fixed)] @ P[fixed]], axis=1)
-        for R_prev, R in zip(rows[:-1], rows[1:]):
-            Y = L[np.ix_(R, R_prev)] @ Y
-        M = Y
-        try:
-            sol = np.linalg.solve(M[:, :k], -M[:, k:])
-        except np.linalg.LinAlgError:
-            break
-        if not np.all(np.isfinite(sol)):
+        sol = step(P, allf, n, it > 0, free, fixed, order)
+        if sol is None or not np.all(np.isfinite(sol)):
             break
         P[free] = sol
     return P[free]
+
+
+def _step_dense(P, allf, n, cotangent, free, fixed, order):
+    L = _laplacian_dense(P, allf, n, cotangent)
+    # (L^order)[free] applied to [the unit vectors of the new vertices | the fixed positions], each
+    # product only at the rows the next one reads (the new vertices, then one ring more each time)
+    rows = [free]
+    for _ in range(order - 1):
+        rows.insert(0, np.flatnonzero((L[rows[0]] != 0).any(0)))
+    R = rows[0]
+    Y = np.concatenate([L[np.ix_(R, free)], L[np.ix_(R, fixed)] @ P[fixed]], axis=1)
+    for R_prev, R in zip(rows[:-1], rows[1:]):
+        Y = L[np.ix_(R, R_prev)] @ Y
+    k = len(free)
+    try:
+        return np.linalg.solve(Y[:, :k], -Y[:, k:])
+    except np.linalg.LinAlgError:
+        return None
+
+
+def _step_sparse(P, allf, n, cotangent, free, fixed, order):
+    from scipy.sparse.linalg import spsolve
+
+    L = _laplacian(P, allf, n, cotangent)
+    M = L[free]
+    for _ in range(order - 1):
+        M = M @ L
+    M = M.tocsc()
+    return np.asarray(spsolve(M[:, free].tocsc(), -(M[:, fixed] @ P[fixed]))).reshape(len(free), 3)
 
 
 def _local_faces(gid, f):
     """The faces f (mesh indices) in the local numbering ``gid`` (local -> mesh vertex, -1 unused)."""
     lut = {int(g): i for i, g in enumerate(gid) if g >= 0}
     return np.vectorize(lut.__getitem__, otypes=[np.int64])(f) if len(f) else np.zeros((0, 3), np.int64)
-
-
-def _fair_sparse(V, loop, tri, k, faces, order, iterations):
-    """Positions of the ``k`` new vertices solving ``L^order x = 0`` there, every other vertex fixed.
-
-    ``(L^order x)_i`` at a new vertex reaches ``order`` edges out, so the rim and the first
-    ``order - 1`` rings of the mesh around it enter as fixed values (``faces`` must hold them).  The
-    first solve uses umbrella weights; each of ``iterations`` more uses the cotangent weights of the
-    previous solution (the discrete Laplace-Beltrami operator of the patch as it lies).
-    """
-    m = len(loop)
-    from scipy.sparse.linalg import spsolve
-
-    f = np.asarray(faces, np.int64).reshape(-1, 3)
-    others = np.setdiff1d(np.unique(f), loop)
-    gid = np.r_[np.asarray(loop, np.int64), np.full(k, -1), others]  # local -> mesh vertex (-1: new)
-    lut = {int(g): i for i, g in enumerate(gid) if g >= 0}
-    local = np.vectorize(lut.__getitem__, otypes=[np.int64])(f) if len(f) else np.zeros((0, 3), np.int64)
-    allf = np.concatenate([tri, local])
-    n = len(gid)
-    fixed = np.r_[np.arange(m), np.arange(m + k, n)]
-    free = np.arange(m, m + k)
-    P = np.zeros((n, 3))
-    P[fixed] = V[gid[fixed]]
-    P[free] = P[:m].mean(0)
-    for it in range(1 + int(iterations)):
-        L = _laplacian(P, allf, n, cotangent=it > 0)
-        M = L[free]
-        for _ in range(order - 1):
-            M = M @ L
-        M = M.tocsc()
-        sol = np.asarray(spsolve(M[:, free].tocsc(), -(M[:, fixed] @ P[fixed]))).reshape(k, 3)
-        if not np.all(np.isfinite(sol)):
-            break
-        P[free] = sol
-    return P[free]
 
 
 def faired_patch(V, loop, faces, order=2, density=1.0, iterations=2, domain="auto"):
