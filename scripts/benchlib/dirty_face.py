@@ -34,6 +34,7 @@ def bench_dirty_face(ctx):
 
     from fairspline.core.colour import colorize
     from fairspline.core.meshtopo import boundary_loops as walk_loops
+    from fairspline.core.noise import estimate_noise_directions
     from fairspline.io import read_scan
     from fairspline.io.sample_data import face000_path
     from fairspline.scan import grid_from_scan, step_cuts
@@ -57,6 +58,7 @@ def bench_dirty_face(ctx):
     on_faces[scan["faces"].ravel()] = True
     near &= on_faces  # mixed pixels that the scanner left without faces float in the shadow: no one's surface
     rows, res, views = [], {}, []
+    sig = estimate_noise_directions(sg.grid, sg.mask)
 
     def add(label, t, note, v, f, q):
         d = scan_to_surface(sv, v, f)
@@ -79,7 +81,15 @@ def bench_dirty_face(ctx):
         )
         views.append(dict(vertices=v, faces=f, vertex_colors=colorize(q, 2.0, True)[0], title=label))
 
-    for label, extra in (("fairspline, the defaults", []), ("fairspline, steps=bridge", ["--steps", "bridge"])):
+    stripes = (
+        ("fairspline, anisotropy auto", ["--anisotropy", "auto"]),
+        ("fairspline, anisotropy 4", ["--anisotropy", "4"]),
+    )
+    for label, extra in (
+        ("fairspline, the defaults", []),
+        ("fairspline, steps=bridge", ["--steps", "bridge"]),
+        *stripes[: 0 if ctx.quick else 2],
+    ):
         out, rep = os.path.join(tmp, f"fair_{len(res)}.ply"), os.path.join(tmp, f"report_{len(res)}.json")
         cmd = [sys.executable, "-m", "fairspline.doors.cli", "-q", "surface", path, "-o", out, "--report", rep]
         t, _ = _timed_process([*cmd, "--overwrite", *extra], ctx.reps)
@@ -90,6 +100,7 @@ def bench_dirty_face(ctx):
         note = (
             f"segments {meas['segments']}, lambda {meas.get('smoothing', 0):.3g}, noise {meas['noise']:.4f}, "
             f"{meas.get('steps', 0)} step pairs, {meas.get('step_quads', 0)} quads cut"
+            + (f", anisotropy {meas['anisotropy']:.3g}" if meas.get("anisotropy") else "")
         )
         add(label, t, note, m["vertices"], m["faces"], np.asarray(m["vertex_properties"]["quality"], float))
     for label, filt, reps in (
@@ -145,6 +156,10 @@ def bench_dirty_face(ctx):
             f"within 3 cells of an occlusion step ({int(near.sum()):,} of them), where a bridged fit is pulled. "
             "Long faces: faces with an edge over 10x the mesh's "
             "median edge.",
+            "Stripes: the noise that third differences along each lattice direction see "
+            f"(`fairspline.core.noise.estimate_noise_directions`): along u {sig[0]:.4f}, along v {sig[1]:.4f} mm; "
+            "`--anisotropy auto` bends each direction in proportion to its noise variance (ratio "
+            f"{(sig[1] / sig[0]) ** 2:.3g} of v to u), `--anisotropy 4` bends v 4 times as much as u.",
             table(
                 (
                     "Pipeline",

@@ -543,6 +543,18 @@ SURFACE = Filter(
             choices=_default_first(ENERGIES, "thin-plate"),
         ),
         Param(
+            "anisotropy",
+            "float",
+            1.0,
+            "Against scanner stripes (noise correlated along one grid direction): the ratio of the bending "
+            "weight along the grid columns to that along the rows, in smoothed approximations (1: the isotropic "
+            "energy); auto takes the ratio of the noise variances that lattice differences along the columns "
+            "and along the rows see, so the direction across the stripes bends more.",
+            label="Anisotropy (stripes)",
+            minimum=0.0,
+            words=(("auto", 0.0),),
+        ),
+        Param(
             "resolution",
             "float",
             1.0,

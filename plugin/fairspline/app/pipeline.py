@@ -20,6 +20,7 @@ from ..core.errors import FairsplineError
 from ..core.meshtopo import boundary_loops
 from ..core.parameterize import grid_adp_counts
 from ..core.step_fit import STEP_BAND, step_correction
+from ..core.stripes import directional_beta
 from ..core.surfaces import approximate_surface, interpolate_surface
 from ..core.tessellate import grid_faces, tessellate
 from ..scan import footprint as _footprint
@@ -96,6 +97,8 @@ def _each_side(fit, sg, fp, tess, p, mask):
     weight = mask.astype(float)
     spacing = ((u[-1] - u[0]) / (len(u) - 1), (v[-1] - v[0]) / (len(v) - 1))
     ab = [(float(x), float(x)) if np.ndim(x) == 0 else tuple(map(float, x)) for x in (p["alpha"], p["beta"])]
+    if fit.anisotropy is not None:  # the bending weights the fit applied (anisotropy)
+        ab[1] = directional_beta(ab[1], fit.anisotropy)
     C = step_correction(sg.grid, S, weight, on_u, on_v, band, fp, fit.smoothing, spacing, *ab)
     su, sv = tess["lattice"]
     flat = np.flatnonzero(tess["keep"].ravel())
@@ -205,12 +208,12 @@ def run_surface(scan, progress=None, **params):
     t1 = time.perf_counter()
     if p["mode"] == "interpolate":
         fit = interpolate_surface(grid, **kw)
-    elif segments is not None:
-        fit = approximate_surface(grid, segments=segments, smoothing=p["smoothing"], robust=p["robust"], **kw)
     else:
-        fit = approximate_surface(
-            grid, tolerance=tolerance, max_segments=cap, smoothing=p["smoothing"], robust=p["robust"], **kw
-        )
+        kw.update(smoothing=p["smoothing"], robust=p["robust"], anisotropy=p["anisotropy"] or "auto")
+        if segments is not None:
+            fit = approximate_surface(grid, segments=segments, **kw)
+        else:
+            fit = approximate_surface(grid, tolerance=tolerance, max_segments=cap, **kw)
     times["fit"] = time.perf_counter() - t1
     kept = sg.mask
     if cut is not None and getattr(fit, "rejected", None) is not None and len(fit.rejected):
@@ -273,6 +276,7 @@ def run_surface(scan, progress=None, **params):
         "tolerance": fit.tolerance,
         "noise": fit.noise,
         "smoothing": fit.smoothing,
+        "anisotropy": fit.anisotropy,
         "segments": list(fit.segments),
         "mode": p["mode"],
         "energy_name": fit.energy_name,

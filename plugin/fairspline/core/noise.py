@@ -47,7 +47,14 @@ import numpy as np
 from .errors import FairsplineError
 from .parameterize import _point_array
 
-__all__ = ["MIN_SAMPLES", "REACH", "SAMPLES", "estimate_noise_curve", "estimate_noise_grid"]
+__all__ = [
+    "MIN_SAMPLES",
+    "REACH",
+    "SAMPLES",
+    "estimate_noise_curve",
+    "estimate_noise_directions",
+    "estimate_noise_grid",
+]
 
 #: Fewest difference samples an estimate is made from (below, a FairsplineError).
 MIN_SAMPLES = 8
@@ -271,3 +278,50 @@ def estimate_noise_grid(grid, mask=None, *, order=3):
             f"grid, or give the tolerance explicitly"
         )
     return sigma
+
+
+def estimate_noise_directions(grid, mask=None, *, order=3):
+    r"""The noise's standard deviation along the surface normal from each lattice direction's differences
+    alone: :math:`(\hat\sigma_u, \hat\sigma_v)`.
+
+    As :func:`estimate_noise_grid`, but the projected k-th differences along u (axis 0) and along v
+    (axis 1) each give their own :math:`\hat\sigma = \mathrm{median}|z| / (0.6745\sqrt{\binom{2k}{k}})`,
+    with the normal's tangents at :data:`REACH` (a scan's noise is far below its spacing).  Independent
+    noise gives the same value both ways; noise correlated along one direction (scanner stripes: an
+    offset shared by the cells of a line) drops out of the differences along it, so that direction reads
+    lower.
+
+    Parameters
+    ----------
+    grid : (nu, nv, 3) array_like
+        Grid points; cells where ``mask`` is False are never read.
+    mask : (nu, nv) bool array_like, optional
+        True where measured; None for a complete grid.
+    order : int, optional
+        Difference order k (default 3).
+
+    Returns
+    -------
+    (float, float)
+        :math:`(\hat\sigma_u, \hat\sigma_v)` in the grid's units; NaN for a direction with fewer than
+        :data:`MIN_SAMPLES` usable stencils.
+
+    Raises
+    ------
+    FairsplineError
+        A grid that is not (nu, nv, 3), a mask of the wrong shape, non-finite measured cells or a bad order.
+    """
+    k = _check_order(order)
+    g = np.asarray(grid, dtype=float)
+    if g.ndim != 3 or g.shape[2] != 3:
+        raise FairsplineError(f"grid has shape {g.shape}; give an (nu, nv, 3) array of points")
+    m = np.ones(g.shape[:2], bool) if mask is None else np.asarray(mask, dtype=bool)
+    if m.shape != g.shape[:2]:
+        raise FairsplineError(f"mask has shape {m.shape}, the grid {g.shape[:2]}; give one flag per cell")
+    if not np.isfinite(g[m]).all():
+        raise FairsplineError("measured grid cells must have finite coordinates; set mask False where they do not")
+    out = []
+    for a in (0, 1):
+        z = _grid_samples(np.moveaxis(g, a, 0), np.moveaxis(m, a, 0), k, REACH)
+        out.append(_scale(z, 1, k) if z.size >= MIN_SAMPLES else float("nan"))
+    return out[0], out[1]

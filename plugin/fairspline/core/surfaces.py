@@ -26,6 +26,7 @@ rule, or ``"paper"``: the count of an interval is the maximum over all isoparame
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,6 +46,7 @@ from .parameterize import check_method, expand, grid_adp_counts
 from .search import least_segments, tolerance_test
 from .smoothing import PenalizedGrid, penalty_basis, solve_for_tolerance
 from .solvers import AxisSolver, _row_chunks, solve_masked_grid
+from .stripes import check_anisotropy, directional_beta, stripe_ratio
 
 __all__ = ["SurfaceFit", "interpolate_surface", "approximate_surface", "ENERGIES"]
 
@@ -90,6 +92,8 @@ class SurfaceFit:
     rejected: np.ndarray | None = None
     #: the tiled fit's report (``tile=``): tiles, overlap and its decay and bound, memory, workers; else None
     tiling: dict | None = None
+    #: the bending ratio beta_v / beta_u the fit applied (``anisotropy``); None for the isotropic energy
+    anisotropy: float | None = None
 
     def to_scipy(self):
         return self.surface.to_scipy()
@@ -503,6 +507,7 @@ def approximate_surface(
     max_segments=None,
     smoothing="auto",
     robust=True,
+    anisotropy=1.0,
     tile=None,
     client=None,
     overlap=None,
@@ -536,6 +541,14 @@ def approximate_surface(
     It applies to the smoothed fits; the paper's formulation (``smoothing="paper"``, or ``segments``
     with the default smoothing) is the paper's fit of every measured cell, as is interpolation.
 
+    ``anisotropy`` (scanner stripes, :mod:`fairspline.core.stripes`): the ratio r of the bending
+    weight along v to that along u, applied as :math:`(\beta_u/\sqrt r, \beta_v\sqrt r)` (the twist
+    term :math:`2\sqrt{\beta_u\beta_v}|w_{uv}|^2` unchanged); 1 (default) is the isotropic energy.
+    ``"auto"``: :math:`r = \hat\sigma_v^2/\hat\sigma_u^2` from the noise that the lattice
+    differences along u and along v see (:func:`~fairspline.core.stripes.stripe_ratio`): stripes (an
+    error shared along a scan line) read as noise across the lines, which then bend more.
+    ``fit.anisotropy`` holds the ratio used.
+
     Parameters
     ----------
     grid : (nu, nv, 3) array_like
@@ -562,6 +575,8 @@ def approximate_surface(
         As above.
     robust : bool
         Reject and fill the outliers of a smoothed fit (see above).
+    anisotropy : float or "auto"
+        The bending ratio beta_v / beta_u (see above).
     tile, client, overlap, out, tile_progress, store
         Fit tile by tile, as for :func:`interpolate_surface`; needs ``segments`` and a numeric
         ``smoothing`` (lambda, or the paper's least squares), and ``robust=False``.
@@ -597,6 +612,40 @@ def approximate_surface(
     """
     check = check_smoothing(smoothing)
     paper = check == "paper" or (check == "auto" and segments is not None)
+    ratio = check_anisotropy(anisotropy)
+    if ratio == "auto":
+        from .noise import estimate_noise_directions
+
+        if tile is not None:
+            raise FairsplineError(
+                "anisotropy='auto' estimates the noise along u and v on the whole grid; with tile= give a "
+                "number (e.g. the fit.anisotropy an untiled fit of a part of the grid chose)"
+            )
+        g, m = _check_grid(grid, mask, 2)
+        ratio = stripe_ratio(*estimate_noise_directions(g, m)) if g.shape[2] == 3 and m.sum() > 64 else 1.0
+    if ratio != 1.0:
+        fit = approximate_surface(
+            grid,
+            mask=mask,
+            segments=segments,
+            tolerance=tolerance,
+            alpha=alpha,
+            beta=directional_beta(_pair(beta, "beta"), ratio),
+            parameterization=parameterization,
+            adp=adp,
+            energy=energy,
+            degree=degree,
+            max_segments=max_segments,
+            smoothing=smoothing,
+            robust=robust,
+            tile=tile,
+            client=client,
+            overlap=overlap,
+            out=out,
+            tile_progress=tile_progress,
+            store=store,
+        )
+        return dataclasses.replace(fit, anisotropy=ratio)
     if tile is not None:
         if (segments is None) == (tolerance is None):
             raise FairsplineError(
