@@ -145,6 +145,7 @@ def bench_dirty_face(ctx):
             f"vs {sp['dh'][0]:.2f}, time {fmt_t(ours['t'])} vs {fmt_t(sp['t'])}",
         )
     ctx.render(views, "dirty_face.png", window=(500 * len(views), 560))
+    stripe_rows = _stripe_picture(ctx, res, vc, ok, sg.mask.shape)
     ctx.section(
         "10. Dirty scans: face000 at the defaults, steps and stripes",
         [
@@ -177,5 +178,50 @@ def bench_dirty_face(ctx):
             ),
             "![face000 at the defaults: trimmed, bridged, MeshLab's clean-up, screened Poisson]"
             "(docs/bench/dirty_face.png)",
+            "The stripes: each scan vertex's distance to the result painted on the scan's lattice (rows u, "
+            "columns v; what the fit left, or the peer), and its power spectrum along u and along v (means over "
+            "the 64-cell runs of measured cells, Hann window); lag-one correlation of the distances along u / "
+            "along v: " + "; ".join(stripe_rows) + ".",
+            "![face000: the distance to the result on the lattice, and its spectra along u and v]"
+            "(docs/bench/dirty_face_stripes.png)",
         ],
     )
+
+
+def _stripe_picture(ctx, res, vc, ok, shape, n=64):
+    """The scan vertices' distances to each result on the scan's lattice (0 to 0.03 mm), and their mean power spectra
+    along u and along v over the fully measured 64-cell runs; returns the lag-one correlations (u / v)
+    of the distances minus their median, one text per result."""
+    from .common import plt
+
+    labels = [k for k in res if k != "fairspline, steps=bridge"]
+    fig, ax = plt.subplots(2, len(labels), figsize=(4.2 * len(labels), 7.5), squeeze=False)
+    texts = []
+    for k, label in enumerate(labels):
+        img = np.full(shape, np.nan)
+        img[vc[ok, 0], vc[ok, 1]] = res[label]["d"][ok]
+        ax[0, k].imshow(img, cmap="magma_r", vmin=0.0, vmax=0.03, interpolation="nearest")
+        img -= np.nanmedian(img)
+        ax[0, k].set_title(label, fontsize=8)
+        rho = []
+        for axis, name in ((0, "along u"), (1, "along v")):
+            a = np.moveaxis(img, axis, 0)
+            x, y = a[:-1], a[1:]
+            both = np.isfinite(x) & np.isfinite(y)
+            rho.append(float(np.corrcoef(x[both], y[both])[0, 1]))
+            runs = [
+                a[s : s + n, j] - np.mean(a[s : s + n, j])
+                for j in range(a.shape[1])
+                for s in range(0, a.shape[0] - n, n // 2)
+                if np.isfinite(a[s : s + n, j]).all()
+            ]
+            if runs:
+                P = np.mean(np.abs(np.fft.rfft(np.asarray(runs) * np.hanning(n), axis=1)) ** 2, axis=0)
+                ax[1, k].semilogy(np.arange(P.size) / n, P, label=f"{name} ({len(runs)} runs)")
+        ax[1, k].set_xlabel("cycles per cell")
+        ax[1, k].legend(fontsize=7)
+        texts.append(f"{label} {rho[0]:.2f} / {rho[1]:.2f}")
+    fig.tight_layout()
+    ctx.savefig(fig, "dirty_face_stripes.png")
+    plt.close(fig)
+    return texts
