@@ -548,7 +548,7 @@ SURFACE = Filter(
             1.0,
             "Against scanner stripes (noise correlated along one grid direction): the ratio of the bending "
             "weight along the grid columns to that along the rows, in smoothed approximations (1: the isotropic "
-            "energy); auto takes the ratio of the noise variances that lattice differences along the columns "
+            "energy); 0 (auto) takes the ratio of the noise variances that lattice differences along the columns "
             "and along the rows see, so the direction across the stripes bends more.",
             label="Anisotropy (stripes)",
             minimum=0.0,
