@@ -624,28 +624,8 @@ def approximate_surface(
         g, m = _check_grid(grid, mask, 2)
         ratio = stripe_ratio(*estimate_noise_directions(g, m)) if g.shape[2] == 3 and m.sum() > 64 else 1.0
     if ratio != 1.0:
-        fit = approximate_surface(
-            grid,
-            mask=mask,
-            segments=segments,
-            tolerance=tolerance,
-            alpha=alpha,
-            beta=directional_beta(_pair(beta, "beta"), ratio),
-            parameterization=parameterization,
-            adp=adp,
-            energy=energy,
-            degree=degree,
-            max_segments=max_segments,
-            smoothing=smoothing,
-            robust=robust,
-            tile=tile,
-            client=client,
-            overlap=overlap,
-            out=out,
-            tile_progress=tile_progress,
-            store=store,
-        )
-        return dataclasses.replace(fit, anisotropy=ratio)
+        beta = directional_beta(_pair(beta, "beta"), ratio)
+    done = lambda fit: fit if ratio == 1.0 else dataclasses.replace(fit, anisotropy=ratio)
     if tile is not None:
         if (segments is None) == (tolerance is None):
             raise FairsplineError(
@@ -666,19 +646,8 @@ def approximate_surface(
         if tolerance is not None:
             segments = ("tolerance", tolerance, max_segments)
         opts = dict(tile=tile, client=client, overlap=overlap, out=out, progress=tile_progress, store=store)
-        return _tiled(
-            grid,
-            mask,
-            "approximate",
-            opts,
-            segments,
-            lam,
-            alpha,
-            beta,
-            parameterization,
-            adp,
-            energy,
-            degree,
+        return done(
+            _tiled(grid, mask, "approximate", opts, segments, lam, alpha, beta, parameterization, adp, energy, degree)
         )
     kw = dict(
         segments=segments,
@@ -693,11 +662,11 @@ def approximate_surface(
         smoothing=smoothing,
     )
     if not robust or paper:
-        return _approximate_surface(grid, mask=mask, **kw)
+        return done(_approximate_surface(grid, mask=mask, **kw))
     from .robust import robust_surface
 
     g, m = _check_grid(grid, mask, 2)
-    return robust_surface(lambda mm: _approximate_surface(g, mask=mm, **kw), g, m, tolerance)
+    return done(robust_surface(lambda mm: _approximate_surface(g, mask=mm, **kw), g, m, tolerance))
 
 
 def _approximate_surface(
