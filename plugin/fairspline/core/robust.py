@@ -169,6 +169,22 @@ def grid_suspects(grid, mask, noise, looseness=1.0):
     the median exceeds :data:`LATTICE` times the noise (a spacing, not noise).  Run twice, the first round's
     suspects left out of the second's neighbourhoods, so that a spike next to a spike is caught.
 
+    **The screen.**  Both tests are judged only at cells that pass a cheap bound (:func:`_screen`), which
+    gives the same verdicts: the median of each coordinate lies between the neighbours' least and
+    greatest value of it, so :math:`|p_c - \tilde q_c| \le \max_k |p_c - q_{kc}|` and
+
+    .. math:: |p - \tilde q| \le D = \Big(\sum_c \max_k (p_c - q_{kc})^2\Big)^{1/2}.
+
+    A suspect has :math:`|p - \tilde q| \ge d > H\sigma` (n is a unit vector), or
+    :math:`|p - \tilde q| > F \max(\text{spacing}, \sigma) > F \cdot` :data:`LATTICE` :math:`\sigma`
+    (the second test runs only where the spacing exceeds LATTICE sigma), F = :data:`FAR`; both thresholds
+    divided by ``looseness``.  So a cell with :math:`D \le \min(H, F\,\mathrm{LATTICE})\,\sigma` is no
+    suspect, whatever its neighbourhood (a subset of the neighbours, as in the second round, only lowers
+    D).  On a height field or a fine lattice, where the neighbours differ by noise, that clears all but
+    about one cell in :math:`10^7`; on a scan, whose lattice spacing is far above the noise, it clears
+    nothing and every cell is judged.  Either way the judging runs in windows of at most about
+    :data:`_BLOCK` cells (and their margins), so the memory is bounded whatever the grid's size.
+
     Parameters
     ----------
     grid : (nu, nv, 3) ndarray
@@ -189,13 +205,19 @@ def grid_suspects(grid, mask, noise, looseness=1.0):
     out = np.zeros(m.shape, bool)
     if g.ndim != 3 or g.shape[2] != 3 or min(m.shape) < 3 or not noise > 0:
         return out
+    hampel, far_factor = HAMPEL / looseness, FAR / looseness
     r = _reach(g, m, noise)
+    # the cells that can be suspects at all (with the neighbours of any round, a subset of the measured ones)
+    todo = m & (_screen(g, m) > _screen_bound(noise, hampel, far_factor))
     for _ in range(2):
         live = m & ~out
-        found = _round_near(g, live, m & out, noise, HAMPEL / looseness, FAR / looseness, r) & live
+        found = _judge(g, live, noise, hampel, far_factor, r, todo & live)
         if not (found & ~out).any():
             break
         out |= found
+        # the next round's verdicts differ from this one's only within r + _REACH cells of what it found, and
+        # there they were False (nothing else was found): only those cells are judged again
+        todo &= _dilate(found, r + _REACH)
     return out
 
 
@@ -204,19 +226,45 @@ def grid_suspects(grid, mask, noise, looseness=1.0):
 # tangents), which read one cell farther, and the spreads of its 3 x 3 neighbourhood, one more
 _REACH = 2
 _TILE = 32
+#: Cells of a window the neighbourhood tests judge at once (their 8- and 9-deep stacks: about 40 MB)
+_BLOCK = 1 << 16
 
 
-def _round_near(g, m, changed, noise, hampel, far_factor, r=1):
-    """:func:`_grid_round` of the cells ``m`` where ``m | changed`` was the previous round's, which found the
-    cells ``changed``: a verdict differs from that round's only within :data:`_REACH` cells of a changed
-    cell, and there the previous one was False (nothing else was found), so only tiles holding such cells are
-    judged again, each with a margin of r + :data:`_REACH` cells -- the same verdicts as judging the whole grid,
-    at a fraction of the cost where the first round found a few cells."""
-    if not changed.any():
-        return _grid_round(g, m, noise, hampel, far_factor, r)
-    reach = r + _REACH
-    near = changed.copy()
-    for axis in (0, 1):  # dilation by _REACH cells along each axis: the Chebyshev neighbourhood
+def _screen_bound(noise, hampel, far_factor):
+    """The bound of :func:`grid_suspects`' screen: a cell with :math:`D` at most this is no suspect of
+    :func:`_grid_round` (a rule added there must keep a suspect's :math:`|p - \tilde q|` above it).  The factor
+    below 1 covers rounding (relative 1e-16 per operation) in the tests' norms and projections."""
+    return (1.0 - 1e-9) * min(hampel, far_factor * LATTICE) * noise
+
+
+def _screen(g, m):
+    r""":math:`D = (\sum_c \max_k (p_c - q_{kc})^2)^{1/2}` at each cell over its measured lattice neighbours
+    (0 where it has none, NaN or any value where it is not measured), by row blocks: each of the 4 lattice
+    directions' differences serves both cells of the pair."""
+    nu, nv = m.shape
+    out = np.zeros(m.shape)
+    step = max(1, _BLOCK // nv)
+    for r0 in range(0, nu, step):
+        r1 = min(r0 + step, nu)
+        a0, a1 = max(r0 - 1, 0), min(r1 + 1, nu)
+        G = np.where(m[a0:a1, :, None], g[a0:a1], np.nan)
+        A = np.zeros(G.shape)
+        n = a1 - a0
+        with np.errstate(invalid="ignore"):
+            for a, b in ((0, 1), (1, -1), (1, 0), (1, 1)):  # the pairs (i, j), (i + a, j + b)
+                src = (slice(0, n - a), slice(max(0, -b), nv - max(0, b)))
+                dst = (slice(a, n), slice(max(0, b), nv + min(0, b)))
+                d = np.abs(G[src] - G[dst])  # NaN where either is unmeasured: fmax skips it
+                np.fmax(A[src], d, out=A[src])
+                np.fmax(A[dst], d, out=A[dst])
+        out[r0:r1] = np.sqrt(np.einsum("ijk,ijk->ij", A, A))[r0 - a0 : r1 - a0]
+    return out
+
+
+def _dilate(cells, reach):
+    """The cells within Chebyshev distance ``reach`` of a True cell of ``cells`` (nu, nv)."""
+    near = cells.copy()
+    for axis in (0, 1):
         grown = near.copy()
         for k in range(1, reach + 1):
             lo, hi = [slice(None)] * 2, [slice(None)] * 2
@@ -224,19 +272,35 @@ def _round_near(g, m, changed, noise, hampel, far_factor, r=1):
             grown[tuple(lo)] |= near[tuple(hi)]
             grown[tuple(hi)] |= near[tuple(lo)]
         near = grown
+    return near
+
+
+def _judge(g, m, noise, hampel, far_factor, r, todo):
+    """:func:`_grid_round`'s verdicts at the cells ``todo`` (False elsewhere), judged in windows: bands of rows
+    of about :data:`_BLOCK` cells, in each the runs of :data:`_TILE`-column tiles that hold a cell to judge,
+    each with a margin of r + :data:`_REACH` cells -- a verdict reads no cell farther, so it is the one the
+    whole grid gives, and the memory is a window's whatever the grid's size."""
     nu, nv = m.shape
-    tiles = {(i // _TILE, j // _TILE) for i, j in zip(*np.nonzero(near))}
-    if len(tiles) * _TILE * _TILE >= 0.5 * nu * nv:
-        return _grid_round(g, m, noise, hampel, far_factor, r)
+    reach = r + _REACH
+    band = _TILE * max(1, _BLOCK // (_TILE * nv))
+    width = _TILE * max(1, (2 * _BLOCK // (band + 2 * reach) - 2 * reach) // _TILE)  # columns per window
     out = np.zeros(m.shape, bool)
-    for ti, tj in tiles:
-        r0, c0 = ti * _TILE, tj * _TILE
-        r1, c1 = min(r0 + _TILE, nu), min(c0 + _TILE, nv)
-        a0, b0 = max(r0 - reach, 0), max(c0 - reach, 0)
-        a1, b1 = min(r1 + reach, nu), min(c1 + reach, nv)
-        w = _grid_round(g[a0:a1, b0:b1], m[a0:a1, b0:b1], noise, hampel, far_factor, r)
-        out[r0:r1, c0:c1] = w[r0 - a0 : r1 - a0, c0 - b0 : c1 - b0]
-    return out & near
+    for r0 in range(0, nu, band):
+        r1 = min(r0 + band, nu)
+        cols = todo[r0:r1].any(axis=0)
+        if not cols.any():
+            continue
+        tiles = np.add.reduceat(cols, np.arange(0, nv, _TILE)) > 0
+        # runs of consecutive tiles to judge: [start, stop) in tiles
+        edges = np.flatnonzero(np.diff(np.r_[0, tiles.astype(np.int8), 0]))
+        for t0, t1 in zip(edges[::2], edges[1::2]):
+            for c0 in range(t0 * _TILE, min(t1 * _TILE, nv), width):
+                c1 = min(c0 + width, t1 * _TILE, nv)
+                a0, b0 = max(r0 - reach, 0), max(c0 - reach, 0)
+                a1, b1 = min(r1 + reach, nu), min(c1 + reach, nv)
+                w = _grid_round(g[a0:a1, b0:b1], m[a0:a1, b0:b1], noise, hampel, far_factor, r)
+                out[r0:r1, c0:c1] = w[r0 - a0 : r1 - a0, c0 - b0 : c1 - b0]
+    return out & todo
 
 
 def _reach(g, m, noise, tilt=8.0, most=64, lines=256):
@@ -244,7 +308,8 @@ def _reach(g, m, noise, tilt=8.0, most=64, lines=256):
     noise (scans), else enough that the median tangent (over ``lines`` lattice lines of the data) is
     ``tilt`` noise widths long (a fine lattice under coarse noise, whose one-cell tangents point at
     random).  Decided once for the grid, so tiles of it are judged as the whole is."""
-    G = np.where(m[..., None], g, np.nan)[:: max(1, m.shape[0] // lines)]
+    k = max(1, m.shape[0] // lines)
+    G = np.where(m[::k, :, None], g[::k], np.nan)
     r = 1
     while r < most and 2 * r < m.shape[1]:
         t = G[:, 2 * r :] - G[:, : -2 * r]
@@ -257,6 +322,8 @@ def _reach(g, m, noise, tilt=8.0, most=64, lines=256):
 
 
 def _grid_round(g, m, noise, hampel, far_factor, r=1):
+    # a suspect here must be farther from its neighbours' median than _screen_bound (grid_suspects judges
+    # only such cells): a new rule keeps that, or changes the bound with it
     G = np.where(m[..., None], g, np.nan)
     # the normal from the lattice tangents of the 3 x 3 median grid: neither a spike nor a pair of them
     # tilts it, and it exists along the footprint's rim (one-sided tangents)
