@@ -285,3 +285,13 @@ def test_jacksboro_dem_noise(capsys):
                 end="",
             )
         print()
+
+
+def test_the_stored_chi2_medians_are_scipys():
+    from scipy.special import gammaincinv
+
+    from fairspline.core import noise as N
+
+    for dof, value in N._CHI2_MEDIANS.items():
+        assert value == float(2 * gammaincinv(dof / 2, 0.5))
+    assert N._chi2_median(3) == float(2 * gammaincinv(1.5, 0.5))

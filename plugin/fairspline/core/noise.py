@@ -73,7 +73,16 @@ def _check_order(order):
     return int(order)
 
 
+# the medians of chi-square with 1 (a grid's, a plane curve's) and 2 (a space curve's) degrees of freedom, as
+# scipy.special.gammaincinv gives them (tests/core/test_noise.py compares): importing scipy.special costs more
+# than a 10^6-cell estimate
+_CHI2_MEDIANS = {1: 0.454936423119572, 2: 1.386294361119891}
+
+
 def _chi2_median(dof):
+    """The median of chi-square with ``dof`` degrees of freedom, :math:`2 P^{-1}(dof/2, 1/2)`."""
+    if dof in _CHI2_MEDIANS:
+        return _CHI2_MEDIANS[dof]
     from scipy.special import gammaincinv
 
     return float(2 * gammaincinv(dof / 2, 0.5))
@@ -167,8 +176,12 @@ def _grid_samples(g, m, k, w, with_lengths=False):
         with np.errstate(invalid="ignore", over="ignore"):
             d = np.diff(g[s0 : s1 + k, J], n=k, axis=0)  # stencils s0 .. s1-1
             tu = g[s0 + k + w : s1 + k + w, J] - g[s0 - w : s1 - w, J]  # p_{s+k+w} - p_{s-w}
-            tv = sum(g[s0 + o : s1 + o, right] - g[s0 + o : s1 + o, left] for o in mid)
+            tv = g[s0 + mid[0] : s1 + mid[0], right] - g[s0 + mid[0] : s1 + mid[0], left]
+            for o in mid[1:]:
+                tv += g[s0 + o : s1 + o, right] - g[s0 + o : s1 + o, left]
             nrm = np.cross(tu, tv)
+            if lengths is not None:
+                tlen = np.sqrt(np.einsum("ijk,ijk->ij", tu, tu))
             del tu, tv
             nn = np.einsum("ijk,ijk->ij", nrm, nrm)
             z = np.einsum("ijk,ijk->ij", d, nrm)
@@ -181,8 +194,7 @@ def _grid_samples(g, m, k, w, with_lengths=False):
         z = np.abs(z[ok]) / np.sqrt(nn[ok])
         out[used : used + z.size] = z
         if lengths is not None:
-            t = g[s0 + k + w : s1 + k + w, J] - g[s0 - w : s1 - w, J]
-            lengths[used : used + z.size] = np.sqrt(np.einsum("ijk,ijk->ij", t, t))[ok]
+            lengths[used : used + z.size] = tlen[ok]
         used += z.size
     if lengths is not None:
         return out[:used], lengths[:used]

@@ -211,13 +211,15 @@ def grid_suspects(grid, mask, noise, looseness=1.0):
     todo = m & (_screen(g, m) > _screen_bound(noise, hampel, far_factor))
     for _ in range(2):
         live = m & ~out
-        found = _judge(g, live, noise, hampel, far_factor, r, todo & live)
+        found = _judge(
+            g, live, noise, hampel, far_factor, r, _refine(g, live, noise, hampel, far_factor, r, todo & live)
+        )
         if not (found & ~out).any():
             break
         out |= found
         # the next round's verdicts differ from this one's only within r + _REACH cells of what it found, and
         # there they were False (nothing else was found): only those cells are judged again
-        todo &= _dilate(found, r + _REACH)
+        todo &= _dilate(found, _reach_cells(r))
     return out
 
 
@@ -226,6 +228,14 @@ def grid_suspects(grid, mask, noise, looseness=1.0):
 # tangents), which read one cell farther, and the spreads of its 3 x 3 neighbourhood, one more
 _REACH = 2
 _TILE = 32
+
+
+def _reach_cells(r):
+    """The cells a verdict of :func:`_grid_round` reads to either side, with tangents over r cells (on a fine
+    lattice, r > 1, the spreads are pooled over one ring more)."""
+    return r + _REACH + (r > 1)
+
+
 #: Cells of a window the neighbourhood tests judge at once (their 8- and 9-deep stacks: about 40 MB)
 _BLOCK = 1 << 16
 
@@ -261,6 +271,60 @@ def _screen(g, m):
     return out
 
 
+#: The screen's second stage runs where the first leaves at most this share of the cells (beyond, a cell's
+#: gathered neighbourhoods cost more than judging it in a window)
+_REFINE = 0.2
+
+
+def _refine(g, m, noise, hampel, far_factor, r, todo):
+    r"""The cells of ``todo`` that the second stage of :func:`grid_suspects`' screen cannot clear: at each,
+    the deviation :math:`p - \tilde q` and the normal n as :func:`_grid_round` computes them (from the
+    cell's 8 neighbours and the 3 x 3 medians r cells along each lattice direction, gathered for those cells
+    alone), and the cell is cleared when :math:`|(p - \tilde q) \cdot n|` and :math:`|p - \tilde q|` are both
+    within the bounds that a suspect exceeds (:math:`H\sigma` and :math:`F \cdot \mathrm{LATTICE}\,\sigma`,
+    the factor :math:`1 - 10^{-9}` covering the rounding in which the two computations may differ).  A cell
+    whose normal is undefined here is kept.  Everywhere else the result is ``todo``."""
+    i, j = np.nonzero(todo)
+    if not 0 < i.size <= _REFINE * m.size:
+        return todo
+    nu, nv = m.shape
+
+    def at(ii, jj):  # the cells' points, NaN outside the grid or unmeasured
+        inside = (ii >= 0) & (ii < nu) & (jj >= 0) & (jj < nv)
+        ii, jj = np.clip(ii, 0, nu - 1), np.clip(jj, 0, nv - 1)
+        v = g[ii, jj]
+        v[~(inside & m[ii, jj])] = np.nan
+        return v
+
+    def median(ii, jj, ring):
+        off = [(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1) if a or b or not ring]
+        return _nanmedian_stack(np.stack([at(ii + a, jj + b) for a, b in off]))
+
+    def med3(ii, jj):  # the 3 x 3 median grid M, NaN outside the grid (its padding in _tangent)
+        out = median(ii, jj, False)
+        out[~((ii >= 0) & (ii < nu) & (jj >= 0) & (jj < nv))] = np.nan
+        return out
+
+    M0 = med3(i, j)
+    tangents = []
+    for di, dj in ((r, 0), (0, r)):
+        nxt, prv = med3(i + di, j + dj), med3(i - di, j - dj)
+        t = nxt - prv
+        t = np.where(np.isnan(t), nxt - M0, t)
+        tangents.append(np.where(np.isnan(t), M0 - prv, t))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        n = np.cross(*tangents)
+        n = n / np.linalg.norm(n, axis=-1)[:, None]
+        dev = g[i, j] - median(i, j, True)
+        d = np.abs(np.sum(dev * n, axis=1))
+        dist = np.sqrt(np.sum(dev * dev, axis=1))
+    safe = 1.0 - 1e-9
+    cleared = (d <= safe * hampel * noise) & (dist <= safe * far_factor * LATTICE * noise)
+    out = todo.copy()
+    out[i[cleared], j[cleared]] = False
+    return out
+
+
 def _dilate(cells, reach):
     """The cells within Chebyshev distance ``reach`` of a True cell of ``cells`` (nu, nv)."""
     near = cells.copy()
@@ -281,7 +345,7 @@ def _judge(g, m, noise, hampel, far_factor, r, todo):
     each with a margin of r + :data:`_REACH` cells -- a verdict reads no cell farther, so it is the one the
     whole grid gives, and the memory is a window's whatever the grid's size."""
     nu, nv = m.shape
-    reach = r + _REACH
+    reach = _reach_cells(r)
     band = _TILE * max(1, _BLOCK // (_TILE * nv))
     width = _TILE * max(1, (2 * _BLOCK // (band + 2 * reach) - 2 * reach) // _TILE)  # columns per window
     out = np.zeros(m.shape, bool)
@@ -341,6 +405,12 @@ def _grid_round(g, m, noise, hampel, far_factor, r=1):
         # a median of 8 is itself noisy (one cell in ~10^4 of Gaussian noise has a spread a fifth of the
         # noise's): the median of the spreads over the 3 x 3 cells pools 72 values
         s = np.fmax(s, _nanmedian_stack(_neighbours(s[..., None], ring=False))[..., 0])
+        if r > 1:
+            # a fine lattice, where the spread is the noise's: pooled once more (5 x 5 cells), as the local
+            # noise can be several times the estimate (the normal's part of noise along z on a height field's
+            # flat parts, against the median over its slopes) and the 3 x 3 pool still errs low by half one
+            # cell in ~10^5
+            s = np.fmax(s, _nanmedian_stack(_neighbours(s[..., None], ring=False))[..., 0])
         normal = (count >= 6) & (nn > 0) & (d > hampel * np.maximum(noise, s))
         # anywhere (the rim too, where a one-sided median sits off a strongly curved surface, and at grazing
         # angles, where a spike along the ray is nearly tangential): farther from the neighbours' median
@@ -352,6 +422,13 @@ def _grid_round(g, m, noise, hampel, far_factor, r=1):
         lattice = spacing > LATTICE * noise
         dist = np.sqrt(np.einsum("ijk,ijk->ij", dev, dev))
         far = (count >= 3) & lattice & (dist > far_factor * np.maximum(spacing, noise))
+        if r > 1:
+            # a fine lattice (the tangents reach r > 1 cells): the spacing that opens this test can be noise the
+            # normal misses (noise along z on a height field's slopes, of which the noise estimate is the normal
+            # part), and a Gaussian cell is then FAR spacings away one time in ~10^5; so here the cell must
+            # also be off by HAMPEL times the spacing that opens the test (24 noise widths: a spike of a
+            # block, which its neighbours' median hides from the test above, is still found)
+            far &= dist > hampel * LATTICE * noise
         return m & (normal | far)
 
 
