@@ -155,3 +155,34 @@ def test_a_fine_lattice_under_coarse_noise_rejects_nothing_and_reads_its_noise()
         G[i, j, 2] += rng.choice([-1, 1], cells.size) * 30 * sigma
         found = R.grid_suspects(G, m, estimate_noise_grid(G))
         assert found[i, j].sum() >= 36 and found.sum() - found[i, j].sum() == 0
+
+
+@pytest.mark.slow
+def test_a_million_gaussian_cells_lose_nothing_and_planted_spikes_are_found():
+    """1000 x 1000 height fields on [0, 1]^2 with z-noise 0.01 (the benchmark's fields and noise): noise along
+    z on steep slopes, whose normal part (the noise estimate) is a fraction of it, made the first estimate
+    reject 10 Gaussian cells of the field with detail.  None now on the smooth field; on the field with detail
+    the Hampel ratio's heavy tail (a spread from 8 neighbours) still leaves at most a few per million,
+    whatever the seed's luck.  Spikes of 20-40 noise widths along z are all found on the smooth field."""
+    from fairspline.core.noise import estimate_noise_grid
+
+    n = 1000
+    x = np.linspace(0, 1, n)
+    X, Y = np.meshgrid(x, x, indexing="ij")
+    smooth = 0.2 * np.sin(4 * np.pi * X) * np.cos(3 * np.pi * Y) + 0.1 * X
+    smooth = smooth + 0.3 * np.exp(-((X - 0.35) ** 2 + (Y - 0.6) ** 2) / (2 * 0.08**2))
+    detail = 0.2 * np.sin(4 * np.pi * X) * np.cos(3 * np.pi * Y) + 0.05 * np.sin(40 * np.pi * X * Y)
+    detail = detail + 0.3 * np.exp(-((X - 0.35) ** 2 + (Y - 0.6) ** 2) / (2 * 0.03**2))
+    m = np.ones(X.shape, bool)
+    for seed in (5, 11):
+        noise = 0.01 * np.random.default_rng(seed).standard_normal(X.shape)
+        G = np.dstack([X, Y, smooth + noise])
+        assert not R.grid_suspects(G, m, estimate_noise_grid(G)).any()
+        D = np.dstack([X, Y, detail + noise])
+        assert R.grid_suspects(D, m, estimate_noise_grid(D)).sum() <= 2  # 10 before, on seed 5
+    rng = np.random.default_rng(3)
+    cells = rng.choice(n * n, 60, replace=False)
+    i, j = np.divmod(cells, n)
+    G[i, j, 2] += rng.choice([-1, 1], cells.size) * rng.uniform(0.2, 0.4, cells.size)
+    found = R.grid_suspects(G, m, estimate_noise_grid(G))
+    assert found[i, j].all() and found.sum() == cells.size
