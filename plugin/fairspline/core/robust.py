@@ -289,11 +289,13 @@ def _refine(g, m, noise, hampel, far_factor, r, todo):
         return todo
     nu, nv = m.shape
 
+    flat, known = g.reshape(-1, 3), m.ravel()
+
     def at(ii, jj):  # the cells' points, NaN outside the grid or unmeasured
         inside = (ii >= 0) & (ii < nu) & (jj >= 0) & (jj < nv)
-        ii, jj = np.clip(ii, 0, nu - 1), np.clip(jj, 0, nv - 1)
-        v = g[ii, jj]
-        v[~(inside & m[ii, jj])] = np.nan
+        k = np.clip(ii, 0, nu - 1) * nv + np.clip(jj, 0, nv - 1)
+        v = flat[k]
+        v[~(inside & known[k])] = np.nan
         return v
 
     def median(ii, jj, ring):
@@ -829,12 +831,12 @@ def robust_surface(fit, grid, mask, tolerance, rounds=None):
         noise = estimate_noise_grid(g, m)
     except FairsplineError:
         noise = 0.0
-    floor, _ = quantisation_floor(g[m], lattice_normals(g, m))
+    pts = g[m]
+    floor, _ = quantisation_floor(pts, lattice_normals(g, m))
     sigma = max(noise, floor)
     given = _given_tolerance(tolerance)
     if given is not None:
         notice_low_tolerance(given, sigma, "grid")
-    pts = g[m]
     extent = float(np.linalg.norm(pts.max(0) - pts.min(0))) or 1.0
     del pts
     cells = np.argwhere(m)
