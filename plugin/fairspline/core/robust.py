@@ -236,8 +236,9 @@ def _reach_cells(r):
     return r + _REACH + (r > 1)
 
 
-#: Cells of a window the neighbourhood tests judge at once (their 8- and 9-deep stacks: about 40 MB)
-_BLOCK = 1 << 16
+#: Cells of a window the neighbourhood tests judge at once (their 8- and 9-deep stacks: about 100 MB; the
+#: margins cost less than with smaller windows: 0.85x the time of 2^16 on a 1000 x 1000 fine lattice)
+_BLOCK = 1 << 17
 
 
 def _screen_bound(noise, hampel, far_factor):
