@@ -180,10 +180,13 @@ def grid_suspects(grid, mask, noise, looseness=1.0):
     (the second test runs only where the spacing exceeds LATTICE sigma), F = :data:`FAR`; both thresholds
     divided by ``looseness``.  So a cell with :math:`D \le \min(H, F\,\mathrm{LATTICE})\,\sigma` is no
     suspect, whatever its neighbourhood (a subset of the neighbours, as in the second round, only lowers
-    D).  On a height field or a fine lattice, where the neighbours differ by noise, that clears all but
-    about one cell in :math:`10^7`; on a scan, whose lattice spacing is far above the noise, it clears
-    nothing and every cell is judged.  Either way the judging runs in windows of at most about
-    :data:`_BLOCK` cells (and their margins), so the memory is bounded whatever the grid's size.
+    D).  A second stage (:func:`_refine`, where few cells are left) computes :math:`p - \tilde q` and n at
+    those cells alone and clears those within both bounds.  On a fine lattice under noise the two stages clear
+    most cells (all of a smooth 1000 x 1000 height field with noise along z; 44 % of one with fine ripples, on
+    whose flat parts that noise is several times its normal part, the noise estimate); on a scan, whose
+    lattice spacing is far above the noise, they clear nothing and every cell is judged.  Either way the
+    judging runs in windows of about :data:`_BLOCK` cells (and their margins), so the memory is bounded
+    whatever the grid's size.
 
     Parameters
     ----------
