@@ -94,7 +94,7 @@ def bench_fill_choice(ctx):
     from fairspline.io import read_scan
     from fairspline.io.sample_data import pymeshlab_sample
 
-    seeds = (1, 2, 3) if not ctx.quick else (1,)
+    seeds = (1, 2, 3, 4, 5, 6) if not ctx.quick else (1,)  # 1-3: section 7's peer table; 4-6: held out
     p = filters.check_params(filters.FILL, {"max_hole_size": 0})
     s = read_scan(pymeshlab_sample("bunny.obj"))
     V, F = _compact(np.asarray(s["vertices"], float), np.asarray(s["faces"], np.int64))
@@ -168,18 +168,23 @@ def bench_fill_choice(ctx):
             + ["/".join(f(r[f"cv{d}_{m}"]) for m in METHODS) for d in (1, 2)]
             + [rules[k](r) for k in list(rules)[:3]]
         )
-    base = np.sqrt(np.mean([r["cgal"] ** 2 for r in recs])) if cgal else None
     summary = []
-    for name, rule in rules.items():
-        e = float(np.sqrt(np.mean([r[rule(r)] ** 2 for r in recs])))
-        summary.append([name, f"{e:.4f}", f"{e / base:.3f}x" if base else "—"])
-    if base:
-        summary.append(["CGAL fair C2", f"{base:.4f}", "1x"])
+    for group in ((1, 2, 3), (4, 5, 6)):
+        rs = [r for r in recs if r["seed"] in group]
+        if not rs:
+            continue
+        base = np.sqrt(np.mean([r["cgal"] ** 2 for r in rs])) if cgal else None
+        for name, rule in rules.items():
+            e = float(np.sqrt(np.mean([r[rule(r)] ** 2 for r in rs])))
+            summary.append([f"seeds {group[0]}-{group[-1]}", name, f"{e:.4f}", f"{e / base:.3f}x" if base else "—"])
+        if base:
+            summary.append([f"seeds {group[0]}-{group[-1]}", "CGAL fair C2", f"{base:.4f}", "1x"])
     ctx.section(
         "7a. Closing holes: the method per hole",
         [
             f"`scripts/bench --only fill_choice` (bunny.obj, 4 random 5 % holes, seeds {', '.join(map(str, seeds))}; "
-            "the holes of section 7's peer table). Per hole, in-process: the RMS distance (% of the diagonal) "
+            "seeds 1-3 are the holes of section 7's peer table, 4-6 others). "
+            "Per hole, in-process: the RMS distance (% of the diagonal) "
             "from 1000 area-weighted points of the cut faces to each candidate patch (with the holed mesh's "
             "faces around it) and to CGAL's (its added faces near the hole). The hold-out columns: the hole "
             "grown by 1 or 2 rings of faces, each method fitted to the rings beyond, and the RMS distance of "
@@ -200,6 +205,6 @@ def bench_fill_choice(ctx):
                 ),
                 rows,
             ),
-            table(("rule", "RMS to truth (% diag)", "vs CGAL"), summary),
+            table(("holes", "rule", "RMS to truth (% diag)", "vs CGAL"), summary),
         ],
     )
