@@ -59,6 +59,29 @@ def test_a_spike_on_the_rim_and_a_pair_side_by_side_are_found():
     assert {tuple(c) for c in np.argwhere(found).tolist()} == planted
 
 
+def test_a_spike_along_a_grazing_ray_on_a_curved_flank_is_found():
+    """A ridge z = -2 sqrt(x^2 + 1) seen along z (the side of a nose: its normal 50-65 degrees from the
+    view) with spikes of 3-4 along z: their normal part is a third of that, and each raises the spreads of
+    its 8 neighbours, so the 3 x 3 pooled spread alone finds 2-5 of these 20 (face000: 1 to 4 of 386
+    spikes, up to 1 mm in the output).  The spread pooled over the cells 2 away finds every one and
+    nothing else; the clean ridge loses no cell."""
+    from fairspline.core.noise import estimate_noise_grid
+
+    n = 41
+    x = (np.arange(n) - n // 2) * 0.4
+    X, Y = np.meshgrid(x, np.arange(n) * 0.4, indexing="ij")
+    m = np.ones((n, n), bool)
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        G = np.stack([X, Y, -2.0 * np.sqrt(X**2 + 1.0) + 0.01 * rng.standard_normal(X.shape)], -1)
+        sigma = estimate_noise_grid(G, m)
+        assert not R.grid_suspects(G, m, sigma).any()
+        planted = {(i, j) for i in (14, 17, 23, 26) for j in (6, 13, 20, 27, 34)}
+        for i, j in planted:
+            G[i, j, 2] += rng.choice([-1, 1]) * rng.uniform(3.0, 4.0)
+        assert {tuple(c) for c in np.argwhere(R.grid_suspects(G, m, sigma)).tolist()} == planted
+
+
 def test_planted_outliers_on_a_curve_are_the_rejected_points():
     P, out, _ = _arc(seed=0)
     fit = fs.approximate_curve(P, tolerance="auto")

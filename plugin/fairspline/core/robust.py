@@ -166,7 +166,9 @@ def grid_suspects(grid, mask, noise, looseness=1.0):
     measured; or, with at least 3, when :math:`|p - \tilde q|` exceeds :data:`FAR` times the median of
     :math:`|q_k - \tilde q|` (about the lattice spacing; a step's height where the neighbourhood spans
     one), which catches spikes on the rim and those along a grazing ray; that second test only where
-    the median exceeds :data:`LATTICE` times the noise (a spacing, not noise).  Run twice, the first round's
+    the median exceeds :data:`LATTICE` times the noise (a spacing, not noise).  The normal test is also
+    made with s pooled over the cells 2 away (:func:`_self_masked`), which a spike does not inflate: it is
+    one of the 8 neighbours of each cell next to it.  Run twice, the first round's
     suspects left out of the second's neighbourhoods, so that a spike next to a spike is caught.
 
     Parameters
@@ -201,8 +203,9 @@ def grid_suspects(grid, mask, noise, looseness=1.0):
 
 # a cell's verdict in a round reads the cells within this Chebyshev distance of it, r + _REACH for tangents
 # over r cells: its 3 x 3 neighbourhood, the 3 x 3 medians of the lattice neighbours r cells away (the
-# tangents), which read one cell farther, and the spreads of its 3 x 3 neighbourhood, one more
-_REACH = 2
+# tangents), which read one cell farther, and the spreads of its 5 x 5 neighbourhood (the 3 x 3 pooling and
+# :func:`_self_masked`'s cells 2 away), one or two more
+_REACH = 3
 _TILE = 32
 
 
@@ -273,8 +276,10 @@ def _grid_round(g, m, noise, hampel, far_factor, r=1):
         s = _nanmedian_stack(np.abs(np.einsum("aijk,ijk->aij", nb - med, n))) / _MAD
         # a median of 8 is itself noisy (one cell in ~10^4 of Gaussian noise has a spread a fifth of the
         # noise's): the median of the spreads over the 3 x 3 cells pools 72 values
+        own = s
         s = np.fmax(s, _nanmedian_stack(_neighbours(s[..., None], ring=False))[..., 0])
         normal = (count >= 6) & (nn > 0) & (d > hampel * np.maximum(noise, s))
+        normal |= _self_masked(own, d, count, nn, noise, hampel)
         # anywhere (the rim too, where a one-sided median sits off a strongly curved surface, and at grazing
         # angles, where a spike along the ray is nearly tangential): farther from the neighbours' median
         # than FAR times their own distances from it (the lattice spacing, or a step's height)
@@ -286,6 +291,34 @@ def _grid_round(g, m, noise, hampel, far_factor, r=1):
         dist = np.sqrt(np.einsum("ijk,ijk->ij", dev, dev))
         far = (count >= 3) & lattice & (dist > far_factor * np.maximum(spacing, noise))
         return m & (normal | far)
+
+
+def _ring2(X):
+    """The 16 cells at Chebyshev distance 2 of each cell of a (nu, nv) array padded with NaN: (16, nu, nv)."""
+    nu, nv = X.shape
+    P = np.pad(X, 2, constant_values=np.nan)
+    return np.stack(
+        [
+            P[2 + a : 2 + a + nu, 2 + b : 2 + b + nv]
+            for a in range(-2, 3)
+            for b in range(-2, 3)
+            if max(abs(a), abs(b)) == 2
+        ]
+    )
+
+
+def _self_masked(own, d, count, nn, noise, hampel):
+    r"""The normal test again with the spread pooled over the cells 2 away instead of the 3 x 3 cells.
+
+    A spike is one of the 8 neighbours of each of its 8 neighbours, so it raises their own spreads
+    (the median of 8 moves to the next order statistic, which on a curved surface -- a fold, the side of
+    the nose -- is a curvature term, not noise): the 3 x 3 pooling then hides a spike of a few mm along a
+    grazing ray, whose normal part is only a third of its length (face000: 1 to 4 cells in 386 spikes).
+    The 16 cells at Chebyshev distance 2 do not see it: :math:`d > H \max(\sigma, s_p, \mathrm{median}_{q}
+    s_q)` over them, with the same H and neighbour count as the normal test.
+    """
+    ring = _nanmedian_stack(_ring2(own))
+    return (count >= 6) & (nn > 0) & (d > hampel * np.maximum(noise, np.fmax(own, ring)))
 
 
 def curve_suspects(points, noise):
