@@ -20,8 +20,9 @@ from .common import fmt_mb, fmt_t, table
 # ------------------------------------------------------------------------------------------------
 # 4. the real face scan
 # ------------------------------------------------------------------------------------------------
-def scan_to_surface(scan_v, faces_v, faces):
-    """Distance of every scan vertex to the mesh (pymeshlab's Hausdorff filter, closest points saved)."""
+def scan_to_surface(scan_v, faces_v, faces, closest=False):
+    """Distance of every scan vertex to the mesh (pymeshlab's Hausdorff filter, closest points saved); with
+    ``closest``, also the closest points on the mesh."""
     import pymeshlab
 
     ms = pymeshlab.MeshSet()
@@ -38,8 +39,10 @@ def scan_to_surface(scan_v, faces_v, faces):
         maxdist=pymeshlab.PercentageValue(50),
         savesample=True,
     )
+    # the filter adds the closest points, then the samples
     a, b = ms.mesh(ms.mesh_number() - 2).vertex_matrix(), ms.mesh(ms.mesh_number() - 1).vertex_matrix()
-    return np.linalg.norm(a - b, axis=1)
+    d = np.linalg.norm(a - b, axis=1)
+    return (d, a) if closest else d
 
 
 def dihedral_p99(v, f):

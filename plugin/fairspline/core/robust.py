@@ -279,7 +279,7 @@ def _grid_round(g, m, noise, hampel, far_factor, r=1):
         own = s
         s = np.fmax(s, _nanmedian_stack(_neighbours(s[..., None], ring=False))[..., 0])
         normal = (count >= 6) & (nn > 0) & (d > hampel * np.maximum(noise, s))
-        normal |= _self_masked(own, d, count, nn, noise, hampel)
+        normal |= _self_masked(own, d, count, nn, noise, hampel, normal)
         # anywhere (the rim too, where a one-sided median sits off a strongly curved surface, and at grazing
         # angles, where a spike along the ray is nearly tangential): farther from the neighbours' median
         # than FAR times their own distances from it (the lattice spacing, or a step's height)
@@ -293,21 +293,10 @@ def _grid_round(g, m, noise, hampel, far_factor, r=1):
         return m & (normal | far)
 
 
-def _ring2(X):
-    """The 16 cells at Chebyshev distance 2 of each cell of a (nu, nv) array padded with NaN: (16, nu, nv)."""
-    nu, nv = X.shape
-    P = np.pad(X, 2, constant_values=np.nan)
-    return np.stack(
-        [
-            P[2 + a : 2 + a + nu, 2 + b : 2 + b + nv]
-            for a in range(-2, 3)
-            for b in range(-2, 3)
-            if max(abs(a), abs(b)) == 2
-        ]
-    )
+_RING2 = [(a, b) for a in range(-2, 3) for b in range(-2, 3) if max(abs(a), abs(b)) == 2]
 
 
-def _self_masked(own, d, count, nn, noise, hampel):
+def _self_masked(own, d, count, nn, noise, hampel, normal):
     r"""The normal test again with the spread pooled over the cells 2 away instead of the 3 x 3 cells.
 
     A spike is one of the 8 neighbours of each of its 8 neighbours, so it raises their own spreads
@@ -315,10 +304,17 @@ def _self_masked(own, d, count, nn, noise, hampel):
     the nose -- is a curvature term, not noise): the 3 x 3 pooling then hides a spike of a few mm along a
     grazing ray, whose normal part is only a third of its length (face000: 1 to 4 cells in 386 spikes).
     The 16 cells at Chebyshev distance 2 do not see it: :math:`d > H \max(\sigma, s_p, \mathrm{median}_{q}
-    s_q)` over them, with the same H and neighbour count as the normal test.
+    s_q)` over them, with the same H and neighbour count as the normal test; judged only at the cells that
+    pass with their own spread :math:`s_p` and failed the pooled test (``normal``), a few.
     """
-    ring = _nanmedian_stack(_ring2(own))
-    return (count >= 6) & (nn > 0) & (d > hampel * np.maximum(noise, np.fmax(own, ring)))
+    cand = (count >= 6) & (nn > 0) & (d > hampel * np.maximum(noise, own)) & ~normal
+    out = np.zeros(d.shape, bool)
+    i, j = np.nonzero(cand)
+    if i.size:
+        P = np.pad(own, 2, constant_values=np.nan)
+        ring = _nanmedian_stack(np.stack([P[i + 2 + a, j + 2 + b] for a, b in _RING2]))
+        out[i, j] = d[i, j] > hampel * np.maximum(noise, np.fmax(own[i, j], ring))
+    return out
 
 
 def curve_suspects(points, noise):
