@@ -176,6 +176,8 @@ def bench_dirty(ctx):
         s, idx = spiked[seed]
         near = np.unique(np.concatenate(cKDTree(sv).query_ball_point(sv[idx], 3.0)))
         for label, run in pipelines:
+            if "robust off" in label and seed != seeds[0]:
+                continue  # the previous default: one seed shows it (the slowest fit here)
             out = run(s)
             t, v, f = out[:3]
             if label.startswith("fairspline defaults"):
