@@ -219,7 +219,8 @@ def bench_dirty(ctx):
     )
     parts += [
         "**Spikes.** face000 (pymeshlab's) with 0.45 % of its vertices moved 3-20 mm along the camera ray "
-        "(either way; seeds as listed; 7 has the most spikes on grazing flanks of seeds 1-20). Each pipeline runs on "
+        "(either way; seeds as listed; 7 is the seed of 1-20 where the first estimate of 845dfaa missed the "
+        "most spikes, 4, 2 of them on grazing flanks). Each pipeline runs on "
         "the spiked scan and on the clean scan. Distances (mm), pymeshlab `get_hausdorff_distance` with vertex "
         "sampling, from each result's vertices within 3 mm of a spike's clean place (p99 / max, and how many):",
         "- **literal**: to the clean scan's surface, as the target's words read. Where the output fills the scan's "
