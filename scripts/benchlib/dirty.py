@@ -157,11 +157,9 @@ def bench_dirty(ctx):
         ms.apply_coord_taubin_smoothing()
 
     seeds = (1,) if ctx.quick else (1, 2, 7)
-    pipelines = [
-        ("fairspline defaults (robust)", lambda s: ours(s)),
-        ("fairspline robust off (the previous default)", lambda s: ours(s, robust=False)),
-    ]
-    if not ctx.quick:
+    pipelines = [("fairspline defaults (robust)", lambda s: ours(s))]
+    if not ctx.quick:  # the smoke run: ours and the clean-up only
+        pipelines.append(("fairspline robust off (the previous default)", lambda s: ours(s, robust=False)))
         pipelines.append(("MeshLab screened Poisson (depth 10)", lambda s: meshlab(s, poisson)))
     pipelines.append(("MeshLab close holes (<=100) + Taubin", lambda s: meshlab(s, cleanup)))
     # each pipeline on the clean scan: the reference of reading (a)
