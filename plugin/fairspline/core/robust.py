@@ -422,7 +422,11 @@ def _grid_round(g, m, noise, hampel, far_factor, r=1):
             # cell in ~10^5
             s = np.fmax(s, _nanmedian_stack(_neighbours(s[..., None], ring=False))[..., 0])
         normal = (count >= 6) & (nn > 0) & (d > hampel * np.maximum(noise, s))
-        normal |= _self_masked(own, d, count, nn, noise, hampel, normal)
+        if r == 1:
+            # a scan's lattice (spacing far above the noise), where a grazing-ray spike inflates its
+            # neighbours' spreads; a fine lattice's spreads are the noise's, pooled over 5 x 5 above, and
+            # this unpooled ring would admit Gaussian cells there (3 in 10^6 on the detail field)
+            normal |= _self_masked(own, d, count, nn, noise, hampel, normal)
         # anywhere (the rim too, where a one-sided median sits off a strongly curved surface, and at grazing
         # angles, where a spike along the ray is nearly tangential): farther from the neighbours' median
         # than FAR times their own distances from it (the lattice spacing, or a step's height)

@@ -64,8 +64,10 @@ def least_segments(meets, lo, hi, start=None, error=None):
                 e1, e2 = error(bad), error(good)
                 if 1.0 < e2 < e1 < math.inf:
                     slope = math.log(e2 / e1) / math.log(good / bad)
-                    cross = good * math.exp(-math.log(e2) / slope)
-                    step = min(step, max(math.ceil(1.1 * cross), good + max(1, good // 4)))
+                    # in logs: an error that barely falls puts the crossing beyond any float
+                    log_cross = math.log(good) - math.log(e2) / slope
+                    if log_cross < math.log(step):
+                        step = min(step, max(math.ceil(1.1 * math.exp(log_cross)), good + max(1, good // 4)))
             bad, good = good, step
     else:
         good, step = start, 1
