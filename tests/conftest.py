@@ -2,6 +2,7 @@
 """Shared fixtures: the real range scan shipped with pymeshlab, pymeshlab's sample meshes, and the
 generated sample scans (sample_scans/make_samples.py, written into a temporary folder)."""
 
+import contextlib
 import importlib.util
 import os
 import signal
@@ -58,3 +59,43 @@ def make_samples():
 def samples(make_samples, tmp_path_factory):
     """All generated sample scans with their truth, written once per session."""
     return make_samples.make_all(str(tmp_path_factory.mktemp("samples")))
+
+
+@pytest.fixture(scope="session")
+def _local_cluster():
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        memory_limit="1GiB",
+        dashboard_address=None,
+        worker_dashboard_address=None,
+    ) as cluster:
+        yield cluster
+        with contextlib.suppress(Exception):  # a worker still restarting would make closing raise
+            cluster.wait_for_workers(2, timeout=120)
+
+
+@pytest.fixture
+def dask_cluster(_local_cluster):
+    """One real Dask ``LocalCluster`` for the session: a scheduler and two single-threaded worker processes
+    (nannies restart a killed one) on 127.0.0.1, each limited to 1 GiB.  Each test gets it with both
+    workers up, whatever an earlier test killed."""
+    _local_cluster.wait_for_workers(2, timeout=120)
+    return _local_cluster
+
+
+@pytest.fixture(scope="session")
+def _client(_local_cluster):
+    import distributed
+
+    with distributed.Client(_local_cluster, set_as_default=False) as client:
+        yield client
+
+
+@pytest.fixture
+def dask_client(dask_cluster, _client):
+    """A ``distributed.Client`` of :func:`dask_cluster` in this process."""
+    return _client

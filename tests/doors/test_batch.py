@@ -2,18 +2,20 @@
 """fairspline batch: local process pool and a real Dask cluster on 127.0.0.1 (no mocks).
 
 Scans come from sample_scans/make_samples.py; one corrupt PLY (valid header, truncated body) is
-among them.  Worker deaths are real and need nothing in fairspline: the ``worker_killer`` fixture puts a
-``sitecustomize`` on the workers' PYTHONPATH whose audit hook SIGKILLs a worker process (a child of a
-multiprocessing parent: the local pool's forkserver children, Dask's nanny-spawned workers) the moment
-it opens ``crashme.ply``, as the kernel's OOM killer would.
+among them.  Worker deaths are real and need nothing in fairspline: an audit hook (KILLER) SIGKILLs a worker process
+(a child of a multiprocessing parent) the moment it opens ``crashme.ply``, as the kernel's OOM killer
+would: a ``sitecustomize`` on the local pool's PYTHONPATH installs it in the forkserver children (the
+``worker_killer`` fixture), a worker plugin in Dask's nanny-spawned workers (``killing_cluster``).
 """
 
 import csv
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 
 import pytest
 
@@ -33,13 +35,15 @@ def _env(*pythonpath, **extra):
     return env
 
 
-KILLER = """# written by tests/doors/test_batch.py (the worker_killer fixture); shadows the system's sitecustomize
+KILLER = """# written by tests/doors/test_batch.py (worker_killer; run on Dask workers by _killer_plugin)
 import os, sys
+
+_armed = [True]
 
 
 def _kill_on_crashme(event, args):
     # a worker (a process with a multiprocessing parent) dies by SIGKILL when it opens crashme.ply
-    if event == "open" and args and isinstance(args[0], str) and os.path.basename(args[0]) == "crashme.ply":
+    if _armed and event == "open" and args and isinstance(args[0], str) and os.path.basename(args[0]) == "crashme.ply":
         mp = sys.modules.get("multiprocessing")
         if mp is not None and mp.parent_process() is not None:
             os.kill(os.getpid(), 9)
@@ -256,49 +260,51 @@ def test_scheduler_without_the_dask_extra(scans, tmp_path):
 
 
 @pytest.fixture(scope="module")
-def dask_cluster(worker_killer):
-    """A scheduler and two worker processes on 127.0.0.1; the workers die when they open crashme.ply
-    (worker_killer); a scan whose worker dies is tried on a second worker, then reported."""
-    distributed = pytest.importorskip("distributed")
-    import dask
+def _killer_plugin(_local_cluster, _client):
+    """The session's Dask cluster (tests/conftest.py), for this module: its workers die when they open
+    crashme.ply, as the local pool's do (KILLER, run on each worker by a worker plugin, which the scheduler
+    gives every worker that joins, so a worker the nanny restarts dies on crashme.ply too, as a real one
+    would), and a scan whose worker dies is tried on a second worker, then reported (allowed failures 1)."""
+    from distributed.diagnostics.plugin import WorkerPlugin
 
-    saved = {"PYTHONPATH": os.environ.get("PYTHONPATH")}
-    # kept for the cluster's whole life: the nannies live in this process and give the environment to
-    # the workers they restart, so a restarted worker dies on crashme.ply too, as a real one would
-    os.environ["PYTHONPATH"] = os.pathsep.join(p for p in [worker_killer, os.environ.get("PYTHONPATH", "")] if p)
+    class KillOnCrashme(WorkerPlugin):  # defined here, so that it is pickled by value for the workers
+        def __init__(self, code):
+            self.code = code
+
+        def setup(self, worker):
+            self.hook = {}
+            exec(self.code, self.hook)
+
+        def teardown(self, worker):
+            self.hook["_armed"].clear()  # an audit hook stays for the process's life: disarm it
+
+    scheduler = _local_cluster.scheduler
+    saved = scheduler.allowed_failures
+    scheduler.allowed_failures = 1
+    _client.register_plugin(KillOnCrashme(KILLER), name="kill-on-crashme")
     try:
-        with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
-            cluster = distributed.LocalCluster(
-                n_workers=2,
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=None,
-                worker_dashboard_address=None,
-            )
-        try:
-            yield cluster
-        finally:
-            cluster.close()
+        yield
     finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
+        _client.unregister_worker_plugin("kill-on-crashme")
+        scheduler.allowed_failures = saved
 
 
-def test_dask_batch_matches_local_and_names_workers(dask_cluster, scans, local_run, tmp_path):
+@pytest.fixture
+def killing_cluster(dask_cluster, _killer_plugin):
+    return dask_cluster
+
+
+def test_dask_batch_matches_local_and_names_workers(killing_cluster, scans, local_run, tmp_path):
     out = str(tmp_path / "out")
     r = _cli(
-        "batch", *_inputs(scans, scans["corrupt"]), "-o", out, "--scheduler", dask_cluster.scheduler_address, *FAST
+        "batch", *_inputs(scans, scans["corrupt"]), "-o", out, "--scheduler", killing_cluster.scheduler_address, *FAST
     )
     assert r.returncode == 1, r.stderr
     data, recs = _report(out)
     assert data["summary"] == {"scans": 6, "ok": 5, "failed": 1, "skipped": 0}
-    assert data["executor"] == dask_cluster.scheduler_address
+    assert data["executor"] == killing_cluster.scheduler_address
     assert recs["corrupt.ply"]["status"] == "failed" and "corrupt.ply" in recs["corrupt.ply"]["error"]
-    workers = set(dask_cluster.scheduler_info["workers"])
+    workers = set(killing_cluster.scheduler_info["workers"])
     for rec in recs.values():
         assert rec["worker"].startswith("tcp://127.0.0.1:"), rec
     assert {rec["worker"] for rec in recs.values()} <= workers
@@ -311,10 +317,10 @@ def test_dask_batch_matches_local_and_names_workers(dask_cluster, scans, local_r
         assert recs[name]["segments"] == local[name]["segments"]
 
 
-def test_dask_worker_death_is_retried_then_reported(dask_cluster, scans, tmp_path):
+def test_dask_worker_death_is_retried_then_reported(killing_cluster, scans, tmp_path):
     out = str(tmp_path / "out")
     r = _cli(
-        "batch", *_inputs(scans, scans["crashme"]), "-o", out, "--scheduler", dask_cluster.scheduler_address, *FAST
+        "batch", *_inputs(scans, scans["crashme"]), "-o", out, "--scheduler", killing_cluster.scheduler_address, *FAST
     )
     assert r.returncode == 1, r.stderr
     _, recs = _report(out)
@@ -324,7 +330,7 @@ def test_dask_worker_death_is_retried_then_reported(dask_cluster, scans, tmp_pat
     assert crash["worker"].startswith("tcp://")
     assert [recs[n]["status"] for n in GOOD] == ["ok"] * 5
     assert all(recs[n]["worker"].startswith("tcp://") for n in GOOD)
-    dask_cluster.wait_for_workers(2, timeout=30)  # the nannies restarted the dead workers
+    killing_cluster.wait_for_workers(2, timeout=120)  # the nannies restarted the dead workers
 
 
 def test_pymeshlab_batch_example_script(scans, tmp_path):
@@ -352,56 +358,88 @@ def test_pymeshlab_batch_example_script(scans, tmp_path):
     assert len(read_scan(str(tmp_path / "out" / "rangemap_fair.ply"))["vertices"]) > 100
 
 
-def test_ctrl_c_keeps_finished_outputs_and_writes_the_report(tmp_path, make_samples):
-    import signal
-    import time
+HOLDER = """# written by tests/doors/test_batch.py (the held_batch fixture); shadows the system's sitecustomize
+import os, re, sys, time
 
-    src = tmp_path / "scans"
-    src.mkdir()
-    for k in range(8):  # scans that take a moment each
+_held = os.environ["HOLD_DIR"]
+
+
+def _hold(event, args):
+    # a worker about to place the staged mesh of scan2.ply or a later one waits there (its staged file
+    # written, not yet renamed) until the test's SIGINT interrupts it; the marker says it waits
+    if event == "os.chmod":
+        m = re.match(r"^\\.scan(\\d+)\\.ply\\.tmp\\.", os.path.basename(str(args[0])))
+        if m and int(m.group(1)) >= 2:
+            open(os.path.join(_held, "scan" + m.group(1)), "w").close()
+            t = time.monotonic()
+            while time.monotonic() - t < 240:
+                time.sleep(0.05)
+
+
+sys.addaudithook(_hold)
+"""
+
+
+@pytest.fixture
+def held_batch(tmp_path, make_samples):
+    """Eight scans and a batch of them on two local workers, started with ``held_batch(start_new_session)``:
+    scan0 and scan1 finish; the workers that then take scan2 and scan3 stop just before placing their
+    staged meshes, until a SIGINT interrupts them.  The batch process only hands a worker its next scan
+    after it has recorded the last, so once both are held the two first scans are recorded done: the
+    interrupt lands at that moment whatever the machine's load, with a staged file on disk in each
+    worker.  Returns (Popen, outdir) once both workers are held."""
+    src, held, site = tmp_path / "scans", tmp_path / "held", tmp_path / "site"
+    for d in (src, held, site):
+        d.mkdir()
+    (site / "sitecustomize.py").write_text(HOLDER)
+    for k in range(8):
         (tmp_path / f"gen{k}").mkdir()
-        make_samples.make_sheet(str(tmp_path / f"gen{k}"), seed=k, nu=200, nv=150)
+        make_samples.make_sheet(str(tmp_path / f"gen{k}"), seed=k, nu=60, nv=40)
         os.replace(tmp_path / f"gen{k}" / "sheet.ply", src / f"scan{k}.ply")
     out = tmp_path / "out"
-    p = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "fairspline.doors.cli",
-            "batch",
-            str(src),
-            "-o",
-            str(out),
-            "--workers",
-            "2",
-            "--tolerance",
-            "0.05",
-        ],
-        env=_env(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < 60 and not (
-        out.is_dir() and any(f.endswith(".ply") and not f.startswith(".") for f in os.listdir(out))
-    ):
-        time.sleep(0.05)
+    cmd = [sys.executable, "-m", "fairspline.doors.cli", "batch", str(src), "-o", str(out), "--workers", "2"]
+    procs = []
+
+    def start(**popen):
+        p = subprocess.Popen(
+            cmd + ["--tolerance", "0.05"],
+            env=_env(str(site), HOLD_DIR=str(held)),
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            **popen,
+        )
+        procs.append(p)
+        t0 = time.monotonic()
+        while len(os.listdir(held)) < 2 and p.poll() is None and time.monotonic() - t0 < 240:
+            time.sleep(0.05)
+        assert sorted(os.listdir(held)) == ["scan2", "scan3"], p.communicate(timeout=60)[1] if p.poll() else ""
+        staged = [f for f in os.listdir(out) if f.startswith(".scan")]
+        assert len(staged) == 2, os.listdir(out)  # the staged meshes of scan2 and scan3, not yet placed
+        return p, out
+
+    yield start
+    for p in procs:  # a failed test leaves no held batch behind
+        if p.poll() is None:
+            p.kill()
+            p.communicate()
+
+
+def test_ctrl_c_keeps_finished_outputs_and_writes_the_report(held_batch):
+    p, out = held_batch(start_new_session=True)
     os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C in a terminal does: the whole foreground group
-    _, err = p.communicate(timeout=60)
+    _, err = p.communicate(timeout=120)
     assert p.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err
     data, recs = _report(str(out))
     assert data["interrupted"] is True and len(recs) == 8
-    ok = [r for r in recs.values() if r["status"] == "ok"]
-    assert 1 <= len(ok) < 8
-    for r in recs.values():
-        if r["status"] != "ok":
-            assert "interrupted" in r["error"]
-        if os.path.exists(r["output"]):  # a scan may be interrupted just after its mesh was written
-            assert len(read_scan(r["output"])["vertices"]) > 1000
-    assert not [f for f in os.listdir(out) if f.startswith(".")]  # no half-written files
+    assert sorted(n for n, r in recs.items() if r["status"] == "ok") == ["scan0.ply", "scan1.ply"]
+    for name, r in recs.items():
+        if r["status"] == "ok":
+            assert len(read_scan(r["output"])["vertices"]) > 1000  # a whole mesh
+        else:  # interrupted mid-placing (scan2, scan3) or before it started: nothing of it on disk
+            assert r["error"] == batch.INTERRUPTED and not os.path.exists(r["output"]), name
+    assert not [f for f in os.listdir(out) if f.startswith(".")]  # the staged meshes are gone
 
 
 def _descendants(pid):
@@ -423,35 +461,19 @@ def _descendants(pid):
 
 
 @pytest.mark.skipif(not os.path.isdir("/proc"), reason="needs /proc to find the workers")
-def test_an_interrupted_worker_stops_the_batch_as_ctrl_c_does(tmp_path, make_samples):
+def test_an_interrupted_worker_stops_the_batch_as_ctrl_c_does(held_batch):
     """SIGINT to the workers only (this process never sees it, as when it misses the terminal's): the
     batch still stops, with exit 130 and the report, rather than going on with the other scans."""
-    import signal
-    import time
-
-    src = tmp_path / "scans"
-    src.mkdir()
-    for k in range(8):  # scans that take a moment each
-        (tmp_path / f"gen{k}").mkdir()
-        make_samples.make_sheet(str(tmp_path / f"gen{k}"), seed=k, nu=200, nv=150)
-        os.replace(tmp_path / f"gen{k}" / "sheet.ply", src / f"scan{k}.ply")
-    out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "fairspline.doors.cli", "batch", str(src), "-o", str(out), "--workers", "2"]
-    p = subprocess.Popen(cmd, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < 60 and not (
-        out.is_dir() and any(f.endswith(".ply") and not f.startswith(".") for f in os.listdir(out))
-    ):
-        time.sleep(0.05)
-    for c in _descendants(p.pid):  # idle workers and the fork server ignore it; a running fit stops
+    p, out = held_batch()
+    for c in _descendants(p.pid):  # the fork server and the resource tracker ignore it; the held fits stop
         try:
             os.kill(c, signal.SIGINT)
         except ProcessLookupError:
             pass
-    _, err = p.communicate(timeout=60)
-    data, recs = _report(str(out))
-    if not any(r["error"] == batch.INTERRUPTED for r in recs.values() if r["status"] == "failed"):
-        pytest.skip("no fit was running when the workers were signalled")  # both idle at that instant
+    _, err = p.communicate(timeout=120)
     assert p.returncode == 130, err
+    data, recs = _report(str(out))
     assert data["interrupted"] is True and len(recs) == 8
-    assert sum(r["status"] == "ok" for r in recs.values()) < 8
+    assert sorted(n for n, r in recs.items() if r["status"] == "ok") == ["scan0.ply", "scan1.ply"]
+    assert {r["error"] for r in recs.values() if r["status"] != "ok"} == {batch.INTERRUPTED}
+    assert not [f for f in os.listdir(out) if f.startswith(".")]

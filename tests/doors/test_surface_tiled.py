@@ -292,24 +292,6 @@ def test_tile_and_scheduler_stay_out_of_meshlab_and_pymeshlab():
 # ----------------------------------------------------------------------------- a real Dask cluster
 
 
-@pytest.fixture(scope="module")
-def dask_cluster():
-    distributed = pytest.importorskip("distributed")
-    cluster = distributed.LocalCluster(
-        n_workers=2,
-        threads_per_worker=1,
-        processes=True,
-        memory_limit="1GB",
-        host="127.0.0.1",
-        dashboard_address=None,
-        worker_dashboard_address=None,
-    )
-    try:
-        yield cluster
-    finally:
-        cluster.close()
-
-
 @pytest.mark.parametrize("fmt", ["npy", "tif"])
 def test_on_a_dask_cluster(fmt, dask_cluster, files, tmp_path, capsys):
     """The tiles run on the workers (the driver reads each window from the file and hands it to its task),
