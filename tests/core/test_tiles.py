@@ -187,54 +187,36 @@ def test_refusals_say_what_to_use():
 # ---------------------------------------------------------------------------------- a real Dask cluster
 
 
-@pytest.fixture(scope="module")
-def cluster():
-    distributed = pytest.importorskip("distributed")
-    with (
-        distributed.LocalCluster(
-            n_workers=2,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            memory_limit="1GiB",
-            dashboard_address=None,
-            worker_dashboard_address=None,
-        ) as c,
-        distributed.Client(c) as client,
-    ):
-        yield client
-
-
 def _worker_pids(client):
     return set(client.run(os.getpid).values())
 
 
-def test_on_a_dask_cluster_equals_in_process_and_runs_on_the_workers(cluster):
+def test_on_a_dask_cluster_equals_in_process_and_runs_on_the_workers(dask_client):
     g, m, relief = _grid(260, 240, holes=((40, 120, 80, 110), (150, 200, 170, 240), (230, 260, 10, 60)))
     kw = dict(mask=m, segments=(130, 120), smoothing=2.0, robust=False, adp=False, tile=60)
     here = fs.approximate_surface(g, **kw)
-    there = fs.approximate_surface(g, client=cluster, **kw)
+    there = fs.approximate_surface(g, client=dask_client, **kw)
     # the same computation in other processes (their BLAS may run another thread count): equal to rounding
     assert _diff(there, here, relief) < 1e-10
     rep = there.tiling
     pids = {int(k.rsplit(":", 1)[1]) for k in rep["workers"]}
-    assert pids <= _worker_pids(cluster) and len(pids) == 2 and os.getpid() not in pids
+    assert pids <= _worker_pids(dask_client) and len(pids) == 2 and os.getpid() not in pids
     assert rep["executor"].startswith("tcp://127.0.0.1:") and rep["retries"] >= 1
     assert max(rep["peak_rss_bytes"].values()) < 1 << 30  # under the workers' memory limit
     assert max(rep["peak_rss_bytes"].values()) < rep["memory_bound_bytes"] + (200 << 20)
     whole = fs.approximate_surface(g, mask=m, segments=(130, 120), smoothing=2.0, robust=False, adp=False)
     assert _diff(there, whole, relief) < 1e-5
-    ti = fs.interpolate_surface(g, mask=m, adp=False, tile=100, client=cluster)
+    ti = fs.interpolate_surface(g, mask=m, adp=False, tile=100, client=dask_client)
     assert _diff(ti, fs.interpolate_surface(g, mask=m, adp=False), relief) < 1e-9
     # a dask array on a dask client: each window computed on the cluster and handed to its task as a future
     da = pytest.importorskip("dask.array")
     lazy = fs.approximate_surface(
-        da.from_array(g, chunks=(64, 64, 3)), client=cluster, **{**kw, "mask": da.from_array(m, chunks=(64, 64))}
+        da.from_array(g, chunks=(64, 64, 3)), client=dask_client, **{**kw, "mask": da.from_array(m, chunks=(64, 64))}
     )
     assert _diff(lazy, here, relief) < 1e-10 and len(lazy.tiling["workers"]) == 2
 
 
-def test_a_worker_killed_mid_run_is_replaced_and_its_tile_recomputed(cluster):
+def test_a_worker_killed_mid_run_is_replaced_and_its_tile_recomputed(dask_client):
     g, m, relief = _grid(300, 280, seed=3, holes=((100, 160, 100, 180), (250, 300, 20, 90)))
     kw = dict(mask=m, segments=(150, 140), smoothing=1.0, robust=False, adp=False, tile=50)
     here = fs.approximate_surface(g, **kw)
@@ -244,22 +226,39 @@ def test_a_worker_killed_mid_run_is_replaced_and_its_tile_recomputed(cluster):
         if killed or done < 2:
             return
         # a worker that is running a tile now: its process is killed (SIGKILL, no clean-up)
-        for addr, tasks in cluster.processing().items():
+        for addr, tasks in dask_client.processing().items():
             if any("_tile_task" in str(t) for t in tasks):
-                pid = cluster.run(os.getpid, workers=[addr])[addr]
+                pid = dask_client.run(os.getpid, workers=[addr])[addr]
                 os.kill(pid, signal.SIGKILL)
                 killed.append((addr, pid, len(tasks)))
                 return
 
-    there = fs.approximate_surface(g, client=cluster, tile_progress=kill_one_busy_worker, **kw)
+    there = fs.approximate_surface(g, client=dask_client, tile_progress=kill_one_busy_worker, **kw)
     assert killed and killed[0][2] >= 1, "no worker was busy when one was to be killed"
     assert _diff(there, here, relief) < 1e-10
     assert there.tiling["tiles"][0] * there.tiling["tiles"][1] == sum(there.tiling["workers"].values())
     # the nanny restarts the killed worker: the cluster has two workers again
     deadline = time.time() + 60
-    while len(cluster.scheduler_info()["workers"]) < 2 and time.time() < deadline:
+    while len(dask_client.scheduler_info()["workers"]) < 2 and time.time() < deadline:
         time.sleep(0.5)
-    assert killed[0][1] not in _worker_pids(cluster)
+    assert killed[0][1] not in _worker_pids(dask_client)
+
+
+def test_each_workers_measured_peak_is_within_the_reported_memory_bound(dask_client):
+    """The per-worker memory bound in ``fit.tiling`` bounds each worker's own measured peak resident set
+    (VmHWM, start-up included): a height field with many holes, windows of ~0.66 million cells, on 2 workers."""
+    dask_client.restart(timeout=120)  # fresh workers: their VmHWM is this fit's, not an earlier test's
+    rng = np.random.default_rng(11)
+    holes = [(a, a + h, b, b + w) for a, b, h, w in rng.integers([0, 0, 4, 4], [1340, 840, 40, 40], (80, 4))]
+    g, m, _ = _grid(1400, 900, seed=11, holes=holes)
+    t = fs.interpolate_surface(g[..., 2:], mask=m, adp=False, tile=(700, 900), client=dask_client)
+    rep = t.tiling
+    peaks = rep["peak_rss_bytes"]
+    assert len(peaks) == 2 and rep["holes"] > 40, rep
+    print(
+        f"\nbound {rep['memory_bound_bytes'] / 2**20:.0f} MiB, peaks", {k: round(v / 2**20) for k, v in peaks.items()}
+    )
+    assert max(peaks.values()) <= rep["memory_bound_bytes"], (peaks, rep["memory_bound_bytes"])
 
 
 def test_a_store_resumes_finished_tiles():
@@ -296,7 +295,7 @@ def test_a_thread_pool_executor_is_a_client_too():
 
 
 @pytest.mark.slow
-def test_exact_on_3000_squared_with_holes_on_two_workers(cluster):
+def test_exact_on_3000_squared_with_holes_on_two_workers(dask_client):
     """The issue's exactness criterion: 3000 x 3000 with holes, the same segments and lambda, the tiled net
     on 2 workers equals the single-domain fit to 1e-5 of the relief, no worker over its memory limit."""
     n = 3000
@@ -310,7 +309,7 @@ def test_exact_on_3000_squared_with_holes_on_two_workers(cluster):
     t0 = time.time()
     whole = fs.approximate_surface(g, **kw)
     t1 = time.time()
-    tiled = fs.approximate_surface(g, client=cluster, tile=1000, **kw)
+    tiled = fs.approximate_surface(g, client=dask_client, tile=1000, **kw)
     t2 = time.time()
     err = _diff(tiled, whole, relief)
     peak = max(tiled.tiling["peak_rss_bytes"].values())

@@ -39,13 +39,18 @@ Memory per worker (:func:`memory_bound`): one task holds its window of W = (T + 
 (T the tile in cells, d the spans per cell; larger where a hole's window reaches beyond it) and its
 window's control net, so for ``dim`` coordinates
 
-.. math:: \text{bytes} \approx 8\,\text{dim}\,(c_g W + c_n n_w) + 16 (n_u^2 + n_v^2) + \text{base},
+.. math:: \text{bytes} \approx 8\,\text{dim}\,(c_g W + c_n n_w) + 16 (n_u^2 + n_v^2) + \text{held} + \text{base},
 
-with :math:`c_g \approx 6` copies of the window's values (the window, its completed copy, the
-transposes of the separable passes or the penalised system's data and right-hand side),
-:math:`c_n \approx 8` control-net-sized vectors (the conjugate-gradient state), :math:`n_u, n_v`
-the window's control points per direction (the preconditioner's dense eigenbases) and the worker's
-base (Python, numpy, scipy: ~150 MB).
+with :math:`c_g` copies of the window's values (the window, its completed copy, the transposes of the
+separable passes or the penalised system's data and right-hand side, the residual's; measured on the
+resident set: about 9 for interpolation, 6 for approximation), :math:`c_n` control-net-sized vectors
+(8 for the conjugate-gradient state, 2 for interpolation), :math:`n_u, n_v` the window's control points
+per direction (the preconditioner's dense eigenbases) and the worker's base (Python, numpy, scipy,
+dask: ~150 MB).  What a worker holds besides the running task: the inputs of the tasks queued on it
+(the driver keeps two in flight per worker thread: one more window of :math:`(8\,\text{dim} + 1) W`
+bytes), the results not yet gathered (:math:`8\,\text{dim}` bytes per own control point, two tasks'),
+and the holes' fills, which stay on the workers until the fit ends (:math:`8\,\text{dim}` bytes per
+missing cell, all of them, as one worker may hold them all).
 """
 
 from __future__ import annotations
@@ -190,8 +195,8 @@ def _cells(L, N, k0, k1):
     return slice(max(0, i0), min(N, i1 + 1))
 
 
-def memory_bound(window_cells, ctrl, dim=3, mode="approximate"):
-    """Bytes one tile task holds at its peak (see the module's notes).
+def memory_bound(window_cells, ctrl, dim=3, mode="approximate", *, tasks=1, own_ctrl=0, hole_cells=0):
+    """Bytes one worker holds at its peak (see the module's notes).
 
     Parameters
     ----------
@@ -202,6 +207,12 @@ def memory_bound(window_cells, ctrl, dim=3, mode="approximate"):
     dim : int
         Coordinates per cell.
     mode : {"approximate", "interpolate"}
+    tasks : int
+        Tasks a worker thread is given at once (one runs, the rest wait with their inputs).
+    own_ctrl : int
+        Control points of the largest tile's own part (its result).
+    hole_cells : int
+        Missing cells: their fills stay on the workers until the fit ends.
 
     Returns
     -------
@@ -209,9 +220,13 @@ def memory_bound(window_cells, ctrl, dim=3, mode="approximate"):
         Bytes, the worker's base (Python and its libraries) included.
     """
     nu, nv = ctrl
-    cg, cn = (6, 8) if mode == "approximate" else (6, 2)
+    cg, cn = (6, 8) if mode == "approximate" else (9, 2)
     dense = 16 * (nu * nu + nv * nv) if mode == "approximate" else 8 * (nu * nu + nv * nv)
-    return int(8 * dim * (cg * window_cells + cn * nu * nv) + dense + _BASE_BYTES)
+    task = 8 * dim * (cg * window_cells + cn * nu * nv) + dense
+    held = (max(int(tasks), 1) - 1) * (8 * dim + 1) * window_cells + 8 * dim * (
+        max(int(tasks), 1) * own_ctrl + hole_cells
+    )
+    return int(task + held + _BASE_BYTES)
 
 
 def iter_grid_values(sfit, rows=1024):
@@ -395,6 +410,7 @@ class _Runner:
         elif client is not None:
             workers = getattr(client, "_max_workers", 2) or 2
         self.in_flight = 2 * workers
+        self.per_worker = 1 if client is None else 2  # tasks a worker thread holds at once
 
     def submit(self, fn, *args):
         if self.client is None:
@@ -660,7 +676,15 @@ def fit_tiled(
         "bound": (float(ru**Mu), float(rv**Mv)),
         "holes": len(holes),
         "window_cells": int(biggest),
-        "memory_bound_bytes": memory_bound(biggest, win_ctrl, dim, mode),
+        "memory_bound_bytes": memory_bound(
+            biggest,
+            win_ctrl,
+            dim,
+            mode,
+            tasks=run.per_worker,
+            own_ctrl=max(b - a for (a, b), _ in plan_u) * max(b - a for (a, b), _ in plan_v),
+            hole_cells=int((~m).sum()),
+        ),
         "executor": run.describe(),
         "retries": TILE_RETRIES if "retries" in run.kw else 0,
         "workers": workers,
