@@ -254,11 +254,27 @@ def test_each_workers_measured_peak_is_within_the_reported_memory_bound(dask_cli
     t = fs.interpolate_surface(g[..., 2:], mask=m, adp=False, tile=(700, 900), client=dask_client)
     rep = t.tiling
     peaks = rep["peak_rss_bytes"]
-    assert len(peaks) == 2 and rep["holes"] > 40, rep
+    assert peaks and rep["holes"] > 40, rep  # one worker may run both tiles (where their windows were sent)
     print(
         f"\nbound {rep['memory_bound_bytes'] / 2**20:.0f} MiB, peaks", {k: round(v / 2**20) for k, v in peaks.items()}
     )
     assert max(peaks.values()) <= rep["memory_bound_bytes"], (peaks, rep["memory_bound_bytes"])
+
+
+def test_windows_reach_the_workers_outside_the_task_graph(dask_client):
+    """Windows of 12 MB (dask warns of task graphs above 10 MB) are scattered to the workers, not put in
+    the graph: no large-graph warning, and the net is the in-process one."""
+    import warnings
+
+    g, m, relief = _grid(1400, 700, seed=4, holes=((300, 340, 500, 560), (690, 720, 100, 150)))
+    kw = dict(mask=m, adp=False, tile=(700, 700))
+    here = fs.interpolate_surface(g, **kw)
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        there = fs.interpolate_surface(g, client=dask_client, **kw)
+    assert there.tiling["window_cells"] * 3 * 8 > 10 << 20  # each window alone is above dask's threshold
+    assert not [w for w in seen if "large graph" in str(w.message)], [str(w.message)[:80] for w in seen]
+    assert _diff(there, here, relief) < 1e-10 and len(there.tiling["workers"]) == 2
 
 
 def test_a_store_resumes_finished_tiles():

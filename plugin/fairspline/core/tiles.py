@@ -33,7 +33,10 @@ another in this process), or anything with ``submit(fn, *args, **kw)`` returning
 ``.result()``.  With a ``dask.distributed.Client`` each task is submitted with ``retries``
 (:data:`TILE_RETRIES`, for exceptions in a task); a worker lost mid-run is handled by the scheduler,
 which recomputes the tasks that were running or whose results lived on it (up to
-``distributed.scheduler.allowed-failures`` losses per task, default 3).
+``distributed.scheduler.allowed-failures`` losses per task, default 3).  A tile's window and mask are
+scattered to the workers (``client.scatter``), not put in the task graph; data it was given is the one
+thing dask cannot recompute, so a tile whose window was on a lost worker is sent again by the driver
+(``"resent"`` in the report).
 
 Memory per worker (:func:`memory_bound`): one task holds its window of W = (T + 2M/d)^2 cells
 (T the tile in cells, d the spans per cell; larger where a hole's window reaches beyond it) and its
@@ -50,13 +53,15 @@ dask: ~150 MB).  What a worker holds besides the running task: the inputs of the
 (the driver keeps two in flight per worker thread: one more window of :math:`(8\,\text{dim} + 1) W`
 bytes), the results not yet gathered (:math:`8\,\text{dim}` bytes per own control point, two tasks'),
 and the holes' fills, which stay on the workers until the fit ends (:math:`8\,\text{dim}` bytes per
-missing cell, all of them, as one worker may hold them all).
+missing cell, all of them, as one worker may hold them all, and on a dask worker some 6 kB of state per
+hole's result).
 """
 
 from __future__ import annotations
 
 import inspect
 import os
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -83,6 +88,9 @@ APPROX_HOLE_MARGIN = 12
 #: the lattice fill's coarse blocks (lattice_fill.fill_missing's ``coarse``): hole windows are aligned to them
 _COARSE = 4
 _BASE_BYTES = 150 << 20
+#: what a dask worker holds per result beyond its data (its task's state and spec): 5.6 kB measured with
+#: dask.distributed 2026.11 (10^4 results of 8 kB on one worker: 13.6 kB each of resident set)
+_KEY_BYTES = 6 << 10
 # the windows' conjugate gradients: tighter than a single-domain fit's 1e-10, so that the seams, not the
 # solver, set the difference to the global fit
 _RTOL = 1e-13
@@ -195,7 +203,7 @@ def _cells(L, N, k0, k1):
     return slice(max(0, i0), min(N, i1 + 1))
 
 
-def memory_bound(window_cells, ctrl, dim=3, mode="approximate", *, tasks=1, own_ctrl=0, hole_cells=0):
+def memory_bound(window_cells, ctrl, dim=3, mode="approximate", *, tasks=1, own_ctrl=0, hole_cells=0, hole_tasks=0):
     """Bytes one worker holds at its peak (see the module's notes).
 
     Parameters
@@ -213,6 +221,9 @@ def memory_bound(window_cells, ctrl, dim=3, mode="approximate", *, tasks=1, own_
         Control points of the largest tile's own part (its result).
     hole_cells : int
         Missing cells: their fills stay on the workers until the fit ends.
+    hole_tasks : int
+        Holes (one task each): a scheduler's worker keeps some state per result it holds
+        (:data:`_KEY_BYTES`).
 
     Returns
     -------
@@ -226,6 +237,7 @@ def memory_bound(window_cells, ctrl, dim=3, mode="approximate", *, tasks=1, own_
     held = (max(int(tasks), 1) - 1) * (8 * dim + 1) * window_cells + 8 * dim * (
         max(int(tasks), 1) * own_ctrl + hole_cells
     )
+    held += _KEY_BYTES * int(hole_tasks)
     return int(task + held + _BASE_BYTES)
 
 
@@ -417,14 +429,30 @@ class _Runner:
             return _Done(fn(*args))
         return self.client.submit(fn, *args, **self.kw)
 
-    def window(self, grid, box):
-        """The grid's cells in ``box``: a numpy array, or for a dask array on a dask client a future."""
+    def window(self, grid, box, scatter=False):
+        """The grid's cells in ``box``: a numpy array, or on a dask client a future: for a dask array its
+        window computed on the cluster; with ``scatter`` the window sent to a worker (``client.scatter``)
+        rather than inside the task graph, which dask warns of above 10 MB."""
         part = grid[box]
         if hasattr(part, "__dask_graph__"):
             if self.dasklike and hasattr(self.client, "compute"):
                 return self.client.compute(part)
             return np.asarray(part)
-        return np.ascontiguousarray(part)
+        part = np.ascontiguousarray(part)
+        if scatter and self.dasklike and hasattr(self.client, "scatter"):
+            for attempt in range(TILE_RETRIES + 1):
+                try:
+                    return self.client.scatter(part, hash=False)
+                except OSError:  # the worker it was sent to was lost meanwhile: the scheduler picks another
+                    if attempt == TILE_RETRIES:
+                        raise
+                    time.sleep(1.0 + attempt)
+        return part
+
+    def lost(self, error):
+        """Whether a task failed because a worker holding its scattered input was lost (dask cannot
+        recompute data it was given): the driver sends the window again."""
+        return self.dasklike and "CancelledError" in [c.__name__ for c in type(error).__mro__]
 
     def value(self, fut):
         """What a task argument needs: the future itself on a dask client (resolved on the worker)."""
@@ -605,19 +633,27 @@ def fit_tiled(
     workers, peaks = {}, {}
     biggest = 0
 
-    resumed = 0
+    resumed = resent = 0
 
     def key_of(own_u, own_v):
         return f"{own_u[0]}-{own_u[1]}_{own_v[0]}-{own_v[1]}"
 
     def collect(item):
-        nonlocal ss, count, energy_sum, done
-        (own_u, own_v), fut = item
+        nonlocal ss, count, energy_sum, done, resent
+        (own_u, own_v), fut, again = item
         if isinstance(fut, dict):  # taken from the store
             mine, s, c, e = fut["mine"], float(fut["ss"]), int(fut["count"]), float(fut["energy"])
             who, peak = None, 0
         else:
-            mine, s, c, e, who, peak = fut.result()
+            for attempt in range(TILE_RETRIES + 1):
+                try:
+                    mine, s, c, e, who, peak = fut.result()
+                    break
+                except Exception as err:  # noqa: BLE001 - only a lost window is sent again
+                    if attempt == TILE_RETRIES or not run.lost(err):
+                        raise
+                    resent += 1
+                    fut = again()
             if store is not None:
                 store[key_of(own_u, own_v)] = {"mine": mine, "ss": s, "count": c, "energy": e}
         V[own_u[0] : own_u[1], own_v[0] : own_v[1]] = mine
@@ -634,7 +670,7 @@ def fit_tiled(
         kept = None if store is None else store.get(key_of(own_u, own_v))
         if kept is not None:
             resumed += 1
-            collect(((own_u, own_v), kept))
+            collect(((own_u, own_v), kept, None))
             continue
         box = (_cells(L[0], nu, *span_u), _cells(L[1], nv, *span_v))
         mine = [
@@ -647,23 +683,26 @@ def fit_tiled(
         ]
         cells_w = (box[0].stop - box[0].start) * (box[1].stop - box[1].start)
         biggest = max([biggest, cells_w] + [holes[k][1].size for k in mine])
-        fut = run.submit(
-            _tile_task,
-            run.window(grid, box),
-            m[box],
-            box,
-            [holes[k] for k in mine],
-            [run.value(hole_futs[k]) for k in mine],
-            (own_u, own_v),
-            (span_u, span_v),
-            spec,
-        )
-        pending.append(((own_u, own_v), fut))
+
+        def submit(box=box, mine=mine, own=(own_u, own_v), spans=(span_u, span_v)):
+            return run.submit(
+                _tile_task,
+                run.window(grid, box, scatter=True),
+                run.window(m, box, scatter=True),
+                box,
+                [holes[k] for k in mine],
+                [run.value(hole_futs[k]) for k in mine],
+                own,
+                spans,
+                spec,
+            )
+
+        pending.append(((own_u, own_v), submit(), submit))
         while len(pending) >= run.in_flight:
             collect(pending.pop(0))
     while pending:
         collect(pending.pop(0))
-    del hole_futs
+    hole_futs.clear()  # the fills held on the workers are released
     win_ctrl = (
         max(k1 - k0 for _, (k0, k1) in plan_u) + d[0],
         max(k1 - k0 for _, (k0, k1) in plan_v) + d[1],
@@ -684,6 +723,7 @@ def fit_tiled(
             tasks=run.per_worker,
             own_ctrl=max(b - a for (a, b), _ in plan_u) * max(b - a for (a, b), _ in plan_v),
             hole_cells=int((~m).sum()),
+            hole_tasks=len(holes) if run.dasklike else 0,
         ),
         "executor": run.describe(),
         "retries": TILE_RETRIES if "retries" in run.kw else 0,
@@ -691,6 +731,7 @@ def fit_tiled(
         "peak_rss_bytes": peaks,
         "relief": relief,
         "resumed": resumed,
+        "resent": resent,
     }
     t_u = np.arange(nu) * (L[0] / (nu - 1))
     t_v = np.arange(nv) * (L[1] / (nv - 1))
