@@ -61,37 +61,51 @@ def samples(make_samples, tmp_path_factory):
     return make_samples.make_all(str(tmp_path_factory.mktemp("samples")))
 
 
-@pytest.fixture(scope="session")
-def _local_cluster():
+def _local_cluster(**kw):
+    """A real Dask ``LocalCluster``: a scheduler and two single-threaded worker processes on 127.0.0.1 (their
+    nannies restart a killed one), no dashboards; ``kw`` overrides these."""
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(
+    args = dict(
         n_workers=2,
         threads_per_worker=1,
         processes=True,
         host="127.0.0.1",
-        memory_limit="1GiB",
         dashboard_address=None,
         worker_dashboard_address=None,
-    ) as cluster:
+    )
+    return distributed.LocalCluster(**{**args, **kw})
+
+
+@pytest.fixture(scope="session")
+def make_local_cluster():
+    """:func:`_local_cluster`, for a module that needs a cluster of its own (workers it makes die)."""
+    return _local_cluster
+
+
+@pytest.fixture(scope="session")
+def session_cluster():
+    """The Dask cluster of :func:`dask_cluster`, for fixtures of a module's or the session's scope (which
+    wait for its workers themselves: ``wait_for_workers(2)``)."""
+    with _local_cluster(memory_limit="1GiB") as cluster:
         yield cluster
         with contextlib.suppress(Exception):  # a worker still restarting would make closing raise
             cluster.wait_for_workers(2, timeout=120)
 
 
 @pytest.fixture
-def dask_cluster(_local_cluster):
+def dask_cluster(session_cluster):
     """One real Dask ``LocalCluster`` for the session: a scheduler and two single-threaded worker processes
     (nannies restart a killed one) on 127.0.0.1, each limited to 1 GiB.  Each test gets it with both
     workers up, whatever an earlier test killed."""
-    _local_cluster.wait_for_workers(2, timeout=120)
-    return _local_cluster
+    session_cluster.wait_for_workers(2, timeout=120)
+    return session_cluster
 
 
 @pytest.fixture(scope="session")
-def _client(_local_cluster):
+def _client(session_cluster):
     import distributed
 
-    with distributed.Client(_local_cluster, set_as_default=False) as client:
+    with distributed.Client(session_cluster, set_as_default=False) as client:
         yield client
 
 

@@ -4,8 +4,8 @@
 Scans come from sample_scans/make_samples.py; one corrupt PLY (valid header, truncated body) is
 among them.  Worker deaths are real and need nothing in fairspline: an audit hook (KILLER) SIGKILLs a worker process
 (a child of a multiprocessing parent) the moment it opens ``crashme.ply``, as the kernel's OOM killer
-would: a ``sitecustomize`` on the local pool's PYTHONPATH installs it in the forkserver children (the
-``worker_killer`` fixture), a worker plugin in Dask's nanny-spawned workers (``killing_cluster``).
+would: a ``sitecustomize`` on the workers' PYTHONPATH (the ``worker_killer`` fixture) installs it in the
+local pool's forkserver children and in Dask's nanny-spawned workers (``killing_cluster``).
 """
 
 import csv
@@ -35,15 +35,13 @@ def _env(*pythonpath, **extra):
     return env
 
 
-KILLER = """# written by tests/doors/test_batch.py (worker_killer; run on Dask workers by _killer_plugin)
+KILLER = """# written by tests/doors/test_batch.py (the worker_killer fixture); shadows the system's sitecustomize
 import os, sys
-
-_armed = [True]
 
 
 def _kill_on_crashme(event, args):
     # a worker (a process with a multiprocessing parent) dies by SIGKILL when it opens crashme.ply
-    if _armed and event == "open" and args and isinstance(args[0], str) and os.path.basename(args[0]) == "crashme.ply":
+    if event == "open" and args and isinstance(args[0], str) and os.path.basename(args[0]) == "crashme.ply":
         mp = sys.modules.get("multiprocessing")
         if mp is not None and mp.parent_process() is not None:
             os.kill(os.getpid(), 9)
@@ -260,38 +258,30 @@ def test_scheduler_without_the_dask_extra(scans, tmp_path):
 
 
 @pytest.fixture(scope="module")
-def _killer_plugin(_local_cluster, _client):
-    """The session's Dask cluster (tests/conftest.py), for this module: its workers die when they open
-    crashme.ply, as the local pool's do (KILLER, run on each worker by a worker plugin, which the scheduler
-    gives every worker that joins, so a worker the nanny restarts dies on crashme.ply too, as a real one
-    would), and a scan whose worker dies is tried on a second worker, then reported (allowed failures 1)."""
-    from distributed.diagnostics.plugin import WorkerPlugin
+def killing_cluster(worker_killer, make_local_cluster):
+    """A cluster of this module's own (tests/conftest.py's, not the session's: its workers die): the
+    workers die when they open crashme.ply (worker_killer); a scan whose worker dies is tried on a second
+    worker, then reported."""
+    pytest.importorskip("distributed")  # before dask.config.set below, so that its defaults are loaded
+    import dask
 
-    class KillOnCrashme(WorkerPlugin):  # defined here, so that it is pickled by value for the workers
-        def __init__(self, code):
-            self.code = code
-
-        def setup(self, worker):
-            self.hook = {}
-            exec(self.code, self.hook)
-
-        def teardown(self, worker):
-            self.hook["_armed"].clear()  # an audit hook stays for the process's life: disarm it
-
-    scheduler = _local_cluster.scheduler
-    saved = scheduler.allowed_failures
-    scheduler.allowed_failures = 1
-    _client.register_plugin(KillOnCrashme(KILLER), name="kill-on-crashme")
+    saved = {"PYTHONPATH": os.environ.get("PYTHONPATH")}
+    # kept for the cluster's whole life: the nannies live in this process and give the environment to
+    # the workers they restart, so a restarted worker dies on crashme.ply too, as a real one would
+    os.environ["PYTHONPATH"] = os.pathsep.join(p for p in [worker_killer, os.environ.get("PYTHONPATH", "")] if p)
     try:
-        yield
+        with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+            cluster = make_local_cluster()
+        try:
+            yield cluster
+        finally:
+            cluster.close()
     finally:
-        _client.unregister_worker_plugin("kill-on-crashme")
-        scheduler.allowed_failures = saved
-
-
-@pytest.fixture
-def killing_cluster(dask_cluster, _killer_plugin):
-    return dask_cluster
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def test_dask_batch_matches_local_and_names_workers(killing_cluster, scans, local_run, tmp_path):

@@ -3,8 +3,9 @@
 
 face000 (pymeshlab's real range scan) at tolerance 0.5 through the CLI, the pymeshlab door (which hands
 the pipeline the mesh without the PLY camera element), batch on local processes, batch on a real Dask
-scheduler with a worker on 127.0.0.1, and the MeshLab bridge's Python side run as the C++ plugin runs it
-(``python -m fairspline.doors.bridge``).  Vertices and faces are compared with ``np.array_equal``.
+scheduler with workers on 127.0.0.1 (the session's cluster), and the MeshLab bridge's Python side run as
+the C++ plugin runs it (``python -m fairspline.doors.bridge``).  Vertices and faces are compared with
+``np.array_equal``.
 """
 
 import json
@@ -27,7 +28,7 @@ def _run(*args):
 
 
 @pytest.fixture(scope="module")
-def meshes(face000_path, tmp_path_factory):
+def meshes(face000_path, tmp_path_factory, session_cluster):
     """name -> (vertices, faces, grid shape, segments) for every door."""
     tmp = tmp_path_factory.mktemp("doors")
     out = {}
@@ -62,22 +63,14 @@ def meshes(face000_path, tmp_path_factory):
     m = read_scan(recs[0]["output"])
     out["batch local"] = (m["vertices"], m["faces"], recs[0]["measures"]["grid_shape"], recs[0]["segments"])
 
-    distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(
-        n_workers=1,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-        worker_dashboard_address=None,
-    ) as cluster:
-        recs = batch.run(
-            [face000_path],
-            str(tmp / "dask"),
-            params={"tolerance": TOL},
-            scheduler=cluster.scheduler_address,
-            progress=False,
-        )
+    session_cluster.wait_for_workers(2, timeout=120)  # the session's Dask cluster (tests/conftest.py)
+    recs = batch.run(
+        [face000_path],
+        str(tmp / "dask"),
+        params={"tolerance": TOL},
+        scheduler=session_cluster.scheduler_address,
+        progress=False,
+    )
     assert recs[0]["status"] == "ok", recs[0]["error"]
     assert recs[0]["worker"].startswith("tcp://127.0.0.1:")
     m = read_scan(recs[0]["output"])
