@@ -2,6 +2,7 @@
 """Shared fixtures: the real range scan shipped with pymeshlab, pymeshlab's sample meshes, and the
 generated sample scans (sample_scans/make_samples.py, written into a temporary folder)."""
 
+import contextlib
 import importlib.util
 import os
 import signal
@@ -58,3 +59,57 @@ def make_samples():
 def samples(make_samples, tmp_path_factory):
     """All generated sample scans with their truth, written once per session."""
     return make_samples.make_all(str(tmp_path_factory.mktemp("samples")))
+
+
+def _local_cluster(**kw):
+    """A real Dask ``LocalCluster``: a scheduler and two single-threaded worker processes on 127.0.0.1 (their
+    nannies restart a killed one), no dashboards; ``kw`` overrides these."""
+    distributed = pytest.importorskip("distributed")
+    args = dict(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        worker_dashboard_address=None,
+    )
+    return distributed.LocalCluster(**{**args, **kw})
+
+
+@pytest.fixture(scope="session")
+def make_local_cluster():
+    """:func:`_local_cluster`, for a module that needs a cluster of its own (workers it makes die)."""
+    return _local_cluster
+
+
+@pytest.fixture(scope="session")
+def session_cluster():
+    """The Dask cluster of :func:`dask_cluster`, for fixtures of a module's or the session's scope (which
+    wait for its workers themselves: ``wait_for_workers(2)``)."""
+    with _local_cluster(memory_limit="1GiB") as cluster:
+        yield cluster
+        with contextlib.suppress(Exception):  # a worker still restarting would make closing raise
+            cluster.wait_for_workers(2, timeout=120)
+
+
+@pytest.fixture
+def dask_cluster(session_cluster):
+    """One real Dask ``LocalCluster`` for the session: a scheduler and two single-threaded worker processes
+    (nannies restart a killed one) on 127.0.0.1, each limited to 1 GiB.  Each test gets it with both
+    workers up, whatever an earlier test killed."""
+    session_cluster.wait_for_workers(2, timeout=120)
+    return session_cluster
+
+
+@pytest.fixture(scope="session")
+def _client(session_cluster):
+    import distributed
+
+    with distributed.Client(session_cluster, set_as_default=False) as client:
+        yield client
+
+
+@pytest.fixture
+def dask_client(dask_cluster, _client):
+    """A ``distributed.Client`` of :func:`dask_cluster` in this process."""
+    return _client
