@@ -47,6 +47,27 @@ def bunny_path():
 
 
 @pytest.fixture(scope="session")
+def fill_in_fresh_process():
+    """``run(src, out, *args, timeout=120)``: ``fairspline fill src -o out *args`` by ``cli.main`` in a fresh
+    interpreter; returns (its return code as printed, the scipy modules it loaded (at most 3), the
+    CompletedProcess), for the tests that a fill's imports stay off scipy."""
+    import subprocess
+    import sys
+
+    def run(src, out, *args, timeout=120):
+        code = (
+            "import sys\nfrom fairspline.doors import cli\n"
+            f"rc = cli.main(['-q', 'fill', {str(src)!r}, '-o', {str(out)!r}, *{list(args)!r}])\n"
+            "print(rc, sorted(m for m in sys.modules if m == 'scipy' or m.startswith('scipy.'))[:3])\n"
+        )
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout)
+        rc, _, mods = r.stdout.strip().partition(" ")
+        return rc, mods, r
+
+    return run
+
+
+@pytest.fixture(scope="session")
 def make_samples():
     """The sample generator module (sample_scans/make_samples.py)."""
     spec = importlib.util.spec_from_file_location("make_samples", os.path.join(ROOT, "sample_scans", "make_samples.py"))

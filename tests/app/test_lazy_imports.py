@@ -130,7 +130,7 @@ def test_blas_told_by_the_environment_needs_no_scipy_up_front():
     assert any("scipy" in path for path in inside) and all(n == 1 for n in inside.values()), inside
 
 
-def test_fill_of_holes_without_new_vertices_loads_no_scipy(tmp_path):
+def test_fill_of_holes_without_new_vertices_loads_no_scipy(tmp_path, fill_in_fresh_process):
     """A fill whose holes need no solve (two triangles cut from a cube's surface: each closed by its rim
     alone) runs without loading scipy at all, through the command line."""
     import numpy as np
@@ -143,14 +143,9 @@ def test_fill_of_holes_without_new_vertices_loads_no_scipy(tmp_path):
     F = np.array([t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))])
     src = write_mesh(str(tmp_path / "cube.ply"), V, np.delete(F, [0, 7], axis=0))
     out = tmp_path / "closed.ply"
-    code = (
-        "import sys\nfrom fairspline.doors import cli\n"
-        f"rc = cli.main(['-q', 'fill', {src!r}, '-o', {str(out)!r}, '--max-hole-size', '0'])\n"
-        "print(rc, sorted(m for m in sys.modules if m == 'scipy' or m.startswith('scipy.'))[:3])\n"
-    )
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    rc, mods, r = fill_in_fresh_process(src, out, "--max-hole-size", "0")
     assert r.returncode == 0, r.stderr
-    assert r.stdout.split()[0] in ("0", "None") and r.stdout.strip().endswith("[]"), r.stdout
+    assert rc in ("0", "None") and mods == "[]", r.stdout
     from fairspline.io import read_scan
 
     closed = read_scan(str(out))

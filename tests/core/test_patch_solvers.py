@@ -4,9 +4,6 @@ engine's solver (scipy's banded LU and Cholesky) and a dense least-norm solve of
 the faired triangulation against scipy's sparse LU, the disc map against scipy's sparse LU, and a
 fill through the command line that needs every solver and loads no scipy."""
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
@@ -178,7 +175,7 @@ def _hairpin_with_holes(R=0.8, n_s=120, n_y=40):
     return V, F[np.hypot(c[:, 0] - np.pi * R / 2, c[:, 1] - 6.0) > 1.2]
 
 
-def test_a_fill_that_solves_every_kind_of_patch_loads_no_scipy(tmp_path):
+def test_a_fill_that_solves_every_kind_of_patch_loads_no_scipy(tmp_path, fill_in_fresh_process):
     """A hairpin with a hole on its bend (the spline over the disc domain, with its faired stand-in and
     the disc map; the sheet's outer edge is over the largest hole size and stays open): the command
     line closes it as the in-process fill does, and loads no scipy module."""
@@ -192,13 +189,8 @@ def test_a_fill_that_solves_every_kind_of_patch_loads_no_scipy(tmp_path):
     assert all(h["status"] == "closed" and h["patch_vertices"] > 10 for h in inner)
     src = write_mesh(str(tmp_path / "hairpin.ply"), V, F)
     out = tmp_path / "closed.ply"
-    code = (
-        "import sys\nfrom fairspline.doors import cli\n"
-        f"rc = cli.main(['-q', 'fill', {src!r}, '-o', {str(out)!r}])\n"
-        "print(rc, sorted(m for m in sys.modules if m == 'scipy' or m.startswith('scipy.'))[:3])\n"
-    )
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
-    assert r.stdout.split()[0] in ("0", "3", "None") and r.stdout.strip().endswith("[]"), (r.stdout, r.stderr)
+    rc, mods, r = fill_in_fresh_process(src, out, timeout=300)
+    assert rc in ("0", "3", "None") and mods == "[]", (r.stdout, r.stderr)
     closed = read_scan(str(out))
     layer = res["layers"][0]
     assert len(closed["vertices"]) == len(layer["vertices"])
