@@ -201,3 +201,17 @@ def _kron_energy(terms):
     import scipy.sparse as sp
 
     return sum(w * sp.kron(Mu, Mv, format="csr") for w, Mu, Mv in terms)
+
+
+def _pair(x, name):
+    """One number for both parameter directions, or a (u, v) pair: (float, float)."""
+    try:
+        if np.ndim(x) == 0:
+            return (float(x), float(x))
+        if len(x) != 2:
+            raise FairsplineError(f"{name}={x!r}: give one number or a (u, v) pair")
+        return (float(x[0]), float(x[1]))
+    except (TypeError, ValueError) as e:
+        if isinstance(e, FairsplineError):
+            raise
+        raise FairsplineError(f"{name}={x!r}: give one number or a (u, v) pair of numbers") from None

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .bspline import UniformBSplineSurface, _local, check_degree, stiffness_bands
-from .energies import _terms
+from .energies import _pair, _terms
 from .errors import FairsplineError
 from .solvers import masked_hessian
 
@@ -178,13 +178,6 @@ class PatchFit:
 
     surface: UniformBSplineSurface
     parameters: tuple
-
-
-def _pair(x, name):
-    t = tuple(x) if np.ndim(x) else (x, x)
-    if len(t) != 2:
-        raise FairsplineError(f"{name}={x!r}: give one number or a (u, v) pair")
-    return t
 
 
 def interpolate_patch(grid, mask, *, alpha=(0.01, 0.01), beta=(1.0, 1.0), energy="thin-plate", degree=3):

@@ -35,6 +35,7 @@ from .bspline import UniformBSplineSurface, check_degree
 from .curves import _auto_tolerance, _check_tolerance, _integral, check_adp, check_smoothing
 from .energies import (
     ENERGIES,
+    _pair,
     check_energy,
     check_weights,
     grid_energy,
@@ -103,19 +104,6 @@ class SurfaceFit:
 
     def to_pyvista(self, samples=(50, 50)):
         return self.surface.to_pyvista(samples)
-
-
-def _pair(x, name):
-    try:
-        if np.ndim(x) == 0:
-            return (float(x), float(x))
-        if len(x) != 2:
-            raise FairsplineError(f"{name}={x!r}: give one number or a (u, v) pair")
-        return (float(x[0]), float(x[1]))
-    except (TypeError, ValueError) as e:
-        if isinstance(e, FairsplineError):
-            raise
-        raise FairsplineError(f"{name}={x!r}: give one number or a (u, v) pair of numbers") from None
 
 
 def _check_grid(grid, mask, minimum):
